@@ -1,0 +1,149 @@
+"""The ``gaitplan`` command line: solve the gait OCP (7.32) and predict an intervention's outcome."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from typing import Any
+
+from .homotopy.patient_gait import Prediction, gait_at, solve_cold, solve_preop
+from .model.patient import PatientModel
+from .ocp.gait_ocp import GaitOCP, OCPOptions
+from .ocp.solution import json_safe
+
+
+def parse_deg(text: str, option: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{option}: expected numbers like 5,5, got {text!r}") from None
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"{option}: values must be finite, got {text!r}")
+    return values
+
+
+def _load(path: str) -> PatientModel:
+    try:
+        return PatientModel.load(path)
+    except FileNotFoundError:
+        raise SystemExit(f"gaitplan: error: PATIENT: no such file {path!r}") from None
+    except (ValueError, json.JSONDecodeError) as e:
+        raise SystemExit(f"gaitplan: error: {path}: {e}") from None
+
+
+def _ocp(model: PatientModel, args: argparse.Namespace) -> GaitOCP:
+    opts = OCPOptions(n_intervals=args.intervals, substeps=args.substeps, compile=not args.no_compile)
+    if not args.json:
+        print("building the gait OCP (first time for this model: compiling, about a minute) ...",
+              file=sys.stderr, flush=True)
+    return GaitOCP(model, opts)
+
+
+def _progress(args: argparse.Namespace):
+    if args.json:
+        return None
+    return lambda ev: print(f"  {ev.get('message', ev)}", file=sys.stderr, flush=True)
+
+
+def _p_rad(model: PatientModel, deg: tuple[float, ...], option: str) -> tuple[float, ...]:
+    p = tuple(math.radians(v) for v in deg)
+    try:
+        model.with_p(p)
+    except ValueError as e:
+        raise SystemExit(f"gaitplan: error: {option}: {e}") from None
+    return p
+
+
+def _print_solution(title: str, s: dict[str, Any]) -> None:
+    print(f"{title}: {s['status']} ({s['reason']})")
+    print(f"  p = {', '.join(f'{v:g}°' for v in s['p_deg'])}")
+    print(f"  objective φ = {s['objective']:.4f}   T1 = {s['T1']:.3f} s   T2 − T1 = {s['T2_minus_T1']:.3f} s")
+    print(f"  iterations {s['iterations']}, max constraint violation {s['max_constraint_violation']:.2e}")
+
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    model = _load(args.patient)
+    p = _p_rad(model, args.p_deg, "--p-deg") if args.p_deg else model.p()
+    t0 = time.perf_counter()
+    ocp = _ocp(model, args)
+    build_s = time.perf_counter() - t0
+    if args.cold:
+        sol = solve_cold(ocp, p)
+        pred = Prediction(preop=sol, nominal=sol, homotopy=None, wall_s=sol.wall_s)
+    else:
+        pred = gait_at(ocp, p, progress=_progress(args))
+    out = pred.summary()
+    out.update({"wall_s": time.perf_counter() - t0, "build_s": build_s, "cold": bool(args.cold),
+                "iterations": pred.nominal.iterations})
+    if args.json:
+        print(json.dumps(json_safe(out), allow_nan=False))
+    else:
+        _print_solution("gait", out)
+        print(f"  wall {out['wall_s']:.1f} s (build {build_s:.1f} s)")
+    return 0 if pred.status == "success" else 1
+
+
+def cmd_predict(args: argparse.Namespace) -> int:
+    model = _load(args.patient)
+    p_nom = _p_rad(model, args.nominal_deg, "--nominal-deg")
+    if args.steps < 1:
+        raise SystemExit("gaitplan: error: --steps: must be at least 1")
+    t0 = time.perf_counter()
+    ocp = _ocp(model, args)
+    build_s = time.perf_counter() - t0
+    progress = _progress(args)
+    preop = solve_preop(ocp, progress=progress)
+    pred = gait_at(ocp, p_nom, preop=preop, steps=args.steps, progress=progress)
+    out = pred.summary()
+    out.update({"wall_s": time.perf_counter() - t0, "build_s": build_s})
+    if args.json:
+        print(json.dumps(json_safe(out), allow_nan=False))
+    else:
+        _print_solution("pre-operative gait g(p_pre)", out["preop"])
+        _print_solution("predicted post-operative gait g(p_nom)", out)
+        if pred.preop.success and pred.nominal.success:
+            d = pred.nominal.objective - pred.preop.objective
+            print(f"  change of φ: {d:+.4f} ({100 * d / pred.preop.objective:+.1f} %; lower is better)")
+        print(f"  {out['homotopy_solves']} homotopy solves; wall {out['wall_s']:.1f} s (build {build_s:.1f} s)")
+    return 0 if pred.status == "success" else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="gaitplan", description=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    def common(p: argparse.ArgumentParser) -> None:
+        p.add_argument("patient", metavar="PATIENT.json")
+        p.add_argument("--json", action="store_true", help="print one JSON object")
+        p.add_argument("--intervals", type=int, default=10, help="shooting intervals per phase (10)")
+        p.add_argument("--substeps", type=int, default=4, help="RK4 substeps per interval (4)")
+        p.add_argument("--no-compile", action="store_true", help="do not compile the dynamics to C")
+
+    s = sub.add_parser("solve", help="solve (7.32) for the patient at p (default p_pre)")
+    common(s)
+    s.add_argument("--p-deg", type=lambda t: parse_deg(t, "--p-deg"), metavar="L,R")
+    s.add_argument("--cold", action="store_true", help="solve from the kinematic guess, no homotopy")
+    s.set_defaults(func=cmd_solve)
+
+    p = sub.add_parser("predict", help="nominal prediction g(p_nom) by homotopy from p_pre")
+    common(p)
+    p.add_argument("--nominal-deg", type=lambda t: parse_deg(t, "--nominal-deg"), metavar="L,R", required=True)
+    p.add_argument("--steps", type=int, default=4, help="homotopy steps n_s (4)")
+    p.set_defaults(func=cmd_predict)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as e:
+        print(f"gaitplan: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

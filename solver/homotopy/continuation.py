@@ -1,0 +1,129 @@
+"""Parameter homotopy p_pre → p_target (Section 6.4, Assumption 6.4).
+
+p_i = p_{i-1} + (p_target − p_pre)/n_s, each OCP warm-started from the solution at p_{i-1}; a
+step whose solve fails is halved and retried from the last solution that converged.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..ocp.gait_ocp import GaitOCP
+from ..ocp.solution import GaitSolution
+
+Progress = Callable[[dict[str, Any]], None]
+"""Receives events like {"stage": "homotopy", "step": 3, "steps": 8, "p_deg": [...], ...}."""
+
+MAX_STEP_DEG = 4.0
+"""Largest step in p (any component) that ``gait_at`` takes without an intermediate solve."""
+
+
+@dataclass
+class HomotopyStep:
+    p_deg: list[float]
+    status: str
+    reason: str
+    objective: float
+    iterations: int
+    wall_s: float
+    halvings: int
+
+
+@dataclass
+class HomotopyResult:
+    status: str
+    reason: str
+    start: GaitSolution
+    final: GaitSolution
+    steps: list[HomotopyStep] = field(default_factory=list)
+    solutions: list[GaitSolution] = field(default_factory=list)
+    """Every converged solution along the path (the cache stores these)."""
+    wall_s: float = 0.0
+
+    @property
+    def solves(self) -> int:
+        return len(self.steps)
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "status": self.status,
+            "reason": self.reason,
+            "solves": self.solves,
+            "wall_s": self.wall_s,
+            "steps": [s.__dict__ for s in self.steps],
+        }
+
+
+def homotopy(
+    ocp: GaitOCP,
+    start: GaitSolution,
+    p_target: list[float] | tuple[float, ...],
+    n_steps: int,
+    progress: Progress | None = None,
+    max_halvings: int = 4,
+) -> HomotopyResult:
+    """Continue the solution ``start`` to ``p_target`` (rad) in ``n_steps`` equal steps."""
+    if not isinstance(n_steps, int) or n_steps < 1:
+        raise ValueError(f"steps: must be a positive integer, got {n_steps!r}")
+    if not start.success:
+        raise ValueError(f"start: the homotopy needs a converged start solution, got {start.reason}")
+    t0 = time.perf_counter()
+    p0 = np.asarray(start.p, dtype=float)
+    target = np.asarray(p_target, dtype=float)
+    ocp.model.with_p(tuple(target))
+    result = HomotopyResult(status="success", reason="", start=start, final=start)
+    current, s_done = start, 0.0
+    delta = 1.0 / n_steps
+    step_no = 0
+    while s_done < 1.0 - 1e-12:
+        halvings = 0
+        ds = min(delta, 1.0 - s_done)
+        while True:
+            p = p0 + (s_done + ds) * (target - p0)
+            sol = ocp.solve(tuple(p), current)
+            result.steps.append(
+                HomotopyStep(
+                    p_deg=[math.degrees(v) for v in p], status=sol.status, reason=sol.reason,
+                    objective=sol.objective, iterations=sol.iterations, wall_s=sol.wall_s,
+                    halvings=halvings,
+                )
+            )
+            if sol.success:
+                break
+            if halvings >= max_halvings:
+                result.status = "failed"
+                result.reason = (
+                    f"homotopy step to p = {[round(math.degrees(v), 4) for v in p]}° failed after "
+                    f"{halvings} halvings: {sol.reason}"
+                )
+                result.final = sol
+                result.wall_s = time.perf_counter() - t0
+                return result
+            halvings += 1
+            ds /= 2
+        step_no += 1
+        s_done += ds
+        current = sol
+        result.solutions.append(sol)
+        if progress:
+            progress({
+                "stage": "homotopy", "step": step_no, "steps": n_steps,
+                "fraction": s_done, "p_deg": sol.p_deg, "objective": sol.objective,
+                "message": f"homotopy step {step_no}/{n_steps}: p = "
+                + ", ".join(f"{v:.2f}°" for v in sol.p_deg) + f", φ = {sol.objective:.4f}",
+            })
+    result.final = current
+    result.wall_s = time.perf_counter() - t0
+    return result
+
+
+def steps_for(p_from: list[float] | tuple[float, ...], p_to: list[float] | tuple[float, ...]) -> int:
+    """Number of homotopy steps so that no component moves more than ``MAX_STEP_DEG``."""
+    d = max(abs(math.degrees(a - b)) for a, b in zip(p_from, p_to, strict=True))
+    return max(1, math.ceil(d / MAX_STEP_DEG - 1e-9))

@@ -1,0 +1,87 @@
+"""The patient's gait g(p): the solution reached by continuation from the pre-operative gait.
+
+Cold starts at small p land in worse local minima (DESIGN.md), so solving a patient at p is:
+solve p_pre from the kinematic guess (or take a stored solution), then homotopy to p
+(Assumption 6.4). The nominal prediction of Section 4.2 is g(p_nom).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from ..ocp.gait_ocp import GaitOCP
+from ..ocp.solution import GaitSolution
+from .continuation import HomotopyResult, Progress, homotopy, steps_for
+
+
+def solve_preop(ocp: GaitOCP, stored: GaitSolution | None = None, progress: Progress | None = None) -> GaitSolution:
+    """g(p_pre): from ``stored`` if given (warm), else from the kinematic guess."""
+    p_pre = ocp.model.p()
+    if progress:
+        progress({"stage": "preop", "message": "solving the pre-operative gait"})
+    sol = ocp.solve(p_pre, stored if stored is not None else ocp.initial_guess(p_pre))
+    if progress:
+        progress({"stage": "preop", "message": f"pre-operative gait: {sol.status}, φ = {sol.objective:.4f}"})
+    return sol
+
+
+def solve_cold(ocp: GaitOCP, p: list[float] | tuple[float, ...]) -> GaitSolution:
+    """(7.32) at p from the kinematic guess alone, for comparison with g(p)."""
+    return ocp.solve(p, ocp.initial_guess(p))
+
+
+@dataclass
+class Prediction:
+    """Nominal prediction: pre-operative gait, the homotopy, and g(p_nom)."""
+
+    preop: GaitSolution
+    nominal: GaitSolution
+    homotopy: HomotopyResult | None
+    wall_s: float
+
+    @property
+    def status(self) -> str:
+        return self.nominal.status if self.preop.success else "failed"
+
+    @property
+    def reason(self) -> str:
+        if not self.preop.success:
+            return f"pre-operative solve failed: {self.preop.reason}"
+        if self.homotopy is not None and self.homotopy.status != "success":
+            return self.homotopy.reason
+        return self.nominal.reason
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "status": self.status,
+            "reason": self.reason,
+            **{k: v for k, v in self.nominal.summary().items() if k not in ("status", "reason")},
+            "preop": self.preop.summary(),
+            "homotopy": self.homotopy.summary() if self.homotopy else None,
+            "homotopy_solves": self.homotopy.solves if self.homotopy else 0,
+            "wall_s": self.wall_s,
+        }
+
+
+def gait_at(
+    ocp: GaitOCP,
+    p: list[float] | tuple[float, ...],
+    preop: GaitSolution | None = None,
+    steps: int | None = None,
+    progress: Progress | None = None,
+) -> Prediction:
+    """g(p) by homotopy from g(p_pre) in ``steps`` steps (default: none larger than 4°)."""
+    t0 = time.perf_counter()
+    ocp.model.with_p(tuple(p))
+    if preop is None:
+        preop = solve_preop(ocp, progress=progress)
+    if not preop.success:
+        return Prediction(preop=preop, nominal=preop, homotopy=None, wall_s=time.perf_counter() - t0)
+    if all(math.isclose(a, b, abs_tol=1e-12) for a, b in zip(preop.p, p, strict=True)):
+        return Prediction(preop=preop, nominal=preop, homotopy=None, wall_s=time.perf_counter() - t0)
+    n = steps if steps is not None else steps_for(preop.p, p)
+    h = homotopy(ocp, preop, p, n, progress=progress)
+    return Prediction(preop=preop, nominal=h.final, homotopy=h, wall_s=time.perf_counter() - t0)

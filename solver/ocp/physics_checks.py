@@ -1,0 +1,107 @@
+"""Physical checks of a solution of (7.32), independent of what IPOPT reports.
+
+Between the shooting nodes the trajectory is re-integrated finely, so a foot that dips under
+the ground between two nodes is caught too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..dynamics.multibody import NQ, WalkerDynamics
+from .solution import GaitSolution
+
+FEET_Y = (1, 3)
+STANCE_VEL = {"right": (6, 7), "left": (4, 5)}
+SWING_Y = {"right": 1, "left": 3}
+STANCE_Y = {"right": 3, "left": 1}
+
+
+@dataclass(frozen=True)
+class CheckTolerances:
+    penetration_m: float = 1e-3
+    """How far a foot may be below the ground (integration drift of the stance foot)."""
+    force_N: float = 1e-3
+    cyclic: float = 1e-5
+    rest_m_s: float = 1e-6
+    samples_per_interval: int = 8
+
+
+def dense_states(dyn: WalkerDynamics, sol: GaitSolution, substeps: int, samples: int) -> list[np.ndarray]:
+    """States re-integrated by RK4 at ``samples`` points inside each shooting interval."""
+    out = []
+    for j, ph in enumerate(sol.phases):
+        ode = dyn.phases[j].ode
+        b = np.asarray(sol.bounds)
+        t, X, U = np.asarray(ph.t), np.asarray(ph.x), np.asarray(ph.u)
+        rows = []
+        for k in range(len(t) - 1):
+            steps = samples * substeps
+            h = (t[k + 1] - t[k]) / steps
+            du = (U[k + 1] - U[k]) / steps
+            x = X[k].copy()
+            for s in range(steps):
+                k1 = np.asarray(ode(x, U[k] + du * s, b)).ravel()
+                k2 = np.asarray(ode(x + h / 2 * k1, U[k] + du * (s + 0.5), b)).ravel()
+                k3 = np.asarray(ode(x + h / 2 * k2, U[k] + du * (s + 0.5), b)).ravel()
+                k4 = np.asarray(ode(x + h * k3, U[k] + du * (s + 1), b)).ravel()
+                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                if (s + 1) % substeps == 0:
+                    rows.append(x.copy())
+        out.append(np.array(rows))
+    return out
+
+
+def check_solution(
+    dyn: WalkerDynamics, sol: GaitSolution, friction: float, substeps: int,
+    tol: CheckTolerances | None = None,
+) -> dict[str, object]:
+    """Evaluate every physical condition; returns measured values and a pass flag each."""
+    tol = tol or CheckTolerances()
+    feet_map = dyn.feet
+    dense = dense_states(dyn, sol, substeps, tol.samples_per_interval)
+    min_y = np.inf
+    for j, ph in enumerate(sol.phases):
+        pts = np.vstack([np.asarray(ph.x), dense[j]])
+        f = np.asarray(feet_map.map(pts.shape[0])(pts.T))
+        min_y = min(min_y, float(np.min(f[list(FEET_Y), :])))
+    lam = np.vstack([np.asarray(ph.ground_reaction) for ph in sol.phases])
+    min_normal = float(np.min(lam[:, 1]))
+    cone = float(np.max(np.abs(lam[:, 0]) - friction * lam[:, 1]))
+    x0 = np.asarray(sol.phases[0].x[0])
+    xT_minus = np.asarray(sol.phases[1].x[-1])
+    xT_plus = np.asarray(sol.x_end_plus)
+    pos = [1, 2, 3, 5]
+    vel = [NQ + i for i in (0, 1, 2, 3, 4)]
+    cyc = float(max(np.max(np.abs(x0[pos] - xT_minus[pos])), np.max(np.abs(x0[vel] - xT_plus[vel]))))
+    # Full-state cyclicity, which (7.27)–(7.28) are meant to imply (Section 7.2.2).
+    full = x0.copy()
+    full_end = np.concatenate([xT_minus[:NQ], xT_plus[NQ:]])
+    full_end[0] -= xT_minus[0] - x0[0]
+    cyc_full = float(np.max(np.abs(full - full_end)))
+    after1 = np.asarray(feet_map(np.asarray(sol.phases[1].x[0]))).ravel()
+    after2 = np.asarray(feet_map(xT_plus)).ravel()
+    rest = float(max(np.max(np.abs(after1[[4, 5]])), np.max(np.abs(after2[[6, 7]]))))
+    checks: dict[str, object] = {
+        "min_foot_height_m": min_y,
+        "no_ground_penetration": min_y >= -tol.penetration_m,
+        "min_vertical_ground_reaction_N": min_normal,
+        "vertical_ground_reaction_nonnegative": min_normal >= -tol.force_N,
+        "friction_cone_max_excess_N": cone,
+        "friction_cone": cone <= tol.force_N,
+        "cyclicity_max_error": cyc,
+        "cyclic": cyc <= tol.cyclic,
+        "full_state_cyclicity_max_error": cyc_full,
+        "impact_stance_foot_speed_m_s": rest,
+        "impact_leaves_stance_foot_at_rest": rest <= tol.rest_m_s,
+    }
+    checks["all_passed"] = all(v for k, v in checks.items() if isinstance(v, bool))
+    return checks
+
+
+def feet_trajectory(dyn: WalkerDynamics, x: np.ndarray) -> np.ndarray:
+    """(n, 8) foot positions and velocities for an (n, 14) array of states."""
+    return np.asarray(dyn.feet.map(x.shape[0])(ca.DM(x.T))).T

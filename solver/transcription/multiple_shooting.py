@@ -1,0 +1,55 @@
+"""Direct multiple shooting (Section 2.4.1) for a phase of free duration.
+
+On each of the N shooting intervals the control is linear between its two nodes (piecewise
+linear, stage-wise continuous controls, Section 7.2.4) and the state is carried by RK4 with M
+substeps. The interval map is an MX function calling the phase's right-hand side, an SX
+function that can be compiled to C (with all the derivatives CasADi asks of it); the interval
+map is ``map``-ped over the intervals, so the compiler only ever sees that one small function.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+JIT_FLAGS = ["-O1"]
+"""-O1: 0.11 s per IPOPT iteration after 60 s of gcc; -O0 0.26 s after 27 s; -O2 135 s of gcc."""
+
+
+def compiled(f: ca.Function, name: str | None = None) -> ca.Function:
+    """``f`` (SX) just-in-time compiled with gcc; derivatives inherit the option and are compiled
+    as CasADi requests them, and serialization embeds the binaries."""
+    opts = {
+        "jit": True,
+        "compiler": "shell",
+        "jit_options": {"flags": JIT_FLAGS, "verbose": False},
+        "jit_serialize": "embed",
+    }
+    return ca.Function(name or f"{f.name()}_c", f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out(), opts)
+
+
+def rk4_interval(ode: ca.Function, substeps: int, name: str = "F") -> ca.Function:
+    """(x0, u0, u1, h, b) → x(h) for ẋ = ode(x, u(t), b), u linear from u0 to u1 on [0, h]."""
+    if substeps < 1:
+        raise ValueError(f"substeps: must be at least 1, got {substeps}")
+    nx, nu, nb = ode.size1_in(0), ode.size1_in(1), ode.size1_in(2)
+    x0 = ca.MX.sym("x0", nx)
+    u0 = ca.MX.sym("u0", nu)
+    u1 = ca.MX.sym("u1", nu)
+    h = ca.MX.sym("h")
+    b = ca.MX.sym("b", nb)
+    dt = h / substeps
+    x = x0
+    for k in range(substeps):
+        s0, sm, s1 = k / substeps, (k + 0.5) / substeps, (k + 1) / substeps
+        ua, um, ub = u0 + (u1 - u0) * s0, u0 + (u1 - u0) * sm, u0 + (u1 - u0) * s1
+        k1 = ode(x, ua, b)
+        k2 = ode(x + dt / 2 * k1, um, b)
+        k3 = ode(x + dt / 2 * k2, um, b)
+        k4 = ode(x + dt * k3, ub, b)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function(name, [x0, u0, u1, h, b], [x], ["x0", "u0", "u1", "h", "b"], ["xf"])
+
+
+def effort_interval(u0: ca.MX, u1: ca.MX, h: ca.MX) -> ca.MX:
+    """∫₀ʰ Σᵢ uᵢ(t)² dt for u linear from u0 to u1: exact, h/3 Σ(u0² + u0·u1 + u1²) (7.31)."""
+    return h / 3 * ca.sum1(u0**2 + u0 * u1 + u1**2)

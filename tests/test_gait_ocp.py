@@ -1,0 +1,118 @@
+"""The gait OCP (7.32) against Table 7.6 and against physics."""
+
+import math
+
+import numpy as np
+import pytest
+
+from solver.homotopy.continuation import homotopy
+from solver.homotopy.patient_gait import gait_at
+from solver.ocp.gait_ocp import GaitOCP, OCPOptions
+from solver.ocp.solution import GaitSolution
+from solver.problems.gait7 import TABLE_7_6, thesis_patient
+
+from .conftest import rad
+
+pytestmark = pytest.mark.slow
+
+
+def _assert_physical(sol: GaitSolution):
+    c = sol.checks
+    assert c["all_passed"], c
+    assert c["min_foot_height_m"] >= -1e-3
+    assert c["min_vertical_ground_reaction_N"] >= 0
+    assert c["friction_cone_max_excess_N"] <= 1e-3
+    assert c["cyclicity_max_error"] <= 1e-5
+    assert c["impact_stance_foot_speed_m_s"] <= 1e-6
+
+
+@pytest.fixture(scope="module")
+def table_solutions(ocp, preop):
+    """g(p) for p = 20°, 10°, 5°, 0° by homotopy from p_pre, as Section 7.2.4 does."""
+    sols = {20.0: preop}
+    current = preop
+    for deg, steps in ((10.0, 3), (5.0, 2), (0.0, 2)):
+        h = homotopy(ocp, current, rad(deg, deg), steps)
+        assert h.status == "success", h.reason
+        current = sols[deg] = h.final
+    return sols
+
+
+@pytest.mark.parametrize("deg", [20.0, 10.0, 5.0, 0.0])
+def test_table_7_6(table_solutions, deg):
+    sol = table_solutions[deg]
+    T1, T21, phi = TABLE_7_6[deg]
+    assert sol.success, sol.reason
+    assert abs(sol.objective - phi) / phi < 0.04, (sol.objective, phi)
+    assert abs(sol.T1 - T1) / T1 < 0.06, (sol.T1, T1)
+    assert abs((sol.T2 - sol.T1) - T21) / T21 < 0.06, (sol.T2 - sol.T1, T21)
+    _assert_physical(sol)
+
+
+def test_objective_monotone_in_p_as_fig_7_13(table_solutions):
+    """Crouch costs more: φ(g(p)) increases with p while the gait gets faster (Section 7.2.6)."""
+    degs = [0.0, 5.0, 10.0, 20.0]
+    phis = [table_solutions[d].objective for d in degs]
+    durations = [table_solutions[d].T2 for d in degs]
+    assert phis == sorted(phis)
+    assert durations == sorted(durations, reverse=True)
+
+
+def test_solution_parts_consistent(ocp, preop):
+    sol = preop
+    assert math.isclose(sol.objective, 0.1 * sol.T2 + sol.effort, rel_tol=1e-9)
+    g = sol.time_grid()
+    assert g["x"].shape == (2 * 11, 14) and g["u"].shape == (22, 4)
+    assert np.all(np.abs(g["u"]) <= 1 + 1e-9)
+    assert np.all(g["ground_reaction"][:, 1] > 0)
+    assert sol.max_constraint_violation <= 1e-6
+    assert sol.family == ocp.family
+
+
+def test_json_round_trip_is_a_warm_start(ocp, preop):
+    back = GaitSolution.from_json(preop.to_json())
+    assert back.to_dict() == preop.to_dict()
+    nxt = ocp.solve(rad(19, 19), back)
+    assert nxt.success, nxt.reason
+    assert nxt.iterations <= 15
+    _assert_physical(nxt)
+
+
+def test_failed_solve_is_a_result_with_ipopt_reason(patient):
+    ocp = GaitOCP(patient, OCPOptions(max_iter=3, compile=False))
+    p = patient.p()
+    sol = ocp.solve(p, ocp.initial_guess(p))
+    assert sol.status == "failed"
+    assert "Maximum_Iterations_Exceeded" in sol.reason
+    assert not sol.success
+    GaitSolution.from_json(sol.to_json())
+
+
+def test_gait_at_uses_homotopy(ocp, preop):
+    pred = gait_at(ocp, rad(12, 14), preop=preop)
+    assert pred.status == "success", pred.reason
+    assert pred.homotopy is not None and pred.homotopy.solves >= 2
+    assert [round(v, 9) for v in pred.nominal.p_deg] == [12.0, 14.0]
+    _assert_physical(pred.nominal)
+
+
+@pytest.mark.parametrize(
+    "label,mass,length,p_pre_deg",
+    [
+        ("heavier", 1.2, 1.0, 20.0),
+        ("lighter", 0.8, 1.0, 20.0),
+        ("longer", 1.0, 1.2, 20.0),
+        ("shorter", 1.0, 0.8, 20.0),
+        ("no crouch", 1.0, 1.0, 0.0),
+        ("deep crouch", 1.0, 1.0, 30.0),
+    ],
+)
+def test_cold_start_converges_for_variations(label, mass, length, p_pre_deg):
+    """The kinematic guess converges with no stored solution for ±20 % patients and p_pre 0°–30°."""
+    base = thesis_patient()
+    model = base.scaled(mass=mass, length=length).with_p(rad(p_pre_deg, p_pre_deg))
+    ocp = GaitOCP(model)
+    sol = ocp.solve(model.p(), ocp.initial_guess(model.p()))
+    assert sol.success, f"{label}: {sol.reason}"
+    _assert_physical(sol)
+    assert sol.phases[1].x[-1][0] >= model.gait.x_end - 1e-6
