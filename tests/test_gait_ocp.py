@@ -112,7 +112,7 @@ def test_cold_start_converges_for_variations(label, mass, length, p_pre_deg):
     base = thesis_patient()
     model = base.scaled(mass=mass, length=length).with_p(rad(p_pre_deg, p_pre_deg))
     ocp = GaitOCP(model)
-    sol = ocp.solve(model.p(), ocp.initial_guess(model.p()))
+    sol = ocp.solve_from_guess(model.p())
     assert sol.success, f"{label}: {sol.reason}"
     _assert_physical(sol)
     assert sol.phases[1].x[-1][0] >= model.gait.x_end - 1e-6

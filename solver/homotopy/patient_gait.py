@@ -22,7 +22,7 @@ def solve_preop(ocp: GaitOCP, stored: GaitSolution | None = None, progress: Prog
     p_pre = ocp.model.p()
     if progress:
         progress({"stage": "preop", "message": "solving the pre-operative gait"})
-    sol = ocp.solve(p_pre, stored if stored is not None else ocp.initial_guess(p_pre))
+    sol = ocp.solve(p_pre, stored) if stored is not None else ocp.solve_from_guess(p_pre)
     if progress:
         progress({"stage": "preop", "message": f"pre-operative gait: {sol.status}, φ = {sol.objective:.4f}"})
     return sol
@@ -30,7 +30,7 @@ def solve_preop(ocp: GaitOCP, stored: GaitSolution | None = None, progress: Prog
 
 def solve_cold(ocp: GaitOCP, p: list[float] | tuple[float, ...]) -> GaitSolution:
     """(7.32) at p from the kinematic guess alone, for comparison with g(p)."""
-    return ocp.solve(p, ocp.initial_guess(p))
+    return ocp.solve_from_guess(p)
 
 
 @dataclass

@@ -20,7 +20,7 @@ from typing import Any
 
 import casadi as ca
 
-FORMAT_VERSION = "3"
+FORMAT_VERSION = "4"
 """Bump when the transcription changes in a way the key does not see."""
 
 
@@ -36,6 +36,10 @@ def structure_key(parts: dict[str, Any]) -> str:
 
 
 _SCRATCH: list[str] = []
+
+
+def has_cached(key: str, name: str) -> bool:
+    return (cache_dir() / key / f"{name}.casadi").exists()
 
 
 @contextlib.contextmanager

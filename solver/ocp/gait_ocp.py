@@ -13,10 +13,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..dynamics.multibody import NB, NQ, STANCE, WalkerDynamics, build_dynamics
+from ..dynamics.multibody import NB, NQ, NX, STANCE, WalkerDynamics, build_dynamics
 from ..model.patient import JOINTS, PatientModel, check_p
-from ..transcription.multiple_shooting import compiled, effort_interval, rk4_interval
-from .compiled_cache import load_or_build, structure_key
+from ..transcription.multiple_shooting import JIT_FLAGS, compiled, effort_interval, rk4_interval
+from .compiled_cache import has_cached, jit_scratch, load_or_build, structure_key
 from .initial_guess import kinematic_guess
 from .layout import Layout
 from .physics_checks import check_solution
@@ -89,7 +89,8 @@ class GaitOCP:
         self.options = options or OCPOptions()
         self.dyn: WalkerDynamics = build_dynamics(model)
         self.layout = Layout(self.options.n_intervals)
-        self._build_nlp()
+        with jit_scratch():
+            self._build_nlp()
         self.build_s = time.perf_counter() - t0
 
     # -- transcription ------------------------------------------------------------------------
@@ -104,22 +105,30 @@ class GaitOCP:
         H = w[L.h]
         c = Constraints()
         odes = [compiled(ph.ode) if o.compile else ph.ode for ph in self.dyn.phases]
-        self._F = [rk4_interval(ode, o.substeps, f"F_{s}") for ode, s in zip(odes, STANCE, strict=True)]
+        xs = ca.SX.sym("x", NX)
+        swing = [
+            ca.Function(f"swing_height_{j}", [xs], [self.dyn.feet(xs)[SWING_Y[j]]]) for j in range(2)
+        ]
+        self._F = [
+            rk4_interval(ode, o.substeps, f"F_{s}", compiled(sw) if o.compile else sw)
+            for ode, s, sw in zip(odes, STANCE, swing, strict=True)
+        ]
         mu = m.gait.friction
         effort = 0
         for j in range(2):
             ph = self.dyn.phases[j]
             h = H[j] / N
             # (7.32e) dynamics: continuity of the multiple-shooting nodes.
-            xf = self._F[j].map(N)(X[j][:, :-1], U[j][:, :-1], U[j][:, 1:], h, b)
+            xf, swing_y = self._F[j].map(N)(X[j][:, :-1], U[j][:, :-1], U[j][:, 1:], h, b)
             c.eq("(7.32e) continuity", xf - X[j][:, 1:])
             lam = ph.ground_reaction.map(N + 1)(X[j], U[j], b)
-            feet = self.dyn.feet.map(N + 1)(X[j])
             tag = ("7.20", "7.21", "7.22") if j == 0 else ("7.24a", "7.24b", "7.24c")
             c.geq(f"({tag[0]}) vertical ground reaction", lam[1, :])
             c.geq(f"({tag[1]}) friction cone", mu * lam[1, :] - lam[0, :])
             c.geq(f"({tag[1]}) friction cone", mu * lam[1, :] + lam[0, :])
-            c.geq(f"({tag[2]}) swing foot above ground", feet[SWING_Y[j], 1:-1])
+            # The swing foot stays above the ground at every RK4 substep, not only at the nodes;
+            # the last point is the landing, an equality (7.23a)/(7.25a).
+            c.geq(f"({tag[2]}) swing foot above ground", swing_y[:-1])
             effort = effort + ca.sum2(effort_interval(U[j][:, :-1], U[j][:, 1:], h))
 
         x0, x1m = X[0][:, 0], X[0][:, -1]
@@ -184,31 +193,44 @@ class GaitOCP:
             "print_time": False,
             "ipopt.linear_solver": "mumps",
         }
-        warm = dict(base)
-        warm.update({
-            "ipopt.warm_start_init_point": "yes",
-            "ipopt.mu_init": 1e-5,
-            "ipopt.warm_start_bound_push": 1e-6,
-            "ipopt.warm_start_mult_bound_push": 1e-6,
-            "ipopt.warm_start_slack_bound_push": 1e-6,
-        })
-        key = structure_key({"model": self.structure(), "options": {
+        # From the kinematic guess the adaptive barrier update converges more often (it solved
+        # the +20 % mass patient where the monotone one did not); monotone is the fallback.
+        self._solver_options = {
+            "cold": {**base, "ipopt.mu_strategy": "adaptive"},
+            "cold_monotone": base,
+            # Measured on 1° steps: 6–7 iterations, against 8–13 with mu_init 1e-5/monotone.
+            "warm": {
+                **base,
+                "ipopt.mu_strategy": "adaptive",
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.mu_init": 1e-6,
+                "ipopt.warm_start_bound_push": 1e-8,
+                "ipopt.warm_start_mult_bound_push": 1e-8,
+                "ipopt.warm_start_slack_bound_push": 1e-8,
+            },
+        }
+        self.family = structure_key({"model": self.structure(), "options": {
             "n": N, "m": o.substeps, "tol": o.tol, "max_iter": o.max_iter,
             "h": [o.min_phase_duration, o.max_phase_duration], "wall": o.max_wall_s,
+            "jit": JIT_FLAGS if o.compile else None,
         }})
-        self.family = key
-        self.cached = True
-        solvers = []
-        for name, opts in (("gait_cold", base), ("gait_warm", warm)):
-            def build(name=name, opts=opts) -> ca.Function:
+        self._solvers: dict[str, ca.Function] = {}
+        self.cached = self.options.compile and all(
+            has_cached(self.family, f"gait_{k}") for k in ("cold", "warm")
+        )
+        for kind in ("cold", "warm"):
+            self._solver(kind)
+
+    def _solver(self, kind: str) -> ca.Function:
+        """The IPOPT solver with option set ``kind``, built (and compiled, cached) on first use."""
+        if kind not in self._solvers:
+            name, opts = f"gait_{kind}", self._solver_options[kind]
+
+            def build() -> ca.Function:
                 return ca.nlpsol(name, "ipopt", self._nlp, opts)
-            if o.compile:
-                f, hit = load_or_build(key, name, build)
-                self.cached = self.cached and hit
-            else:
-                f, self.cached = build(), False
-            solvers.append(f)
-        self._solver_cold, self._solver_warm = solvers
+
+            self._solvers[kind] = load_or_build(self.family, name, build)[0] if self.options.compile else build()
+        return self._solvers[kind]
 
     def structure(self) -> dict[str, object]:
         """What the NLP graph depends on: the model without its virtual bounds and names."""
@@ -227,27 +249,46 @@ class GaitOCP:
         p: list[float] | tuple[float, ...],
         guess: GaitSolution | np.ndarray,
         warm: bool | None = None,
+        kind: str | None = None,
     ) -> GaitSolution:
-        """Solve (7.32) at p (rad) from a guess: an earlier solution (warm) or a primal vector."""
+        """Solve (7.32) at p (rad) from a guess: an earlier solution (warm: primal and dual) or a
+        primal vector. ``kind`` picks the IPOPT option set ('cold', 'cold_monotone', 'warm')."""
         check_p(self.model, p)
         b = np.array(self.model.bounds_for(p))
         args: dict[str, object] = {
             "p": b, "lbx": self.lbw, "ubx": self.ubw, "lbg": self.lbg, "ubg": self.ubg,
         }
         if isinstance(guess, GaitSolution):
+            if len(guess.w) != self.layout.size:
+                raise ValueError(
+                    f"guess: {len(guess.w)} variables, this OCP has {self.layout.size} "
+                    f"(n_intervals={self.options.n_intervals})"
+                )
             args["x0"] = np.asarray(guess.w)
-            use_warm = bool(guess.lam_g) if warm is None else warm
+            same = len(guess.lam_g) == len(self.lbg)
+            use_warm = same if warm is None else (warm and same)
             if use_warm:
                 args["lam_g0"] = np.asarray(guess.lam_g)
                 args["lam_x0"] = np.asarray(guess.lam_x)
         else:
             args["x0"] = np.asarray(guess, dtype=float)
             use_warm = False if warm is None else warm
-        solver = self._solver_warm if use_warm else self._solver_cold
+        solver = self._solver(kind or ("warm" if use_warm else "cold"))
         t0 = time.perf_counter()
-        res = solver(**args)
+        try:
+            res = solver(**args)
+            stats = solver.stats()
+        except RuntimeError as e:
+            # An evaluation error IPOPT could not recover from: still a result, marked failed.
+            nw, ng = self.layout.size, len(self.lbg)
+            res = {
+                "x": args["x0"],
+                "lam_g": args.get("lam_g0", np.zeros(ng)),
+                "lam_x": args.get("lam_x0", np.zeros(nw)),
+            }
+            res["g"] = np.full(len(self.lbg), np.nan)
+            stats = {"return_status": f"solver error: {str(e).splitlines()[-1][:300]}", "success": False}
         wall = time.perf_counter() - t0
-        stats = solver.stats()
         sol = self._solution(p, b, res, stats, wall)
         if np.all(np.isfinite(sol.w)):
             sol.checks = check_solution(self.dyn, sol, self.model.gait.friction, self.options.substeps)
@@ -256,6 +297,19 @@ class GaitOCP:
                 sol.status = "failed"
                 sol.reason = f"{sol.reason}, but physical checks failed: {', '.join(failed)}"
         return sol
+
+    def solve_from_guess(self, p: list[float] | tuple[float, ...]) -> GaitSolution:
+        """(7.32) at p from the kinematic guess: adaptive barrier first, monotone if that fails."""
+        w0 = self.initial_guess(p)
+        first = self.solve(p, w0, kind="cold")
+        if first.success:
+            return first
+        second = self.solve(p, w0, kind="cold_monotone")
+        if not second.success:
+            second.reason = f"{second.reason} (adaptive barrier first: {first.reason})"
+        second.iterations += first.iterations
+        second.wall_s += first.wall_s
+        return second
 
     def initial_guess(self, p: list[float] | tuple[float, ...]) -> np.ndarray:
         """The kinematic guess at p (no stored solution needed)."""

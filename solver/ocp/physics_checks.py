@@ -31,27 +31,29 @@ class CheckTolerances:
 
 
 def dense_states(dyn: WalkerDynamics, sol: GaitSolution, substeps: int, samples: int) -> list[np.ndarray]:
-    """States re-integrated by RK4 at ``samples`` points inside each shooting interval."""
+    """States re-integrated by RK4 at ``samples`` points inside each shooting interval
+    (all intervals of a phase at once, from their own nodes)."""
     out = []
+    b = np.asarray(sol.bounds)
     for j, ph in enumerate(sol.phases):
-        ode = dyn.phases[j].ode
-        b = np.asarray(sol.bounds)
         t, X, U = np.asarray(ph.t), np.asarray(ph.x), np.asarray(ph.u)
+        n = len(t) - 1
+        ode = dyn.phases[j].ode.map(n)
+        steps = samples * substeps
+        h = np.diff(t) / steps
+        du = (U[1:] - U[:-1]).T / steps
+        u0 = U[:-1].T
+        x = X[:-1].T.copy()
         rows = []
-        for k in range(len(t) - 1):
-            steps = samples * substeps
-            h = (t[k + 1] - t[k]) / steps
-            du = (U[k + 1] - U[k]) / steps
-            x = X[k].copy()
-            for s in range(steps):
-                k1 = np.asarray(ode(x, U[k] + du * s, b)).ravel()
-                k2 = np.asarray(ode(x + h / 2 * k1, U[k] + du * (s + 0.5), b)).ravel()
-                k3 = np.asarray(ode(x + h / 2 * k2, U[k] + du * (s + 0.5), b)).ravel()
-                k4 = np.asarray(ode(x + h * k3, U[k] + du * (s + 1), b)).ravel()
-                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-                if (s + 1) % substeps == 0:
-                    rows.append(x.copy())
-        out.append(np.array(rows))
+        for s in range(steps):
+            k1 = np.asarray(ode(x, u0 + du * s, b))
+            k2 = np.asarray(ode(x + h / 2 * k1, u0 + du * (s + 0.5), b))
+            k3 = np.asarray(ode(x + h / 2 * k2, u0 + du * (s + 0.5), b))
+            k4 = np.asarray(ode(x + h * k3, u0 + du * (s + 1), b))
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            if (s + 1) % substeps == 0:
+                rows.append(x.T.copy())
+        out.append(np.vstack(rows))
     return out
 
 

@@ -9,9 +9,11 @@ map is ``map``-ped over the intervals, so the compiler only ever sees that one s
 
 from __future__ import annotations
 
+import os
+
 import casadi as ca
 
-JIT_FLAGS = ["-O1"]
+JIT_FLAGS = os.environ.get("GAITPLAN_JIT_FLAGS", "-O1").split()
 """-O1: 0.11 s per IPOPT iteration after 60 s of gcc; -O0 0.26 s after 27 s; -O2 135 s of gcc."""
 
 
@@ -27,8 +29,12 @@ def compiled(f: ca.Function, name: str | None = None) -> ca.Function:
     return ca.Function(name or f"{f.name()}_c", f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out(), opts)
 
 
-def rk4_interval(ode: ca.Function, substeps: int, name: str = "F") -> ca.Function:
-    """(x0, u0, u1, h, b) → x(h) for ẋ = ode(x, u(t), b), u linear from u0 to u1 on [0, h]."""
+def rk4_interval(
+    ode: ca.Function, substeps: int, name: str = "F", observe: ca.Function | None = None
+) -> ca.Function:
+    """(x0, u0, u1, h, b) → (x(h), [observe(x) at the M substep ends]) for ẋ = ode(x, u(t), b),
+    u linear from u0 to u1 on [0, h]. The observations let path constraints hold between the
+    shooting nodes too, not only at them."""
     if substeps < 1:
         raise ValueError(f"substeps: must be at least 1, got {substeps}")
     nx, nu, nb = ode.size1_in(0), ode.size1_in(1), ode.size1_in(2)
@@ -39,6 +45,7 @@ def rk4_interval(ode: ca.Function, substeps: int, name: str = "F") -> ca.Functio
     b = ca.MX.sym("b", nb)
     dt = h / substeps
     x = x0
+    seen = []
     for k in range(substeps):
         s0, sm, s1 = k / substeps, (k + 0.5) / substeps, (k + 1) / substeps
         ua, um, ub = u0 + (u1 - u0) * s0, u0 + (u1 - u0) * sm, u0 + (u1 - u0) * s1
@@ -47,7 +54,10 @@ def rk4_interval(ode: ca.Function, substeps: int, name: str = "F") -> ca.Functio
         k3 = ode(x + dt / 2 * k2, um, b)
         k4 = ode(x + dt * k3, ub, b)
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function(name, [x0, u0, u1, h, b], [x], ["x0", "u0", "u1", "h", "b"], ["xf"])
+        if observe is not None:
+            seen.append(observe(x))
+    obs = ca.horzcat(*seen) if seen else ca.MX(0, substeps)
+    return ca.Function(name, [x0, u0, u1, h, b], [x, obs], ["x0", "u0", "u1", "h", "b"], ["xf", "obs"])
 
 
 def effort_interval(u0: ca.MX, u1: ca.MX, h: ca.MX) -> ca.MX:
