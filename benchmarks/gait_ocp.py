@@ -24,6 +24,12 @@ from solver.ocp.gait_ocp import GaitOCP  # noqa: E402
 from solver.problems.gait7 import thesis_patient  # noqa: E402
 
 
+def _hess_share(ocp: GaitOCP) -> float:
+    st = ocp._solver("warm").stats()
+    total = sum(v for k, v in st.items() if k.startswith("t_wall_nlp"))
+    return st.get("t_wall_nlp_hess_l", 0.0) / total if total else 0.0
+
+
 def main() -> None:
     model = thesis_patient()
     with tempfile.TemporaryDirectory() as d:
@@ -36,18 +42,19 @@ def main() -> None:
         build_cached_s = time.perf_counter() - t
         p_pre = model.p()
         t = time.perf_counter()
-        preop = ocp.solve(p_pre, ocp.initial_guess(p_pre))
+        preop = ocp.solve_from_guess(p_pre)
         cold_s = time.perf_counter() - t
         t = time.perf_counter()
         h = homotopy(ocp, preop, tuple(math.radians(5.0) for _ in p_pre), 4)
         homotopy_s = time.perf_counter() - t
-        warm, iters = [], []
+        warm, iters, ipopt = [], [], []
         current = preop
         for deg in (19, 18, 17, 16, 15, 14, 13):
             t = time.perf_counter()
             s = ocp.solve((math.radians(deg), math.radians(deg)), current)
             warm.append(time.perf_counter() - t)
             iters.append(s.iterations)
+            ipopt.append(s.wall_s)
             current = s
     print(json.dumps({
         "cpu_count": os.cpu_count(),
@@ -62,7 +69,9 @@ def main() -> None:
         "warm_solve_median_s": round(statistics.median(warm), 3),
         "warm_solve_s": [round(w, 3) for w in warm],
         "iterations_warm_median": statistics.median(iters),
-        "s_per_iteration_warm": round(sum(warm) / sum(iters), 4),
+        "s_per_iteration_warm": round(sum(ipopt) / sum(iters), 4),
+        "warm_ipopt_median_s": round(statistics.median(ipopt), 3),
+        "hessian_share_of_ipopt": round(_hess_share(ocp), 2),
         "nlp_variables": ocp.layout.size,
         "nlp_constraints": len(ocp.lbg),
     }))

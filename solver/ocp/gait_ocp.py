@@ -216,15 +216,19 @@ class GaitOCP:
         }})
         self._solvers: dict[str, ca.Function] = {}
         self.cached = self.options.compile and all(
-            has_cached(self.family, f"gait_{k}") for k in ("cold", "warm")
+            has_cached(self.family, self._solver_name(k)) for k in ("cold", "warm")
         )
         for kind in ("cold", "warm"):
             self._solver(kind)
 
+    def _solver_name(self, kind: str) -> str:
+        """File name of a solver: its kind and a hash of its IPOPT options."""
+        return f"gait_{kind}_{structure_key({'ipopt': self._solver_options[kind]})[:8]}"
+
     def _solver(self, kind: str) -> ca.Function:
         """The IPOPT solver with option set ``kind``, built (and compiled, cached) on first use."""
         if kind not in self._solvers:
-            name, opts = f"gait_{kind}", self._solver_options[kind]
+            name, opts = self._solver_name(kind), self._solver_options[kind]
 
             def build() -> ca.Function:
                 return ca.nlpsol(name, "ipopt", self._nlp, opts)
