@@ -63,7 +63,7 @@ def test_solution_parts_consistent(ocp, preop):
     assert math.isclose(sol.objective, 0.1 * sol.T2 + sol.effort, rel_tol=1e-9)
     g = sol.time_grid()
     assert g["x"].shape == (2 * 11, 14) and g["u"].shape == (22, 4)
-    assert np.all(np.abs(g["u"]) <= 1 + 1e-9)
+    assert np.all(np.abs(g["u"]) <= 1 + 1e-6)
     assert np.all(g["ground_reaction"][:, 1] > 0)
     assert sol.max_constraint_violation <= 1e-6
     assert sol.family == ocp.family

@@ -36,7 +36,8 @@ class OCPOptions:
     """Transcription and solver settings; defaults follow Section 7.2.4."""
 
     n_intervals: int = 10
-    substeps: int = 4
+    substeps: int = 6
+    """RK4 substeps per interval: 6 keeps every row of Table 7.6 within 4 % (4 gives 4.06 % at p = 0)."""
     tol: float = 1e-6
     max_iter: int = 500
     min_phase_duration: float = 0.05
