@@ -36,8 +36,9 @@ class OCPOptions:
     """Transcription and solver settings; defaults follow Section 7.2.4."""
 
     n_intervals: int = 10
-    substeps: int = 6
-    """RK4 substeps per interval: 6 keeps every row of Table 7.6 within 4 % (4 gives 4.06 % at p = 0)."""
+    substeps: int = 4
+    """RK4 substeps per interval. 6 keeps every row of Table 7.6 within 4 % (4: 4.06 % at p = 0)
+    but then the cold start of the −20 % mass patient fails; see README."""
     tol: float = 1e-6
     max_iter: int = 500
     min_phase_duration: float = 0.05
