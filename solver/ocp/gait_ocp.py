@@ -28,7 +28,6 @@ XP, YP, PHI_P, HIP_L, KNEE_L, HIP_R, KNEE_R = range(NQ)
 FXL, FYL, FXR, FYR, FVXL, FVYL, FVXR, FVYR = range(8)
 SWING_Y = (FYL, FYR)
 """Height of the swing foot in phase 1 (left) and phase 2 (right)."""
-STANCE_V = ((FVXR, FVYR), (FVXL, FVYL))
 
 
 @dataclass(frozen=True)

@@ -8,16 +8,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from ..dynamics.multibody import NQ, WalkerDynamics
 from .solution import GaitSolution
 
 FEET_Y = (1, 3)
-STANCE_VEL = {"right": (6, 7), "left": (4, 5)}
-SWING_Y = {"right": 1, "left": 3}
-STANCE_Y = {"right": 3, "left": 1}
 
 
 @dataclass(frozen=True)
@@ -102,8 +98,3 @@ def check_solution(
     }
     checks["all_passed"] = all(v for k, v in checks.items() if isinstance(v, bool))
     return checks
-
-
-def feet_trajectory(dyn: WalkerDynamics, x: np.ndarray) -> np.ndarray:
-    """(n, 8) foot positions and velocities for an (n, 14) array of states."""
-    return np.asarray(dyn.feet.map(x.shape[0])(ca.DM(x.T))).T
