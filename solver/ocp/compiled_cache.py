@@ -38,10 +38,6 @@ def structure_key(parts: dict[str, Any]) -> str:
 _SCRATCH: list[str] = []
 
 
-def has_cached(key: str, name: str) -> bool:
-    return (cache_dir() / key / f"{name}.casadi").exists()
-
-
 @contextlib.contextmanager
 def jit_scratch() -> Iterator[None]:
     """Run in a private scratch directory: CasADi's shell compiler writes its .c/.so files

@@ -16,7 +16,7 @@ import numpy as np
 from ..dynamics.multibody import NB, NQ, NX, STANCE, WalkerDynamics, build_dynamics
 from ..model.patient import JOINTS, PatientModel, check_p
 from ..transcription.multiple_shooting import JIT_FLAGS, compiled, effort_interval, rk4_interval
-from .compiled_cache import has_cached, jit_scratch, load_or_build, structure_key
+from .compiled_cache import jit_scratch, load_or_build, structure_key
 from .initial_guess import kinematic_guess
 from .layout import Layout
 from .physics_checks import check_solution
@@ -216,9 +216,6 @@ class GaitOCP:
             "jit": JIT_FLAGS if o.compile else None,
         }})
         self._solvers: dict[str, ca.Function] = {}
-        self.cached = self.options.compile and all(
-            has_cached(self.family, self._solver_name(k)) for k in ("cold", "warm")
-        )
         for kind in ("cold", "warm"):
             self._solver(kind)
 
@@ -291,7 +288,7 @@ class GaitOCP:
                 "lam_g": args.get("lam_g0", np.zeros(ng)),
                 "lam_x": args.get("lam_x0", np.zeros(nw)),
             }
-            res["g"] = np.full(len(self.lbg), np.nan)
+            res["g"] = np.full(ng, np.nan)
             stats = {"return_status": f"solver error: {str(e).splitlines()[-1][:300]}", "success": False}
         wall = time.perf_counter() - t0
         sol = self._solution(p, b, res, stats, wall)

@@ -9,11 +9,9 @@ map is ``map``-ped over the intervals, so the compiler only ever sees that one s
 
 from __future__ import annotations
 
-import os
-
 import casadi as ca
 
-JIT_FLAGS = os.environ.get("GAITPLAN_JIT_FLAGS", "-O1").split()
+JIT_FLAGS = ["-O1"]
 """-O1: 0.11 s per IPOPT iteration after 60 s of gcc; -O0 0.26 s after 27 s; -O2 135 s of gcc."""
 
 
