@@ -10,14 +10,22 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
-from ..ocp.gait_ocp import GaitOCP
 from ..ocp.solution import GaitSolution
 
 Progress = Callable[[dict[str, Any]], None]
+
+
+class ParametricOCP(Protocol):
+    """What continuation needs of an OCP: validate a p, and solve at p from a guess."""
+
+    def check_p(self, p: list[float] | tuple[float, ...]) -> None: ...
+
+    def solve(self, p: list[float] | tuple[float, ...], guess: Any) -> Any: ...
+
 """Receives events like {"stage": "homotopy", "step": 3, "steps": 8, "p_deg": [...], ...}."""
 
 MAX_STEP_DEG = 4.0
@@ -61,7 +69,7 @@ class HomotopyResult:
 
 
 def homotopy(
-    ocp: GaitOCP,
+    ocp: ParametricOCP,
     start: GaitSolution,
     p_target: list[float] | tuple[float, ...],
     n_steps: int,
@@ -76,7 +84,7 @@ def homotopy(
     t0 = time.perf_counter()
     p0 = np.asarray(start.p, dtype=float)
     target = np.asarray(p_target, dtype=float)
-    ocp.model.with_p(tuple(target))
+    ocp.check_p(tuple(target))
     result = HomotopyResult(status="success", reason="", start=start, final=start)
     current, s_done = start, 0.0
     delta = 1.0 / n_steps

@@ -13,21 +13,18 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..dynamics.multibody import NB, NQ, NX, STANCE, WalkerDynamics, build_dynamics
-from ..model.patient import JOINTS, PatientModel, check_p
-from ..transcription.multiple_shooting import JIT_FLAGS, compiled, effort_interval, rk4_interval
+from ..dynamics.multibody import NB, NX, STANCE, WalkerDynamics, build_dynamics
+from ..model.patient import PatientModel, check_p
+from ..transcription.multiple_shooting import JIT_FLAGS, compiled, rk4_interval
 from .compiled_cache import jit_scratch, load_or_build, structure_key
+from .gait_constraints import SWING_Y, XP, Constraints, add_gait_constraints, state_bounds
 from .initial_guess import kinematic_guess
 from .layout import Layout
 from .physics_checks import check_solution
 from .solution import GaitSolution, PhaseTrajectory
 
-# Indices in x = (q, q̇), (7.15) and Table 7.4.
-XP, YP, PHI_P, HIP_L, KNEE_L, HIP_R, KNEE_R = range(NQ)
-# Indices in the feet vector (x_l, y_l, x_r, y_r, ẋ_l, ẏ_l, ẋ_r, ẏ_r).
-FXL, FYL, FXR, FYR, FVXL, FVYL, FVXR, FVYR = range(8)
-SWING_Y = (FYL, FYR)
-"""Height of the swing foot in phase 1 (left) and phase 2 (right)."""
+NEAR_STEP = math.radians(1.0)
+"""Largest change of p (any component) for which a warm start uses the fast option set."""
 
 
 @dataclass(frozen=True)
@@ -55,30 +52,6 @@ class OCPOptions:
             raise ValueError(f"tol: must be positive, got {self.tol!r}")
         if not 0 < self.min_phase_duration < self.max_phase_duration:
             raise ValueError("min_phase_duration: must be positive and below max_phase_duration")
-
-
-class Constraints:
-    """g(w) with bounds, each block labelled by the equation it implements."""
-
-    def __init__(self) -> None:
-        self.g: list[ca.MX] = []
-        self.lb: list[np.ndarray] = []
-        self.ub: list[np.ndarray] = []
-        self.labels: list[str] = []
-
-    def add(self, label: str, expr: ca.MX, lb: float, ub: float) -> None:
-        expr = ca.vec(expr)
-        n = expr.numel()
-        self.g.append(expr)
-        self.lb.append(np.full(n, lb))
-        self.ub.append(np.full(n, ub))
-        self.labels += [label] * n
-
-    def eq(self, label: str, expr: ca.MX) -> None:
-        self.add(label, expr, 0.0, 0.0)
-
-    def geq(self, label: str, expr: ca.MX) -> None:
-        self.add(label, expr, 0.0, np.inf)
 
 
 class GaitOCP:
@@ -114,59 +87,15 @@ class GaitOCP:
             rk4_interval(ode, o.substeps, f"F_{s}", compiled(sw) if o.compile else sw)
             for ode, s, sw in zip(odes, STANCE, swing, strict=True)
         ]
-        mu = m.gait.friction
-        effort = 0
-        for j in range(2):
-            ph = self.dyn.phases[j]
-            h = H[j] / N
-            # (7.32e) dynamics: continuity of the multiple-shooting nodes.
-            xf, swing_y = self._F[j].map(N)(X[j][:, :-1], U[j][:, :-1], U[j][:, 1:], h, b)
-            c.eq("(7.32e) continuity", xf - X[j][:, 1:])
-            lam = ph.ground_reaction.map(N + 1)(X[j], U[j], b)
-            tag = ("7.20", "7.21", "7.22") if j == 0 else ("7.24a", "7.24b", "7.24c")
-            c.geq(f"({tag[0]}) vertical ground reaction", lam[1, :])
-            c.geq(f"({tag[1]}) friction cone", mu * lam[1, :] - lam[0, :])
-            c.geq(f"({tag[1]}) friction cone", mu * lam[1, :] + lam[0, :])
-            # The swing foot stays above the ground at every RK4 substep, not only at the nodes;
-            # the last point is the landing, an equality (7.23a)/(7.25a).
-            c.geq(f"({tag[2]}) swing foot above ground", swing_y[:-1])
-            effort = effort + ca.sum2(effort_interval(U[j][:, :-1], U[j][:, 1:], h))
-
-        x0, x1m = X[0][:, 0], X[0][:, -1]
-        x2p, x2m = X[1][:, 0], X[1][:, -1]
-        f0, f1, f2 = self.dyn.feet(x0), self.dyn.feet(x1m), self.dyn.feet(x2m)
-        c.eq("(7.17a) both feet on the ground at t=0", ca.vertcat(f0[FYL], f0[FYR]))
-        c.eq("(7.17b) right foot at rest at t=0", ca.vertcat(f0[FVXR], f0[FVYR]))
-        c.geq("(7.18b) left foot behind right foot", f0[FXR] - f0[FXL])
-        eps = math.log(m.gait.eps_pass)
-        for i, name in enumerate(JOINTS):
-            a = m.joint(name)
-            if a.passive:
-                qi = x0[[HIP_L, KNEE_L, HIP_R, KNEE_R][i]]
-                c.geq("(7.19) initial passive forces below eps_pass", qi - (b[2 * i] - eps / a.c_lower))
-                c.geq("(7.19) initial passive forces below eps_pass", (b[2 * i + 1] + eps / a.c_upper) - qi)
-        c.eq("(7.23a) left foot lands at T1", f1[FYL])
-        c.add("(7.23b) left foot moves down at T1", f1[FVYL], -np.inf, 0.0)
-        c.eq("(7.32f) impact map Δ1 at T1", x2p - self.dyn.phases[1].impact(x1m))
-        c.eq("(7.25a) right foot lands at T2", f2[FYR])
-        c.add("(7.25b) right foot moves down at T2", f2[FVYR], -np.inf, 0.0)
-        xend = self.dyn.phases[0].impact(x2m)
-        c.add("(7.26) walk forward", x2m[XP], m.gait.x_end, np.inf)
-        c.eq("(7.27) cyclic posture", x0[[YP, PHI_P, HIP_L, HIP_R]] - x2m[[YP, PHI_P, HIP_L, HIP_R]])
-        pos = [NQ + i for i in (XP, YP, PHI_P, HIP_L, KNEE_L)]
-        c.eq("(7.28) cyclic velocities", x0[pos] - xend[pos])
-
-        # (7.31) objective: duration weight · T2 + ∫ Σ u² dt.
-        T2 = H[0] + H[1]
-        J = m.gait.duration_weight * T2 + effort
+        J, effort, xend = add_gait_constraints(c, m, self.dyn, self._F, X, U, H, b, N)
 
         # Simple bounds: (7.29), (7.30), (7.32b), (7.32c), (7.18a).
         lbw = np.full(L.size, -np.inf)
         ubw = np.full(L.size, np.inf)
-        xlb = np.array([-np.inf, -np.inf] + [-m.gait.angle_bound] * 5 + [-m.gait.velocity_bound] * 7)
+        xlb, xub = state_bounds(m)
         for j in range(2):
             lbw[L.x[j]] = np.tile(xlb, N + 1)
-            ubw[L.x[j]] = np.tile(-xlb, N + 1)
+            ubw[L.x[j]] = np.tile(xub, N + 1)
             lbw[L.u[j]] = -1.0
             ubw[L.u[j]] = 1.0
         lbw[L.x[0].start + XP] = ubw[L.x[0].start + XP] = 0.0
@@ -199,8 +128,19 @@ class GaitOCP:
         self._solver_options = {
             "cold": {**base, "ipopt.mu_strategy": "adaptive"},
             "cold_monotone": base,
-            # Measured on 1° steps: 6–7 iterations, against 8–13 with mu_init 1e-5/monotone.
+            # A warm start from a solution more than NEAR_STEP away: monotone barrier from
+            # mu_init 1e-5. The adaptive update below took 3.75° homotopy steps 20° → 5° to
+            # another local solution (φ 0.3049 instead of 0.2744 at 5°); this one follows g(p).
             "warm": {
+                **base,
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.mu_init": 1e-5,
+                "ipopt.warm_start_bound_push": 1e-6,
+                "ipopt.warm_start_mult_bound_push": 1e-6,
+                "ipopt.warm_start_slack_bound_push": 1e-6,
+            },
+            # Within NEAR_STEP: 4–5 iterations on 1° steps, against 7 with the monotone set.
+            "warm_near": {
                 **base,
                 "ipopt.mu_strategy": "adaptive",
                 "ipopt.warm_start_init_point": "yes",
@@ -216,7 +156,7 @@ class GaitOCP:
             "jit": JIT_FLAGS if o.compile else None,
         }})
         self._solvers: dict[str, ca.Function] = {}
-        for kind in ("cold", "warm"):
+        for kind in ("cold", "warm", "warm_near"):
             self._solver(kind)
 
     def _solver_name(self, kind: str) -> str:
@@ -246,6 +186,10 @@ class GaitOCP:
 
     # -- solving ------------------------------------------------------------------------------
 
+    def check_p(self, p: list[float] | tuple[float, ...], field_name: str = "p") -> None:
+        """ValueError naming ``field_name`` unless p is a valid value of the intervention parameters."""
+        check_p(self.model, p, field_name)
+
     def solve(
         self,
         p: list[float] | tuple[float, ...],
@@ -254,7 +198,8 @@ class GaitOCP:
         kind: str | None = None,
     ) -> GaitSolution:
         """Solve (7.32) at p (rad) from a guess: an earlier solution (warm: primal and dual) or a
-        primal vector. ``kind`` picks the IPOPT option set ('cold', 'cold_monotone', 'warm')."""
+        primal vector. ``kind`` picks the IPOPT option set ('cold', 'cold_monotone', 'warm',
+        'warm_near'); by default warm starts within NEAR_STEP use 'warm_near'."""
         check_p(self.model, p)
         b = np.array(self.model.bounds_for(p))
         args: dict[str, object] = {
@@ -275,7 +220,11 @@ class GaitOCP:
         else:
             args["x0"] = np.asarray(guess, dtype=float)
             use_warm = False if warm is None else warm
-        solver = self._solver(kind or ("warm" if use_warm else "cold"))
+        if kind is None:
+            near = use_warm and isinstance(guess, GaitSolution) and max(
+                abs(a - c) for a, c in zip(p, guess.p, strict=True)) <= NEAR_STEP + 1e-12
+            kind = ("warm_near" if near else "warm") if use_warm else "cold"
+        solver = self._solver(kind)
         t0 = time.perf_counter()
         try:
             res = solver(**args)

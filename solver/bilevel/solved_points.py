@@ -1,0 +1,97 @@
+"""The lower level of the bilevel problem (6.14): g(p) for any p, by continuation from what is known.
+
+Every p solved so far is kept. A new p is warm-started from the nearest of them; when that is
+farther than ``max_step`` — or the warm solve fails — it is approached by homotopy from the
+nearest (Section 6.4, "Large steps in p"), so the solver follows the patient's branch g(p)
+(Assumption 6.4) instead of jumping to another local solution.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..homotopy.continuation import ParametricOCP, Progress, homotopy
+
+SAME_P = 1e-12
+"""Points closer than this are the same p (the homotopy's last step lands on p_nom up to rounding)."""
+
+
+class LowerLevelFailure(RuntimeError):
+    """g(p) could not be reached: warm start and homotopy from the nearest solutions failed."""
+
+    def __init__(self, p: tuple[float, ...], reason: str) -> None:
+        super().__init__(reason)
+        self.p = p
+        self.reason = reason
+
+
+@dataclass
+class Reached:
+    """One upper-level evaluation's lower-level answer and how it was obtained."""
+
+    solution: Any
+    route: str
+    """'memory' (p was solved before), 'warm' (from the nearest), 'homotopy' (stepped there)."""
+    homotopy_solves: int
+    attempts: list[str]
+    """The reasons of the attempts that failed on the way (empty when the first one worked)."""
+
+
+class SolvedPoints:
+    """g(p) at every p reached so far (their solutions are the warm starts of the next)."""
+
+    def __init__(self, ocp: ParametricOCP, known: list[Any], max_step: float | None,
+                 progress: Progress | None = None, max_halvings: int = 3) -> None:
+        if not known or not all(s.success for s in known):
+            raise ValueError("known: continuation needs at least one converged solution")
+        self.ocp = ocp
+        self.solutions: list[Any] = list(known)
+        self.max_step = max_step
+        self.progress = progress
+        self.max_halvings = max_halvings
+
+    @staticmethod
+    def distance(a: tuple[float, ...] | list[float], b: tuple[float, ...] | list[float]) -> float:
+        """Largest change of any component: what decides whether a warm start is safe."""
+        return float(np.max(np.abs(np.asarray(a, dtype=float) - np.asarray(b, dtype=float))))
+
+    def by_distance(self, p: tuple[float, ...]) -> list[Any]:
+        return sorted(self.solutions, key=lambda s: self.distance(s.p, p))
+
+    def reach(self, p: tuple[float, ...]) -> Reached:
+        """g(p): warm from the nearest solution if close, else (or on failure) by homotopy from
+        the nearest, then from the next nearest; LowerLevelFailure if all of that fails."""
+        self.ocp.check_p(p)
+        order = self.by_distance(p)
+        nearest = order[0]
+        d = self.distance(nearest.p, p)
+        if d <= SAME_P:
+            return Reached(nearest, "memory", 0, [])
+        attempts: list[str] = []
+        homotopy_solves = 0
+        if self.max_step is None or d <= self.max_step:
+            sol = self.ocp.solve(p, nearest)
+            if sol.success:
+                self.solutions.append(sol)
+                return Reached(sol, "warm", 0, attempts)
+            attempts.append(f"warm start from the nearest solution: {sol.reason}")
+        for start in order[:2]:
+            dist = self.distance(start.p, p)
+            step = self.max_step if self.max_step else dist / 2
+            n = max(2, math.ceil(dist / step - 1e-9))
+            h = homotopy(self.ocp, start, p, n, progress=self._forward, max_halvings=self.max_halvings)
+            homotopy_solves += max(0, len(h.steps) - 1)
+            self.solutions += h.solutions[:-1]
+            if h.status == "success":
+                self.solutions.append(h.final)
+                return Reached(h.final, "homotopy", homotopy_solves, attempts)
+            attempts.append(f"homotopy in {n} steps: {h.reason}")
+        raise LowerLevelFailure(p, "; ".join(attempts))
+
+    def _forward(self, event: dict[str, Any]) -> None:
+        if self.progress:
+            self.progress({**event, "stage": "approach", "message": "approaching p by " + event["message"]})

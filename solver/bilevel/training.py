@@ -1,0 +1,255 @@
+"""The upper level of the Training Approach (6.14), (7.33): BOBYQA over a box (Section 6.4).
+
+max_{p ∈ Ω_p} φ(g(p)) — or min, for the best treatment — with NLopt's LN_BOBYQA [124], each
+evaluation solving the lower-level OCP through ``SolvedPoints`` (warm start from the nearest p,
+homotopy for large steps). BOBYQA is local; ``search_multistart`` runs it from several points
+and says whether the answers agree.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import nlopt
+import numpy as np
+
+from ..homotopy.continuation import Progress
+from .assessment import Assessment
+from .box import Box
+from .solved_points import LowerLevelFailure, SolvedPoints
+
+DEFAULT_REL_TOL = 1e-5
+"""Section 7.2.4: BOBYQA's relative tolerance (on p)."""
+DEFAULT_ABS_TOL = 1e-7
+"""Stops BOBYQA near p = 0, where a relative tolerance alone never does."""
+DEFAULT_MAX_EVALS = 60
+DEFAULT_INITIAL_STEP = 0.2
+"""BOBYQA's first trust radius as a fraction of the box width (2° on Ω_p = [0°, 10°]²)."""
+
+
+@dataclass
+class Evaluation:
+    """One upper-level evaluation: the lower level at p and its assessment."""
+
+    index: int
+    start: int
+    p: list[float]
+    value: float
+    objective: float
+    status: str
+    reason: str
+    route: str
+    homotopy_solves: int
+    iterations: int
+    wall_s: float
+
+
+@dataclass
+class SearchResult:
+    """BOBYQA from one start point."""
+
+    start: list[float]
+    p_best: list[float]
+    value_best: float
+    evaluations: int
+    nlopt_result: str
+    status: str
+    reason: str
+    solution: Any = field(repr=False, default=None)
+
+
+@dataclass
+class MultiStartResult:
+    status: str
+    reason: str
+    assessment: dict[str, Any]
+    maximise: bool
+    p_best: list[float]
+    value_best: float
+    best_solution: Any
+    starts: list[SearchResult]
+    agree: bool
+    evaluations: list[Evaluation]
+    homotopy_solves: int
+    wall_s: float
+
+    @property
+    def lower_level_solves(self) -> int:
+        """Upper-level evaluations that needed a lower-level solve (not answered from memory)."""
+        return sum(1 for e in self.evaluations if e.route != "memory")
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "status": self.status, "reason": self.reason, "assessment": self.assessment,
+            "sense": "max" if self.maximise else "min",
+            "p_best": self.p_best, "value_best": self.value_best, "agree": self.agree,
+            "starts": [{k: v for k, v in asdict(s).items() if k != "solution"} for s in self.starts],
+            "evaluations": [asdict(e) for e in self.evaluations],
+            "lower_level_solves": self.lower_level_solves, "upper_level_evaluations": len(self.evaluations),
+            "homotopy_solves": self.homotopy_solves, "wall_s": self.wall_s,
+        }
+
+
+class _Stop(Exception):
+    """Raised inside the NLopt callback to end the search (a lower level that cannot be reached)."""
+
+
+def start_points(box: Box, nominal: tuple[float, ...], starts: int | str) -> list[tuple[float, ...]]:
+    """The starts of the multi-start search: an int k takes the first k of (p_nom, the corners,
+    the centre); 'corners', 'centre' and 'grid:K' name the set; p_nom always comes first."""
+    if isinstance(starts, int) or (isinstance(starts, str) and starts.isdigit()):
+        k = int(starts)
+        if k < 1:
+            raise ValueError(f"starts: must be at least 1, got {k}")
+        pool = [nominal, *box.corners(), box.centre()]
+    elif starts == "corners":
+        pool, k = [nominal, *box.corners()], 1 + 2**box.dim
+    elif starts == "centre":
+        pool, k = [nominal, box.centre()], 2
+    elif isinstance(starts, str) and starts.startswith("grid:"):
+        try:
+            n = int(starts[5:])
+        except ValueError:
+            raise ValueError(f"starts: expected grid:K with an integer K, got {starts!r}") from None
+        pool = [nominal, *box.grid(n)]
+        k = len(pool)
+    else:
+        raise ValueError(f"starts: expected a count, 'corners', 'centre' or 'grid:K', got {starts!r}")
+    out: list[tuple[float, ...]] = []
+    for p in pool:
+        if not any(SolvedPoints.distance(p, q) < 1e-12 for q in out):
+            out.append(tuple(p))
+    return out[:k]
+
+
+def bobyqa(
+    points: SolvedPoints,
+    assessment: Assessment,
+    box: Box,
+    start: tuple[float, ...],
+    maximise: bool,
+    evaluations: list[Evaluation],
+    start_index: int = 0,
+    rel_tol: float = DEFAULT_REL_TOL,
+    max_evals: int = DEFAULT_MAX_EVALS,
+    initial_step: float = DEFAULT_INITIAL_STEP,
+    progress: Progress | None = None,
+    cancelled: Callable[[], bool] | None = None,
+) -> SearchResult:
+    """One BOBYQA run from ``start``; components of zero width stay fixed."""
+    free = [i for i, w in enumerate(box.width) if w > 0]
+    best: dict[str, Any] = {"p": tuple(start), "v": -math.inf if maximise else math.inf, "sol": None}
+    failure: list[str] = []
+
+    def full(z: np.ndarray) -> tuple[float, ...]:
+        p = list(start)
+        for k, i in enumerate(free):
+            p[i] = float(z[k])
+        return box.clip(p)
+
+    def evaluate(p: tuple[float, ...]) -> float:
+        if cancelled and cancelled():
+            failure.append("cancelled")
+            raise _Stop
+        t0 = time.perf_counter()
+        try:
+            r = points.reach(p)
+        except LowerLevelFailure as e:
+            failure.append(f"lower level at p = {list(p)} could not be solved: {e.reason}")
+            raise _Stop from None
+        sol = r.solution
+        v = assessment.value(sol)
+        evaluations.append(Evaluation(
+            index=len(evaluations) + 1, start=start_index, p=list(p), value=v, objective=float(sol.objective),
+            status=sol.status, reason=sol.reason, route=r.route, homotopy_solves=r.homotopy_solves,
+            iterations=int(sol.iterations), wall_s=time.perf_counter() - t0,
+        ))
+        if (v > best["v"]) if maximise else (v < best["v"]):
+            best.update(p=p, v=v, sol=sol)
+        if progress:
+            progress({
+                "stage": "bobyqa", "evaluation": len(evaluations), "start": start_index + 1,
+                "p": list(p), "value": v, "best": best["v"],
+                "message": f"BOBYQA evaluation {len(evaluations)}: {assessment.name} = {v:.5g} "
+                f"(best {best['v']:.5g})",
+            })
+        return v
+
+    if not free:
+        evaluate(tuple(start))
+        return SearchResult(list(start), list(best["p"]), best["v"], 1, "fixed point", "success", "", best["sol"])
+    opt = nlopt.opt(nlopt.LN_BOBYQA, len(free))
+    opt.set_lower_bounds([box.lower[i] for i in free])
+    opt.set_upper_bounds([box.upper[i] for i in free])
+    obj = (lambda z, g: evaluate(full(z)))
+    (opt.set_max_objective if maximise else opt.set_min_objective)(obj)
+    opt.set_xtol_rel(rel_tol)
+    opt.set_xtol_abs(DEFAULT_ABS_TOL)
+    opt.set_maxeval(max_evals)
+    opt.set_initial_step([initial_step * box.width[i] for i in free])
+    n_before = len(evaluations)
+    try:
+        opt.optimize([start[i] for i in free])
+        code = {4: "xtol reached", 3: "ftol reached", 5: "maximum evaluations reached"}.get(
+            opt.last_optimize_result(), f"nlopt result {opt.last_optimize_result()}")
+    except _Stop:
+        code = "stopped"
+    except nlopt.RoundoffLimited:
+        code = "roundoff limited (the best point is kept)"
+    n = len(evaluations) - n_before
+    if failure:
+        return SearchResult(list(start), list(best["p"]), best["v"], n, code, "failed", failure[0], best["sol"])
+    return SearchResult(list(start), list(best["p"]), best["v"], n, code, "success", "", best["sol"])
+
+
+def search(
+    points: SolvedPoints,
+    assessment: Assessment,
+    box: Box,
+    nominal: tuple[float, ...],
+    maximise: bool = True,
+    starts: int | str = 1,
+    rel_tol: float = DEFAULT_REL_TOL,
+    max_evals: int = DEFAULT_MAX_EVALS,
+    initial_step: float = DEFAULT_INITIAL_STEP,
+    progress: Progress | None = None,
+    cancelled: Callable[[], bool] | None = None,
+    agree_tol: float = 1e-3,
+) -> MultiStartResult:
+    """BOBYQA from each start point (p_nom first), sharing what is solved; ``agree`` when every
+    start ends within ``agree_tol`` (relative) of the best value."""
+    t0 = time.perf_counter()
+    if not box.contains(nominal):
+        raise ValueError(f"nominal: p_nom = {list(nominal)} lies outside the box")
+    evaluations: list[Evaluation] = []
+    runs: list[SearchResult] = []
+    for k, s in enumerate(start_points(box, nominal, starts)):
+        run = bobyqa(points, assessment, box, s, maximise, evaluations, k, rel_tol, max_evals, initial_step,
+                     progress, cancelled)
+        runs.append(run)
+        if run.status != "success":
+            break
+    ok = [r for r in runs if r.status == "success"]
+    pick = max if maximise else min
+    best = pick(runs, key=lambda r: r.value_best) if runs else None
+    failed = next((r for r in runs if r.status != "success"), None)
+    scale = max(abs(best.value_best), 1e-12) if best else 1.0
+    agree = bool(ok) and all(abs(r.value_best - best.value_best) <= agree_tol * scale for r in ok)
+    return MultiStartResult(
+        status="failed" if failed else "success",
+        reason=failed.reason if failed else "",
+        assessment=assessment.describe(),
+        maximise=maximise,
+        p_best=best.p_best if best else list(nominal),
+        value_best=best.value_best if best else math.nan,
+        best_solution=best.solution if best else None,
+        starts=runs,
+        agree=agree,
+        evaluations=evaluations,
+        homotopy_solves=sum(e.homotopy_solves for e in evaluations),
+        wall_s=time.perf_counter() - t0,
+    )

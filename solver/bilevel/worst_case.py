@@ -1,0 +1,178 @@
+"""The clinical questions of Section 4.2 for a gait: worst outcome (7.33) and best treatment.
+
+Worst case (Training Approach, (6.5), (6.14), (7.33)): g(p_pre), homotopy p_pre → p_nom, then
+BOBYQA from p_nom maximising how much worse φ(g(p)) is, p ∈ Ω_p. The operation is recommended
+when even that worst outcome beats the pre-operative gait. Best treatment: the same machinery
+minimising over the admissible interventions I_p.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..homotopy.continuation import MAX_STEP_DEG, Progress
+from ..homotopy.patient_gait import gait_at, solve_preop
+from ..ocp.gait_ocp import GaitOCP
+from ..ocp.solution import GaitSolution
+from .assessment import assessment_for
+from .box import Box
+from .solved_points import SolvedPoints
+from .training import DEFAULT_INITIAL_STEP, DEFAULT_MAX_EVALS, DEFAULT_REL_TOL, MultiStartResult, search
+
+
+def check_box(ocp: GaitOCP, box: Box, field_name: str = "box_deg") -> None:
+    """Ω_p must have one interval per parameter and lie in each joint's physical range."""
+    if box.dim != len(ocp.model.parameters):
+        raise ValueError(
+            f"{field_name}: expected {len(ocp.model.parameters)} intervals "
+            f"({', '.join(ocp.model.parameters)}), got {box.dim}"
+        )
+    for corner in box.corners():
+        ocp.check_p(corner, field_name)
+
+
+def _deg(p: list[float] | tuple[float, ...]) -> list[float]:
+    return [round(math.degrees(v), 6) for v in p]
+
+
+@dataclass
+class GaitAnalysis:
+    """Answer of a worst-case or best-treatment analysis (angles in degrees)."""
+
+    kind: str
+    status: str
+    reason: str
+    assessment: dict[str, Any]
+    box_deg: list[list[float]]
+    p_preop_deg: list[float]
+    p_nominal_deg: list[float] | None
+    p_result_deg: list[float] | None
+    phi_result: float
+    phi_preop: float
+    phi_nominal: float
+    verdict: str
+    margin: float
+    search: MultiStartResult | None
+    homotopy_solves: int
+    wall_s: float
+    preop: GaitSolution | None = field(repr=False, default=None)
+    nominal: GaitSolution | None = field(repr=False, default=None)
+    result: GaitSolution | None = field(repr=False, default=None)
+    solutions: list[GaitSolution] = field(repr=False, default_factory=list)
+    """Every converged lower-level solution (the cache stores these)."""
+
+    def summary(self) -> dict[str, Any]:
+        key = "worst" if self.kind == "worst_case" else "best"
+        s = self.search.summary() if self.search else {}
+        evaluations = [{**e, "p_deg": _deg(e.pop("p"))} for e in s.get("evaluations", [])]
+        starts = [{**r, "start_deg": _deg(r.pop("start")), "p_best_deg": _deg(r.pop("p_best"))}
+                  for r in s.get("starts", [])]
+        return {
+            "analysis": self.kind, "status": self.status, "reason": self.reason,
+            "assessment": self.assessment, "box_deg": self.box_deg,
+            "p_preop_deg": self.p_preop_deg, "p_nominal_deg": self.p_nominal_deg,
+            f"p_{key}_deg": self.p_result_deg, f"phi_{key}": self.phi_result,
+            "phi_preop": self.phi_preop, "phi_nominal": self.phi_nominal,
+            "verdict": self.verdict, "margin": self.margin,
+            "starts_agree": s.get("agree"), "starts": starts,
+            "lower_level_solves": s.get("lower_level_solves", 0),
+            "upper_level_evaluations": s.get("upper_level_evaluations", 0),
+            "approach_solves": s.get("homotopy_solves", 0),
+            "homotopy_solves": self.homotopy_solves,
+            "evaluations": evaluations,
+            "wall_s": self.wall_s,
+            f"{key}_solution": self.result.summary() if self.result else None,
+        }
+
+
+def _verdict(higher_is_worse: bool, phi_worst: float, phi_preop: float) -> tuple[str, float]:
+    """Recommended iff the worst outcome still beats today's gait; margin > 0 by how much."""
+    if not (math.isfinite(phi_worst) and math.isfinite(phi_preop)):
+        return "undetermined", math.nan
+    margin = (phi_preop - phi_worst) if higher_is_worse else (phi_worst - phi_preop)
+    return ("recommended" if margin > 0 else "not recommended"), margin
+
+
+def analyse(
+    ocp: GaitOCP,
+    box: Box,
+    kind: str = "worst_case",
+    nominal: tuple[float, ...] | None = None,
+    assessment: str = "objective",
+    starts: int | str = 1,
+    preop: GaitSolution | None = None,
+    rel_tol: float = DEFAULT_REL_TOL,
+    max_evals: int = DEFAULT_MAX_EVALS,
+    initial_step: float = DEFAULT_INITIAL_STEP,
+    progress: Progress | None = None,
+    cancelled: Any = None,
+) -> GaitAnalysis:
+    """Worst case over Ω_p = ``box`` around the plan ``nominal`` (rad), or the best treatment
+    over I_p = ``box`` (``kind='best_treatment'``, started from the box's centre)."""
+    t0 = time.perf_counter()
+    if kind not in ("worst_case", "best_treatment"):
+        raise ValueError(f"kind: expected 'worst_case' or 'best_treatment', got {kind!r}")
+    a = assessment_for(ocp.model, assessment)
+    check_box(ocp, box)
+    if kind == "worst_case":
+        if nominal is None:
+            raise ValueError("nominal_deg: the worst case needs the planned p_nom")
+        ocp.check_p(nominal, "nominal_deg")
+        if not box.contains(nominal):
+            raise ValueError(f"nominal_deg: p_nom = {_deg(nominal)}° lies outside the box {box_deg(box)}")
+    else:
+        nominal = box.centre() if nominal is None else nominal
+        if not box.contains(nominal):
+            raise ValueError(f"nominal_deg: the start {_deg(nominal)}° lies outside the box {box_deg(box)}")
+    p_pre = ocp.model.p()
+
+    def failed(reason: str, **kw: Any) -> GaitAnalysis:
+        return GaitAnalysis(
+            kind=kind, status="failed", reason=reason, assessment=a.describe(), box_deg=box_deg(box),
+            p_preop_deg=_deg(p_pre), p_nominal_deg=_deg(nominal), p_result_deg=None, phi_result=math.nan,
+            phi_preop=kw.get("phi_preop", math.nan), phi_nominal=kw.get("phi_nominal", math.nan),
+            verdict="undetermined", margin=math.nan, search=kw.get("search"),
+            homotopy_solves=kw.get("homotopy_solves", 0), wall_s=time.perf_counter() - t0,
+            preop=kw.get("preop"), nominal=kw.get("nominal"), solutions=kw.get("solutions", []),
+        )
+
+    if preop is None or not preop.success:
+        preop = solve_preop(ocp, preop, progress)
+    if not preop.success:
+        return failed(f"pre-operative solve failed: {preop.reason}", preop=preop)
+    phi_preop = a.value(preop)
+    pred = gait_at(ocp, nominal, preop=preop, progress=progress)
+    h_solves = pred.homotopy.solves if pred.homotopy else 0
+    known = [preop, *(pred.homotopy.solutions if pred.homotopy else [])]
+    if pred.status != "success":
+        return failed(f"homotopy to p_nom failed: {pred.reason}", phi_preop=phi_preop, preop=preop,
+                      homotopy_solves=h_solves, solutions=[s for s in known if s.success])
+    phi_nom = a.value(pred.nominal)
+    points = SolvedPoints(ocp, known, max_step=math.radians(MAX_STEP_DEG), progress=progress)
+    maximise = a.higher_is_worse if kind == "worst_case" else not a.higher_is_worse
+    res = search(points, a, box, tuple(nominal), maximise, starts, rel_tol, max_evals, initial_step,
+                 progress, cancelled)
+    sols = [s for s in points.solutions if s.success]
+    if res.status != "success":
+        return failed(res.reason, phi_preop=phi_preop, phi_nominal=phi_nom, search=res, preop=preop,
+                      nominal=pred.nominal, homotopy_solves=h_solves, solutions=sols)
+    if kind == "worst_case":
+        verdict, margin = _verdict(a.higher_is_worse, res.value_best, phi_preop)
+    else:
+        verdict, margin = "best treatment", (
+            (phi_preop - res.value_best) if a.higher_is_worse else (res.value_best - phi_preop))
+    return GaitAnalysis(
+        kind=kind, status="success", reason="", assessment=a.describe(), box_deg=box_deg(box),
+        p_preop_deg=_deg(p_pre), p_nominal_deg=_deg(nominal), p_result_deg=_deg(res.p_best),
+        phi_result=res.value_best, phi_preop=phi_preop, phi_nominal=phi_nom, verdict=verdict, margin=margin,
+        search=res, homotopy_solves=h_solves, wall_s=time.perf_counter() - t0,
+        preop=preop, nominal=pred.nominal, result=res.best_solution, solutions=sols,
+    )
+
+
+def box_deg(box: Box) -> list[list[float]]:
+    return [[round(math.degrees(lo), 6), round(math.degrees(hi), 6)]
+            for lo, hi in zip(box.lower, box.upper, strict=True)]
