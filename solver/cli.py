@@ -4,57 +4,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from typing import Any
 
+from .cli_analyses import add_commands
+from .cli_common import build_ocp, load_patient, p_rad, parse_deg, progress_printer
 from .homotopy.patient_gait import Prediction, gait_at, solve_cold, solve_preop
-from .model.patient import PatientModel
-from .ocp.gait_ocp import GaitOCP, OCPOptions
 from .ocp.solution import json_safe
-
-
-def parse_deg(text: str, option: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{option}: expected numbers like 5,5, got {text!r}") from None
-    if not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"{option}: values must be finite, got {text!r}")
-    return values
-
-
-def _load(path: str) -> PatientModel:
-    try:
-        return PatientModel.load(path)
-    except FileNotFoundError:
-        raise SystemExit(f"gaitplan: error: PATIENT: no such file {path!r}") from None
-    except (ValueError, json.JSONDecodeError) as e:
-        raise SystemExit(f"gaitplan: error: {path}: {e}") from None
-
-
-def _ocp(model: PatientModel, args: argparse.Namespace) -> GaitOCP:
-    opts = OCPOptions(n_intervals=args.intervals, substeps=args.substeps, compile=not args.no_compile)
-    if not args.json:
-        print("building the gait OCP (first time for this model: compiling, about a minute) ...",
-              file=sys.stderr, flush=True)
-    return GaitOCP(model, opts)
-
-
-def _progress(args: argparse.Namespace):
-    if args.json:
-        return None
-    return lambda ev: print(f"  {ev.get('message', ev)}", file=sys.stderr, flush=True)
-
-
-def _p_rad(model: PatientModel, deg: tuple[float, ...], option: str) -> tuple[float, ...]:
-    p = tuple(math.radians(v) for v in deg)
-    try:
-        model.with_p(p)
-    except ValueError as e:
-        raise SystemExit(f"gaitplan: error: {option}: {e}") from None
-    return p
 
 
 def _print_solution(title: str, s: dict[str, Any]) -> None:
@@ -65,16 +22,16 @@ def _print_solution(title: str, s: dict[str, Any]) -> None:
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
-    model = _load(args.patient)
-    p = _p_rad(model, args.p_deg, "--p-deg") if args.p_deg else model.p()
+    model = load_patient(args.patient)
+    p = p_rad(model, args.p_deg, "--p-deg") if args.p_deg else model.p()
     t0 = time.perf_counter()
-    ocp = _ocp(model, args)
+    ocp = build_ocp(model, args)
     build_s = time.perf_counter() - t0
     if args.cold:
         sol = solve_cold(ocp, p)
         pred = Prediction(preop=sol, nominal=sol, homotopy=None, wall_s=sol.wall_s)
     else:
-        pred = gait_at(ocp, p, progress=_progress(args))
+        pred = gait_at(ocp, p, progress=progress_printer(args))
     out = pred.summary()
     out.update({"wall_s": time.perf_counter() - t0, "build_s": build_s, "cold": bool(args.cold),
                 "iterations": pred.nominal.iterations})
@@ -87,14 +44,14 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
 
 def cmd_predict(args: argparse.Namespace) -> int:
-    model = _load(args.patient)
-    p_nom = _p_rad(model, args.nominal_deg, "--nominal-deg")
+    model = load_patient(args.patient)
+    p_nom = p_rad(model, args.nominal_deg, "--nominal-deg")
     if args.steps < 1:
         raise SystemExit("gaitplan: error: --steps: must be at least 1")
     t0 = time.perf_counter()
-    ocp = _ocp(model, args)
+    ocp = build_ocp(model, args)
     build_s = time.perf_counter() - t0
-    progress = _progress(args)
+    progress = progress_printer(args)
     preop = solve_preop(ocp, progress=progress)
     pred = gait_at(ocp, p_nom, preop=preop, steps=args.steps, progress=progress)
     out = pred.summary()
@@ -133,6 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--nominal-deg", type=lambda t: parse_deg(t, "--nominal-deg"), metavar="L,R", required=True)
     p.add_argument("--steps", type=int, default=4, help="homotopy steps n_s (4)")
     p.set_defaults(func=cmd_predict)
+    add_commands(sub, common, parse_deg)
     return ap
 
 

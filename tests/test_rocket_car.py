@@ -123,3 +123,18 @@ def test_bad_approach_and_p():
         analyse_rocket_car(1.0, 2.0, "robust")
     with pytest.raises(ValueError, match="p"):
         RocketCar(8).solve(12.0)
+
+
+def test_a_lower_level_that_cannot_be_reached_fails_the_search_with_its_reason(car):
+    """IPOPT really fails here (two iterations allowed): the point is reported, not dropped."""
+    from solver.bilevel.assessment import OBJECTIVE
+    from solver.bilevel.box import Box
+    from solver.bilevel.solved_points import SolvedPoints
+    from solver.bilevel.training import search
+
+    start = car.solve(3.0)
+    points = SolvedPoints(RocketCar(64, max_iter=2), [start], max_step=0.5)
+    res = search(points, OBJECTIVE, Box((2.0,), (4.0,)), (3.0,), maximise=True)
+    assert res.status == "failed"
+    assert "could not be solved" in res.reason and "Maximum_Iterations_Exceeded" in res.reason
+    assert res.evaluations[0].route == "memory"

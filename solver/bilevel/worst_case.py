@@ -15,23 +15,46 @@ from typing import Any
 
 from ..homotopy.continuation import MAX_STEP_DEG, Progress
 from ..homotopy.patient_gait import gait_at, solve_preop
+from ..model.patient import PatientModel, check_p
 from ..ocp.gait_ocp import GaitOCP
 from ..ocp.solution import GaitSolution
-from .assessment import assessment_for
+from .assessment import Assessment, assessment_for
 from .box import Box
 from .solved_points import SolvedPoints
+from .sweep import SweepResult, sweep
 from .training import DEFAULT_INITIAL_STEP, DEFAULT_MAX_EVALS, DEFAULT_REL_TOL, MultiStartResult, search
 
 
-def check_box(ocp: GaitOCP, box: Box, field_name: str = "box_deg") -> None:
+def check_box(model: PatientModel, box: Box, field_name: str = "box_deg") -> None:
     """Ω_p must have one interval per parameter and lie in each joint's physical range."""
-    if box.dim != len(ocp.model.parameters):
+    if box.dim != len(model.parameters):
         raise ValueError(
-            f"{field_name}: expected {len(ocp.model.parameters)} intervals "
-            f"({', '.join(ocp.model.parameters)}), got {box.dim}"
+            f"{field_name}: expected {len(model.parameters)} intervals "
+            f"({', '.join(model.parameters)}), got {box.dim}"
         )
     for corner in box.corners():
-        ocp.check_p(corner, field_name)
+        check_p(model, corner, field_name)
+
+
+def validate_analysis(
+    model: PatientModel, box: Box, kind: str, nominal: tuple[float, ...] | None, assessment: str
+) -> tuple[Assessment, tuple[float, ...]]:
+    """ValueError naming the field for a bad kind, box, p_nom or assessment; else (φ, start)."""
+    if kind not in ("worst_case", "best_treatment"):
+        raise ValueError(f"kind: expected 'worst_case' or 'best_treatment', got {kind!r}")
+    a = assessment_for(model, assessment)
+    check_box(model, box)
+    if kind == "worst_case":
+        if nominal is None:
+            raise ValueError("nominal_deg: the worst case needs the planned p_nom")
+        check_p(model, nominal, "nominal_deg")
+        if not box.contains(nominal):
+            raise ValueError(f"nominal_deg: p_nom = {_deg(nominal)}° lies outside the box {box_deg(box)}")
+        return a, tuple(nominal)
+    start = box.centre() if nominal is None else tuple(nominal)
+    if not box.contains(start):
+        raise ValueError(f"nominal_deg: the start {_deg(start)}° lies outside the box {box_deg(box)}")
+    return a, start
 
 
 def _deg(p: list[float] | tuple[float, ...]) -> list[float]:
@@ -113,20 +136,7 @@ def analyse(
     """Worst case over Ω_p = ``box`` around the plan ``nominal`` (rad), or the best treatment
     over I_p = ``box`` (``kind='best_treatment'``, started from the box's centre)."""
     t0 = time.perf_counter()
-    if kind not in ("worst_case", "best_treatment"):
-        raise ValueError(f"kind: expected 'worst_case' or 'best_treatment', got {kind!r}")
-    a = assessment_for(ocp.model, assessment)
-    check_box(ocp, box)
-    if kind == "worst_case":
-        if nominal is None:
-            raise ValueError("nominal_deg: the worst case needs the planned p_nom")
-        ocp.check_p(nominal, "nominal_deg")
-        if not box.contains(nominal):
-            raise ValueError(f"nominal_deg: p_nom = {_deg(nominal)}° lies outside the box {box_deg(box)}")
-    else:
-        nominal = box.centre() if nominal is None else nominal
-        if not box.contains(nominal):
-            raise ValueError(f"nominal_deg: the start {_deg(nominal)}° lies outside the box {box_deg(box)}")
+    a, nominal = validate_analysis(ocp.model, box, kind, nominal, assessment)
     p_pre = ocp.model.p()
 
     def failed(reason: str, **kw: Any) -> GaitAnalysis:
@@ -171,6 +181,38 @@ def analyse(
         search=res, homotopy_solves=h_solves, wall_s=time.perf_counter() - t0,
         preop=preop, nominal=pred.nominal, result=res.best_solution, solutions=sols,
     )
+
+
+def gait_sweep(
+    ocp: GaitOCP,
+    box: Box,
+    per_axis: int = 5,
+    nominal: tuple[float, ...] | None = None,
+    assessment: str = "objective",
+    preop: GaitSolution | None = None,
+    progress: Progress | None = None,
+    cancelled: Any = None,
+) -> SweepResult:
+    """φ(g(p)) on a ``per_axis``-point grid of ``box`` (Fig. 7.13): g(p_pre), homotopy to
+    ``nominal`` (default the centre), then the grid, each point from its neighbour."""
+    t0 = time.perf_counter()
+    a, start = validate_analysis(ocp.model, box, "best_treatment", nominal, assessment)
+    if preop is None or not preop.success:
+        preop = solve_preop(ocp, preop, progress)
+    if not preop.success:
+        return SweepResult("failed", f"pre-operative solve failed: {preop.reason}", a.describe(), per_axis,
+                           [], [], time.perf_counter() - t0)
+    pred = gait_at(ocp, start, preop=preop, progress=progress)
+    h = pred.homotopy.solves if pred.homotopy else 0
+    if pred.status != "success":
+        return SweepResult("failed", f"homotopy to the start failed: {pred.reason}", a.describe(), per_axis,
+                           [], [], time.perf_counter() - t0, a.value(preop), h)
+    known = [preop, *(pred.homotopy.solutions if pred.homotopy else [])]
+    res = sweep(SolvedPoints(ocp, known, math.radians(MAX_STEP_DEG), progress), a, box, per_axis, progress,
+                cancelled)
+    res.phi_preop, res.homotopy_solves = a.value(preop), h
+    res.wall_s = time.perf_counter() - t0
+    return res
 
 
 def box_deg(box: Box) -> list[list[float]]:

@@ -23,7 +23,7 @@ from .layout import Layout
 from .physics_checks import check_solution
 from .solution import GaitSolution, PhaseTrajectory
 
-NEAR_STEP = math.radians(1.0)
+NEAR_STEP = math.radians(2.0)
 """Largest change of p (any component) for which a warm start uses the fast option set."""
 
 
@@ -139,7 +139,8 @@ class GaitOCP:
                 "ipopt.warm_start_mult_bound_push": 1e-6,
                 "ipopt.warm_start_slack_bound_push": 1e-6,
             },
-            # Within NEAR_STEP: 4–5 iterations on 1° steps, against 7 with the monotone set.
+            # Within NEAR_STEP: 4–5 iterations on 1° steps (monotone: 7), 7–10 on 2° steps
+            # (monotone: 12–18), to the same solutions.
             "warm_near": {
                 **base,
                 "ipopt.mu_strategy": "adaptive",

@@ -115,7 +115,8 @@ class RocketCar:
     """(6.9) with p an NLP parameter, or (6.10) for a fixed number of scenarios (6.7): one T and
     one control for every scenario, states per scenario. Built once, solved for any p."""
 
-    def __init__(self, n_intervals: int = 64, scenarios: int = 1, tol: float = 1e-8) -> None:
+    def __init__(self, n_intervals: int = 64, scenarios: int = 1, tol: float = 1e-8,
+                 max_iter: int = 500) -> None:
         if not isinstance(n_intervals, int) or n_intervals < 2:
             raise ValueError(f"n_intervals: must be an integer ≥ 2, got {n_intervals!r}")
         if not isinstance(scenarios, int) or scenarios < 1:
@@ -156,7 +157,7 @@ class RocketCar:
         self._solver = ca.nlpsol(
             "rocket_car", "ipopt", {"x": w, "p": p, "f": T, "g": ca.vertcat(*[ca.vec(e) for e in g])},
             {"ipopt.tol": tol, "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-             "ipopt.max_iter": 500},
+             "ipopt.max_iter": max_iter},
         )
 
     def initial_guess(self, p: list[float]) -> np.ndarray:

@@ -1,0 +1,155 @@
+"""``gaitplan worst-case | best-treatment | classical | rocket-car``: the questions of Section 4.2."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from typing import Any
+
+from .bilevel.assessment import ASSESSMENT_NAMES
+from .bilevel.box import Box, parse_box_deg
+from .bilevel.classical import classical
+from .bilevel.worst_case import analyse, gait_sweep, validate_analysis
+from .cli_common import build_ocp, load_patient, p_rad, progress_printer
+from .ocp.solution import json_safe
+from .problems.rocket_car_robust import APPROACHES, analyse_rocket_car
+
+
+def _emit(args: argparse.Namespace, out: dict[str, Any], text: list[str]) -> None:
+    if args.json:
+        print(json.dumps(json_safe(out), allow_nan=False))
+    else:
+        print("\n".join(text))
+
+
+def _fmt_deg(p: list[float] | None) -> str:
+    return "—" if p is None else ", ".join(f"{v:.3g}°" for v in p)
+
+
+def _box(args: argparse.Namespace) -> Box:
+    return parse_box_deg(args.box_deg, "--box-deg")
+
+
+def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
+    model = load_patient(args.patient)
+    box = _box(args)
+    nominal = p_rad(model, args.nominal_deg, "--nominal-deg") if getattr(args, "nominal_deg", None) else None
+    validate_analysis(model, box, kind, nominal, args.assessment)
+    t0 = time.perf_counter()
+    ocp = build_ocp(model, args)
+    build_s = time.perf_counter() - t0
+    res = analyse(ocp, box, kind, nominal, args.assessment, args.starts, progress=progress_printer(args),
+                  rel_tol=args.rel_tol)
+    out = res.summary() | {"build_s": build_s, "wall_s": time.perf_counter() - t0}
+    key = "worst" if kind == "worst_case" else "best"
+    a = out["assessment"]
+    text = [
+        f"{kind.replace('_', ' ')}: {out['status']} {out['reason']}",
+        f"  assessment: {a['name']} ({a['unit']}; {a['worse']} is worse)",
+        f"  p_pre = {_fmt_deg(out['p_preop_deg'])}: φ = {out['phi_preop']:.4f}",
+        f"  start p = {_fmt_deg(out['p_nominal_deg'])}: φ = {out['phi_nominal']:.4f}",
+        f"  {key} p = {_fmt_deg(out[f'p_{key}_deg'])}: φ = {out[f'phi_{key}']:.4f}",
+        f"  verdict: {out['verdict']} (margin {out['margin']:+.4f})",
+        f"  {out['lower_level_solves']} lower-level solves, {out['homotopy_solves']} homotopy solves; "
+        f"starts agree: {out['starts_agree']}; wall {out['wall_s']:.1f} s",
+    ]
+    _emit(args, out, text)
+    return 0 if res.status == "success" else 1
+
+
+def cmd_best_treatment(args: argparse.Namespace) -> int:
+    return cmd_worst_case(args, "best_treatment")
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    model = load_patient(args.patient)
+    box = _box(args)
+    nominal = p_rad(model, args.nominal_deg, "--nominal-deg") if args.nominal_deg else None
+    validate_analysis(model, box, "best_treatment", nominal, args.assessment)
+    t0 = time.perf_counter()
+    ocp = build_ocp(model, args)
+    res = gait_sweep(ocp, box, args.points, nominal, args.assessment, progress=progress_printer(args))
+    out = res.summary(lambda p: [round(math.degrees(v), 6) for v in p]) | {"wall_s": time.perf_counter() - t0}
+    text = [f"sweep of {out['assessment']['name']} over {args.box_deg}: {out['status']} {out['reason']}"]
+    text += [f"  p = {_fmt_deg(q['p'])}: {q['value']:.5g} ({q['status']})" for q in out["points"]]
+    text.append(f"  worst: {out['worst']}; wall {out['wall_s']:.1f} s")
+    _emit(args, out, text)
+    return 0 if res.status == "success" else 1
+
+
+def cmd_classical(args: argparse.Namespace) -> int:
+    model = load_patient(args.patient)
+    box = _box(args)
+    nominal = p_rad(model, args.nominal_deg, "--nominal-deg")
+    validate_analysis(model, box, "worst_case", nominal, "objective")
+    t0 = time.perf_counter()
+    ocp = build_ocp(model, args)
+    out = classical(ocp, box, nominal, samples=args.samples, progress=progress_printer(args))
+    out["wall_s"] = time.perf_counter() - t0
+    tr = out["training"]
+    text = [
+        f"classical robust approach (6.7): {out['status']} — {out['reason']}",
+        f"  feasible: {out.get('feasible')}; φ_classical = {out.get('phi_classical')}",
+        f"  Training Approach worst case: p = {_fmt_deg(tr.get('p_worst_deg'))}, φ = {tr.get('phi_worst')}",
+        f"  gap (Prop. 6.2, ≥ 0): {out.get('gap_to_training')}; wall {out['wall_s']:.1f} s",
+    ]
+    _emit(args, out, text)
+    return 0 if out["status"] == "success" else 1
+
+
+def cmd_rocket_car(args: argparse.Namespace) -> int:
+    out = analyse_rocket_car(args.lower, args.upper, args.approach, args.intervals, args.samples)
+    text = [
+        f"rocket car (6.9), {args.approach} on Ω_p = [{args.lower:g}, {args.upper:g}]: {out['status']}",
+        f"  feasible: {out['feasible']}; T = {out['T']}; closed form {out.get('T_closed_form')}",
+        f"  worst p = {out['p_worst']}",
+    ]
+    _emit(args, out, text)
+    return 0 if out["status"] in ("success", "infeasible") else 1
+
+
+def add_commands(sub: Any, common: Any, parse_deg: Any) -> None:
+    def bilevel_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--box-deg", required=True, metavar="LO:HI,LO:HI", help="the box, in degrees")
+        p.add_argument("--assessment", default="objective", choices=ASSESSMENT_NAMES,
+                       help="what φ(g(p)) assesses (objective)")
+        p.add_argument("--starts", default="1", help="BOBYQA starts: K, corners, centre or grid:K (1 = p_nom)")
+        p.add_argument("--rel-tol", type=float, default=1e-5, help="BOBYQA's relative tolerance (1e-5)")
+
+    w = sub.add_parser("worst-case", help="worst outcome over Ω_p (Training Approach, BOBYQA)")
+    common(w)
+    w.add_argument("--nominal-deg", type=lambda t: parse_deg(t, "--nominal-deg"), metavar="L,R", required=True)
+    bilevel_options(w)
+    w.set_defaults(func=cmd_worst_case)
+
+    b = sub.add_parser("best-treatment", help="best intervention over the admissible box I_p")
+    common(b)
+    bilevel_options(b)
+    b.set_defaults(func=cmd_best_treatment)
+
+    s = sub.add_parser("sweep", help="φ(g(p)) over a grid of the box (Fig. 7.13)")
+    common(s)
+    s.add_argument("--box-deg", required=True, metavar="LO:HI,LO:HI")
+    s.add_argument("--points", type=int, default=5, help="grid points per axis (5)")
+    s.add_argument("--nominal-deg", type=lambda t: parse_deg(t, "--nominal-deg"), metavar="L,R",
+                   help="where the homotopy from p_pre enters the box (default its centre)")
+    s.add_argument("--assessment", default="objective", choices=ASSESSMENT_NAMES)
+    s.set_defaults(func=cmd_sweep)
+
+    c = sub.add_parser("classical", help="classical robust approach (6.7) and its gap to the Training Approach")
+    common(c)
+    c.add_argument("--nominal-deg", type=lambda t: parse_deg(t, "--nominal-deg"), metavar="L,R", required=True)
+    c.add_argument("--box-deg", required=True, metavar="LO:HI,LO:HI")
+    c.add_argument("--samples", type=int, default=0, help="interior scenarios besides the vertices (0)")
+    c.set_defaults(func=cmd_classical)
+
+    r = sub.add_parser("rocket-car", help="the rocket car (6.9) benchmark against its closed forms")
+    r.add_argument("--lower", type=float, required=True)
+    r.add_argument("--upper", type=float, required=True)
+    r.add_argument("--approach", choices=APPROACHES, default="training")
+    r.add_argument("--intervals", type=int, default=64)
+    r.add_argument("--samples", type=int, default=0)
+    r.add_argument("--json", action="store_true")
+    r.set_defaults(func=cmd_rocket_car)

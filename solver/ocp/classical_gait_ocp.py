@@ -1,0 +1,147 @@
+"""The classical robust counterpart (6.7), (6.10) of the gait OCP (7.32), as a multi-scenario OCP.
+
+The patient cannot adapt to the realised p: one control u(·), one pair of phase durations and
+one initial state (a controllable parameter, (6.6c)) serve every scenario p_s; each scenario has
+its own states and must satisfy every constraint of (7.32) with its own bounds b(p_s) (6.1b).
+The objective (7.31) depends only on u and T2, so min_u max_s φ_s is φ of the shared choice.
+Scenarios: the vertices of Ω_p, plus optional interior samples.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..dynamics.multibody import NB, NU, NX
+from .compiled_cache import jit_scratch, load_or_build, structure_key
+from .gait_constraints import XP, Constraints, add_gait_constraints, state_bounds
+from .gait_ocp import GaitOCP
+from .solution import GaitSolution
+
+INFEASIBLE = ("Infeasible_Problem_Detected",)
+
+
+@dataclass
+class ClassicalResult:
+    """A solution of (6.7) over the scenarios, or the report that none was found."""
+
+    status: str
+    """'success', 'infeasible' (IPOPT converged to a point of locally minimal infeasibility) or 'failed'."""
+    reason: str
+    scenarios_deg: list[list[float]]
+    objective: float
+    T1: float
+    T2: float
+    iterations: int
+    wall_s: float
+    max_constraint_violation: float
+    w: list[float] = field(repr=False, default_factory=list)
+
+    @property
+    def feasible(self) -> bool | None:
+        return True if self.status == "success" else (False if self.status == "infeasible" else None)
+
+    def summary(self) -> dict[str, Any]:
+        ok = self.status == "success"
+        return {
+            "status": self.status, "reason": self.reason, "feasible": self.feasible,
+            "scenarios_deg": self.scenarios_deg, "objective": self.objective if ok else None,
+            "T1": self.T1 if ok else None, "T2": self.T2 if ok else None,
+            "iterations": self.iterations, "wall_s": self.wall_s,
+            "max_constraint_violation": self.max_constraint_violation,
+        }
+
+
+class ClassicalGaitOCP:
+    """(6.7) for ``n_scenarios`` values of p, built once from a GaitOCP's compiled intervals."""
+
+    def __init__(self, ocp: GaitOCP, n_scenarios: int) -> None:
+        if not isinstance(n_scenarios, int) or n_scenarios < 1:
+            raise ValueError(f"scenarios: must be a positive integer, got {n_scenarios!r}")
+        self.ocp, self.S = ocp, n_scenarios
+        m, o, N, S = ocp.model, ocp.options, ocp.options.n_intervals, n_scenarios
+        nu, nx = NU * (N + 1), NX * (N + 1)
+        self.size = 2 + 2 * nu + S * 2 * nx
+        w = ca.MX.sym("w", self.size)
+        B = ca.MX.sym("B", NB, S)
+        H = w[0:2]
+        U = [ca.reshape(w[2 + j * nu: 2 + (j + 1) * nu], NU, N + 1) for j in range(2)]
+        c = Constraints()
+        J = None
+        x0_first = None
+        for s in range(S):
+            off = 2 + 2 * nu + s * 2 * nx
+            X = [ca.reshape(w[off + j * nx: off + (j + 1) * nx], NX, N + 1) for j in range(2)]
+            # (6.1b): every constraint of (7.32) for this scenario's bounds.
+            Js, _, _ = add_gait_constraints(c, m, ocp.dyn, ocp._F, X, U, H, B[:, s], N)
+            if s == 0:
+                J, x0_first = Js, X[0][:, 0]
+            else:
+                c.eq("(6.6c) one initial state for every scenario", X[0][:, 0] - x0_first)
+        lbw, ubw = np.full(self.size, -np.inf), np.full(self.size, np.inf)
+        lbw[0:2], ubw[0:2] = o.min_phase_duration, o.max_phase_duration
+        lbw[2:2 + 2 * nu], ubw[2:2 + 2 * nu] = -1.0, 1.0
+        xlb, xub = state_bounds(m)
+        for s in range(S):
+            off = 2 + 2 * nu + s * 2 * nx
+            lbw[off:off + 2 * nx] = np.tile(xlb, 2 * (N + 1))
+            ubw[off:off + 2 * nx] = np.tile(xub, 2 * (N + 1))
+            lbw[off + XP] = ubw[off + XP] = 0.0
+        self.lbw, self.ubw = lbw, ubw
+        self.lbg, self.ubg = np.concatenate(c.lb), np.concatenate(c.ub)
+        nlp = {"x": w, "p": ca.vec(B), "f": J, "g": ca.vertcat(*c.g)}
+        opts = {**ocp._solver_options["cold"], "ipopt.max_iter": max(o.max_iter, 1000)}
+        family = structure_key({"gait": ocp.family, "scenarios": S, "ipopt": opts})
+
+        def build() -> ca.Function:
+            return ca.nlpsol("gait_classical", "ipopt", nlp, opts)
+
+        with jit_scratch():
+            self._solver = load_or_build(family, "gait_classical", build)[0] if o.compile else build()
+
+    def guess_from(self, sol: GaitSolution) -> np.ndarray:
+        """Shared durations and controls from ``sol``, its states for every scenario."""
+        L = self.ocp.layout
+        w = np.asarray(sol.w)
+        x = np.concatenate([w[L.x[0]], w[L.x[1]]])
+        return np.concatenate([w[L.h], w[L.u[0]], w[L.u[1]], np.tile(x, self.S)])
+
+    def solve(self, scenarios: list[tuple[float, ...]], guess: GaitSolution) -> ClassicalResult:
+        """(6.7) over ``scenarios`` (rad) from the gait ``guess`` (e.g. g at the worst vertex)."""
+        if len(scenarios) != self.S:
+            raise ValueError(f"scenarios: expected {self.S}, got {len(scenarios)}")
+        for p in scenarios:
+            self.ocp.check_p(p, "scenarios")
+        B = np.column_stack([self.ocp.model.bounds_for(p) for p in scenarios])
+        t0 = time.perf_counter()
+        try:
+            res = self._solver(x0=self.guess_from(guess), p=B.T.ravel(), lbx=self.lbw, ubx=self.ubw,
+                               lbg=self.lbg, ubg=self.ubg)
+            st = self._solver.stats()
+        except RuntimeError as e:
+            return ClassicalResult("failed", f"solver error: {str(e).splitlines()[-1][:300]}",
+                                   [[math.degrees(v) for v in p] for p in scenarios], math.nan, math.nan,
+                                   math.nan, 0, time.perf_counter() - t0, math.inf)
+        wall = time.perf_counter() - t0
+        w, g = np.asarray(res["x"]).ravel(), np.asarray(res["g"]).ravel()
+        viol = float(max(np.max(np.maximum(self.lbg - g, 0)), np.max(np.maximum(g - self.ubg, 0)),
+                         np.max(np.maximum(self.lbw - w, 0)), np.max(np.maximum(w - self.ubw, 0))))
+        ipopt = str(st.get("return_status"))
+        if st.get("success") and ipopt == "Solve_Succeeded" and viol <= self.ocp.options.tol:
+            status, reason = "success", ipopt
+        elif ipopt in INFEASIBLE:
+            status = "infeasible"
+            reason = (f"{ipopt}: IPOPT converged to a point of locally minimal constraint violation "
+                      f"({viol:.3g}); no single control found that walks for every scenario")
+        else:
+            status, reason = "failed", ipopt if viol <= self.ocp.options.tol else f"{ipopt} (violation {viol:.3g})"
+        return ClassicalResult(
+            status=status, reason=reason, scenarios_deg=[[math.degrees(v) for v in p] for p in scenarios],
+            objective=float(res["f"]), T1=float(w[0]), T2=float(w[0] + w[1]), iterations=int(st.get("iter_count", 0)),
+            wall_s=wall, max_constraint_violation=viol, w=w.tolist(),
+        )

@@ -1,0 +1,151 @@
+"""Worst case (7.33), best treatment, sweep and classical approach for the thesis patient."""
+
+import math
+
+import pytest
+
+from solver.bilevel.assessment import ASSESSMENT_NAMES, assessment_for
+from solver.bilevel.box import Box, parse_box_deg
+from solver.bilevel.training import start_points
+from solver.bilevel.worst_case import validate_analysis
+from solver.cli import main
+from solver.problems.gait7 import OMEGA_DEG, P_NOM_DEG, TABLE_7_6
+
+from .conftest import rad
+
+OMEGA = Box(rad(*(lo for lo, _ in OMEGA_DEG)), rad(*(hi for _, hi in OMEGA_DEG)))
+P_NOM = rad(*P_NOM_DEG)
+
+
+# -- input checks (fast) -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("box", "nominal", "assessment", "field"),
+    [
+        ("0:10,0:10", (5.0, 5.0), "gait_symmetry", "assessment"),
+        ("0:10,0:10", (12.0, 5.0), "objective", "nominal_deg"),
+        ("0:10", (5.0, 5.0), "objective", "box_deg"),
+        ("0:10,0:130", (5.0, 5.0), "objective", "box_deg"),
+        ("-200:10,0:10", (5.0, 5.0), "objective", "box_deg"),
+    ],
+)
+def test_bad_analyses_name_the_field(patient, box, nominal, assessment, field):
+    with pytest.raises(ValueError, match=field):
+        validate_analysis(patient, parse_box_deg(box), "worst_case", rad(*nominal), assessment)
+
+
+@pytest.mark.parametrize(("text", "field"), [("10:0,0:10", "inverted"), ("0-10,0:10", "box_deg"), ("", "box_deg"),
+                                             ("nan:1,0:1", "finite")])
+def test_bad_boxes(text, field):
+    with pytest.raises(ValueError, match=field):
+        parse_box_deg(text)
+
+
+def test_box_grid_walks_neighbour_to_neighbour():
+    g = Box((0.0, 0.0), (1.0, 1.0)).grid(3)
+    assert len(g) == 9 and len(set(g)) == 9
+    assert all(max(abs(a - b) for a, b in zip(p, q, strict=True)) <= 0.5 for p, q in zip(g, g[1:], strict=False))
+
+
+def test_start_points_put_the_plan_first():
+    s = start_points(OMEGA, P_NOM, 3)
+    assert s[0] == P_NOM and len(s) == 3 and s[1] == (0.0, 0.0)
+    assert len(start_points(OMEGA, P_NOM, "corners")) == 5
+    assert len(start_points(OMEGA, OMEGA.centre(), "centre")) == 1
+    with pytest.raises(ValueError, match="starts"):
+        start_points(OMEGA, P_NOM, "everywhere")
+
+
+def test_every_assessment_states_its_direction(patient):
+    for name in ASSESSMENT_NAMES:
+        d = assessment_for(patient, name).describe()
+        assert d["worse"] in ("higher", "lower") and d["unit"]
+    assert assessment_for(patient, "walking_speed").describe()["worse"] == "lower"
+
+
+def test_cli_rejects_a_box_outside_the_joint_range_before_building(capsys):
+    code = main(["worst-case", "examples/crouch_patient.json", "--nominal-deg", "5,5", "--box-deg", "0:10,0:200"])
+    assert code == 2 and "box_deg" in capsys.readouterr().err
+
+
+# -- the thesis's analysis (slow) -----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def thesis_worst(ocp, preop):
+    from solver.bilevel.worst_case import analyse
+
+    return analyse(ocp, OMEGA, "worst_case", P_NOM, preop=preop)
+
+
+@pytest.mark.slow
+def test_section_7_2_5_worst_case(thesis_worst, ocp, preop):
+    r = thesis_worst
+    assert r.status == "success", r.reason
+    # p* = (π/18, π/18): the upper corner of Ω_p.
+    assert r.p_result_deg == pytest.approx([10.0, 10.0], abs=0.05)
+    # φ(g(p*)) as Table 7.6's row (0.3375), and the same value the homotopy reaches at 10°.
+    assert r.phi_result == pytest.approx(TABLE_7_6[10.0][2], rel=0.04)
+    from solver.homotopy.patient_gait import gait_at
+
+    g10 = gait_at(ocp, rad(10, 10), preop=preop).nominal
+    assert r.phi_result == pytest.approx(g10.objective, rel=1e-4)
+    assert r.phi_preop == pytest.approx(preop.objective) and r.phi_nominal < r.phi_result < r.phi_preop
+    assert r.verdict == "recommended" and r.margin == pytest.approx(r.phi_preop - r.phi_result)
+    s = r.summary()
+    assert s["lower_level_solves"] <= 23, s["lower_level_solves"]
+    assert s["homotopy_solves"] == 4
+    assert all(e["status"] == "success" for e in s["evaluations"])
+    assert all(OMEGA.contains(rad(*e["p_deg"]), 1e-9) for e in s["evaluations"])
+    assert r.result.checks["all_passed"], r.result.checks
+
+
+@pytest.mark.slow
+def test_worst_case_by_another_assessment(ocp, preop, thesis_worst):
+    """Mean stance knee flexion (crouch) is worst where the knees may bend most: p at the top."""
+    from solver.bilevel.worst_case import analyse
+
+    box = Box(rad(4, 4), rad(6, 6))
+    r = analyse(ocp, box, "worst_case", P_NOM, assessment="mean_stance_knee_flexion", preop=preop, starts=2)
+    assert r.status == "success", r.reason
+    assert r.p_result_deg == pytest.approx([6.0, 6.0], abs=0.05)
+    assert r.summary()["starts_agree"] is True and len(r.search.starts) == 2
+    crouch = assessment_for(ocp.model, "mean_stance_knee_flexion")
+    assert crouch.value(thesis_worst.nominal) < r.phi_result < crouch.value(preop)
+
+
+@pytest.mark.slow
+def test_best_treatment_is_full_correction(ocp, preop):
+    from solver.bilevel.worst_case import analyse
+
+    r = analyse(ocp, OMEGA, "best_treatment", preop=preop)
+    assert r.status == "success", r.reason
+    assert r.p_result_deg == pytest.approx([0.0, 0.0], abs=0.05)
+    assert r.phi_result == pytest.approx(TABLE_7_6[0.0][2], rel=0.045)
+
+
+@pytest.mark.slow
+def test_sweep_like_figure_7_13(ocp, preop, thesis_worst):
+    from solver.bilevel.worst_case import gait_sweep
+
+    res = gait_sweep(ocp, OMEGA, 3, P_NOM, preop=preop)
+    assert res.status == "success", res.reason
+    vals = {tuple(round(math.degrees(v)) for v in q.p): q.value for q in res.points}
+    assert len(vals) == 9
+    # Largest at the upper corner, smallest at p = 0, and it agrees with BOBYQA's worst case.
+    assert max(vals, key=vals.get) == (10, 10) and min(vals, key=vals.get) == (0, 0)
+    assert vals[(10, 10)] == pytest.approx(thesis_worst.phi_result, rel=1e-4)
+
+
+@pytest.mark.slow
+def test_classical_is_never_better_than_training(ocp, preop):
+    from solver.bilevel.classical import classical
+
+    out = classical(ocp, Box(rad(9, 9), rad(11, 11)), rad(10, 10), preop=preop)
+    assert out["status"] == "success", out["reason"]
+    assert out["training"]["p_worst_deg"] == pytest.approx([11.0, 11.0], abs=0.05)
+    if out["feasible"]:
+        assert out["gap_to_training"] >= -1e-6 and out["prop_6_2_holds"]
+    else:
+        assert "Infeasible" in out["reason"]
