@@ -69,7 +69,7 @@ def test_solution_parts_consistent(ocp, preop):
     assert np.all(np.abs(g["u"]) <= 1 + 1e-6)
     assert np.all(g["ground_reaction"][:, 1] > 0)
     assert sol.max_constraint_violation <= 1e-6
-    assert sol.family == ocp.family
+    assert sol.family == ocp.solution_family
 
 
 def test_json_round_trip_is_a_warm_start(ocp, preop):

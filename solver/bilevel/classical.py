@@ -43,6 +43,7 @@ def classical(
     preop: GaitSolution | None = None,
     training: GaitAnalysis | None = None,
     progress: Progress | None = None,
+    shared_initial_state: bool = False,
 ) -> dict[str, Any]:
     """(6.7) over Ω_p = ``box`` and the gap to the Training Approach's worst case; JSON-ready."""
     t0 = time.perf_counter()
@@ -60,8 +61,8 @@ def classical(
                       "feasible": None, "wall_s": time.perf_counter() - t0}
     if progress:
         progress({"stage": "classical", "message": f"classical robust OCP over {len(scen)} scenarios"})
-    res = ClassicalGaitOCP(ocp, len(scen)).solve(scen, training.result)
-    out |= res.summary()
+    res = ClassicalGaitOCP(ocp, len(scen), shared_initial_state).solve(scen, training.result)
+    out |= res.summary() | {"shared_initial_state": shared_initial_state}
     out["status"] = "success" if res.status in ("success", "infeasible") else "failed"
     out["phi_classical"] = res.objective if res.status == "success" else None
     out["phi_training_worst"] = training.phi_result

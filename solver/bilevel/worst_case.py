@@ -14,13 +14,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..homotopy.continuation import MAX_STEP_DEG, Progress
-from ..homotopy.patient_gait import gait_at, solve_preop
+from ..homotopy.patient_gait import Prediction, gait_at, solve_preop
 from ..model.patient import PatientModel, check_p
 from ..ocp.gait_ocp import GaitOCP
 from ..ocp.solution import GaitSolution
 from .assessment import Assessment, assessment_for
 from .box import Box
-from .solved_points import SolvedPoints
+from .solved_points import SAME_P, SolvedPoints
 from .sweep import SweepResult, sweep
 from .training import DEFAULT_INITIAL_STEP, DEFAULT_MAX_EVALS, DEFAULT_REL_TOL, MultiStartResult, search
 
@@ -132,9 +132,12 @@ def analyse(
     initial_step: float = DEFAULT_INITIAL_STEP,
     progress: Progress | None = None,
     cancelled: Any = None,
+    known: list[GaitSolution] | None = None,
 ) -> GaitAnalysis:
     """Worst case over Ω_p = ``box`` around the plan ``nominal`` (rad), or the best treatment
-    over I_p = ``box`` (``kind='best_treatment'``, started from the box's centre)."""
+    over I_p = ``box`` (``kind='best_treatment'``, started from the box's centre). ``known``:
+    stored solutions of this OCP's family (g(p) from earlier analyses), used as warm starts and
+    answers where p coincides."""
     t0 = time.perf_counter()
     a, nominal = validate_analysis(ocp.model, box, kind, nominal, assessment)
     p_pre = ocp.model.p()
@@ -149,19 +152,22 @@ def analyse(
             preop=kw.get("preop"), nominal=kw.get("nominal"), solutions=kw.get("solutions", []),
         )
 
+    stored = usable(ocp, known)
+    preop = preop if preop is not None and preop.success else (at(stored, p_pre) or preop)
     if preop is None or not preop.success:
         preop = solve_preop(ocp, preop, progress)
     if not preop.success:
         return failed(f"pre-operative solve failed: {preop.reason}", preop=preop)
     phi_preop = a.value(preop)
-    pred = gait_at(ocp, nominal, preop=preop, progress=progress)
+    pred = reach_nominal(ocp, nominal, preop, stored, progress)
     h_solves = pred.homotopy.solves if pred.homotopy else 0
-    known = [preop, *(pred.homotopy.solutions if pred.homotopy else [])]
+    path = [preop, *(pred.homotopy.solutions if pred.homotopy else [])]
     if pred.status != "success":
         return failed(f"homotopy to p_nom failed: {pred.reason}", phi_preop=phi_preop, preop=preop,
-                      homotopy_solves=h_solves, solutions=[s for s in known if s.success])
+                      homotopy_solves=h_solves, solutions=[s for s in path if s.success])
     phi_nom = a.value(pred.nominal)
-    points = SolvedPoints(ocp, known, max_step=math.radians(MAX_STEP_DEG), progress=progress)
+    points = SolvedPoints(ocp, [*path, pred.nominal, *stored], max_step=math.radians(MAX_STEP_DEG),
+                          progress=progress)
     maximise = a.higher_is_worse if kind == "worst_case" else not a.higher_is_worse
     res = search(points, a, box, tuple(nominal), maximise, starts, rel_tol, max_evals, initial_step,
                  progress, cancelled)
@@ -192,27 +198,50 @@ def gait_sweep(
     preop: GaitSolution | None = None,
     progress: Progress | None = None,
     cancelled: Any = None,
+    known: list[GaitSolution] | None = None,
 ) -> SweepResult:
     """φ(g(p)) on a ``per_axis``-point grid of ``box`` (Fig. 7.13): g(p_pre), homotopy to
     ``nominal`` (default the centre), then the grid, each point from its neighbour."""
     t0 = time.perf_counter()
     a, start = validate_analysis(ocp.model, box, "best_treatment", nominal, assessment)
+    stored = usable(ocp, known)
+    preop = preop if preop is not None and preop.success else (at(stored, ocp.model.p()) or preop)
     if preop is None or not preop.success:
         preop = solve_preop(ocp, preop, progress)
     if not preop.success:
         return SweepResult("failed", f"pre-operative solve failed: {preop.reason}", a.describe(), per_axis,
                            [], [], time.perf_counter() - t0)
-    pred = gait_at(ocp, start, preop=preop, progress=progress)
+    pred = reach_nominal(ocp, start, preop, stored, progress)
     h = pred.homotopy.solves if pred.homotopy else 0
     if pred.status != "success":
         return SweepResult("failed", f"homotopy to the start failed: {pred.reason}", a.describe(), per_axis,
                            [], [], time.perf_counter() - t0, a.value(preop), h)
-    known = [preop, *(pred.homotopy.solutions if pred.homotopy else [])]
-    res = sweep(SolvedPoints(ocp, known, math.radians(MAX_STEP_DEG), progress), a, box, per_axis, progress,
+    path = [preop, *(pred.homotopy.solutions if pred.homotopy else []), pred.nominal, *stored]
+    res = sweep(SolvedPoints(ocp, path, math.radians(MAX_STEP_DEG), progress), a, box, per_axis, progress,
                 cancelled)
     res.phi_preop, res.homotopy_solves = a.value(preop), h
     res.wall_s = time.perf_counter() - t0
     return res
+
+
+def usable(ocp: GaitOCP, known: list[GaitSolution] | None) -> list[GaitSolution]:
+    """The converged stored solutions that belong to this OCP (same family and size)."""
+    return [k for k in (known or []) if k.success and k.family == ocp.solution_family
+            and len(k.w) == ocp.layout.size]
+
+
+def at(solutions: list[GaitSolution], p: tuple[float, ...]) -> GaitSolution | None:
+    """A solution at exactly p (up to rounding), if there is one."""
+    return next((s for s in solutions if SolvedPoints.distance(s.p, p) <= SAME_P), None)
+
+
+def reach_nominal(ocp: GaitOCP, p: tuple[float, ...], preop: GaitSolution, stored: list[GaitSolution],
+                  progress: Progress | None) -> Prediction:
+    """g(p) from a stored solution at p if there is one, else by homotopy from g(p_pre)."""
+    hit = at(stored, p)
+    if hit is not None:
+        return Prediction(preop=preop, nominal=hit, homotopy=None, wall_s=0.0)
+    return gait_at(ocp, p, preop=preop, progress=progress)
 
 
 def box_deg(box: Box) -> list[list[float]]:

@@ -1,8 +1,11 @@
 """The classical robust counterpart (6.7), (6.10) of the gait OCP (7.32), as a multi-scenario OCP.
 
-The patient cannot adapt to the realised p: one control u(·), one pair of phase durations and
-one initial state (a controllable parameter, (6.6c)) serve every scenario p_s; each scenario has
-its own states and must satisfy every constraint of (7.32) with its own bounds b(p_s) (6.1b).
+The patient cannot adapt to the realised p: one control u(·) and one pair of phase durations
+serve every scenario p_s; each scenario has its own states and must satisfy every constraint of
+(7.32) with its own bounds b(p_s) (6.1b). The initial state is x0(u, p) of (6.6c): by default
+the state of the cyclic gait (7.27)–(7.28) that the shared control produces for that p, so it
+differs between scenarios; ``shared_initial_state`` makes it one controllable parameter instead
+(much harder: on Ω_p = [9°, 11°]² IPOPT did not finish in 10 minutes).
 The objective (7.31) depends only on u and T2, so min_u max_s φ_s is φ of the shared choice.
 Scenarios: the vertices of Ω_p, plus optional interior samples.
 """
@@ -60,7 +63,7 @@ class ClassicalResult:
 class ClassicalGaitOCP:
     """(6.7) for ``n_scenarios`` values of p, built once from a GaitOCP's compiled intervals."""
 
-    def __init__(self, ocp: GaitOCP, n_scenarios: int) -> None:
+    def __init__(self, ocp: GaitOCP, n_scenarios: int, shared_initial_state: bool = False) -> None:
         if not isinstance(n_scenarios, int) or n_scenarios < 1:
             raise ValueError(f"scenarios: must be a positive integer, got {n_scenarios!r}")
         self.ocp, self.S = ocp, n_scenarios
@@ -81,7 +84,7 @@ class ClassicalGaitOCP:
             Js, _, _ = add_gait_constraints(c, m, ocp.dyn, ocp._F, X, U, H, B[:, s], N)
             if s == 0:
                 J, x0_first = Js, X[0][:, 0]
-            else:
+            elif shared_initial_state:
                 c.eq("(6.6c) one initial state for every scenario", X[0][:, 0] - x0_first)
         lbw, ubw = np.full(self.size, -np.inf), np.full(self.size, np.inf)
         lbw[0:2], ubw[0:2] = o.min_phase_duration, o.max_phase_duration
@@ -95,8 +98,10 @@ class ClassicalGaitOCP:
         self.lbw, self.ubw = lbw, ubw
         self.lbg, self.ubg = np.concatenate(c.lb), np.concatenate(c.ub)
         nlp = {"x": w, "p": ca.vec(B), "f": J, "g": ca.vertcat(*c.g)}
-        opts = {**ocp._solver_options["cold"], "ipopt.max_iter": max(o.max_iter, 1000)}
-        family = structure_key({"gait": ocp.family, "scenarios": S, "ipopt": opts})
+        opts = {**ocp._solver_options["cold"], "ipopt.max_wall_time": min(o.max_wall_s, 900.0)}
+        self.shared_initial_state = shared_initial_state
+        family = structure_key({"gait": ocp.family, "scenarios": S, "shared_x0": shared_initial_state,
+                                "ipopt": opts})
 
         def build() -> ca.Function:
             return ca.nlpsol("gait_classical", "ipopt", nlp, opts)

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
 from ..dynamics.multibody import NB, NX, STANCE, WalkerDynamics, build_dynamics
-from ..model.patient import PatientModel, check_p
+from ..model.patient import BOUND_NAMES, PatientModel, check_p
 from ..transcription.multiple_shooting import JIT_FLAGS, compiled, rk4_interval
 from .compiled_cache import jit_scratch, load_or_build, structure_key
 from .gait_constraints import SWING_Y, XP, Constraints, add_gait_constraints, state_bounds
@@ -23,6 +24,8 @@ from .layout import Layout
 from .physics_checks import check_solution
 from .solution import GaitSolution, PhaseTrajectory
 
+BOUNDS_NOT_IN_GRAPH = ("x_end_m", "angle_bound_rad", "velocity_bound")
+"""Gait settings that only enter lbx/lbg, not the compiled graph."""
 NEAR_STEP = math.radians(2.0)
 """Largest change of p (any component) for which a warm start uses the fast option set."""
 
@@ -156,6 +159,15 @@ class GaitOCP:
             "h": [o.min_phase_duration, o.max_phase_duration], "wall": o.max_wall_s,
             "jit": JIT_FLAGS if o.compile else None,
         }})
+        # The solution family: everything in the OCP but p — the graph, and the bounds that are
+        # not intervention parameters. Solutions of one family warm-start each other.
+        bounds = dict(zip(BOUND_NAMES, m.bounds(), strict=True))
+        self.solution_family = structure_key({
+            "ocp": self.family, "parameters": list(m.parameters),
+            "fixed": {k: round(v, 12) for k, v in bounds.items() if k not in m.parameters},
+            "gait": {k: m.to_dict()["gait"][k] for k in BOUNDS_NOT_IN_GRAPH}})
+        self.on_solution: Callable[[GaitSolution], None] | None = None
+        """Called with every converged solution as soon as it exists (the service stores it)."""
         self._solvers: dict[str, ca.Function] = {}
         for kind in ("cold", "warm", "warm_near"):
             self._solver(kind)
@@ -183,6 +195,8 @@ class GaitOCP:
         for j in d["joints"].values():
             j.pop("lower_deg")
             j.pop("upper_deg")
+        for k in BOUNDS_NOT_IN_GRAPH:
+            d["gait"].pop(k)
         return d
 
     # -- solving ------------------------------------------------------------------------------
@@ -248,6 +262,8 @@ class GaitOCP:
                 failed = [k for k, v in sol.checks.items() if v is False]
                 sol.status = "failed"
                 sol.reason = f"{sol.reason}, but physical checks failed: {', '.join(failed)}"
+        if sol.success and self.on_solution is not None:
+            self.on_solution(sol)
         return sol
 
     def solve_from_guess(self, p: list[float] | tuple[float, ...]) -> GaitSolution:
@@ -329,6 +345,6 @@ class GaitOCP:
             w=w.tolist(),
             lam_g=np.array(res["lam_g"]).ravel().tolist(),
             lam_x=np.array(res["lam_x"]).ravel().tolist(),
-            family=self.family,
+            family=self.solution_family,
         )
         return sol

@@ -1,0 +1,156 @@
+"""Jobs: POST → 202 + Location, poll GET, DELETE cancels; results and every solution as JSON/CSV."""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+import uuid
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Header, HTTPException, Request, Response
+from fastapi.responses import JSONResponse, PlainTextResponse
+from sqlalchemy import select
+
+from solver.ocp.solution import GaitSolution
+
+from ..auth import DB, Tenant
+from ..exports import solution_csv
+from ..models import Job, JobSolution, Solution, now
+from ..schemas import JobCreate, JobOut, JobType
+from ..storage import request_hash
+from ..validation import unprocessable
+from .patients import get_intervention, get_patient
+
+router = APIRouter(tags=["jobs"])
+FINAL = ("succeeded", "failed", "cancelled")
+
+
+def job_out(j: Job) -> JobOut:
+    def utc(t: dt.datetime | None) -> dt.datetime | None:
+        return t.replace(tzinfo=dt.UTC) if t is not None and t.tzinfo is None else t
+
+    def span(a: dt.datetime | None, b: dt.datetime | None) -> float | None:
+        a, b = utc(a), utc(b)
+        return (b - a).total_seconds() if a and b else None
+
+    end = j.finished_at or (now() if j.started_at else None)
+    links = {"self": f"/jobs/{j.id}"}
+    if j.state == "succeeded":
+        links |= {"result": f"/jobs/{j.id}/result", "solutions": f"/jobs/{j.id}/solutions"}
+    return JobOut(
+        id=j.id, type=j.type, state=j.state, patient_id=j.patient_id, intervention_id=j.intervention_id,
+        progress=j.progress or {}, error=j.error, attempts=j.attempts, created_at=j.created_at,
+        started_at=j.started_at, finished_at=j.finished_at,
+        timings={"queued_s": span(j.created_at, j.started_at), "running_s": span(j.started_at, end),
+                 "total_s": span(j.created_at, j.finished_at)},
+        links=links,
+    )
+
+
+def get_job(s: DB, tenant: str, job_id: str) -> Job:
+    j = s.get(Job, job_id)
+    if j is None or j.tenant_id != tenant:
+        raise HTTPException(404, f"job {job_id!r} not found")
+    return j
+
+
+@router.post("/jobs", status_code=202, response_model=JobOut)
+def submit(body: JobCreate, request: Request, tenant: Tenant, s: DB,
+           idempotency_key: Annotated[str | None, Header(max_length=200)] = None) -> JSONResponse:
+    digest = request_hash(body.model_dump(mode="json"))
+    if idempotency_key:
+        old = s.scalar(select(Job).where(Job.tenant_id == tenant, Job.idempotency_key == idempotency_key))
+        if old is not None:
+            if old.request_hash != digest:
+                unprocessable(("Idempotency-Key",),
+                              "Idempotency-Key: already used for a different request body")
+            return JSONResponse(job_out(old).model_dump(mode="json"), 202, {"Location": f"/jobs/{old.id}"})
+    p = get_patient(s, tenant, body.patient_id)
+    model, spec = dict(p.model), None
+    if body.type != JobType.preop:
+        if body.intervention_id is None:
+            unprocessable(("intervention_id",), f"intervention_id: a {body.type.value} job needs an intervention")
+        spec = get_intervention(s, tenant, body.patient_id, body.intervention_id).spec
+        model["parameters"] = spec["parameters"]
+    j = Job(id=str(uuid.uuid4()), tenant_id=tenant, type=body.type.value, patient_id=body.patient_id,
+            intervention_id=body.intervention_id, state="queued",
+            request={"model": model, "intervention": spec, "options": body.options.model_dump(mode="json")},
+            progress={"message": "queued"}, idempotency_key=idempotency_key, request_hash=digest)
+    s.add(j)
+    s.commit()
+    try:
+        request.app.state.enqueue(j.id)
+    except Exception as e:  # the broker is down: the job is not silently left queued
+        j.state, j.error, j.finished_at = "failed", f"could not reach the job queue: {e}", now()
+        s.commit()
+        raise HTTPException(503, f"job queue unavailable: {e}") from None
+    return JSONResponse(job_out(j).model_dump(mode="json"), 202, {"Location": f"/jobs/{j.id}"})
+
+
+@router.get("/jobs", response_model=list[JobOut])
+def list_jobs(tenant: Tenant, s: DB, state: str | None = None, limit: int = 100) -> list[JobOut]:
+    q = select(Job).where(Job.tenant_id == tenant)
+    if state:
+        q = q.where(Job.state == state)
+    return [job_out(j) for j in s.scalars(q.order_by(Job.created_at.desc()).limit(min(limit, 1000)))]
+
+
+@router.get("/jobs/{job_id}", response_model=JobOut)
+def read_job(job_id: str, tenant: Tenant, s: DB) -> JobOut:
+    return job_out(get_job(s, tenant, job_id))
+
+
+@router.delete("/jobs/{job_id}", response_model=JobOut, status_code=202)
+def cancel_job(job_id: str, tenant: Tenant, s: DB) -> JobOut:
+    """Queued: cancelled at once. Running: stops at its next iteration step (homotopy step,
+    BOBYQA evaluation or sweep point). Finished: unchanged."""
+    j = get_job(s, tenant, job_id)
+    if j.state not in FINAL:
+        j.cancel_requested = True
+        if j.state == "queued":
+            j.state, j.finished_at = "cancelled", now()
+            j.progress = {**(j.progress or {}), "message": "cancelled before it started"}
+        s.commit()
+    return job_out(j)
+
+
+@router.get("/jobs/{job_id}/result")
+def job_result(job_id: str, tenant: Tenant, s: DB) -> dict[str, Any]:
+    j = get_job(s, tenant, job_id)
+    if j.state != "succeeded" or j.result is None:
+        raise HTTPException(409, f"job {job_id} is {j.state}; no result" + (f": {j.error}" if j.error else ""))
+    return j.result
+
+
+@router.get("/jobs/{job_id}/solutions")
+def job_solutions(job_id: str, tenant: Tenant, s: DB) -> list[dict[str, Any]]:
+    get_job(s, tenant, job_id)
+    rows = s.execute(select(JobSolution.role, Solution.id, Solution.p, Solution.objective)
+                     .join(Solution, Solution.id == JobSolution.solution_id)
+                     .where(JobSolution.job_id == job_id).order_by(Solution.id)).all()
+    return [{"role": r.role, "id": r.id, "p_deg": [math.degrees(v) for v in r.p], "objective": r.objective,
+             "links": {"json": f"/jobs/{job_id}/solutions/{r.id}", "csv": f"/jobs/{job_id}/solutions/{r.id}.csv"}}
+            for r in rows]
+
+
+def _solution(s: DB, tenant: str, job_id: str, solution_id: int) -> GaitSolution:
+    get_job(s, tenant, job_id)
+    linked = s.scalar(select(JobSolution.solution_id).where(JobSolution.job_id == job_id,
+                                                            JobSolution.solution_id == solution_id))
+    row = s.get(Solution, solution_id) if linked is not None else None
+    if row is None or row.tenant_id != tenant:
+        raise HTTPException(404, f"solution {solution_id} not found in job {job_id}")
+    return GaitSolution.from_json(row.data)
+
+
+@router.get("/jobs/{job_id}/solutions/{solution_id}.csv", response_class=PlainTextResponse)
+def solution_as_csv(job_id: str, solution_id: int, tenant: Tenant, s: DB) -> Response:
+    sol = _solution(s, tenant, job_id, solution_id)
+    return Response(solution_csv(sol), media_type="text/csv",
+                    headers={"Content-Disposition": f'attachment; filename="solution-{solution_id}.csv"'})
+
+
+@router.get("/jobs/{job_id}/solutions/{solution_id}")
+def solution_as_json(job_id: str, solution_id: int, tenant: Tenant, s: DB) -> Response:
+    sol = _solution(s, tenant, job_id, solution_id)
+    return Response(sol.to_json(), media_type="application/json")

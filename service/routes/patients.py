@@ -1,0 +1,153 @@
+"""Patients (pseudonym + model) and their interventions; everything scoped to the caller's tenant."""
+
+from __future__ import annotations
+
+import math
+import uuid
+
+from fastapi import APIRouter, HTTPException, Response
+from sqlalchemy import select
+
+from solver.bilevel.box import Box
+from solver.bilevel.worst_case import validate_analysis
+
+from ..auth import DB, Tenant
+from ..models import Intervention, Job, Patient
+from ..schemas import InterventionCreate, InterventionOut, PatientCreate, PatientOut, PatientUpdate
+from ..validation import patient_model, unprocessable
+
+router = APIRouter(tags=["patients"])
+
+
+def _out(p: Patient) -> PatientOut:
+    m = patient_model(p.model)
+    return PatientOut(id=p.id, model=p.model, p_preop_deg=[math.degrees(v) for v in m.p()],
+                      parameters=list(m.parameters), created_at=p.created_at, updated_at=p.updated_at)
+
+
+def get_patient(s: DB, tenant: str, patient_id: str) -> Patient:
+    p = s.get(Patient, (tenant, patient_id))
+    if p is None:
+        raise HTTPException(404, f"patient {patient_id!r} not found")
+    return p
+
+
+@router.post("/patients", status_code=201, response_model=PatientOut)
+def create_patient(body: PatientCreate, tenant: Tenant, s: DB, response: Response) -> PatientOut:
+    data = body.model.model_dump()
+    patient_model(data)
+    if s.get(Patient, (tenant, body.id)) is not None:
+        raise HTTPException(409, f"patient {body.id!r} exists; PUT /patients/{body.id} updates it")
+    p = Patient(tenant_id=tenant, id=body.id, model=data)
+    s.add(p)
+    s.commit()
+    response.headers["Location"] = f"/patients/{p.id}"
+    return _out(p)
+
+
+@router.get("/patients", response_model=list[PatientOut])
+def list_patients(tenant: Tenant, s: DB) -> list[PatientOut]:
+    return [_out(p) for p in s.scalars(select(Patient).where(Patient.tenant_id == tenant).order_by(Patient.id))]
+
+
+@router.get("/patients/{patient_id}", response_model=PatientOut)
+def read_patient(patient_id: str, tenant: Tenant, s: DB) -> PatientOut:
+    return _out(get_patient(s, tenant, patient_id))
+
+
+@router.put("/patients/{patient_id}", response_model=PatientOut)
+def update_patient(patient_id: str, body: PatientUpdate, tenant: Tenant, s: DB) -> PatientOut:
+    p = get_patient(s, tenant, patient_id)
+    data = body.model.model_dump()
+    patient_model(data)
+    p.model = data
+    s.commit()
+    return _out(p)
+
+
+@router.delete("/patients/{patient_id}", status_code=204)
+def delete_patient(patient_id: str, tenant: Tenant, s: DB) -> Response:
+    p = get_patient(s, tenant, patient_id)
+    active = s.scalar(select(Job.id).where(Job.tenant_id == tenant, Job.patient_id == patient_id,
+                                           Job.state.in_(("queued", "running"))))
+    if active:
+        raise HTTPException(409, f"patient {patient_id!r} has an active job {active}; cancel it first")
+    for i in s.scalars(select(Intervention).where(Intervention.tenant_id == tenant,
+                                                  Intervention.patient_id == patient_id)):
+        s.delete(i)
+    s.delete(p)
+    s.commit()
+    return Response(status_code=204)
+
+
+# -- interventions ------------------------------------------------------------------------------
+
+
+def _iout(i: Intervention) -> InterventionOut:
+    return InterventionOut(id=i.id, patient_id=i.patient_id, created_at=i.created_at, **i.spec)
+
+
+def check_intervention(model_data: dict, spec: dict) -> None:
+    """The solver's checks of Ω_p, p_nom and the assessment, as 422s naming the field."""
+    m = patient_model({**model_data, "parameters": spec["parameters"]})
+    box_deg = spec["box_deg"]
+    if len(box_deg) != len(m.parameters):
+        unprocessable(("box_deg",), f"box_deg: expected {len(m.parameters)} intervals, got {len(box_deg)}")
+    if len(spec["p_nominal_deg"]) != len(m.parameters):
+        unprocessable(("p_nominal_deg",), f"p_nominal_deg: expected {len(m.parameters)} values")
+    try:
+        box = Box(tuple(lo for lo, _ in box_deg), tuple(hi for _, hi in box_deg)).map(math.radians)
+    except ValueError as e:
+        unprocessable(("box_deg",), f"box_deg: {e}")
+    try:
+        validate_analysis(m, box, "worst_case", tuple(math.radians(v) for v in spec["p_nominal_deg"]),
+                          spec["assessment"])
+    except ValueError as e:
+        field = str(e).split(":", 1)[0]
+        where = {"nominal_deg": "p_nominal_deg", "box_deg": "box_deg", "assessment": "assessment"}.get(field)
+        unprocessable((where,) if where else ("parameters",), e)
+
+
+@router.post("/patients/{patient_id}/interventions", status_code=201, response_model=InterventionOut,
+             tags=["interventions"])
+def create_intervention(patient_id: str, body: InterventionCreate, tenant: Tenant, s: DB,
+                        response: Response) -> InterventionOut:
+    p = get_patient(s, tenant, patient_id)
+    spec = body.model_dump()
+    spec["parameters"] = spec["parameters"] or list(p.model.get("parameters", []))
+    spec["box_deg"] = [list(b) for b in spec["box_deg"]]
+    check_intervention(p.model, spec)
+    i = Intervention(id=str(uuid.uuid4()), tenant_id=tenant, patient_id=patient_id, spec=spec)
+    s.add(i)
+    s.commit()
+    response.headers["Location"] = f"/patients/{patient_id}/interventions/{i.id}"
+    return _iout(i)
+
+
+@router.get("/patients/{patient_id}/interventions", response_model=list[InterventionOut], tags=["interventions"])
+def list_interventions(patient_id: str, tenant: Tenant, s: DB) -> list[InterventionOut]:
+    get_patient(s, tenant, patient_id)
+    rows = s.scalars(select(Intervention).where(Intervention.tenant_id == tenant,
+                                                Intervention.patient_id == patient_id)
+                     .order_by(Intervention.created_at))
+    return [_iout(i) for i in rows]
+
+
+def get_intervention(s: DB, tenant: str, patient_id: str, intervention_id: str) -> Intervention:
+    i = s.get(Intervention, intervention_id)
+    if i is None or i.tenant_id != tenant or i.patient_id != patient_id:
+        raise HTTPException(404, f"intervention {intervention_id!r} not found")
+    return i
+
+
+@router.get("/patients/{patient_id}/interventions/{intervention_id}", response_model=InterventionOut,
+            tags=["interventions"])
+def read_intervention(patient_id: str, intervention_id: str, tenant: Tenant, s: DB) -> InterventionOut:
+    return _iout(get_intervention(s, tenant, patient_id, intervention_id))
+
+
+@router.delete("/patients/{patient_id}/interventions/{intervention_id}", status_code=204, tags=["interventions"])
+def delete_intervention(patient_id: str, intervention_id: str, tenant: Tenant, s: DB) -> Response:
+    s.delete(get_intervention(s, tenant, patient_id, intervention_id))
+    s.commit()
+    return Response(status_code=204)

@@ -1,0 +1,152 @@
+"""HTTP schemas (pydantic): they mirror the solver's dataclasses, units in the field names.
+
+A patient is a pseudonym and a model; there is no field for a name or a birth date, and
+unknown fields are rejected (``extra='forbid'``), so none can be smuggled in either.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from enum import StrEnum
+from typing import Annotated, Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from solver.bilevel.assessment import ASSESSMENT_NAMES
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Pseudonym = Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$",
+                                 description="the clinic's pseudonymous id (no names)")]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class SegmentIn(Strict):
+    mass_kg: Positive
+    com_m: tuple[Finite, Finite]
+    inertia_kgm2: Positive
+    length_m: NonNegative = 0.0
+
+
+class SegmentsIn(Strict):
+    upper_body: SegmentIn
+    thigh_left: SegmentIn
+    shank_left: SegmentIn
+    thigh_right: SegmentIn
+    shank_right: SegmentIn
+
+
+class JointIn(Strict):
+    tau_max_Nm: Positive
+    damping: NonNegative
+    lower_deg: Finite
+    upper_deg: Finite
+    c_lower: Positive = 30.0
+    c_upper: Positive = 30.0
+    passive: bool = True
+
+
+class JointsIn(Strict):
+    hip_left: JointIn
+    knee_left: JointIn
+    hip_right: JointIn
+    knee_right: JointIn
+
+
+class GaitIn(Strict):
+    friction_coefficient: Positive = 0.65
+    x_end_m: Positive = 0.9
+    eps_pass: Positive = 0.1
+    angle_bound_rad: Positive = 3.0
+    velocity_bound: Positive = 10.0
+    duration_weight: NonNegative = 0.1
+
+
+class PatientModelIn(Strict):
+    """The solver's PatientModel (solver/model/patient.py) in its JSON form."""
+
+    name: str = Field(default="patient", max_length=100, description="a label for the model, not the patient")
+    segments: SegmentsIn
+    hip_offset_m: Finite = 0.08091
+    joints: JointsIn
+    gait: GaitIn = GaitIn()
+    parameters: list[str] = ["knee_left_lower", "knee_right_lower"]
+
+
+class PatientCreate(Strict):
+    id: Pseudonym
+    model: PatientModelIn
+
+
+class PatientUpdate(Strict):
+    model: PatientModelIn
+
+
+class PatientOut(BaseModel):
+    id: str
+    model: dict[str, Any]
+    p_preop_deg: list[float]
+    parameters: list[str]
+    created_at: dt.datetime
+    updated_at: dt.datetime
+
+
+class InterventionCreate(Strict):
+    parameters: list[str] | None = Field(
+        default=None, description="which virtual bounds the operation changes (default: the model's)")
+    p_nominal_deg: list[Finite] = Field(description="the plan p_nom, one value per parameter")
+    box_deg: list[tuple[Finite, Finite]] = Field(description="the uncertainty set Ω_p, [lo, hi] per parameter")
+    assessment: str = Field(default="objective", description="one of " + ", ".join(ASSESSMENT_NAMES))
+
+
+class InterventionOut(BaseModel):
+    id: str
+    patient_id: str
+    parameters: list[str]
+    p_nominal_deg: list[float]
+    box_deg: list[list[float]]
+    assessment: str
+    created_at: dt.datetime
+
+
+class JobType(StrEnum):
+    preop = "preop"
+    predict = "predict"
+    worst_case = "worst_case"
+    classical = "classical"
+    best_treatment = "best_treatment"
+    sweep = "sweep"
+
+
+class JobOptions(Strict):
+    starts: int | str = Field(default=1, description="BOBYQA starts: K, 'corners', 'centre' or 'grid:K'")
+    steps: int | None = Field(default=None, ge=1, le=100, description="homotopy steps (predict)")
+    points_per_axis: int = Field(default=5, ge=2, le=21, description="sweep grid")
+    samples: int = Field(default=0, ge=0, le=20, description="classical: interior scenarios")
+
+
+class JobCreate(Strict):
+    type: JobType
+    patient_id: Pseudonym
+    intervention_id: str | None = Field(default=None, description="needed by every type but preop")
+    options: JobOptions = JobOptions()
+
+
+class JobOut(BaseModel):
+    id: str
+    type: str
+    state: str
+    patient_id: str
+    intervention_id: str | None
+    progress: dict[str, Any]
+    error: str | None
+    attempts: int
+    created_at: dt.datetime
+    started_at: dt.datetime | None
+    finished_at: dt.datetime | None
+    timings: dict[str, float | None]
+    links: dict[str, str]

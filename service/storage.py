@@ -1,0 +1,167 @@
+"""Database access: engine, sessions, migrations, API keys, the solution cache and job updates."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import secrets
+from collections.abc import Iterator
+from contextlib import contextmanager
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import Engine, create_engine, event, select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, sessionmaker
+
+from solver.ocp.solution import GaitSolution
+
+from .models import ApiKey, Job, JobSolution, Solution, Tenant, now
+
+MIGRATIONS = Path(__file__).resolve().parent.parent / "migrations"
+
+
+@lru_cache(maxsize=8)
+def engine_for(url: str) -> Engine:
+    if url.startswith("sqlite"):
+        eng = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
+
+        @event.listens_for(eng, "connect")
+        def _pragma(conn: Any, _: Any) -> None:
+            cur = conn.cursor()
+            cur.execute("PRAGMA journal_mode=WAL")
+            cur.execute("PRAGMA foreign_keys=ON")
+            cur.execute("PRAGMA busy_timeout=30000")
+            cur.close()
+
+        return eng
+    return create_engine(url, pool_pre_ping=True, pool_size=20, max_overflow=20)
+
+
+def sessions(url: str) -> sessionmaker[Session]:
+    return sessionmaker(engine_for(url), expire_on_commit=False)
+
+
+@contextmanager
+def session_scope(url: str) -> Iterator[Session]:
+    s = sessions(url)()
+    try:
+        yield s
+        s.commit()
+    except BaseException:
+        s.rollback()
+        raise
+    finally:
+        s.close()
+
+
+def migrate(url: str) -> None:
+    """alembic upgrade head on ``url``."""
+    from alembic import command
+    from alembic.config import Config
+
+    cfg = Config()
+    cfg.set_main_option("script_location", str(MIGRATIONS))
+    cfg.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
+    command.upgrade(cfg, "head")
+
+
+# -- API keys ---------------------------------------------------------------------------------
+
+
+def hash_key(key: str) -> str:
+    return hashlib.sha256(key.encode()).hexdigest()
+
+
+def create_key(url: str, tenant: str) -> str:
+    """A new API key for ``tenant`` (created if new); only its hash is stored."""
+    tenant = tenant.strip()
+    if not tenant or len(tenant) > 64 or not all(c.isalnum() or c in "-_." for c in tenant):
+        raise ValueError("tenant: 1–64 letters, digits, '-', '_' or '.'")
+    key = "gp_" + secrets.token_urlsafe(32)
+    with session_scope(url) as s:
+        if s.get(Tenant, tenant) is None:
+            s.add(Tenant(id=tenant))
+            s.flush()
+        s.add(ApiKey(tenant_id=tenant, key_hash=hash_key(key), prefix=key[:10]))
+    return key
+
+
+def tenant_for_key(s: Session, key: str) -> str | None:
+    row = s.scalar(select(ApiKey).where(ApiKey.key_hash == hash_key(key), ApiKey.revoked.is_(False)))
+    return row.tenant_id if row else None
+
+
+# -- the solution cache -------------------------------------------------------------------------
+
+
+def p_key(p: list[float]) -> str:
+    return json.dumps([round(v, 12) for v in p])
+
+
+def store_solution(s: Session, tenant: str, sol: GaitSolution) -> int:
+    """Store a converged solution under its family and p (once); its id."""
+    key = p_key(sol.p)
+    existing = s.scalar(select(Solution.id).where(
+        Solution.tenant_id == tenant, Solution.family == sol.family, Solution.p_key == key))
+    if existing is not None:
+        return existing
+    row = Solution(tenant_id=tenant, family=sol.family, p=list(sol.p), p_key=key, objective=sol.objective,
+                   data=sol.to_json())
+    try:
+        with s.begin_nested():
+            s.add(row)
+    except IntegrityError:
+        return s.scalar(select(Solution.id).where(
+            Solution.tenant_id == tenant, Solution.family == sol.family, Solution.p_key == key))
+    return row.id
+
+
+def cached_solutions(s: Session, tenant: str, family: str, near: list[float] | None = None,
+                     limit: int = 200) -> list[GaitSolution]:
+    """The tenant's stored solutions of ``family``, nearest to ``near`` first."""
+    rows = s.execute(select(Solution.id, Solution.p).where(
+        Solution.tenant_id == tenant, Solution.family == family)).all()
+    if near is not None:
+        rows = sorted(rows, key=lambda r: max(abs(a - b) for a, b in zip(r.p, near, strict=True)))
+    ids = [r.id for r in rows[:limit]]
+    if not ids:
+        return []
+    data = dict(s.execute(select(Solution.id, Solution.data).where(Solution.id.in_(ids))).all())
+    return [GaitSolution.from_json(data[i]) for i in ids]
+
+
+def link(s: Session, job_id: str, solution_id: int, role: str) -> None:
+    if s.get(JobSolution, (job_id, solution_id, role)) is None:
+        s.add(JobSolution(job_id=job_id, solution_id=solution_id, role=role))
+
+
+# -- jobs -------------------------------------------------------------------------------------
+
+
+def request_hash(body: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def finite(obj: Any) -> Any:
+    """JSON columns cannot hold NaN: non-finite floats become None."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite(v) for v in obj]
+    return obj
+
+
+def set_state(url: str, job_id: str, **fields: Any) -> None:
+    with session_scope(url) as s:
+        job = s.get(Job, job_id)
+        if job is None:
+            return
+        for k, v in fields.items():
+            setattr(job, k, finite(v) if k in ("progress", "result") else v)
+        if fields.get("state") in ("succeeded", "failed", "cancelled"):
+            job.finished_at = now()

@@ -1,0 +1,31 @@
+"""Databases for the service tests: a fresh SQLite file and the machine's Postgres (database test)."""
+
+from __future__ import annotations
+
+import copy
+import os
+from typing import Any
+
+from sqlalchemy import create_engine, text
+
+from service.models import Base
+from solver.problems.gait7 import thesis_patient
+
+POSTGRES_URL = os.environ.get("GAITPLAN_TEST_POSTGRES", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
+
+
+def reset_postgres(url: str = POSTGRES_URL) -> None:
+    """Drop every table of ours (and Alembic's) so the migrations run on an empty database."""
+    eng = create_engine(url)
+    with eng.begin() as c:
+        Base.metadata.drop_all(c)
+        c.execute(text("DROP TABLE IF EXISTS alembic_version"))
+    eng.dispose()
+
+
+def thesis_model() -> dict[str, Any]:
+    return copy.deepcopy(thesis_patient().to_dict())
+
+
+def intervention(p=(5.0, 5.0), box=((0.0, 10.0), (0.0, 10.0)), assessment="objective") -> dict[str, Any]:
+    return {"p_nominal_deg": list(p), "box_deg": [list(b) for b in box], "assessment": assessment}

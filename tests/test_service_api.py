@@ -1,0 +1,205 @@
+"""The HTTP API on SQLite and on Postgres: every endpoint, auth and tenancy, validation, idempotency.
+
+The queue is replaced by a list of job ids here (these tests do not claim to test the worker;
+tests/test_service_worker.py runs a real Celery worker on real Redis).
+"""
+
+from __future__ import annotations
+
+import pytest
+from fastapi.testclient import TestClient
+
+from service.app import create_app
+from service.settings import Settings
+from service.storage import create_key, migrate
+
+from .service_helpers import POSTGRES_URL, intervention, reset_postgres, thesis_model
+
+
+@pytest.fixture(params=["sqlite", "postgres"], scope="module")
+def service(request, tmp_path_factory):
+    if request.param == "sqlite":
+        url = f"sqlite:///{tmp_path_factory.mktemp('db') / 'gaitplan.db'}"
+    else:
+        url = POSTGRES_URL
+        reset_postgres(url)
+    migrate(url)
+    queued: list[str] = []
+    app = create_app(Settings(data_dir=tmp_path_factory.mktemp("data"), DATABASE_URL=url), enqueue=queued.append)
+    keys = {t: create_key(url, t) for t in ("clinic-a", "clinic-b")}
+    with TestClient(app) as client:
+        yield client, keys, queued
+
+
+def h(key: str, **extra: str) -> dict[str, str]:
+    return {"Authorization": f"Bearer {key}", **extra}
+
+
+def make_patient(client, key, pid="p-001", model=None):
+    return client.post("/patients", json={"id": pid, "model": model or thesis_model()}, headers=h(key))
+
+
+def test_health_and_docs(service):
+    client, _, _ = service
+    assert client.get("/health").json() == {"status": "ok"}
+    assert client.get("/docs").status_code == 200
+    paths = client.get("/openapi.json").json()["paths"]
+    assert {"/patients", "/jobs", "/jobs/{job_id}", "/jobs/{job_id}/result"} <= set(paths)
+
+
+def test_keys_are_required_and_checked(service):
+    client, _, _ = service
+    assert client.get("/patients").status_code == 401
+    assert client.get("/patients", headers=h("gp_not-a-key")).status_code == 401
+
+
+def test_patient_crud(service):
+    client, keys, _ = service
+    k = keys["clinic-a"]
+    r = make_patient(client, k, "crud-1")
+    assert r.status_code == 201 and r.headers["location"] == "/patients/crud-1"
+    assert r.json()["p_preop_deg"] == pytest.approx([20.0, 20.0])
+    assert make_patient(client, k, "crud-1").status_code == 409
+    assert "crud-1" in [p["id"] for p in client.get("/patients", headers=h(k)).json()]
+    m = thesis_model()
+    m["joints"]["knee_left"]["lower_deg"] = 25.0
+    r = client.put("/patients/crud-1", json={"model": m}, headers=h(k))
+    assert r.status_code == 200 and r.json()["p_preop_deg"] == pytest.approx([25.0, 20.0])
+    assert client.get("/patients/crud-1", headers=h(k)).json()["model"]["joints"]["knee_left"]["lower_deg"] == 25.0
+    assert client.delete("/patients/crud-1", headers=h(k)).status_code == 204
+    assert client.get("/patients/crud-1", headers=h(k)).status_code == 404
+
+
+def test_no_field_for_names_or_birth_dates(service):
+    client, keys, _ = service
+    r = client.post("/patients", json={"id": "x1", "name": "Jane Doe", "model": thesis_model()},
+                    headers=h(keys["clinic-a"]))
+    assert r.status_code == 422
+    m = thesis_model() | {"birth_date": "2015-01-01"}
+    assert make_patient(client, keys["clinic-a"], "x2", m).status_code == 422
+    assert client.post("/patients", json={"id": "Jane Doe", "model": thesis_model()},
+                       headers=h(keys["clinic-a"])).status_code == 422
+
+
+def _bad(path, value):
+    m = thesis_model()
+    node = m
+    for k in path[:-1]:
+        node = node[k]
+    node[path[-1]] = value
+    return m
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "field"),
+    [
+        (("segments", "thigh_left", "mass_kg"), -1.0, "mass_kg"),
+        (("segments", "shank_right", "mass_kg"), 0.0, "mass_kg"),
+        (("joints", "knee_left", "lower_deg"), 130.0, "lower_deg"),
+        (("gait", "friction_coefficient"), -0.1, "friction_coefficient"),
+        (("parameters",), ["hip_left_lower"], "parameters"),
+        (("parameters",), ["elbow_lower"], "parameters"),
+    ],
+)
+def test_bad_models_are_422_naming_the_field(service, path, value, field):
+    client, keys, _ = service
+    r = make_patient(client, keys["clinic-a"], "bad", _bad(path, value))
+    assert r.status_code == 422, r.text
+    assert any(field in (".".join(map(str, d["loc"])) + d["msg"]) for d in r.json()["detail"]), r.json()
+
+
+def test_nan_is_rejected(service):
+    client, keys, _ = service
+    body = '{"id": "nan1", "model": ' + __import__("json").dumps(thesis_model()).replace(
+        '"mass_kg": 44.61', '"mass_kg": NaN') + "}"
+    r = client.post("/patients", content=body, headers=h(keys["clinic-a"], **{"Content-Type": "application/json"}))
+    assert r.status_code == 422
+
+
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        (intervention(box=((10.0, 0.0), (0.0, 10.0))), "box_deg"),
+        (intervention(p=(12.0, 5.0)), "p_nominal_deg"),
+        (intervention(box=((0.0, 10.0), (0.0, 200.0))), "box_deg"),
+        (intervention(assessment="happiness"), "assessment"),
+        (intervention(box=((0.0, 10.0),)), "box_deg"),
+        ({**intervention(), "parameters": ["knee_left_lower"]}, "box_deg"),
+    ],
+)
+def test_bad_interventions_are_422_naming_the_field(service, body, field):
+    client, keys, _ = service
+    k = keys["clinic-a"]
+    make_patient(client, k, "iv-bad")
+    r = client.post("/patients/iv-bad/interventions", json=body, headers=h(k))
+    assert r.status_code == 422, r.text
+    assert any(field in ".".join(map(str, d["loc"])) for d in r.json()["detail"]), r.json()
+
+
+def test_interventions_and_jobs(service):
+    client, keys, queued = service
+    k = keys["clinic-a"]
+    make_patient(client, k, "job-1")
+    iv = client.post("/patients/job-1/interventions", json=intervention(), headers=h(k))
+    assert iv.status_code == 201
+    iid = iv.json()["id"]
+    assert client.get(f"/patients/job-1/interventions/{iid}", headers=h(k)).json()["box_deg"] == [[0, 10], [0, 10]]
+    assert len(client.get("/patients/job-1/interventions", headers=h(k)).json()) == 1
+    r = client.post("/jobs", json={"type": "worst_case", "patient_id": "job-1", "intervention_id": iid},
+                    headers=h(k))
+    assert r.status_code == 202 and r.headers["location"] == f"/jobs/{r.json()['id']}"
+    job = r.json()
+    assert job["state"] == "queued" and queued[-1] == job["id"]
+    assert client.get(f"/jobs/{job['id']}", headers=h(k)).json()["state"] == "queued"
+    assert job["id"] in [j["id"] for j in client.get("/jobs", headers=h(k)).json()]
+    assert client.get(f"/jobs/{job['id']}/result", headers=h(k)).status_code == 409
+    # A worst case needs an intervention.
+    r = client.post("/jobs", json={"type": "worst_case", "patient_id": "job-1"}, headers=h(k))
+    assert r.status_code == 422 and "intervention_id" in r.text
+    assert client.post("/jobs", json={"type": "levitate", "patient_id": "job-1"}, headers=h(k)).status_code == 422
+    # Cancelling a queued job cancels it at once; deleting a patient with an active job is refused.
+    r2 = client.post("/jobs", json={"type": "preop", "patient_id": "job-1"}, headers=h(k)).json()
+    assert client.delete("/patients/job-1", headers=h(k)).status_code == 409
+    assert client.delete(f"/jobs/{r2['id']}", headers=h(k)).json()["state"] == "cancelled"
+    assert client.delete(f"/jobs/{job['id']}", headers=h(k)).json()["state"] == "cancelled"
+    assert client.delete(f"/patients/job-1/interventions/{iid}", headers=h(k)).status_code == 204
+
+
+def test_idempotency_key(service):
+    client, keys, queued = service
+    k = keys["clinic-a"]
+    make_patient(client, k, "idem")
+    body = {"type": "preop", "patient_id": "idem"}
+    a = client.post("/jobs", json=body, headers=h(k, **{"Idempotency-Key": "abc-1"}))
+    b = client.post("/jobs", json=body, headers=h(k, **{"Idempotency-Key": "abc-1"}))
+    assert a.status_code == b.status_code == 202 and a.json()["id"] == b.json()["id"]
+    assert queued.count(a.json()["id"]) == 1
+    c = client.post("/jobs", json={**body, "options": {"steps": 3}}, headers=h(k, **{"Idempotency-Key": "abc-1"}))
+    assert c.status_code == 422 and "Idempotency-Key" in c.text
+    # The same key in another clinic is another job.
+    make_patient(client, keys["clinic-b"], "idem")
+    d = client.post("/jobs", json=body, headers=h(keys["clinic-b"], **{"Idempotency-Key": "abc-1"}))
+    assert d.status_code == 202 and d.json()["id"] != a.json()["id"]
+
+
+def test_another_clinics_data_is_404(service):
+    client, keys, _ = service
+    a, b = keys["clinic-a"], keys["clinic-b"]
+    make_patient(client, a, "secret-1")
+    iid = client.post("/patients/secret-1/interventions", json=intervention(), headers=h(a)).json()["id"]
+    jid = client.post("/jobs", json={"type": "preop", "patient_id": "secret-1"}, headers=h(a)).json()["id"]
+    for method, path in [("get", "/patients/secret-1"), ("put", "/patients/secret-1"),
+                         ("delete", "/patients/secret-1"), ("get", "/patients/secret-1/interventions"),
+                         ("get", f"/patients/secret-1/interventions/{iid}"), ("get", f"/jobs/{jid}"),
+                         ("delete", f"/jobs/{jid}"), ("get", f"/jobs/{jid}/result"),
+                         ("get", f"/jobs/{jid}/solutions"), ("get", f"/jobs/{jid}/solutions/1"),
+                         ("get", f"/jobs/{jid}/solutions/1.csv")]:
+        kw = {"json": {"model": thesis_model()}} if method == "put" else {}
+        r = getattr(client, method)(path, headers=h(b), **kw)
+        assert r.status_code == 404, (method, path, r.status_code)
+    assert "secret-1" not in [p["id"] for p in client.get("/patients", headers=h(b)).json()]
+    assert jid not in [j["id"] for j in client.get("/jobs", headers=h(b)).json()]
+    r = client.post("/jobs", json={"type": "predict", "patient_id": "secret-1", "intervention_id": iid},
+                    headers=h(b))
+    assert r.status_code == 404
+    assert client.get(f"/jobs/{jid}", headers=h(a)).status_code == 200
