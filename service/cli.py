@@ -16,7 +16,9 @@ from typing import Any
 
 from solver import cli as solver_cli
 
-SERVICE_COMMANDS = ("serve", "create-key", "demo")
+SERVICE_COMMANDS = ("serve", "create-key", "demo", "migrate")
+GRACE_S = 10.0
+"""How long a stopping worker may finish its solve before it is killed (the job then resumes)."""
 
 
 def _data_dir(arg: str | None) -> Path:
@@ -52,7 +54,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     from .app import create_app
     from .settings import Settings
-    from .storage import migrate
+    from .storage import migrate, unfinished_jobs
 
     data_dir = _data_dir(args.data_dir)
     url = _db_url(data_dir)
@@ -80,14 +82,19 @@ def cmd_serve(args: argparse.Namespace) -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, stop)
+    app = create_app(settings)
+    # Jobs left queued or running when the service last stopped (or died) run again: the
+    # runner resumes them from the stored solutions, and a finished job is never rerun.
+    for job_id in unfinished_jobs(url):
+        app.state.enqueue(job_id)
     try:
-        uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="warning")
+        uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
     except KeyboardInterrupt:
         pass
     finally:
-        worker.terminate()
+        worker.terminate()  # warm shutdown: the running solve gets GRACE_S to finish
         try:
-            worker.wait(30)
+            worker.wait(GRACE_S)
         except subprocess.TimeoutExpired:
             worker.kill()
             worker.wait()
@@ -102,6 +109,13 @@ def cmd_create_key(args: argparse.Namespace) -> int:
     url = _db_url(_data_dir(args.data_dir))
     migrate(url)
     print(create_key(url, args.tenant))
+    return 0
+
+
+def cmd_migrate(args: argparse.Namespace) -> int:
+    from .storage import migrate
+
+    migrate(_db_url(_data_dir(args.data_dir)))
     return 0
 
 
@@ -124,6 +138,9 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("tenant")
     k.add_argument("--data-dir")
     k.set_defaults(func=cmd_create_key)
+    g = sub.add_parser("migrate", help="alembic upgrade head on DATABASE_URL (or the data dir's SQLite)")
+    g.add_argument("--data-dir")
+    g.set_defaults(func=cmd_migrate)
     d = sub.add_parser("demo", help="register the thesis patient and run its worst-case analysis")
     d.add_argument("--url", default="http://127.0.0.1:8000")
     d.add_argument("--key", help="API key (default: GAITPLAN_API_KEY or the data dir's key)")

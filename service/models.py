@@ -97,4 +97,4 @@ class JobSolution(Base):
     job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
     solution_id: Mapped[int] = mapped_column(ForeignKey("solutions.id"), primary_key=True)
     role: Mapped[str] = mapped_column(String(32), primary_key=True)
-    """preop, nominal, worst, best, evaluation, sweep, homotopy."""
+    """preop, nominal, worst, best, or solve (every converged lower-level solve of the job)."""

@@ -165,3 +165,9 @@ def set_state(url: str, job_id: str, **fields: Any) -> None:
             setattr(job, k, finite(v) if k in ("progress", "result") else v)
         if fields.get("state") in ("succeeded", "failed", "cancelled"):
             job.finished_at = now()
+
+
+def unfinished_jobs(url: str) -> list[str]:
+    """Jobs that are queued or running, oldest first."""
+    with session_scope(url) as s:
+        return list(s.scalars(select(Job.id).where(Job.state.in_(("queued", "running"))).order_by(Job.created_at)))

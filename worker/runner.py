@@ -66,7 +66,7 @@ class JobContext:
         if event.get("stage") != "bobyqa" and self.is_cancelled():
             raise JobCancelled
 
-    def keep(self, sol: GaitSolution, role: str = "evaluation") -> None:
+    def keep(self, sol: GaitSolution, role: str = "solve") -> None:
         if not sol.success:
             return
         with session_scope(self.url) as s:
@@ -90,6 +90,7 @@ def run_job(job_id: str, settings: Settings | None = None) -> None:
         job.started_at = job.started_at or now()
         resumed = job.attempts > 1
         job.progress = {"message": "resumed after a worker was lost" if resumed else "starting"}
+        s.flush()
         s.expunge(job)
     ctx = JobContext(settings, job)
     try:

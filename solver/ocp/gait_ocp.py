@@ -26,7 +26,7 @@ from .solution import GaitSolution, PhaseTrajectory
 
 BOUNDS_NOT_IN_GRAPH = ("x_end_m", "angle_bound_rad", "velocity_bound")
 """Gait settings that only enter lbx/lbg, not the compiled graph."""
-NEAR_STEP = math.radians(2.0)
+NEAR_STEP = math.radians(1.0)
 """Largest change of p (any component) for which a warm start uses the fast option set."""
 
 
@@ -142,8 +142,9 @@ class GaitOCP:
                 "ipopt.warm_start_mult_bound_push": 1e-6,
                 "ipopt.warm_start_slack_bound_push": 1e-6,
             },
-            # Within NEAR_STEP: 4–5 iterations on 1° steps (monotone: 7), 7–10 on 2° steps
-            # (monotone: 12–18), to the same solutions.
+            # Within NEAR_STEP: 4–5 iterations on 1° steps (monotone: 7). On 2° steps it took 7–10
+            # (monotone 12–18) but once landed on another local solution (φ 0.2749 instead of
+            # 0.2643 at (3°, 5°)), so it is kept to 1°.
             "warm_near": {
                 **base,
                 "ipopt.mu_strategy": "adaptive",

@@ -1,0 +1,171 @@
+"""The service end to end: FastAPI + a real Celery worker (prefork) on the machine's Redis + SQLite.
+
+Real IPOPT solves in the worker; polling until the job is done; the cache on a repeated
+analysis; a solve that fails; cancellation of a running job; a worker process killed mid-job.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import redis
+from fastapi.testclient import TestClient
+
+from service.app import create_app
+from service.settings import Settings
+from service.storage import create_key, migrate
+
+from .service_helpers import intervention, thesis_model
+
+pytestmark = pytest.mark.slow
+REDIS_URL = os.environ.get("GAITPLAN_TEST_REDIS", "redis://127.0.0.1:6379/15")
+
+
+def start_worker(env: dict[str, str]) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker", "--pool=prefork", "--concurrency=1",
+         "-Q", "gaitplan", "--loglevel=WARNING", "-n", f"test-{os.getpid()}-{time.time_ns()}@%h"],
+        env=env,
+    )
+
+
+def stop_worker(w: subprocess.Popen) -> None:
+    w.terminate()
+    try:
+        w.wait(30)
+    except subprocess.TimeoutExpired:
+        w.kill()
+        w.wait()
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    redis.Redis.from_url(REDIS_URL).flushdb()
+    url = f"sqlite:///{tmp_path_factory.mktemp('db') / 'gaitplan.db'}"
+    migrate(url)
+    env = {**os.environ, "DATABASE_URL": url, "REDIS_URL": REDIS_URL, "GAITPLAN_PROGRESS_INTERVAL_S": "0.2"}
+    workers = {"w": start_worker(env)}
+    app = create_app(Settings(DATABASE_URL=url, REDIS_URL=REDIS_URL))
+    key = create_key(url, "clinic-a")
+    with TestClient(app) as client:
+        client.headers["Authorization"] = f"Bearer {key}"
+        yield client, workers, env
+    stop_worker(workers["w"])
+
+
+def wait(client, job_id, timeout=900.0, until=("succeeded", "failed", "cancelled")):
+    t0 = time.time()
+    seen = []
+    while time.time() - t0 < timeout:
+        j = client.get(f"/jobs/{job_id}").json()
+        seen.append(j["progress"].get("message"))
+        if j["state"] in until:
+            return j, seen
+        time.sleep(0.3)
+    raise AssertionError(f"job {job_id} still {j['state']} after {timeout} s: {j}")
+
+
+def setup_patient(client, pid, model=None, iv=None):
+    assert client.post("/patients", json={"id": pid, "model": model or thesis_model()}).status_code == 201
+    if iv is None:
+        return None
+    r = client.post(f"/patients/{pid}/interventions", json=iv)
+    assert r.status_code == 201, r.text
+    return r.json()["id"]
+
+
+def test_preop_job_runs_on_the_worker(live):
+    client, _, _ = live
+    setup_patient(client, "w-preop")
+    r = client.post("/jobs", json={"type": "preop", "patient_id": "w-preop"})
+    assert r.status_code == 202
+    job, seen = wait(client, r.json()["id"])
+    assert job["state"] == "succeeded", job
+    assert any(m and "pre-operative" in m for m in seen)
+    res = client.get(f"/jobs/{job['id']}/result").json()
+    assert res["status"] == "success" and res["objective"] == pytest.approx(0.5132, rel=0.01)
+    assert res["checks"]["all_passed"]
+    sols = client.get(f"/jobs/{job['id']}/solutions").json()
+    pre = [s for s in sols if s["role"] == "preop"]
+    assert len(pre) == 1 and {s["id"] for s in sols} == {pre[0]["id"]}
+    full = client.get(pre[0]["links"]["json"]).json()
+    assert full["status"] == "success" and len(full["phases"]) == 2
+    csv = client.get(pre[0]["links"]["csv"])
+    assert csv.headers["content-type"].startswith("text/csv")
+    lines = csv.text.strip().splitlines()
+    assert lines[0].startswith("time_s,phase,stance,x_p") and len(lines) == 1 + 22
+
+
+def test_worst_case_then_the_cache(live):
+    client, _, _ = live
+    iid = setup_patient(client, "w-wc", iv=intervention(p=(19.5, 19.5), box=((19.0, 20.0), (19.0, 20.0))))
+    body = {"type": "worst_case", "patient_id": "w-wc", "intervention_id": iid}
+    first, seen = wait(client, client.post("/jobs", json=body).json()["id"])
+    assert first["state"] == "succeeded", first
+    assert any(m and "BOBYQA evaluation" in m for m in seen)
+    a = client.get(f"/jobs/{first['id']}/result").json()
+    # The worst point of [19°, 20°]² is p_pre itself: the worst outcome is today's gait.
+    assert a["p_worst_deg"] == pytest.approx([20.0, 20.0], abs=0.05)
+    assert a["phi_worst"] == pytest.approx(a["phi_preop"], rel=1e-5)
+    assert a["verdict"] == "not recommended" and a["lower_level_solves"] > 5
+    roles = {s["role"] for s in client.get(f"/jobs/{first['id']}/solutions").json()}
+    assert {"preop", "nominal", "worst", "solve"} <= roles
+    second, _ = wait(client, client.post("/jobs", json=body).json()["id"])
+    b = client.get(f"/jobs/{second['id']}/result").json()
+    assert b["p_worst_deg"] == a["p_worst_deg"] and b["phi_worst"] == pytest.approx(a["phi_worst"], rel=1e-9)
+    assert b["lower_level_solves"] == 0 and b["cache_hits"] >= a["upper_level_evaluations"]
+
+
+def test_a_failing_solve_is_a_failed_job_with_ipopts_reason(live):
+    client, _, _ = live
+    m = thesis_model()
+    # A 5° knee range is narrower than (7.19) allows at t = 0 (2 · ln(10)/30 rad ≈ 8.8°).
+    for knee in ("knee_left", "knee_right"):
+        m["joints"][knee]["lower_deg"] = 115.0
+    setup_patient(client, "w-fail", model=m)
+    job, _ = wait(client, client.post("/jobs", json={"type": "preop", "patient_id": "w-fail"}).json()["id"])
+    assert job["state"] == "failed"
+    assert "Infeasible_Problem_Detected" in job["error"], job["error"]
+    assert client.get(f"/jobs/{job['id']}/result").status_code == 409
+
+
+def test_cancel_a_running_job(live):
+    client, _, _ = live
+    iid = setup_patient(client, "w-cancel", iv=intervention())
+    body = {"type": "worst_case", "patient_id": "w-cancel", "intervention_id": iid}
+    jid = client.post("/jobs", json=body).json()["id"]
+    wait(client, jid, until=("running",))
+    time.sleep(2.0)
+    assert client.delete(f"/jobs/{jid}").status_code == 202
+    job, _ = wait(client, jid, timeout=120)
+    assert job["state"] == "cancelled"
+
+
+def test_a_killed_worker_process_loses_nothing(live):
+    client, workers, env = live
+    m = thesis_model()
+    for knee in ("knee_left", "knee_right"):
+        m["joints"][knee]["lower_deg"] = 25.0  # a p_pre nobody has solved: a cold solve of ~10 s
+    setup_patient(client, "w-kill", model=m)
+    jid = client.post("/jobs", json={"type": "preop", "patient_id": "w-kill"}).json()["id"]
+    t0 = time.time()
+    while "solving the pre-operative" not in (client.get(f"/jobs/{jid}").json()["progress"].get("message") or ""):
+        assert time.time() - t0 < 120
+        time.sleep(0.2)
+    time.sleep(1.0)
+    assert client.get(f"/jobs/{jid}").json()["state"] == "running"
+    children = subprocess.run(["pgrep", "-P", str(workers["w"].pid)], capture_output=True, text=True).stdout.split()
+    assert children, "the prefork pool has a child process"
+    for pid in children:
+        os.kill(int(pid), signal.SIGKILL)  # the solving process dies, as under the OOM killer
+    job, _ = wait(client, jid)
+    assert job["state"] == "succeeded", job
+    assert job["attempts"] == 2
+    res = client.get(f"/jobs/{jid}/result").json()
+    assert res["status"] == "success" and res["p_deg"] == pytest.approx([25.0, 25.0])
+    assert [s["role"] for s in client.get(f"/jobs/{jid}/solutions").json()].count("preop") == 1
