@@ -2,7 +2,9 @@
 
 A real uvicorn server (one process) on a fresh SQLite file (or DATABASE_URL), jobs enqueued to
 the machine's Redis (db 14, flushed; no worker consumes them: the solving happens elsewhere).
-Usage: python benchmarks/api_latency.py [--clients 50] [--requests 20]
+Usage: python benchmarks/api_latency.py [--clients 50] [--requests 20] [--interval S]
+With --interval 0 the clients fire back to back (the server's saturation: latency is then
+queueing, Little's law); --interval 1 is 50 clients polling about once a second.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import argparse
 import asyncio
 import json
 import os
+import random
 import statistics
 import subprocess
 import sys
@@ -34,28 +37,60 @@ def pct(xs: list[float], q: float) -> float:
     return xs[min(len(xs) - 1, int(round(q * (len(xs) - 1))))]
 
 
-async def client_loop(c: httpx.AsyncClient, n: int, post: list[float], get: list[float]) -> None:
+class Conn:
+    """A minimal keep-alive HTTP/1.1 client: httpx's async client used more CPU than the server."""
+
+    def __init__(self, port: int, key: str) -> None:
+        self.port, self.auth = port, f"Authorization: Bearer {key}\r\n"
+
+    async def open(self) -> None:
+        self.r, self.w = await asyncio.open_connection("127.0.0.1", self.port)
+
+    async def request(self, method: str, path: str, body: bytes = b"") -> tuple[int, dict[str, str], bytes]:
+        head = (f"{method} {path} HTTP/1.1\r\nHost: 127.0.0.1\r\n{self.auth}"
+                f"Content-Type: application/json\r\nContent-Length: {len(body)}\r\n\r\n")
+        self.w.write(head.encode() + body)
+        await self.w.drain()
+        status_line = await self.r.readline()
+        headers: dict[str, str] = {}
+        while (line := await self.r.readline()) not in (b"\r\n", b""):
+            k, v = line.decode().split(":", 1)
+            headers[k.strip().lower()] = v.strip()
+        data = await self.r.readexactly(int(headers.get("content-length", 0)))
+        return int(status_line.split()[1]), headers, data
+
+
+async def client_loop(port: int, key: str, n: int, post: list[float], get: list[float], interval: float) -> None:
+    c = Conn(port, key)
+    await c.open()
+    if interval:
+        await asyncio.sleep(interval * random.random())  # polling clients do not start in step
+    body = json.dumps({"type": "preop", "patient_id": "bench"}).encode()
     for _ in range(n):
         t = time.perf_counter()
-        r = await c.post("/jobs", json={"type": "preop", "patient_id": "bench"})
+        code, headers, data = await c.request("POST", "/jobs", body)
         post.append(time.perf_counter() - t)
-        assert r.status_code == 202, r.text
+        assert code == 202, data
         t = time.perf_counter()
-        r = await c.get(r.headers["location"])
+        code, _, data = await c.request("GET", headers["location"])
         get.append(time.perf_counter() - t)
-        assert r.status_code == 200
+        assert code == 200, data
+        if interval:
+            await asyncio.sleep(interval * (0.5 + random.random()))
+    c.w.close()
 
 
-async def run(base: str, key: str, clients: int, requests: int) -> tuple[list[float], list[float], float]:
+async def run(port: int, key: str, clients: int, requests: int,
+              interval: float) -> tuple[list[float], list[float], float]:
     post: list[float] = []
     get: list[float] = []
-    limits = httpx.Limits(max_connections=clients)
-    async with httpx.AsyncClient(base_url=base, headers={"Authorization": f"Bearer {key}"}, limits=limits,
-                                 timeout=60) as c:
-        await c.post("/patients", json={"id": "bench", "model": thesis_patient().to_dict()})
-        t = time.perf_counter()
-        await asyncio.gather(*(client_loop(c, requests, post, get) for _ in range(clients)))
-        return post, get, time.perf_counter() - t
+    c = Conn(port, key)
+    await c.open()
+    await c.request("POST", "/patients", json.dumps({"id": "bench", "model": thesis_patient().to_dict()}).encode())
+    c.w.close()
+    t = time.perf_counter()
+    await asyncio.gather(*(client_loop(port, key, requests, post, get, interval) for _ in range(clients)))
+    return post, get, time.perf_counter() - t
 
 
 def main() -> None:
@@ -63,6 +98,8 @@ def main() -> None:
     ap.add_argument("--clients", type=int, default=50)
     ap.add_argument("--requests", type=int, default=20, help="POST+GET pairs per client")
     ap.add_argument("--port", type=int, default=8799)
+    ap.add_argument("--interval", type=float, default=0.0,
+                    help="mean pause of each client between its POST+GET pairs (0: back to back)")
     a = ap.parse_args()
     redis.Redis.from_url(REDIS_URL).flushdb()
     with tempfile.TemporaryDirectory() as d:
@@ -80,14 +117,14 @@ def main() -> None:
                         break
                 except httpx.HTTPError:
                     time.sleep(0.1)
-            post, get, wall = asyncio.run(run(base, key, a.clients, a.requests))
+            post, get, wall = asyncio.run(run(a.port, key, a.clients, a.requests, a.interval))
         finally:
             srv.terminate()
             srv.wait()
     redis.Redis.from_url(REDIS_URL).flushdb()
     ms = lambda v: round(1000 * v, 2)  # noqa: E731
     print(json.dumps({
-        "cpu_count": os.cpu_count(), "clients": a.clients, "requests": len(post) + len(get),
+        "cpu_count": os.cpu_count(), "clients": a.clients, "interval_s": a.interval, "requests": len(post) + len(get),
         "database": url.split(":")[0], "wall_s": round(wall, 2),
         "throughput_rps": round((len(post) + len(get)) / wall, 1),
         "post_jobs_median_ms": ms(statistics.median(post)), "post_jobs_p99_ms": ms(pct(post, 0.99)),

@@ -14,6 +14,8 @@ import time
 import traceback
 from typing import Any
 
+from celery.exceptions import SoftTimeLimitExceeded
+
 from service.models import Job, now
 from service.settings import Settings, get_settings
 from service.storage import cached_solutions, finite, link, session_scope, set_state, store_solution
@@ -26,6 +28,8 @@ from solver.ocp.gait_ocp import GaitOCP
 from solver.ocp.solution import GaitSolution
 
 log = logging.getLogger("gaitplan.worker")
+MAX_ATTEMPTS = 3
+"""A job whose worker dies this often (say, killed for memory each time) fails instead of looping."""
 _OCPS: dict[str, GaitOCP] = {}
 """One OCP per patient model in this process (built from the compiled cache on disk)."""
 
@@ -86,6 +90,10 @@ def run_job(job_id: str, settings: Settings | None = None) -> None:
         if job.cancel_requested:
             job.state, job.finished_at = "cancelled", now()
             return
+        if job.attempts >= MAX_ATTEMPTS:
+            job.state, job.finished_at = "failed", now()
+            job.error = f"the worker running this job was lost {job.attempts} times; not retried again"
+            return
         job.state, job.attempts = "running", job.attempts + 1
         job.started_at = job.started_at or now()
         resumed = job.attempts > 1
@@ -100,6 +108,9 @@ def run_job(job_id: str, settings: Settings | None = None) -> None:
         return
     except ValueError as e:
         set_state(url, job_id, state="failed", error=str(e))
+        return
+    except SoftTimeLimitExceeded:
+        set_state(url, job_id, state="failed", error=f"the job ran longer than {settings.max_job_s} s")
         return
     except Exception as e:  # never a lost job: the reason goes into the row
         log.exception("job %s crashed", job_id)

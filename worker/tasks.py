@@ -4,9 +4,15 @@ from __future__ import annotations
 
 from celery import shared_task
 
+from service.settings import get_settings
+
 from .runner import run_job
 
+MAX_JOB_S = get_settings().max_job_s
 
-@shared_task(name="gaitplan.run_job", acks_late=True, reject_on_worker_lost=True)
+
+@shared_task(name="gaitplan.run_job", acks_late=True, reject_on_worker_lost=True,
+             soft_time_limit=MAX_JOB_S, time_limit=MAX_JOB_S + 60)
 def run_job_task(job_id: str) -> None:
+    """Soft limit: the job fails with the reason; the broker's visibility timeout is longer."""
     run_job(job_id)

@@ -21,7 +21,7 @@ from .compiled_cache import jit_scratch, load_or_build, structure_key
 from .gait_constraints import SWING_Y, XP, Constraints, add_gait_constraints, state_bounds
 from .initial_guess import kinematic_guess
 from .layout import Layout
-from .physics_checks import check_solution
+from .physics_checks import CheckTolerances, check_solution, dense_integrators
 from .solution import GaitSolution, PhaseTrajectory
 
 BOUNDS_NOT_IN_GRAPH = ("x_end_m", "angle_bound_rad", "velocity_bound")
@@ -91,6 +91,7 @@ class GaitOCP:
             for ode, s, sw in zip(odes, STANCE, swing, strict=True)
         ]
         J, effort, xend = add_gait_constraints(c, m, self.dyn, self._F, X, U, H, b, N)
+        self._dense = dense_integrators(self.dyn, odes, N, o.substeps, CheckTolerances().samples_per_interval)
 
         # Simple bounds: (7.29), (7.30), (7.32b), (7.32c), (7.18a).
         lbw = np.full(L.size, -np.inf)
@@ -258,7 +259,8 @@ class GaitOCP:
         wall = time.perf_counter() - t0
         sol = self._solution(p, b, res, stats, wall)
         if np.all(np.isfinite(sol.w)):
-            sol.checks = check_solution(self.dyn, sol, self.model.gait.friction, self.options.substeps)
+            sol.checks = check_solution(self.dyn, sol, self.model.gait.friction, self.options.substeps,
+                                        integrators=self._dense)
             if sol.success and not sol.checks["all_passed"]:
                 failed = [k for k, v in sol.checks.items() if v is False]
                 sol.status = "failed"

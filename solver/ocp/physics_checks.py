@@ -8,9 +8,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
-from ..dynamics.multibody import NQ, WalkerDynamics
+from ..dynamics.multibody import NQ, NX, WalkerDynamics
+from ..transcription.multiple_shooting import rk4_interval
 from .solution import GaitSolution
 
 FEET_Y = (1, 3)
@@ -26,41 +28,40 @@ class CheckTolerances:
     samples_per_interval: int = 8
 
 
-def dense_states(dyn: WalkerDynamics, sol: GaitSolution, substeps: int, samples: int) -> list[np.ndarray]:
+def dense_integrators(dyn: WalkerDynamics, odes: list[ca.Function], n: int, substeps: int,
+                      samples: int) -> list[ca.Function]:
+    """Per phase, RK4 with ``samples × substeps`` steps per interval that returns the state at
+    every ``substeps``-th step, mapped over the n intervals: one call per phase."""
+    xs = ca.SX.sym("x", NX)
+    ident = ca.Function("state", [xs], [xs])
+    return [rk4_interval(ode, samples * substeps, f"dense_{j}", ident).map(n) for j, ode in enumerate(odes)]
+
+
+def dense_states(dyn: WalkerDynamics, sol: GaitSolution, substeps: int, samples: int,
+                 integrators: list[ca.Function] | None = None) -> list[np.ndarray]:
     """States re-integrated by RK4 at ``samples`` points inside each shooting interval
     (all intervals of a phase at once, from their own nodes)."""
-    out = []
     b = np.asarray(sol.bounds)
+    n = len(sol.phases[0].t) - 1
+    integrators = integrators or dense_integrators(dyn, [ph.ode for ph in dyn.phases], n, substeps, samples)
+    out = []
     for j, ph in enumerate(sol.phases):
         t, X, U = np.asarray(ph.t), np.asarray(ph.x), np.asarray(ph.u)
-        n = len(t) - 1
-        ode = dyn.phases[j].ode.map(n)
-        steps = samples * substeps
-        h = np.diff(t) / steps
-        du = (U[1:] - U[:-1]).T / steps
-        u0 = U[:-1].T
-        x = X[:-1].T.copy()
-        rows = []
-        for s in range(steps):
-            k1 = np.asarray(ode(x, u0 + du * s, b))
-            k2 = np.asarray(ode(x + h / 2 * k1, u0 + du * (s + 0.5), b))
-            k3 = np.asarray(ode(x + h / 2 * k2, u0 + du * (s + 0.5), b))
-            k4 = np.asarray(ode(x + h * k3, u0 + du * (s + 1), b))
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            if (s + 1) % substeps == 0:
-                rows.append(x.T.copy())
-        out.append(np.vstack(rows))
+        _, obs = integrators[j](X[:-1].T, U[:-1].T, U[1:].T, np.diff(t)[None, :], b)
+        obs = np.asarray(obs).reshape(NX, len(t) - 1, samples * substeps)
+        out.append(obs[:, :, substeps - 1::substeps].reshape(NX, -1).T)
     return out
 
 
 def check_solution(
     dyn: WalkerDynamics, sol: GaitSolution, friction: float, substeps: int,
-    tol: CheckTolerances | None = None,
+    tol: CheckTolerances | None = None, integrators: list[ca.Function] | None = None,
 ) -> dict[str, object]:
-    """Evaluate every physical condition; returns measured values and a pass flag each."""
+    """Evaluate every physical condition; returns measured values and a pass flag each.
+    ``integrators``: ``dense_integrators`` built once (with compiled odes), else built here."""
     tol = tol or CheckTolerances()
     feet_map = dyn.feet
-    dense = dense_states(dyn, sol, substeps, tol.samples_per_interval)
+    dense = dense_states(dyn, sol, substeps, tol.samples_per_interval, integrators)
     min_y = np.inf
     for j, ph in enumerate(sol.phases):
         pts = np.vstack([np.asarray(ph.x), dense[j]])
