@@ -154,7 +154,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if not argv or argv[0] not in SERVICE_COMMANDS:
+    if not argv or argv[0] in ("-h", "--help"):
+        build_parser().print_help()
+        print("\nsolver commands (gaitplan COMMAND --help for each):")
+        solver_cli.build_parser().print_help()
+        return 0 if argv else 2
+    if argv[0] not in SERVICE_COMMANDS:
         return solver_cli.main(argv)
     args = build_parser().parse_args(argv)
     try:

@@ -98,3 +98,16 @@ class JobSolution(Base):
     solution_id: Mapped[int] = mapped_column(ForeignKey("solutions.id"), primary_key=True)
     role: Mapped[str] = mapped_column(String(32), primary_key=True)
     """preop, nominal, worst, best, or solve (every converged lower-level solve of the job)."""
+
+
+class JobPart(Base):
+    """One piece of a job that fans out over workers (a sweep's share of the grid)."""
+
+    __tablename__ = "job_parts"
+    job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
+    part: Mapped[int] = mapped_column(Integer, primary_key=True)
+    parts: Mapped[int] = mapped_column(Integer)
+    state: Mapped[str] = mapped_column(String(16), default="queued")
+    result: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    finished_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)

@@ -53,3 +53,29 @@ def test_solve_json():
     out = json.loads(r.stdout)
     assert out["status"] == "success" and out["p_deg"] == [20.0, 20.0]
     assert abs(out["objective"] - 0.5314) / 0.5314 < 0.04
+
+
+def test_rocket_car_json():
+    r = run("rocket-car", "--lower", "2.7", "--upper", "3.3", "--approach", "classical", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["feasible"] is True and abs(out["T"] - out["T_closed_form"]) < 0.02 and out["p_worst"] == 3.3
+    r = run("rocket-car", "--lower", "0", "--upper", "9", "--approach", "classical", "--json")
+    out = json.loads(r.stdout)
+    assert r.returncode == 0 and out["feasible"] is False and out["T"] is None
+    r = run("rocket-car", "--lower", "5", "--upper", "1", "--json")
+    assert r.returncode == 2 and "lower" in r.stderr
+
+
+def test_gaitplan_entry_point_has_service_and_solver_commands():
+    r = subprocess.run([sys.executable, "-m", "service.cli", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "worst-case" in r.stdout and "serve" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "service.cli", "serve", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "--data-dir" in r.stdout
+
+
+def test_create_key_prints_only_the_key(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "service.cli", "create-key", "clinic-x", "--data-dir", str(tmp_path)],
+                       capture_output=True, text=True, env={**__import__("os").environ, "DATABASE_URL": ""})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.count("\n") == 1 and r.stdout.startswith("gp_")

@@ -121,6 +121,41 @@ def test_worst_case_then_the_cache(live):
     assert b["lower_level_solves"] == 0 and b["cache_hits"] >= a["upper_level_evaluations"]
 
 
+def test_a_sweep_fans_out_in_parts(live):
+    client, _, _ = live
+    runs = {}
+    for parts in (2, 1):
+        # Two solution families (a knee upper bound 0.1° apart, whose passive force is ~e^-33 here),
+        # so the second sweep is computed afresh and not answered from the first one's cache.
+        m = thesis_model()
+        for knee in ("knee_left", "knee_right"):
+            m["joints"][knee]["upper_deg"] -= 0.1 * (parts - 1)
+        iid = setup_patient(client, f"w-sweep-{parts}", model=m,
+                            iv=intervention(p=(19.5, 19.5), box=((19.0, 20.0), (19.0, 20.0))))
+        body = {"type": "sweep", "patient_id": f"w-sweep-{parts}", "intervention_id": iid,
+                "options": {"points_per_axis": 3, "parts": parts}}
+        job, _ = wait(client, client.post("/jobs", json=body).json()["id"])
+        assert job["state"] == "succeeded", job
+        runs[parts] = client.get(f"/jobs/{job['id']}/result").json()
+    two, one = runs[2], runs[1]
+    assert two["parts"] == 2 and len(two["points"]) == len(one["points"]) == 9
+    assert [q["p"] for q in two["points"]] == pytest.approx([q["p"] for q in one["points"]])
+    assert [q["value"] for q in two["points"]] == pytest.approx([q["value"] for q in one["points"]], rel=1e-5)
+    assert two["worst"]["p"] == pytest.approx([20.0, 20.0])
+
+
+def test_a_multi_start_worst_case_fans_out(live):
+    client, _, _ = live
+    iid = setup_patient(client, "w-ms", iv=intervention(p=(19.5, 19.5), box=((19.0, 20.0), (19.0, 20.0))))
+    body = {"type": "worst_case", "patient_id": "w-ms", "intervention_id": iid, "options": {"starts": 2}}
+    job, _ = wait(client, client.post("/jobs", json=body).json()["id"])
+    assert job["state"] == "succeeded", job
+    r = client.get(f"/jobs/{job['id']}/result").json()
+    assert r["parts"] == 2 and len(r["starts"]) == 2 and r["starts_agree"] is True
+    assert [st["start_deg"] for st in r["starts"]] == [[19.5, 19.5], [19.0, 19.0]]
+    assert r["p_worst_deg"] == pytest.approx([20.0, 20.0], abs=0.05)
+
+
 def test_a_failing_solve_is_a_failed_job_with_ipopts_reason(live):
     client, _, _ = live
     m = thesis_model()

@@ -21,11 +21,14 @@ from service.settings import Settings, get_settings
 from service.storage import cached_solutions, finite, link, session_scope, set_state, store_solution
 from solver.bilevel.box import Box
 from solver.bilevel.classical import classical
+from solver.bilevel.training import start_points
 from solver.bilevel.worst_case import analyse, at, gait_sweep, reach_nominal, usable
 from solver.homotopy.patient_gait import solve_preop
 from solver.model.patient import PatientModel
 from solver.ocp.gait_ocp import GaitOCP
 from solver.ocp.solution import GaitSolution
+
+from .fanout import EnqueuePart, start_parts
 
 log = logging.getLogger("gaitplan.worker")
 MAX_ATTEMPTS = 3
@@ -55,7 +58,7 @@ class JobContext:
         self.job_id, self.tenant = job.id, job.tenant_id
         self.last_write = 0.0
         self.t0 = time.perf_counter()
-        self.stored: set[str] = set()
+        self.enqueue_part: EnqueuePart | None = None
 
     def is_cancelled(self) -> bool:
         with session_scope(self.url) as s:
@@ -77,7 +80,8 @@ class JobContext:
             link(s, self.job_id, store_solution(s, self.tenant, sol), role)
 
 
-def run_job(job_id: str, settings: Settings | None = None) -> None:
+def run_job(job_id: str, settings: Settings | None = None, enqueue_part: EnqueuePart | None = None) -> None:
+    """Run the job; a sweep with ``options.parts`` > 1 fans out through ``enqueue_part``."""
     settings = settings or get_settings()
     url = settings.db_url()
     with session_scope(url) as s:
@@ -101,6 +105,7 @@ def run_job(job_id: str, settings: Settings | None = None) -> None:
         s.flush()
         s.expunge(job)
     ctx = JobContext(settings, job)
+    ctx.enqueue_part = enqueue_part
     try:
         result = _run(job, ctx)
     except JobCancelled:
@@ -115,6 +120,9 @@ def run_job(job_id: str, settings: Settings | None = None) -> None:
     except Exception as e:  # never a lost job: the reason goes into the row
         log.exception("job %s crashed", job_id)
         set_state(url, job_id, state="failed", error=f"internal error: {e!r}; {traceback.format_exc(limit=3)}")
+        return
+    if result.get("_fanned_out"):
+        set_state(url, job_id, progress={"message": f"sweep split into {result['_fanned_out']} parts over the workers"})
         return
     result["attempts"] = job.attempts
     ok = result.get("status") == "success"
@@ -167,6 +175,16 @@ def _dispatch(kind: str, req: dict[str, Any], ocp: GaitOCP, preop: GaitSolution,
             hits["n"] += 1
         ctx.keep(pred.nominal, "nominal")
         return pred.summary()
+    if kind in ("worst_case", "best_treatment") and ctx.enqueue_part is not None and opts.get("parallel", True):
+        box = _box(spec)
+        start = box.centre() if kind == "best_treatment" else p_nom
+        pts = start_points(box, start, opts.get("starts", 1))
+        if len(pts) > 1:
+            pred = reach_nominal(ocp, start, preop, stored, ctx.progress)
+            if pred.status != "success":
+                return {"status": "failed", "reason": f"homotopy to the start failed: {pred.reason}"}
+            ctx.keep(pred.nominal, "nominal")
+            return start_parts(ctx.job_id, len(pts), ctx.url, ctx.enqueue_part, [{"start": list(p)} for p in pts])
     if kind in ("worst_case", "best_treatment", "classical"):
         res = analyse(ocp, _box(spec), "best_treatment" if kind == "best_treatment" else "worst_case",
                       None if kind == "best_treatment" else p_nom, spec.get("assessment", "objective"),
@@ -184,6 +202,12 @@ def _dispatch(kind: str, req: dict[str, Any], ocp: GaitOCP, preop: GaitSolution,
         out = res.summary()
         out["cache_hits"] = sum(1 for e in out["evaluations"] if e["route"] == "memory")
         return out
+    if kind == "sweep" and opts.get("parts", 1) > 1 and ctx.enqueue_part is not None:
+        pred = reach_nominal(ocp, p_nom, preop, stored, ctx.progress)
+        if pred.status != "success":
+            return {"status": "failed", "reason": f"homotopy to p_nom failed: {pred.reason}"}
+        ctx.keep(pred.nominal, "nominal")
+        return start_parts(ctx.job_id, opts["parts"], ctx.url, ctx.enqueue_part)
     if kind == "sweep":
         sw = gait_sweep(ocp, _box(spec), opts.get("points_per_axis", 5), p_nom, spec.get("assessment", "objective"),
                         preop=preop, progress=ctx.progress, cancelled=ctx.is_cancelled, known=stored)

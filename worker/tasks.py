@@ -6,6 +6,7 @@ from celery import shared_task
 
 from service.settings import get_settings
 
+from .fanout import run_part
 from .runner import run_job
 
 MAX_JOB_S = get_settings().max_job_s
@@ -15,4 +16,11 @@ MAX_JOB_S = get_settings().max_job_s
              soft_time_limit=MAX_JOB_S, time_limit=MAX_JOB_S + 60)
 def run_job_task(job_id: str) -> None:
     """Soft limit: the job fails with the reason; the broker's visibility timeout is longer."""
-    run_job(job_id)
+    run_job(job_id, enqueue_part=lambda jid, k: run_part_task.delay(jid, k))
+
+
+@shared_task(name="gaitplan.run_part", acks_late=True, reject_on_worker_lost=True,
+             soft_time_limit=MAX_JOB_S, time_limit=MAX_JOB_S + 60)
+def run_part_task(job_id: str, part: int) -> None:
+    """One part of a fanned-out sweep (worker/fanout.py)."""
+    run_part(job_id, part)

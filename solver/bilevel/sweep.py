@@ -60,6 +60,13 @@ class SweepResult:
         }
 
 
+def piece(n: int, k: int, parts: int) -> tuple[int, int]:
+    """[lo, hi) of the k-th of ``parts`` contiguous, nearly equal pieces of range(n)."""
+    if not (isinstance(parts, int) and parts >= 1 and 0 <= k < parts):
+        raise ValueError(f"parts: need 0 ≤ k < parts, got k={k}, parts={parts}")
+    return (n * k) // parts, (n * (k + 1)) // parts
+
+
 def sweep(
     points: SolvedPoints,
     assessment: Assessment,
@@ -67,10 +74,14 @@ def sweep(
     per_axis: int,
     progress: Progress | None = None,
     cancelled: Callable[[], bool] | None = None,
+    part: tuple[int, int] = (0, 1),
 ) -> SweepResult:
-    """Solve the lower level at each grid point of ``box`` (``per_axis`` points per axis)."""
+    """Solve the lower level at each grid point of ``box`` (``per_axis`` points per axis);
+    ``part = (k, K)``: only the k-th of K contiguous pieces of the walk (for K workers)."""
     t0 = time.perf_counter()
     grid = box.grid(per_axis)
+    lo, hi = piece(len(grid), *part)
+    grid = grid[lo:hi]
     out: list[SweepPoint] = []
     failures: list[str] = []
     sols: list[Any] = []

@@ -98,9 +98,18 @@ class _Stop(Exception):
     """Raised inside the NLopt callback to end the search (a lower level that cannot be reached)."""
 
 
-def start_points(box: Box, nominal: tuple[float, ...], starts: int | str) -> list[tuple[float, ...]]:
+Starts = int | str | list[tuple[float, ...]]
+
+
+def start_points(box: Box, nominal: tuple[float, ...], starts: Starts) -> list[tuple[float, ...]]:
     """The starts of the multi-start search: an int k takes the first k of (p_nom, the corners,
-    the centre); 'corners', 'centre' and 'grid:K' name the set; p_nom always comes first."""
+    the centre); 'corners', 'centre' and 'grid:K' name the set; p_nom always comes first. A list
+    gives the points themselves (a worker running one start of a fanned-out search)."""
+    if isinstance(starts, list):
+        pts = [tuple(float(v) for v in p) for p in starts]
+        if not pts or not all(box.contains(p) for p in pts):
+            raise ValueError("starts: explicit start points must be non-empty and lie in the box")
+        return pts
     if isinstance(starts, int) or (isinstance(starts, str) and starts.isdigit()):
         k = int(starts)
         if k < 1:
@@ -212,7 +221,7 @@ def search(
     box: Box,
     nominal: tuple[float, ...],
     maximise: bool = True,
-    starts: int | str = 1,
+    starts: Starts = 1,
     rel_tol: float = DEFAULT_REL_TOL,
     max_evals: int = DEFAULT_MAX_EVALS,
     initial_step: float = DEFAULT_INITIAL_STEP,

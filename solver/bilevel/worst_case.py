@@ -22,7 +22,7 @@ from .assessment import Assessment, assessment_for
 from .box import Box
 from .solved_points import SAME_P, SolvedPoints
 from .sweep import SweepResult, sweep
-from .training import DEFAULT_INITIAL_STEP, DEFAULT_MAX_EVALS, DEFAULT_REL_TOL, MultiStartResult, search
+from .training import DEFAULT_INITIAL_STEP, DEFAULT_MAX_EVALS, DEFAULT_REL_TOL, MultiStartResult, Starts, search
 
 
 def check_box(model: PatientModel, box: Box, field_name: str = "box_deg") -> None:
@@ -125,7 +125,7 @@ def analyse(
     kind: str = "worst_case",
     nominal: tuple[float, ...] | None = None,
     assessment: str = "objective",
-    starts: int | str = 1,
+    starts: Starts = 1,
     preop: GaitSolution | None = None,
     rel_tol: float = DEFAULT_REL_TOL,
     max_evals: int = DEFAULT_MAX_EVALS,
