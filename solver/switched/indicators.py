@@ -1,0 +1,120 @@
+"""Switching indicators of Chapter 5: their minimal values φ, their relaxations and jumps.
+
+For mode vectors b = a^i, c = a^{i+1} ∈ conv(Sⁿ) on adjacent grid intervals (Section 5.4.4):
+
+  φ_omni(b, c) = Σ_{j1≠j2} min(b_j1, c_j2)                 (5.11), from (5.10)
+  φ_inv(b, c)  = ½ Σ_j min(b_j + c_j, 2 − b_j − c_j)       (5.13), from (5.12)
+  φ_subs(b, c) = Σ_j min(c_j, 1 − b_j)                     (5.15), from (5.14)
+
+In the NLP the min is relaxed: θ ≥ β·(first) + (1 − β)·(second), β ∈ [0, 1] (5.10), (5.12),
+(5.14), and the switching costs π·Σθ make θ equal the min at a solution. Each indicator comes
+with its aggregated jump function: (5.5) for omni, the symmetric product form of Section 5.4.2
+for involved, the after-switch form of Section 5.4.3 for subsequent.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+INDICATORS = ("omniscient", "involved", "subsequent")
+
+
+def check_modes(b: Sequence[float], c: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Two points of conv(Sⁿ) of the same dimension n ≥ 2, else ValueError."""
+    b, c = np.asarray(b, dtype=float), np.asarray(c, dtype=float)
+    if b.shape != c.shape or b.ndim != 1 or b.size < 2:
+        raise ValueError(f"modes: need two vectors of the same length n ≥ 2, got {b.shape} and {c.shape}")
+    for name, v in (("b", b), ("c", c)):
+        if np.any(v < -1e-12) or abs(v.sum() - 1) > 1e-9:
+            raise ValueError(f"{name}: must lie in conv(Sⁿ) (non-negative, summing to 1), got {v.tolist()}")
+    return b, c
+
+
+def phi_omni(b: Sequence[float], c: Sequence[float]) -> float:
+    """(5.11): Σ_{j1≠j2} min(b_j1, c_j2)."""
+    b, c = check_modes(b, c)
+    m = np.minimum.outer(b, c)
+    return float(m.sum() - np.trace(m))
+
+
+def phi_inv(b: Sequence[float], c: Sequence[float]) -> float:
+    """(5.13): ½ Σ_j min(b_j + c_j, 2 − b_j − c_j)."""
+    b, c = check_modes(b, c)
+    return float(0.5 * np.sum(np.minimum(b + c, 2 - b - c)))
+
+
+def phi_subs(b: Sequence[float], c: Sequence[float]) -> float:
+    """(5.15): Σ_j min(c_j, 1 − b_j)."""
+    b, c = check_modes(b, c)
+    return float(np.sum(np.minimum(c, 1 - b)))
+
+
+PHI: dict[str, Callable[[Sequence[float], Sequence[float]], float]] = {
+    "omniscient": phi_omni, "involved": phi_inv, "subsequent": phi_subs,
+}
+
+
+@dataclass(frozen=True)
+class Relaxation:
+    """Variables and constraints of one indicator at one inner grid point, and its cost."""
+
+    theta: ca.MX
+    beta: ca.MX
+    g: ca.MX
+    """g ≥ 0: θ − [β·first + (1 − β)·second] (5.10)/(5.12)/(5.14)."""
+    cost: ca.MX
+    """The relaxed switching cost contributed by this grid point (without π)."""
+
+
+def relaxation(kind: str, n: int, a: ca.MX, a_next: ca.MX, name: str = "") -> Relaxation:
+    """The relaxed indicator between mode vectors ``a`` = a^i and ``a_next`` = a^{i+1}."""
+    if kind not in INDICATORS:
+        raise ValueError(f"indicators: expected one of {', '.join(INDICATORS)}, got {kind!r}")
+    if n < 2:
+        raise ValueError(f"modes: a switched system needs at least two modes, got {n}")
+    if kind == "omniscient":
+        pairs = [(j1, j2) for j1 in range(n) for j2 in range(n) if j1 != j2]
+        th = ca.MX.sym(f"theta{name}", len(pairs))
+        be = ca.MX.sym(f"beta{name}", len(pairs))
+        rhs = [be[k] * a[j1] + (1 - be[k]) * a_next[j2] for k, (j1, j2) in enumerate(pairs)]  # (5.10)
+        return Relaxation(th, be, th - ca.vertcat(*rhs), ca.sum1(th))
+    th = ca.MX.sym(f"theta{name}", n)
+    be = ca.MX.sym(f"beta{name}", n)
+    if kind == "involved":
+        rhs = [be[j] * (a[j] + a_next[j]) + (1 - be[j]) * (2 - a[j] - a_next[j]) for j in range(n)]  # (5.12)
+        return Relaxation(th, be, th - ca.vertcat(*rhs), 0.5 * ca.sum1(th))
+    rhs = [be[j] * a_next[j] + (1 - be[j]) * (1 - a[j]) for j in range(n)]  # (5.14)
+    return Relaxation(th, be, th - ca.vertcat(*rhs), ca.sum1(th))
+
+
+def aggregated_jump(kind: str, n: int, jumps: dict[Any, Callable[[Any], Any]], x: Any, z: Any) -> Any:
+    """x⁺ from x⁻ and the indicators z of one grid point.
+
+    omniscient (5.5): Σ_{j1≠j2} z_{j1j2} Δ_{j1j2}(x) + (1 − Σ z) x, ``jumps[(j1, j2)]``;
+    involved (Section 5.4.2, Δ_{j1j2} = Δ_{j2j1}): Σ_{j1<j2} z_j1 z_j2 Δ_{j1j2}(x) + (1 − Σ z_j1 z_j2) x;
+    subsequent (Section 5.4.3, Δ depends on the new mode): Σ_j z_j Δ^j(x) + (1 − Σ z_j) x, ``jumps[j]``.
+    """
+    if kind == "omniscient":
+        pairs = [(j1, j2) for j1 in range(n) for j2 in range(n) if j1 != j2]
+        _need(jumps, pairs)
+        return sum(z[k] * jumps[p](x) for k, p in enumerate(pairs)) + (1 - sum(z[k] for k in range(len(pairs)))) * x
+    if kind == "involved":
+        pairs = [(j1, j2) for j1 in range(n) for j2 in range(n) if j1 < j2]
+        _need(jumps, pairs)
+        w = [z[j1] * z[j2] for j1, j2 in pairs]
+        return sum(wk * jumps[p](x) for wk, p in zip(w, pairs, strict=True)) + (1 - sum(w)) * x
+    if kind == "subsequent":
+        _need(jumps, list(range(n)))
+        return sum(z[j] * jumps[j](x) for j in range(n)) + (1 - sum(z[j] for j in range(n))) * x
+    raise ValueError(f"indicators: expected one of {', '.join(INDICATORS)}, got {kind!r}")
+
+
+def _need(jumps: dict[Any, Any], keys: list[Any]) -> None:
+    missing = [k for k in keys if k not in jumps]
+    if missing:
+        raise ValueError(f"jumps: missing jump functions for {missing}")
