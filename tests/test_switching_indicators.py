@@ -93,13 +93,13 @@ def test_prop_5_8_omni_counterexample():
 @given(st.integers(2, 5).flatmap(lambda n: st.tuples(st.just(n), st.integers(0, n - 1), st.integers(0, n - 1),
                                                       simplex(n))))
 def test_prop_5_9_equality_iff_mass_on_the_two_modes(data):
-    n, l, k, c = data
-    if l == k:
+    n, m, k, c = data
+    if m == k:
         return
-    b, d = np.eye(n)[l], np.eye(n)[k]
+    b, d = np.eye(n)[m], np.eye(n)[k]
     for phi in PHI.values():
         equal = abs(phi(b, d) - (phi(b, c) + phi(c, d))) <= 1e-9
-        assert equal == (abs(c[l] + c[k] - 1) <= 1e-9), (phi.__name__, c)
+        assert equal == (abs(c[m] + c[k] - 1) <= 1e-9), (phi.__name__, c)
 
 
 @given(st.tuples(simplex(2), simplex(2)))
