@@ -85,12 +85,14 @@ def test_section_7_2_5_worst_case(thesis_worst, ocp, preop):
     assert r.status == "success", r.reason
     # p* = (π/18, π/18): the upper corner of Ω_p.
     assert r.p_result_deg == pytest.approx([10.0, 10.0], abs=0.05)
-    # φ(g(p*)) as Table 7.6's row (0.3375), and the same value the homotopy reaches at 10°.
+    # φ(g(p*)) as Table 7.6's row (0.3375), and the value the homotopy 20° → 10° reaches. The
+    # two paths to 10° (via 5° and BOBYQA, or straight from 20°) end on local solutions that
+    # differ by 0.03 % (0.33837 / 0.33846): g(p) depends on the path at that level.
     assert r.phi_result == pytest.approx(TABLE_7_6[10.0][2], rel=0.04)
     from solver.homotopy.patient_gait import gait_at
 
     g10 = gait_at(ocp, rad(10, 10), preop=preop).nominal
-    assert r.phi_result == pytest.approx(g10.objective, rel=1e-4)
+    assert r.phi_result == pytest.approx(g10.objective, rel=1e-3)
     assert r.phi_preop == pytest.approx(preop.objective) and r.phi_nominal < r.phi_result < r.phi_preop
     assert r.verdict == "recommended" and r.margin == pytest.approx(r.phi_preop - r.phi_result)
     s = r.summary()
@@ -135,7 +137,7 @@ def test_sweep_like_figure_7_13(ocp, preop, thesis_worst):
     assert len(vals) == 9
     # Largest at the upper corner, smallest at p = 0, and it agrees with BOBYQA's worst case.
     assert max(vals, key=vals.get) == (10, 10) and min(vals, key=vals.get) == (0, 0)
-    assert vals[(10, 10)] == pytest.approx(thesis_worst.phi_result, rel=1e-4)
+    assert vals[(10, 10)] == pytest.approx(thesis_worst.phi_result, rel=1e-3)
 
 
 @pytest.mark.slow
