@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 import redis
 from fastapi.testclient import TestClient
@@ -122,25 +123,30 @@ def test_worst_case_then_the_cache(live):
 
 
 def test_a_sweep_fans_out_in_parts(live):
-    client, _, _ = live
+    client, _, env = live
+    # The same patient in two clinics (two solution caches): clinic B's sweep runs in one piece,
+    # clinic A's in two parts, each computed afresh from its own pre-operative solve.
+    other = {"Authorization": f"Bearer {create_key(env['DATABASE_URL'], 'clinic-b')}"}
     runs = {}
-    for parts in (2, 1):
-        # Two solution families (a knee upper bound 0.1° apart, whose passive force is ~e^-33 here),
-        # so the second sweep is computed afresh and not answered from the first one's cache.
-        m = thesis_model()
-        for knee in ("knee_left", "knee_right"):
-            m["joints"][knee]["upper_deg"] -= 0.1 * (parts - 1)
-        iid = setup_patient(client, f"w-sweep-{parts}", model=m,
-                            iv=intervention(p=(19.5, 19.5), box=((19.0, 20.0), (19.0, 20.0))))
-        body = {"type": "sweep", "patient_id": f"w-sweep-{parts}", "intervention_id": iid,
+    for parts, headers in ((2, {}), (1, other)):
+        r = client.post("/patients", json={"id": "w-sweep", "model": thesis_model()}, headers=headers)
+        assert r.status_code == 201
+        iid = client.post("/patients/w-sweep/interventions", headers=headers,
+                          json=intervention(p=(19.5, 19.5), box=((19.0, 20.0), (19.0, 20.0)))).json()["id"]
+        body = {"type": "sweep", "patient_id": "w-sweep", "intervention_id": iid,
                 "options": {"points_per_axis": 3, "parts": parts}}
-        job, _ = wait(client, client.post("/jobs", json=body).json()["id"])
+        jid = client.post("/jobs", json=body, headers=headers).json()["id"]
+        t0 = time.time()
+        while (job := client.get(f"/jobs/{jid}", headers=headers).json())["state"] in ("queued", "running"):
+            assert time.time() - t0 < 900
+            time.sleep(0.3)
         assert job["state"] == "succeeded", job
-        runs[parts] = client.get(f"/jobs/{job['id']}/result").json()
+        runs[parts] = client.get(f"/jobs/{jid}/result", headers=headers).json()
     two, one = runs[2], runs[1]
     assert two["parts"] == 2 and len(two["points"]) == len(one["points"]) == 9
-    assert [q["p"] for q in two["points"]] == pytest.approx([q["p"] for q in one["points"]])
-    assert [q["value"] for q in two["points"]] == pytest.approx([q["value"] for q in one["points"]], rel=1e-5)
+    assert np.allclose([q["p"] for q in two["points"]], [q["p"] for q in one["points"]])
+    # Within 0.1 %: the parts reach their points along other continuation paths (see test_worst_case).
+    assert [q["value"] for q in two["points"]] == pytest.approx([q["value"] for q in one["points"]], rel=1e-3)
     assert two["worst"]["p"] == pytest.approx([20.0, 20.0])
 
 
