@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import secrets
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -16,7 +15,7 @@ from sqlalchemy import Engine, create_engine, event, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
-from solver.ocp.solution import GaitSolution
+from solver.ocp.solution import GaitSolution, json_safe
 
 from .models import ApiKey, Job, JobSolution, Solution, Tenant, now
 
@@ -145,24 +144,13 @@ def request_hash(body: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()
 
 
-def finite(obj: Any) -> Any:
-    """JSON columns cannot hold NaN: non-finite floats become None."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [finite(v) for v in obj]
-    return obj
-
-
 def set_state(url: str, job_id: str, **fields: Any) -> None:
     with session_scope(url) as s:
         job = s.get(Job, job_id)
         if job is None:
             return
         for k, v in fields.items():
-            setattr(job, k, finite(v) if k in ("progress", "result") else v)
+            setattr(job, k, json_safe(v) if k in ("progress", "result") else v)
         if fields.get("state") in ("succeeded", "failed", "cancelled"):
             job.finished_at = now()
 

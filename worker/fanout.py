@@ -18,7 +18,7 @@ from sqlalchemy import select, update
 
 from service.models import Job, JobPart, now
 from service.settings import Settings, get_settings
-from service.storage import cached_solutions, finite, session_scope
+from service.storage import cached_solutions, session_scope
 from solver.bilevel.assessment import assessment_for
 from solver.bilevel.box import Box
 from solver.bilevel.solved_points import SolvedPoints
@@ -26,6 +26,7 @@ from solver.bilevel.sweep import sweep
 from solver.bilevel.worst_case import analyse, usable
 from solver.homotopy.continuation import MAX_STEP_DEG
 from solver.model.patient import PatientModel
+from solver.ocp.solution import json_safe
 
 EnqueuePart = Callable[[str, int], None]
 
@@ -93,7 +94,7 @@ def run_part(job_id: str, k: int, settings: Settings | None = None) -> None:
         result = {"status": "failed", "reason": f"part {k + 1}/{parts}: {e!r}"}
     with session_scope(url) as s:
         p = s.get(JobPart, (job_id, k))
-        p.state, p.result, p.finished_at = state, finite(result), now()
+        p.state, p.result, p.finished_at = state, json_safe(result), now()
     join(job_id, url)
 
 
@@ -148,6 +149,25 @@ def _join_analysis(kind: str, parts: list[JobPart]) -> dict[str, Any]:
     return best
 
 
+def _join_sweep(parts: list[JobPart]) -> dict[str, Any]:
+    """Every part's points in grid order, and the worst of them."""
+    points = [q for p in parts for q in (p.result or {}).get("points", [])]
+    failed = [p for p in parts if p.state == "failed"]
+    first = parts[0].result or {}
+    ok = [q for q in points if q["status"] == "success"]
+    higher = (first.get("assessment") or {}).get("worse", "higher") == "higher"
+    worst = (max if higher else min)(ok, key=lambda q: q["value"]) if ok else None
+    return {
+        "status": "success" if not failed else "failed",
+        "reason": "; ".join((p.result or {}).get("reason", "") for p in failed),
+        "assessment": first.get("assessment"), "points_per_axis": first.get("points_per_axis"),
+        "parts": len(parts), "points": points,
+        "worst": {"p": worst["p"], "value": worst["value"]} if worst else None,
+        "cache_hits": sum(1 for q in points if q.get("route") == "memory"),
+        "parts_wall_s": [(p.result or {}).get("wall_s") for p in parts],
+    }
+
+
 def join(job_id: str, url: str) -> None:
     """If every part is finished, write the job's result (once: the UPDATE is conditional)."""
     with session_scope(url) as s:
@@ -155,38 +175,14 @@ def join(job_id: str, url: str) -> None:
         if not parts or any(p.state in ("queued", "running") for p in parts):
             return
         job = s.get(Job, job_id)
-        if job is not None and job.type in ("worst_case", "best_treatment"):
-            result = _join_analysis(job.type, parts)
-            if any(p.state == "cancelled" for p in parts):
-                final: dict[str, Any] = {"state": "cancelled", "progress": {"message": "cancelled"}}
-            elif result["status"] != "success":
-                final = {"state": "failed", "error": result.get("reason") or "a start failed", "result": finite(result)}
-            else:
-                final = {"state": "succeeded", "result": finite(result),
-                         "progress": {"message": f"done: {len(parts)} BOBYQA starts"}}
-            s.execute(update(Job).where(Job.id == job_id, Job.state == "running").values(**final, finished_at=now()))
-            return
-        points = [q for p in parts for q in (p.result or {}).get("points", [])]
-        failed = [p for p in parts if p.state == "failed"]
-        first = parts[0].result or {}
-        ok = [q for q in points if q["status"] == "success"]
-        higher = (first.get("assessment") or {}).get("worse", "higher") == "higher"
-        worst = (max if higher else min)(ok, key=lambda q: q["value"]) if ok else None
-        result = {
-            "status": "success" if not failed else "failed",
-            "reason": "; ".join((p.result or {}).get("reason", "") for p in failed),
-            "assessment": first.get("assessment"), "points_per_axis": first.get("points_per_axis"),
-            "parts": len(parts), "points": points,
-            "worst": {"p": worst["p"], "value": worst["value"]} if worst else None,
-            "cache_hits": sum(1 for q in points if q.get("route") == "memory"),
-            "parts_wall_s": [(p.result or {}).get("wall_s") for p in parts],
-        }
+        analysis = job is not None and job.type in ("worst_case", "best_treatment")
+        result = _join_analysis(job.type, parts) if analysis else _join_sweep(parts)
         if any(p.state == "cancelled" for p in parts):
-            final = {"state": "cancelled", "progress": {"message": "cancelled"}}
-        elif failed:
-            final = {"state": "failed", "error": result["reason"] or "a part failed", "result": finite(result)}
+            final: dict[str, Any] = {"state": "cancelled", "progress": {"message": "cancelled"}}
+        elif result["status"] != "success":
+            final = {"state": "failed", "error": result.get("reason") or "a part failed", "result": json_safe(result)}
         else:
-            final = {"state": "succeeded", "result": finite(result),
-                     "progress": {"message": f"done: {len(points)} points in {len(parts)} parts"}}
-        s.execute(update(Job).where(Job.id == job_id, Job.state == "running")
-                  .values(**final, finished_at=now()))
+            done = (f"{len(parts)} BOBYQA starts" if analysis
+                    else f"{len(result['points'])} points in {len(parts)} parts")
+            final = {"state": "succeeded", "result": json_safe(result), "progress": {"message": f"done: {done}"}}
+        s.execute(update(Job).where(Job.id == job_id, Job.state == "running").values(**final, finished_at=now()))

@@ -18,7 +18,7 @@ from celery.exceptions import SoftTimeLimitExceeded
 
 from service.models import Job, now
 from service.settings import Settings, get_settings
-from service.storage import cached_solutions, finite, link, session_scope, set_state, store_solution
+from service.storage import cached_solutions, link, session_scope, set_state, store_solution
 from solver.bilevel.box import Box
 from solver.bilevel.classical import classical
 from solver.bilevel.training import start_points
@@ -26,7 +26,7 @@ from solver.bilevel.worst_case import analyse, at, gait_sweep, reach_nominal, us
 from solver.homotopy.patient_gait import solve_preop
 from solver.model.patient import PatientModel
 from solver.ocp.gait_ocp import GaitOCP
-from solver.ocp.solution import GaitSolution
+from solver.ocp.solution import GaitSolution, json_safe
 
 from .fanout import EnqueuePart, start_parts
 
@@ -126,7 +126,7 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
         return
     result["attempts"] = job.attempts
     ok = result.get("status") == "success"
-    set_state(url, job_id, state="succeeded" if ok else "failed", result=finite(result),
+    set_state(url, job_id, state="succeeded" if ok else "failed", result=json_safe(result),
               error=None if ok else (result.get("reason") or "failed"),
               progress={"message": "done" if ok else f"failed: {result.get('reason')}",
                         "elapsed_s": round(time.perf_counter() - ctx.t0, 2)})
