@@ -132,6 +132,13 @@ def cached_solutions(s: Session, tenant: str, family: str, near: list[float] | N
     return [GaitSolution.from_json(data[i]) for i in ids]
 
 
+def solution_at(s: Session, tenant: str, family: str, p: list[float]) -> GaitSolution | None:
+    """The tenant's stored solution of ``family`` at exactly p, if any."""
+    data = s.scalar(select(Solution.data).where(
+        Solution.tenant_id == tenant, Solution.family == family, Solution.p_key == p_key(list(p))))
+    return GaitSolution.from_json(data) if data else None
+
+
 def link(s: Session, job_id: str, solution_id: int, role: str) -> None:
     if s.get(JobSolution, (job_id, solution_id, role)) is None:
         s.add(JobSolution(job_id=job_id, solution_id=solution_id, role=role))

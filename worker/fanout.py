@@ -18,7 +18,7 @@ from sqlalchemy import select, update
 
 from service.models import Job, JobPart, now
 from service.settings import Settings, get_settings
-from service.storage import cached_solutions, session_scope
+from service.storage import cached_solutions, session_scope, solution_at
 from solver.bilevel.assessment import assessment_for
 from solver.bilevel.box import Box
 from solver.bilevel.solved_points import SolvedPoints
@@ -48,7 +48,7 @@ def start_parts(job_id: str, parts: int, url: str, enqueue_part: EnqueuePart,
 
 
 def run_part(job_id: str, k: int, settings: Settings | None = None) -> None:
-    from .runner import JobCancelled, JobContext, ocp_for
+    from .runner import JobCancelled, JobContext, focus, ocp_for
 
     settings = settings or get_settings()
     url = settings.db_url()
@@ -73,7 +73,8 @@ def run_part(job_id: str, k: int, settings: Settings | None = None) -> None:
             state, result = _start_part(job, ctx, ocp, model, spec, given, k, parts)
             raise _Done
         with session_scope(url) as s:
-            known = usable(ocp, cached_solutions(s, ctx.tenant, ocp.solution_family))
+            known = usable(ocp, cached_solutions(s, ctx.tenant, ocp.solution_family,
+                                                    near=focus(job.request, model)))
         box_deg = spec["box_deg"]
         box = Box(tuple(lo for lo, _ in box_deg), tuple(hi for _, hi in box_deg)).map(math.radians)
         points = SolvedPoints(ocp, known, math.radians(MAX_STEP_DEG))
@@ -105,8 +106,13 @@ class _Done(Exception):
 def _start_part(job: Job, ctx: Any, ocp: Any, model: PatientModel, spec: dict[str, Any], given: dict[str, Any],
                 k: int, parts: int) -> tuple[str, dict[str, Any]]:
     """BOBYQA from this part's start, everything else from the cache (no solve is repeated)."""
+    from .runner import focus
+
     with session_scope(ctx.url) as s:
-        known = usable(ocp, cached_solutions(s, ctx.tenant, ocp.solution_family))
+        known = usable(ocp, cached_solutions(s, ctx.tenant, ocp.solution_family,
+                                                    near=focus(job.request, model)))
+        pre = solution_at(s, ctx.tenant, ocp.solution_family, list(model.p()))
+    known += usable(ocp, [pre] if pre is not None else [])
     box = Box(tuple(lo for lo, _ in spec["box_deg"]), tuple(hi for _, hi in spec["box_deg"])).map(math.radians)
     nominal = None if job.type == "best_treatment" else tuple(math.radians(v) for v in spec["p_nominal_deg"])
     ocp.on_solution = ctx.keep

@@ -18,7 +18,7 @@ from celery.exceptions import SoftTimeLimitExceeded
 
 from service.models import Job, now
 from service.settings import Settings, get_settings
-from service.storage import cached_solutions, link, session_scope, set_state, store_solution
+from service.storage import cached_solutions, link, session_scope, set_state, solution_at, store_solution
 from solver.bilevel.box import Box
 from solver.bilevel.classical import classical
 from solver.bilevel.training import start_points
@@ -138,7 +138,9 @@ def _run(job: Job, ctx: JobContext) -> dict[str, Any]:
     ctx.progress({"stage": "build", "message": "loading the compiled gait OCP"})
     ocp = ocp_for(model)
     with session_scope(ctx.url) as s:
-        known = cached_solutions(s, ctx.tenant, ocp.solution_family)
+        known = cached_solutions(s, ctx.tenant, ocp.solution_family, near=focus(req, model))
+        pre = solution_at(s, ctx.tenant, ocp.solution_family, list(model.p()))
+        known += [pre] if pre is not None else []
     stored = usable(ocp, known)
     hits = {"n": 0}
     ocp.on_solution = ctx.keep
@@ -157,6 +159,14 @@ def _run(job: Job, ctx: JobContext) -> dict[str, Any]:
     out["cached_solutions_available"] = len(stored)
     out["solve_wall_s"] = time.perf_counter() - t0
     return out
+
+
+def focus(req: dict[str, Any], model: PatientModel) -> list[float]:
+    """Where a job works: p_nom if it has an intervention, else p_pre (the cache's nearest first)."""
+    spec = req.get("intervention") or {}
+    if spec.get("p_nominal_deg"):
+        return [math.radians(v) for v in spec["p_nominal_deg"]]
+    return list(model.p())
 
 
 def _box(spec: dict[str, Any]) -> Box:
