@@ -11,7 +11,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from sqlalchemy import text
 
-from .routes import jobs, patients
+from .routes import jobs, patients, reports, solutions
 from .settings import Settings, get_settings
 from .storage import engine_for
 
@@ -60,6 +60,8 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
     app.state.enqueue = enqueue or celery_enqueue(settings)
     app.include_router(patients.router)
     app.include_router(jobs.router)
+    app.include_router(solutions.router)
+    app.include_router(reports.router)
 
     @app.get("/health", tags=["health"])
     def health() -> dict[str, str]:

@@ -138,6 +138,12 @@ class JobCreate(Strict):
     options: JobOptions = JobOptions()
 
 
+class SolutionLink(BaseModel):
+    id: int
+    role: str
+    href: str
+
+
 class JobOut(BaseModel):
     id: str
     type: str
@@ -152,3 +158,5 @@ class JobOut(BaseModel):
     finished_at: dt.datetime | None
     timings: dict[str, float | None]
     links: dict[str, str]
+    solutions: list[SolutionLink] | None = Field(
+        default=None, description="GET /jobs/{id} only: every solution the job produced or used")

@@ -22,6 +22,11 @@ class Settings(BaseSettings):
     progress_interval_s: float = 0.5
     """Progress is written to the job row at most this often (the last event always)."""
 
+    report_link_secret: str | None = None
+    """HMAC key of shareable report links; unset, each API process draws a random one (links then
+    stop working when it restarts; set it when several API processes serve one database)."""
+    report_link_ttl_s: int = 3600
+
     def db_url(self) -> str:
         return self.database_url or f"sqlite:///{(self.data_dir / 'gaitplan.db').resolve()}"
 

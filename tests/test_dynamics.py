@@ -6,6 +6,7 @@ import pytest
 
 from solver.dynamics.multibody import STANCE, build_dynamics, load_biorbd
 from solver.model.biomod import biomod
+from solver.model.kinematics import joint_points
 from solver.problems.gait7 import thesis_patient
 
 
@@ -89,6 +90,14 @@ def test_knee_flexion_puts_foot_behind_knee(dyn):
     assert foot_l[0] < knee_l[0]
     assert np.isclose(np.hypot(*(foot_l - knee_l)), 0.434)
     assert np.isclose(knee_l[1], 0.9 - 0.422)
+
+
+def test_numpy_kinematics_match_biorbd(model, dyn):
+    """The drawing's joint points (numpy) are biorbd's segment origins and foot markers."""
+    q = _random_states(6, seed=3)[:, :7]
+    ours = joint_points(model, q)
+    for k in range(len(q)):
+        assert np.allclose(ours[k].T, np.asarray(dyn.bodies(q[k])), atol=1e-12)
 
 
 def test_passive_reset_forces_716(model, dyn):

@@ -192,8 +192,8 @@ def test_another_clinics_data_is_404(service):
                          ("delete", "/patients/secret-1"), ("get", "/patients/secret-1/interventions"),
                          ("get", f"/patients/secret-1/interventions/{iid}"), ("get", f"/jobs/{jid}"),
                          ("delete", f"/jobs/{jid}"), ("get", f"/jobs/{jid}/result"),
-                         ("get", f"/jobs/{jid}/solutions"), ("get", f"/jobs/{jid}/solutions/1"),
-                         ("get", f"/jobs/{jid}/solutions/1.csv")]:
+                         ("get", f"/jobs/{jid}/solutions"), ("get", f"/jobs/{jid}/report"),
+                         ("post", f"/jobs/{jid}/report-link"), ("get", f"/jobs/{jid}/export.zip")]:
         kw = {"json": {"model": thesis_model()}} if method == "put" else {}
         r = getattr(client, method)(path, headers=h(b), **kw)
         assert r.status_code == 404, (method, path, r.status_code)

@@ -85,6 +85,8 @@ def run_part(job_id: str, k: int, settings: Settings | None = None) -> None:
                         progress=lambda e: ctx.progress({**e, "message": f"part {k + 1}/{parts}: {e['message']}"}))
         finally:
             ocp.on_solution = None
+        for sol in res.solutions:  # cache hits too: the job lists every grid point's solution
+            ctx.keep(sol, "solve")
         state = {"success": "succeeded", "cancelled": "cancelled"}.get(res.status, "failed")
         result = res.summary(lambda p: [math.degrees(v) for v in p])
     except _Done:

@@ -223,6 +223,8 @@ def _dispatch(kind: str, req: dict[str, Any], ocp: GaitOCP, preop: GaitSolution,
                         preop=preop, progress=ctx.progress, cancelled=ctx.is_cancelled, known=stored)
         if sw.status == "cancelled":
             raise JobCancelled
+        for sol in sw.solutions:  # cache hits too: the job lists every grid point's solution
+            ctx.keep(sol, "solve")
         out = sw.summary(lambda p: [math.degrees(v) for v in p])
         out["cache_hits"] = sum(1 for q in sw.points if q.route == "memory")
         return out

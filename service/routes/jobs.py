@@ -7,16 +7,13 @@ import math
 import uuid
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Header, HTTPException, Request, Response
-from fastapi.responses import JSONResponse, PlainTextResponse
+from fastapi import APIRouter, Header, HTTPException, Request
+from fastapi.responses import JSONResponse
 from sqlalchemy import select
 
-from solver.ocp.solution import GaitSolution
-
 from ..auth import DB, Tenant
-from ..exports import solution_csv
 from ..models import Job, JobSolution, Solution, now
-from ..schemas import JobCreate, JobOut, JobType
+from ..schemas import JobCreate, JobOut, JobType, SolutionLink
 from ..storage import request_hash
 from ..validation import unprocessable
 from .patients import get_intervention, get_patient
@@ -34,9 +31,10 @@ def job_out(j: Job) -> JobOut:
         return (b - a).total_seconds() if a and b else None
 
     end = j.finished_at or (now() if j.started_at else None)
-    links = {"self": f"/jobs/{j.id}"}
+    links = {"self": f"/jobs/{j.id}", "report": f"/jobs/{j.id}/report"}
     if j.state == "succeeded":
-        links |= {"result": f"/jobs/{j.id}/result", "solutions": f"/jobs/{j.id}/solutions"}
+        links |= {"result": f"/jobs/{j.id}/result", "solutions": f"/jobs/{j.id}/solutions",
+                  "export_zip": f"/jobs/{j.id}/export.zip"}
     return JobOut(
         id=j.id, type=j.type, state=j.state, patient_id=j.patient_id, intervention_id=j.intervention_id,
         progress=j.progress or {}, error=j.error, attempts=j.attempts, created_at=j.created_at,
@@ -97,7 +95,11 @@ def list_jobs(tenant: Tenant, s: DB, state: str | None = None, limit: int = 100)
 
 @router.get("/jobs/{job_id}", response_model=JobOut)
 def read_job(job_id: str, tenant: Tenant, s: DB) -> JobOut:
-    return job_out(get_job(s, tenant, job_id))
+    out = job_out(get_job(s, tenant, job_id))
+    rows = s.execute(select(JobSolution.solution_id, JobSolution.role).where(JobSolution.job_id == job_id)
+                     .order_by(JobSolution.solution_id)).all()
+    out.solutions = [SolutionLink(id=r.solution_id, role=r.role, href=f"/solutions/{r.solution_id}") for r in rows]
+    return out
 
 
 @router.delete("/jobs/{job_id}", response_model=JobOut, status_code=202)
@@ -129,28 +131,6 @@ def job_solutions(job_id: str, tenant: Tenant, s: DB) -> list[dict[str, Any]]:
                      .join(Solution, Solution.id == JobSolution.solution_id)
                      .where(JobSolution.job_id == job_id).order_by(Solution.id)).all()
     return [{"role": r.role, "id": r.id, "p_deg": [math.degrees(v) for v in r.p], "objective": r.objective,
-             "links": {"json": f"/jobs/{job_id}/solutions/{r.id}", "csv": f"/jobs/{job_id}/solutions/{r.id}.csv"}}
+             "links": {"self": f"/solutions/{r.id}", "json": f"/solutions/{r.id}", "csv": f"/solutions/{r.id}.csv",
+                       "mot": f"/solutions/{r.id}/export.mot", "biomod": f"/solutions/{r.id}/model.bioMod"}}
             for r in rows]
-
-
-def _solution(s: DB, tenant: str, job_id: str, solution_id: int) -> GaitSolution:
-    get_job(s, tenant, job_id)
-    linked = s.scalar(select(JobSolution.solution_id).where(JobSolution.job_id == job_id,
-                                                            JobSolution.solution_id == solution_id))
-    row = s.get(Solution, solution_id) if linked is not None else None
-    if row is None or row.tenant_id != tenant:
-        raise HTTPException(404, f"solution {solution_id} not found in job {job_id}")
-    return GaitSolution.from_json(row.data)
-
-
-@router.get("/jobs/{job_id}/solutions/{solution_id}.csv", response_class=PlainTextResponse)
-def solution_as_csv(job_id: str, solution_id: int, tenant: Tenant, s: DB) -> Response:
-    sol = _solution(s, tenant, job_id, solution_id)
-    return Response(solution_csv(sol), media_type="text/csv",
-                    headers={"Content-Disposition": f'attachment; filename="solution-{solution_id}.csv"'})
-
-
-@router.get("/jobs/{job_id}/solutions/{solution_id}")
-def solution_as_json(job_id: str, solution_id: int, tenant: Tenant, s: DB) -> Response:
-    sol = _solution(s, tenant, job_id, solution_id)
-    return Response(sol.to_json(), media_type="application/json")

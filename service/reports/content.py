@@ -1,0 +1,221 @@
+"""What a report says: the verdict sentence, the Table 7.6-like rows, and the data of each plot.
+
+Plain functions of a finished job (its result, its patient model and the solutions it stored by
+role); the page layout is :mod:`service.reports.page`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from solver.bilevel.assessment import ASSESSMENT_NAMES, assessment_for
+from solver.model.kinematics import resample_cycle
+from solver.model.patient import PatientModel
+from solver.ocp.solution import GaitSolution
+
+from .svg import PALETTE, Marker, Series, Walker, line_chart, phi_map, stick_animation
+
+OUTCOME_LABELS = {"preop": "today (pre-operative)", "nominal": "as planned (nominal)",
+                  "worst": "worst case", "best": "best treatment"}
+OUTCOME_ORDER = ("preop", "nominal", "best", "worst")
+PARAMETER_WORDS = {
+    "knee_left_lower": "left knee, lower bound", "knee_right_lower": "right knee, lower bound",
+    "knee_left_upper": "left knee, upper bound", "knee_right_upper": "right knee, upper bound",
+    "hip_left_lower": "left hip, lower bound", "hip_right_lower": "right hip, lower bound",
+    "hip_left_upper": "left hip, upper bound", "hip_right_upper": "right hip, upper bound",
+}
+
+
+@dataclass
+class ReportInput:
+    """A job as the report needs it; ``outcomes`` maps a role (preop, nominal, worst, best) to
+    its solution, ``solutions`` lists (id, role, p_deg) of every solution the job stored."""
+
+    job_id: str
+    type: str
+    state: str
+    patient_id: str
+    model: dict[str, Any]
+    intervention: dict[str, Any] | None
+    result: dict[str, Any] | None
+    error: str | None
+    finished_at: str | None
+    outcomes: dict[str, GaitSolution] = field(default_factory=dict)
+    solutions: list[dict[str, Any]] = field(default_factory=list)
+
+
+def deg(p: Any) -> str:
+    return ", ".join(f"{v:.3g}°" for v in p) if p is not None else "—"
+
+
+def num(v: Any, digits: int = 3) -> str:
+    return f"{v:.{digits}g}" if isinstance(v, (int, float)) and math.isfinite(v) else "—"
+
+
+def box_words(spec: dict[str, Any]) -> str:
+    """'±5° around the plan' when Ω_p is symmetric about p_nom, else the intervals."""
+    box, nom = spec.get("box_deg") or [], spec.get("p_nominal_deg")
+    half = {round((hi - lo) / 2, 6) for lo, hi in box}
+    if nom and len(half) == 1 and all(abs((lo + hi) / 2 - n) < 1e-9 for (lo, hi), n in zip(box, nom, strict=True)):
+        return f"±{half.pop():g}° around the plan"
+    return "the range " + " × ".join(f"[{lo:g}°, {hi:g}°]" for lo, hi in box)
+
+
+def verdict(r: ReportInput) -> str:
+    """The one sentence that comes first, with its numbers."""
+    res, spec = r.result or {}, r.intervention or {}
+    if r.state == "failed":
+        return f"The analysis failed: {r.error or 'no reason recorded'}."
+    if r.state != "succeeded":
+        return f"The analysis is {r.state}: {(res or {}).get('message', 'the report appears when it finishes')}."
+    what = spec.get("assessment", "objective")
+    phi = "φ" if what == "objective" else what.replace("_", " ")
+    if r.type == "worst_case":
+        v, pre = res.get("phi_worst"), res.get("phi_preop")
+        where = f"within {box_words(spec)} (at {deg(res.get('p_worst_deg'))}, {phi} = {num(v)})"
+        if res.get("verdict") == "recommended":
+            return (f"Recommended despite uncertainty: the worst outcome {where} is still better than today's "
+                    f"gait ({phi} = {num(pre)}).")
+        if res.get("verdict") == "not recommended":
+            return f"Not recommended: the worst outcome {where} is not better than today's gait ({phi} = {num(pre)})."
+        return f"Undetermined: the worst outcome {where} could not be compared with today's gait."
+    if r.type == "best_treatment":
+        return (f"The best intervention within {box_words(spec)} is {deg(res.get('p_best_deg'))}: "
+                f"{phi} = {num(res.get('phi_best'))}, against today's {num(res.get('phi_preop'))}.")
+    if r.type == "predict":
+        nom, pre = r.outcomes.get("nominal"), r.outcomes.get("preop")
+        if nom is not None and pre is not None:
+            change = (nom.objective - pre.objective) / pre.objective * 100
+            return (f"As planned ({deg(spec.get('p_nominal_deg'))}), the predicted gait has φ = {num(nom.objective)} "
+                    f"against today's {num(pre.objective)}: {'better' if change < 0 else 'worse'} by "
+                    f"{abs(change):.0f} %.")
+    if r.type == "preop":
+        pre = r.outcomes.get("preop")
+        if pre is not None:
+            return (f"Today's gait (pre-operative bounds {deg(pre.p_deg)}): φ = {num(pre.objective)}, "
+                    f"one gait cycle takes {pre.T2:.2f} s.")
+    if r.type == "sweep":
+        pts = [q for q in res.get("points", []) if q.get("status") == "success"]
+        if pts:
+            lo, hi = min(pts, key=lambda q: q["value"]), max(pts, key=lambda q: q["value"])
+            failed = len(res.get("points", [])) - len(pts)
+            return (f"Over {len(pts)} operations within {box_words(spec)}, {phi} ranges from {num(lo['value'])} "
+                    f"(at {deg(lo['p'])}) to {num(hi['value'])} (at {deg(hi['p'])}); today's gait: "
+                    f"{num(res.get('phi_preop'))}" + (f"; {failed} points could not be solved." if failed else "."))
+    if r.type == "classical":
+        if res.get("feasible") is False:
+            training = num(res.get("phi_training_worst"))
+            return ("Without adapting to the result (classical robust approach) no single gait is feasible over "
+                    f"{box_words(spec)}; the Training Approach's worst case is φ = {training}.")
+        return (f"If the patient could not adapt (classical robust approach) the worst case over {box_words(spec)} "
+                f"would be φ = {num(res.get('phi_classical'))}; adapting (Training Approach) it is "
+                f"φ = {num(res.get('phi_training_worst'))}: a gap of {num(res.get('gap_to_training'))}.")
+    return f"The {r.type.replace('_', ' ')} analysis finished."
+
+
+def table_rows(r: ReportInput) -> list[dict[str, Any]]:
+    """One row per outcome like Table 7.6: p, T1, T2 − T1 and every assessment (speed among them)."""
+    model = PatientModel.from_dict(r.model)
+    rows = []
+    for role in OUTCOME_ORDER:
+        s = r.outcomes.get(role)
+        if s is None:
+            continue
+        row = {"role": role, "label": OUTCOME_LABELS[role], "p": deg(s.p_deg), "T1": s.T1, "T2_minus_T1": s.T2 - s.T1,
+               "T2": s.T2}
+        row |= {a: assessment_for(model, a).value(s) for a in ASSESSMENT_NAMES}
+        rows.append(row)
+    return rows
+
+
+def assessment_columns(model: dict[str, Any]) -> list[dict[str, str]]:
+    pm = PatientModel.from_dict(model)
+    return [assessment_for(pm, a).describe() for a in ASSESSMENT_NAMES]
+
+
+_Q_PLOTS = (("pelvis height y_p", 1, "m", 1.0), ("trunk angle φ_p", 2, "deg", 180 / math.pi),
+            ("left hip φ_h,l", 3, "deg", 180 / math.pi), ("right hip φ_h,r", 5, "deg", 180 / math.pi),
+            ("left knee flexion φ_k,l", 4, "deg", 180 / math.pi), ("right knee flexion φ_k,r", 6, "deg", 180 / math.pi))
+_CONTROLS = (("left hip", 0), ("left knee", 1), ("right hip", 2), ("right knee", 3))
+
+
+def _cycle(s: GaitSolution) -> np.ndarray:
+    return np.asarray(s.time_grid()["t"]) / s.T2 * 100.0
+
+
+def trajectory_charts(r: ReportInput) -> dict[str, list[str]]:
+    """Figs. 7.10–7.17 on a common normalised gait-cycle axis (0–100 %): coordinates,
+    velocities (the impact jumps at T1 and T2 show as vertical steps), controls, passive knee torques."""
+    out: dict[str, list[str]] = {"coordinates": [], "velocities": [], "controls": [], "passive": []}
+    roles = [k for k in OUTCOME_ORDER if k in r.outcomes]
+    if not roles:
+        return out
+    grids = {k: r.outcomes[k].time_grid() for k in roles}
+    cyc = {k: _cycle(r.outcomes[k]) for k in roles}
+    x_lab = "gait cycle (%) — right heel strike at 0, left at T1"
+    for title, i, unit, f in _Q_PLOTS:
+        out["coordinates"].append(line_chart(title, [Series(OUTCOME_LABELS[k], cyc[k], grids[k]["x"][:, i] * f,
+                                                            PALETTE[k]) for k in roles], x_lab, unit))
+        vunit = f"{unit}/s"
+        out["velocities"].append(line_chart(f"{title}, velocity", [
+            Series(OUTCOME_LABELS[k], cyc[k], grids[k]["x"][:, 7 + i] * f, PALETTE[k]) for k in roles], x_lab, vunit))
+    for title, j in _CONTROLS:
+        out["controls"].append(line_chart(f"{title} control u", [
+            Series(OUTCOME_LABELS[k], cyc[k], grids[k]["u"][:, j], PALETTE[k]) for k in roles],
+            x_lab, "fraction of τ_max"))
+    model = PatientModel.from_dict(r.model)
+    for side, j in (("left", 1), ("right", 3)):
+        tau_max = model.joint(f"knee_{side}").tau_max
+        out["passive"].append(line_chart(f"passive {side} knee torque", [
+            Series(OUTCOME_LABELS[k], cyc[k], grids[k]["passive"][:, j] * tau_max, PALETTE[k]) for k in roles],
+            x_lab, "N·m"))
+    return out
+
+
+def animation(r: ReportInput) -> str | None:
+    model = PatientModel.from_dict(r.model)
+    walkers = []
+    for k in OUTCOME_ORDER:
+        if k in r.outcomes:
+            s = r.outcomes[k]
+            walkers.append(Walker(OUTCOME_LABELS[k], s.T2, resample_cycle(s, model, 48).points))
+    return stick_animation(walkers) if walkers else None
+
+
+def _map_markers(r: ReportInput, p_result: Any, result_label: str) -> list[Marker]:
+    spec = r.intervention or {}
+    ms = []
+    if spec.get("p_nominal_deg"):
+        ms.append(Marker("p_nom (the plan)", spec["p_nominal_deg"], "circle", "#ffffff"))
+    if p_result is not None:
+        ms.append(Marker(result_label, p_result, "cross", "#d62728"))
+    return ms
+
+
+def phi_map_svg(r: ReportInput) -> str | None:
+    """Fig. 7.13: φ(g(p)) over Ω_p — the sweep's grid, or the points the BOBYQA search solved."""
+    res, spec = r.result or {}, r.intervention or {}
+    box = spec.get("box_deg")
+    if not box or len(box) != 2 or r.state != "succeeded":
+        return None
+    names = (r.model.get("parameters") or ["p1", "p2"])[:2]
+    axes = tuple(f"{PARAMETER_WORDS.get(n, n)} (deg)" for n in names)
+    what = spec.get("assessment", "objective")
+    if r.type == "sweep":
+        pts = res.get("points", [])
+        worst = res.get("worst") or {}
+        return phi_map(f"{what} over the uncertainty set (grid of {len(pts)} solved operations)", axes, box,
+                       [q["p"] for q in pts], [q["value"] if q.get("status") == "success" else math.nan for q in pts],
+                       _map_markers(r, worst.get("p"), "worst point"), True, what)
+    evals = res.get("evaluations") or []
+    if r.type in ("worst_case", "best_treatment") and evals:
+        key = "p_worst_deg" if r.type == "worst_case" else "p_best_deg"
+        return phi_map(f"{what} at each operation the search solved ({len(evals)} evaluations)", axes, box,
+                       [e["p_deg"] for e in evals], [e.get("value", math.nan) for e in evals],
+                       _map_markers(r, res.get(key), "worst point" if r.type == "worst_case" else "best point"),
+                       False, what)
+    return None

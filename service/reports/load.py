@@ -1,0 +1,49 @@
+"""A job's report input from the database: its row and the solutions it stored, by role."""
+
+from __future__ import annotations
+
+import math
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from solver.ocp.solution import GaitSolution
+
+from ..models import Job, JobSolution, Solution
+from .content import OUTCOME_LABELS, ReportInput
+
+
+def job_solution_rows(s: Session, job_id: str) -> list[tuple[str, Solution]]:
+    return [(role, sol) for role, sol in s.execute(
+        select(JobSolution.role, Solution).join(Solution, Solution.id == JobSolution.solution_id)
+        .where(JobSolution.job_id == job_id).order_by(Solution.id)).all()]
+
+
+def _near(p_rad: list[float], p_deg: list[float] | None) -> bool:
+    return p_deg is not None and all(abs(math.degrees(a) - b) < 1e-6 for a, b in zip(p_rad, p_deg, strict=True))
+
+
+def _sweep_outcomes(job: Job, rows: list[tuple[str, Solution]], outcomes: dict[str, GaitSolution]) -> None:
+    """A sweep's plan and worst point are grid points: their solutions are among the job's solves."""
+    want = {"worst": ((job.result or {}).get("worst") or {}).get("p"),
+            "nominal": (job.request.get("intervention") or {}).get("p_nominal_deg")}
+    for role, p_deg in want.items():
+        hit = next((sol for _, sol in rows if _near(sol.p, p_deg)), None)
+        if role not in outcomes and hit is not None:
+            outcomes[role] = GaitSolution.from_json(hit.data)
+
+
+def report_input(s: Session, job: Job) -> ReportInput:
+    rows = job_solution_rows(s, job.id)
+    p_nom = (job.request.get("intervention") or {}).get("p_nominal_deg")
+    outcomes = {role: GaitSolution.from_json(sol.data) for role, sol in rows
+                if role in OUTCOME_LABELS and (role != "nominal" or _near(sol.p, p_nom))}
+    if job.type == "sweep" and job.state == "succeeded":
+        _sweep_outcomes(job, rows, outcomes)
+    return ReportInput(
+        job_id=job.id, type=job.type, state=job.state, patient_id=job.patient_id, model=job.request["model"],
+        intervention=job.request.get("intervention"), result=job.result if job.state == "succeeded" else job.progress,
+        error=job.error, finished_at=job.finished_at.strftime("%Y-%m-%d %H:%M") if job.finished_at else None,
+        outcomes=outcomes,
+        solutions=[{"id": sol.id, "role": role, "p_deg": [math.degrees(v) for v in sol.p]} for role, sol in rows],
+    )

@@ -1,0 +1,40 @@
+"""The report page (HTML, server-rendered, every image inline) of one job."""
+
+from __future__ import annotations
+
+import datetime as dt
+from pathlib import Path
+
+from jinja2 import Environment, FileSystemLoader, select_autoescape
+from markupsafe import Markup
+
+from .content import (
+    PARAMETER_WORDS,
+    ReportInput,
+    animation,
+    assessment_columns,
+    deg,
+    num,
+    phi_map_svg,
+    table_rows,
+    trajectory_charts,
+    verdict,
+)
+
+_ENV = Environment(loader=FileSystemLoader(Path(__file__).parent / "templates"),
+                   autoescape=select_autoescape(("html", "j2")), trim_blocks=True, lstrip_blocks=True)
+_ENV.filters["num"] = num
+_ENV.filters["deg"] = deg
+
+
+def render_report(r: ReportInput) -> str:
+    """The whole page; SVG built by :mod:`.svg` (which escapes its text) goes in as markup."""
+    done = r.state == "succeeded"
+    charts = {k: [Markup(c) for c in v] for k, v in trajectory_charts(r).items()} if done else {}
+    anim, phimap = (animation(r), phi_map_svg(r)) if done else (None, None)
+    return _ENV.get_template("report.html.j2").render(
+        r=r, verdict=verdict(r), rows=table_rows(r) if done else [], columns=assessment_columns(r.model),
+        charts=charts, animation=Markup(anim) if anim else None, phi_map=Markup(phimap) if phimap else None,
+        parameter_words=PARAMETER_WORDS, generated=dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        refresh=r.state in ("queued", "running"),
+    )

@@ -1,0 +1,73 @@
+"""The report page of a job (HTML), a shareable link to it, and the job as one ZIP."""
+
+from __future__ import annotations
+
+import datetime as dt
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, HTTPException, Request, Response
+from fastapi.responses import HTMLResponse
+from fastapi.security import HTTPAuthorizationCredentials
+
+from ..auth import DB, Tenant, bearer, tenant
+from ..models import Job
+from ..reports.bundle import job_zip
+from ..reports.links import sign, verify
+from ..reports.load import job_solution_rows, report_input
+from ..reports.page import render_report
+
+router = APIRouter(tags=["reports"])
+
+
+def job_for_viewer(job_id: str, request: Request, s: DB, token: str | None,
+                   creds: HTTPAuthorizationCredentials | None) -> Job:
+    """The job, for its tenant's API key or for a valid signed link (else 401/404, never a leak)."""
+    j = s.get(Job, job_id)
+    if token is not None:
+        secret = request.app.state.settings.report_link_secret
+        if j is None or not verify(secret, token, job_id, j.tenant_id):
+            raise HTTPException(404, f"job {job_id!r} not found (or the link expired)")
+        return j
+    who = tenant(creds, s)
+    if j is None or j.tenant_id != who:
+        raise HTTPException(404, f"job {job_id!r} not found")
+    return j
+
+
+Creds = Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
+
+
+@router.get("/jobs/{job_id}/report", response_class=HTMLResponse)
+def report(job_id: str, request: Request, creds: Creds, s: DB,
+           token: str | None = None) -> HTMLResponse:
+    """The clinician's page: verdict, outcome table, plots, animation; refreshes itself while running."""
+    j = job_for_viewer(job_id, request, s, token, creds)
+    html = render_report(report_input(s, j))
+    if token is not None:
+        html = html.replace(f'href="/jobs/{job_id}/export.zip"', f'href="/jobs/{job_id}/export.zip?token={token}"')
+    return HTMLResponse(html)
+
+
+@router.post("/jobs/{job_id}/report-link")
+def report_link(job_id: str, request: Request, who: Tenant, s: DB) -> dict[str, Any]:
+    """A link to the report (and the ZIP) that works in a browser without the API key, until it expires."""
+    j = s.get(Job, job_id)
+    if j is None or j.tenant_id != who:
+        raise HTTPException(404, f"job {job_id!r} not found")
+    st = request.app.state.settings
+    token, expires = sign(st.report_link_secret, job_id, who, st.report_link_ttl_s)
+    return {"url": f"/jobs/{job_id}/report?token={token}",
+            "expires_at": dt.datetime.fromtimestamp(expires, dt.UTC).isoformat()}
+
+
+@router.get("/jobs/{job_id}/export.zip")
+def export_zip(job_id: str, request: Request, creds: Creds, s: DB,
+               token: str | None = None) -> Response:
+    """report.html, result.json, request.json, both phases' .bioMod, and every solution as JSON, CSV, .mot."""
+    j = job_for_viewer(job_id, request, s, token, creds)
+    if j.state != "succeeded":
+        raise HTTPException(409, f"job {job_id} is {j.state}; no export" + (f": {j.error}" if j.error else ""))
+    r = report_input(s, j)
+    data = job_zip(r, render_report(r), [(role, sol.id, sol.data) for role, sol in job_solution_rows(s, job_id)])
+    return Response(data, media_type="application/zip",
+                    headers={"Content-Disposition": f'attachment; filename="gaitplan-{j.type}-{job_id}.zip"'})

@@ -1,0 +1,58 @@
+"""OpenSim motion files (``.mot``, Storage format version 1) of a gait solution.
+
+Columns are the sagittal coordinates of OpenSim's gait2392/gait2354 models with their sign
+conventions: pelvis_tilt = φ_p, hip_flexion = φ_h (flexion positive), knee_angle = −φ_k
+(flexion negative), pelvis_tx/ty = x_p, y_p in m. Rows are the shooting nodes and cubic
+Hermite values between them (from q and q̇), so that OpenSim's linear interpolation is smooth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model.kinematics import refine_nodes
+from ..ocp.solution import GaitSolution
+
+COLUMNS = ("time", "pelvis_tilt", "pelvis_tx", "pelvis_ty",
+           "hip_flexion_l", "knee_angle_l", "hip_flexion_r", "knee_angle_r")
+_FROM_Q = ((2, 1.0, True), (0, 1.0, False), (1, 1.0, False), (3, 1.0, True), (4, -1.0, True),
+           (5, 1.0, True), (6, -1.0, True))
+"""(index in q (7.15), sign, is an angle) per column after time."""
+
+
+def to_mot(sol: GaitSolution, name: str = "gaitplan", substeps: int = 5) -> str:
+    """The ``.mot`` text: angles in degrees, time in s from heel strike of the right foot."""
+    t, q = refine_nodes(sol, substeps)
+    cols = [t] + [sign * (np.degrees(q[:, i]) if angle else q[:, i]) for i, sign, angle in _FROM_Q]
+    data = np.column_stack(cols)
+    head = [name, "version=1", f"nRows={len(data)}", f"nColumns={len(COLUMNS)}", "inDegrees=yes",
+            "Coordinates of gait2392 (knee_angle = -knee flexion); gait cycle of a gaitplan solution, "
+            f"p {', '.join(f'{math.degrees(v):.6g}' for v in sol.p)} deg, T1 {sol.T1:.6g} s, T2 {sol.T2:.6g} s",
+            "endheader", "\t".join(COLUMNS)]
+    rows = ["\t".join(f"{v:.10g}" for v in r) for r in data]
+    return "\n".join(head + rows) + "\n"
+
+
+@dataclass(frozen=True)
+class Motion:
+    header: dict[str, str]
+    columns: list[str]
+    data: np.ndarray
+
+
+def read_mot(text: str) -> Motion:
+    """Parse a ``.mot`` (key=value header lines up to ``endheader``, then a tab-separated table)."""
+    lines = text.splitlines()
+    try:
+        end = next(i for i, line in enumerate(lines) if line.strip() == "endheader")
+    except StopIteration:
+        raise ValueError("mot: no 'endheader' line") from None
+    header = dict(line.split("=", 1) for line in lines[:end] if "=" in line)
+    columns = lines[end + 1].split("\t")
+    data = np.array([[float(v) for v in line.split("\t")] for line in lines[end + 2:] if line.strip()])
+    if data.ndim != 2 or data.shape[1] != len(columns):
+        raise ValueError(f"mot: rows do not have the {len(columns)} columns of the header")
+    return Motion(header, columns, data)

@@ -1,0 +1,72 @@
+"""The report's building blocks on their own: SVG charts, the φ map, signed links, .mot parsing."""
+
+from __future__ import annotations
+
+import re
+import time
+
+import numpy as np
+import pytest
+
+from service.reports.links import sign, verify
+from service.reports.svg import Marker, Series, Walker, colour, line_chart, nice_ticks, phi_map, stick_animation
+from solver.export.opensim_mot import read_mot
+
+
+def test_ticks_cover_the_range():
+    for lo, hi in [(0, 1), (-13.2, 48.7), (0.804, 0.836), (5, 5)]:
+        t = nice_ticks(lo, hi)
+        assert t[0] <= lo and t[-1] >= hi and 3 <= len(t) <= 8
+
+
+def test_line_chart_draws_every_point_and_keeps_a_jump():
+    x, y = [0, 50, 50, 100], [1.0, 2.0, -3.0, 1.0]
+    svg = line_chart("knee velocity", [Series("worst", x, y, "#d62728")], "gait cycle (%)", "deg/s")
+    pts = re.search(r'class="series" data-label="worst" data-n="4" points="([^"]+)"', svg).group(1).split()
+    assert len(pts) == 4
+    (x1, y1), (x2, y2) = (map(float, pts[1].split(",")), map(float, pts[2].split(",")))
+    assert x1 == x2 and y1 < y2  # the jump is a vertical segment, downwards on screen for -3 < 2
+    assert "<title>knee velocity</title>" in svg
+
+
+def test_phi_map_colours_each_cell_by_its_value():
+    pts = [(a, b) for a in (0, 5, 10) for b in (0, 5, 10)]
+    vals = [a + b for a, b in pts]
+    svg = phi_map("phi", ("left", "right"), [(0, 10), (0, 10)], pts, vals,
+                  [Marker("plan", (5, 5), "circle", "#fff"), Marker("worst", (10, 10), "cross", "#d62728")],
+                  True, "phi")
+    cells = re.findall(r'class="cell" data-p="([^"]+)" data-value="([^"]+)"[^>]*fill="(#[0-9a-f]{6})"', svg)
+    assert len(cells) == 9
+    fill = {p: f for p, _, f in cells}
+    assert fill["0,0"] == colour(0.0) and fill["10,10"] == colour(1.0) and fill["5,5"] == colour(0.5)
+    assert svg.count('class="marker"') == 2
+
+
+def test_stick_animation_has_one_frame_per_sample_and_loops():
+    pts = np.random.default_rng(0).normal(size=(12, 6, 2))
+    svg = stick_animation([Walker("today", 0.8, pts), Walker("worst case", 1.0, pts)])
+    anims = re.findall(r'<animate attributeName="points" dur="([0-9.]+)s" repeatCount="indefinite" '
+                       r'calcMode="linear" values="([^"]+)"', svg)
+    assert len(anims) == 6 and {d for d, _ in anims} == {"0.800", "1.000"}
+    frames = anims[1][1].split(";")
+    assert len(frames) == 13 and frames[0] == frames[-1]
+
+
+def test_signed_links_are_bound_to_job_tenant_and_time():
+    token, expires = sign("s3cret", "job-1", "clinic-a", 60)
+    assert expires > time.time() and verify("s3cret", token, "job-1", "clinic-a")
+    assert not verify("s3cret", token, "job-2", "clinic-a")
+    assert not verify("s3cret", token, "job-1", "clinic-b")
+    assert not verify("other", token, "job-1", "clinic-a")
+    head, mac = token.split(".")
+    assert not verify("s3cret", f"{int(head) + 10}.{mac}", "job-1", "clinic-a")
+    old, _ = sign("s3cret", "job-1", "clinic-a", -1)
+    assert not verify("s3cret", old, "job-1", "clinic-a")
+    assert not verify("s3cret", "garbage", "job-1", "clinic-a")
+
+
+def test_mot_reader_names_what_is_wrong():
+    with pytest.raises(ValueError, match="endheader"):
+        read_mot("name\nversion=1\n")
+    with pytest.raises(ValueError, match="columns"):
+        read_mot("x\nendheader\ntime\ta\n0\t1\t2\n")

@@ -1,0 +1,270 @@
+"""Reports and exports of real finished jobs of every type (real IPOPT solves, run in-process by
+the worker's own ``run_job`` on SQLite), and the report in a real browser (headless Chromium)."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import re
+import shutil
+import socket
+import threading
+import time
+import zipfile
+
+import numpy as np
+import pytest
+import uvicorn
+from fastapi.testclient import TestClient
+
+from service.app import create_app
+from service.settings import Settings
+from service.storage import create_key, migrate
+from solver.dynamics.multibody import load_biorbd
+from solver.export.opensim_mot import COLUMNS, read_mot
+from solver.ocp.solution import GaitSolution
+from worker.runner import run_job
+
+from .service_helpers import intervention, thesis_model
+
+pytestmark = pytest.mark.slow
+# p_nom is the centre of Ω_p here, so the best treatment's search starts from the plan too.
+ROLES = {"preop": {"preop"}, "predict": {"preop", "nominal"}, "worst_case": {"preop", "nominal", "worst"},
+         "best_treatment": {"preop", "nominal", "best"}, "sweep": {"preop", "nominal", "worst"},
+         "classical": {"preop", "nominal", "worst"}}
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    url = f"sqlite:///{tmp_path_factory.mktemp('reports') / 'gaitplan.db'}"
+    migrate(url)
+    settings = Settings(DATABASE_URL=url, REDIS_URL="redis://127.0.0.1:6379/15", report_link_secret="t0p")
+    queued: list[str] = []
+    app = create_app(settings, enqueue=queued.append)
+    keys = {t: create_key(url, t) for t in ("clinic-a", "clinic-b")}
+    client = TestClient(app)
+    client.headers["Authorization"] = f"Bearer {keys['clinic-a']}"
+    assert client.post("/patients", json={"id": "r-1", "model": thesis_model()}).status_code == 201
+    iv = client.post("/patients/r-1/interventions",
+                     json=intervention(p=(19.5, 19.5), box=((19.0, 20.0), (19.0, 20.0)))).json()["id"]
+    jobs = {}
+    for kind in ROLES:
+        body = {"type": kind, "patient_id": "r-1"} | ({"intervention_id": iv} if kind != "preop" else {})
+        if kind == "sweep":
+            body["options"] = {"points_per_axis": 3}
+        jid = client.post("/jobs", json=body).json()["id"]
+        run_job(queued.pop(), settings)
+        job = client.get(f"/jobs/{jid}").json()
+        assert job["state"] == "succeeded", job
+        jobs[kind] = jid
+    return client, jobs, keys, app
+
+
+def verdict_of(html: str) -> str:
+    return re.search(r'<p class="verdict[^"]*" id="verdict">(.*?)</p>', html, re.S).group(1)
+
+
+def g3(v: float) -> str:
+    return f"{v:.3g}"
+
+
+@pytest.mark.parametrize("kind", list(ROLES))
+def test_the_report_of_each_job_type(finished, kind):
+    client, jobs, _, _ = finished
+    jid = jobs[kind]
+    r = client.get(f"/jobs/{jid}/report")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
+    html, res = r.text, client.get(f"/jobs/{jid}/result").json()
+    assert "<script" not in html and "http://" not in html.replace("http://www.w3.org/2000/svg", "")
+    v = verdict_of(html)
+    expect = {
+        "preop": ("Today&#39;s gait", g3(res.get("objective", math.nan))),
+        "predict": ("As planned", g3(res.get("objective", math.nan))),
+        # The worst point of [19°, 20°]² is p_pre itself: not recommended.
+        "worst_case": ("Not recommended", g3(res.get("phi_worst", math.nan))),
+        "best_treatment": ("The best intervention", g3(res.get("phi_best", math.nan))),
+        "sweep": ("Over 9 operations", g3(max((q["value"] for q in res.get("points", [])), default=math.nan))),
+        "classical": ("classical robust approach", g3(res.get("phi_classical") or math.nan)),
+    }[kind]
+    for words in expect:
+        assert words in v, (kind, v)
+    # The table: one row per outcome; its objective cell is the stored solution's objective.
+    sols = {s["role"]: s for s in client.get(f"/jobs/{jid}/solutions").json()}
+    rows = dict(re.findall(r'<tr data-role="(\w+)">(.*?)</tr>', html, re.S))
+    assert set(rows) == ROLES[kind]
+    for role, row in rows.items():
+        cells = re.findall(r"<td>([^<]*)</td>", row)
+        if role in sols:
+            assert cells[4] == f"{sols[role]['objective']:.4g}", (role, cells)
+    # Every plot has data: 18 charts, one polyline of 22 nodes (two phases × 11) per outcome.
+    charts = re.findall(r'<svg class="chart".*?</svg>', html, re.S)
+    assert len(charts) == 6 + 6 + 4 + 2
+    for c in charts:
+        series = re.findall(r'class="series" data-label="[^"]+" data-n="(\d+)" points="([^"]*)"', c)
+        assert len(series) == len(ROLES[kind])
+        assert all(n == "22" and len(p.split()) == 22 for n, p in series)
+    walkers = re.findall(r'<g class="walker" data-label="[^"]+" data-frames="(\d+)"', html)
+    assert len(walkers) == len(ROLES[kind]) and set(walkers) == {"48"}
+    assert html.count('<animate attributeName="points"') == 3 * len(ROLES[kind])
+    cells = re.findall(r'class="cell" data-p="[^"]+" data-value="([^"]+)"', html)
+    if kind == "sweep":
+        assert len(cells) == 9 and max(map(float, cells)) == pytest.approx(res["worst"]["value"], rel=1e-5)
+    elif kind in ("worst_case", "best_treatment"):
+        assert len(cells) == len(res["evaluations"]) > 3
+    else:
+        assert not cells
+    if kind == "classical":
+        assert "Classical robust approach against the Training Approach" in html
+        assert g3(res["gap_to_training"]) in html and "Proposition 6.2" in html
+
+
+def test_the_mot_file_is_the_solution_in_degrees(finished):
+    client, jobs, _, _ = finished
+    for s in client.get(f"/jobs/{jobs['worst_case']}/solutions").json():
+        r = client.get(s["links"]["mot"])
+        assert r.status_code == 200 and "attachment" in r.headers["content-disposition"]
+        mot = read_mot(r.text)
+        assert mot.header["version"] == "1" and mot.header["inDegrees"] == "yes"
+        assert mot.columns == list(COLUMNS) and int(mot.header["nRows"]) == len(mot.data)
+        assert int(mot.header["nColumns"]) == len(COLUMNS)
+        sol = GaitSolution.from_dict(client.get(s["links"]["json"]).json())
+        t = mot.data[:, 0]
+        assert np.all(np.diff(t) > 0) and t[0] == 0 and t[-1] == pytest.approx(sol.T2)
+        assert len(t) == 2 * 10 * 5 + 1  # every shooting node and 4 Hermite samples between them
+        for ph in sol.phases:
+            for tk, x in zip(ph.t, ph.x, strict=True):
+                row = mot.data[np.argmin(np.abs(t - tk))]
+                assert row[0] == pytest.approx(tk, abs=1e-9)
+                want = [math.degrees(x[2]), x[0], x[1], math.degrees(x[3]), -math.degrees(x[4]),
+                        math.degrees(x[5]), -math.degrees(x[6])]
+                assert row[1:] == pytest.approx(want, abs=1e-6)
+
+
+def test_the_biomod_files_load_in_biorbd(finished):
+    client, jobs, _, _ = finished
+    sid = client.get(f"/jobs/{jobs['preop']}/solutions").json()[0]["id"]
+    for phase, foot in ((1, "RightFootContact"), (2, "LeftFootContact")):
+        text = client.get(f"/solutions/{sid}/model.bioMod", params={"phase": phase}).text
+        m = load_biorbd(text)
+        assert m.nbQ() == 7 and [n.to_string() for n in m.contactNames()][0].startswith(foot)
+    r = client.get(f"/solutions/{sid}/model.bioMod", params={"phase": 3})
+    assert r.status_code == 422 and "phase" in r.text
+
+
+def test_the_job_zip_holds_report_result_and_every_solution(finished):
+    client, jobs, _, _ = finished
+    jid = jobs["worst_case"]
+    job = client.get(f"/jobs/{jid}").json()
+    assert job["links"]["report"] == f"/jobs/{jid}/report" and job["links"]["export_zip"] == f"/jobs/{jid}/export.zip"
+    r = client.get(job["links"]["export_zip"])
+    assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
+    z = zipfile.ZipFile(io.BytesIO(r.content))
+    names = set(z.namelist())
+    assert {"report.html", "result.json", "request.json", "model-phase1.bioMod", "model-phase2.bioMod",
+            "solutions/index.json"} <= names
+    assert json.loads(z.read("result.json")) == client.get(f"/jobs/{jid}/result").json()
+    assert verdict_of(z.read("report.html").decode()) == verdict_of(client.get(f"/jobs/{jid}/report").text)
+    listed = client.get(f"/jobs/{jid}/solutions").json()
+    for s in listed:
+        for ext in ("json", "csv", "mot"):
+            assert f"solutions/{s['id']}-{s['role']}.{ext}" in names
+    assert len(json.loads(z.read("solutions/index.json"))) == len(listed)
+
+
+def test_every_sweep_point_is_listed_with_the_job(finished):
+    client, jobs, _, _ = finished
+    listed = client.get(f"/jobs/{jobs['sweep']}/solutions").json()
+    points = {tuple(round(v, 6) for v in s["p_deg"]) for s in listed if s["role"] == "solve"}
+    assert len(points) == 9  # the cache hits included
+
+
+def test_reports_and_solutions_are_the_tenants_own(finished):
+    client, jobs, keys, _ = finished
+    jid = jobs["worst_case"]
+    sid = client.get(f"/jobs/{jid}/solutions").json()[0]["id"]
+    other, nobody = {"Authorization": f"Bearer {keys['clinic-b']}"}, {"Authorization": ""}
+    paths = [("get", f"/jobs/{jid}/report"), ("get", f"/jobs/{jid}/export.zip"), ("post", f"/jobs/{jid}/report-link"),
+             ("get", f"/solutions/{sid}"), ("get", f"/solutions/{sid}.csv"), ("get", f"/solutions/{sid}/export.mot"),
+             ("get", f"/solutions/{sid}/model.bioMod")]
+    for method, path in paths:
+        assert getattr(client, method)(path, headers=other).status_code == 404, path
+        assert getattr(client, method)(path, headers=nobody).status_code == 401, path
+    # A signed link opens the report and the ZIP without a key, for that job only, unaltered.
+    link = client.post(f"/jobs/{jid}/report-link").json()
+    token = link["url"].split("token=")[1]
+    assert client.get(link["url"], headers=nobody).status_code == 200
+    page = client.get(link["url"], headers=nobody).text
+    assert f'/jobs/{jid}/export.zip?token={token}' in page
+    assert client.get(f"/jobs/{jid}/export.zip", params={"token": token}, headers=nobody).status_code == 200
+    assert client.get(f"/jobs/{jobs['sweep']}/report", params={"token": token}, headers=nobody).status_code == 404
+    assert client.get(f"/jobs/{jid}/report", params={"token": token[:-1] + "0"}, headers=nobody).status_code == 404
+
+
+def test_an_unfinished_job_reports_its_state_and_refreshes(finished):
+    client, _, _, _ = finished
+    jid = client.post("/jobs", json={"type": "preop", "patient_id": "r-1"}).json()["id"]
+    html = client.get(f"/jobs/{jid}/report").text
+    assert "The analysis is queued" in verdict_of(html) and 'http-equiv="refresh"' in html
+    assert client.get(f"/jobs/{jid}/export.zip").status_code == 409
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_browser_shows_the_report(finished, tmp_path):
+    """Headless Chromium opens a signed report link served over HTTP by uvicorn."""
+    from PIL import Image
+    from playwright.sync_api import sync_playwright
+
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert chromium, "Chromium is not installed (.ci/run installs Debian's chromium)"
+    client, jobs, _, app = finished
+    jid = jobs["worst_case"]
+    link = client.post(f"/jobs/{jid}/report-link").json()["url"]
+    expected = re.sub(r"<[^>]+>", "", verdict_of(client.get(f"/jobs/{jid}/report").text)).replace("&#39;", "'")
+    port = _free_port()
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    while not server.started:
+        time.sleep(0.05)
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
+            page = browser.new_page(viewport={"width": 1280, "height": 1000})
+            assert page.goto(f"http://127.0.0.1:{port}{link}").status == 200
+            shot = tmp_path / "report.png"
+            page.screenshot(path=str(shot))
+            assert page.inner_text("#verdict").strip() == expected.strip()
+            box = page.locator("#verdict").bounding_box()
+            assert box and 0 <= box["y"] and box["y"] + box["height"] <= 1000
+            # The animation runs: the left leg is elsewhere 0.3 s later.
+            leg = "document.querySelector('svg.walkers .limb-left')"
+            page.evaluate(f"{leg}.ownerSVGElement.pauseAnimations(); {leg}.ownerSVGElement.setCurrentTime(0.05)")
+            a = page.evaluate(f"Array.from({leg}.animatedPoints).map(p => [p.x, p.y])")
+            page.evaluate(f"{leg}.ownerSVGElement.setCurrentTime(0.35)")
+            b = page.evaluate(f"Array.from({leg}.animatedPoints).map(p => [p.x, p.y])")
+            assert len(a) == 3 and np.abs(np.subtract(a, b)).max() > 1.0
+            sizes = page.evaluate("Array.from(document.querySelectorAll('svg'))"
+                                  ".map(s => s.getBoundingClientRect().width)")
+            assert len(sizes) >= 20 and min(sizes) > 100
+            # Printed on A4: the download links are left out, the verdict stays.
+            page.emulate_media(media="print")
+            assert page.evaluate("getComputedStyle(document.querySelector('#downloads')).display") == "none"
+            assert page.locator("#verdict").is_visible()
+            pdf = page.pdf(format="A4")
+            assert pdf.startswith(b"%PDF") and pdf.count(b"/Type /Page") - pdf.count(b"/Type /Pages") >= 2
+            browser.close()
+    finally:
+        server.should_exit = True
+        thread.join(10)
+    img = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
+    assert img.shape[:2] == (1000, 1280) and img.std() > 20  # not blank
+    top, left = int(box["y"]) + 3, int(box["x"]) + 2
+    assert tuple(img[top, left].astype(int)) == (0x1f, 0x77, 0xb4)  # the verdict's blue border is on screen
+    region = img[int(box["y"]):int(box["y"] + box["height"]), int(box["x"] + 10):int(box["x"] + box["width"])]
+    assert (region.mean(axis=2) < 100).mean() > 0.01  # and dark text is written in it
