@@ -252,6 +252,9 @@ def test_a_browser_shows_the_report(finished, tmp_path):
             sizes = page.evaluate("Array.from(document.querySelectorAll('svg'))"
                                   ".map(s => s.getBoundingClientRect().width)")
             assert len(sizes) >= 20 and min(sizes) > 100
+            # On a tablet in portrait the page fits its width (the wide table scrolls in its own box).
+            page.set_viewport_size({"width": 768, "height": 1024})
+            assert page.evaluate("document.documentElement.scrollWidth") <= 768
             # Printed on A4: the download links are left out, the verdict stays.
             page.emulate_media(media="print")
             assert page.evaluate("getComputedStyle(document.querySelector('#downloads')).display") == "none"

@@ -173,6 +173,9 @@ def test_a_failing_solve_is_a_failed_job_with_ipopts_reason(live):
     assert job["state"] == "failed"
     assert "Infeasible_Problem_Detected" in job["error"], job["error"]
     assert client.get(f"/jobs/{job['id']}/result").status_code == 409
+    page = client.get(f"/jobs/{job['id']}/report").text
+    assert 'class="verdict failed"' in page and "The analysis failed" in page
+    assert "Infeasible_Problem_Detected" in page and "<svg" not in page
 
 
 def test_cancel_a_running_job(live):

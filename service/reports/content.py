@@ -49,7 +49,7 @@ class ReportInput:
 
 
 def deg(p: Any) -> str:
-    return ", ".join(f"{v:.3g}°" for v in p) if p is not None else "—"
+    return ", ".join(f"{round(v, 2) + 0.0:g}°" for v in p) if p is not None else "—"
 
 
 def num(v: Any, digits: int = 3) -> str:
