@@ -13,6 +13,7 @@ from sqlalchemy import select
 
 from ..auth import DB, Tenant
 from ..models import Job, JobSolution, Solution, now
+from ..params import JobState, Limit, Uuid
 from ..schemas import JobCreate, JobOut, JobType, SolutionLink
 from ..storage import request_hash
 from ..validation import unprocessable
@@ -86,7 +87,7 @@ def submit(body: JobCreate, request: Request, tenant: Tenant, s: DB,
 
 
 @router.get("/jobs", response_model=list[JobOut])
-def list_jobs(tenant: Tenant, s: DB, state: str | None = None, limit: int = 100) -> list[JobOut]:
+def list_jobs(tenant: Tenant, s: DB, state: JobState = None, limit: Limit = 100) -> list[JobOut]:
     q = select(Job).where(Job.tenant_id == tenant)
     if state:
         q = q.where(Job.state == state)
@@ -94,7 +95,7 @@ def list_jobs(tenant: Tenant, s: DB, state: str | None = None, limit: int = 100)
 
 
 @router.get("/jobs/{job_id}", response_model=JobOut)
-def read_job(job_id: str, tenant: Tenant, s: DB) -> JobOut:
+def read_job(job_id: Uuid, tenant: Tenant, s: DB) -> JobOut:
     out = job_out(get_job(s, tenant, job_id))
     rows = s.execute(select(JobSolution.solution_id, JobSolution.role).where(JobSolution.job_id == job_id)
                      .order_by(JobSolution.solution_id)).all()
@@ -103,7 +104,7 @@ def read_job(job_id: str, tenant: Tenant, s: DB) -> JobOut:
 
 
 @router.delete("/jobs/{job_id}", response_model=JobOut, status_code=202)
-def cancel_job(job_id: str, tenant: Tenant, s: DB) -> JobOut:
+def cancel_job(job_id: Uuid, tenant: Tenant, s: DB) -> JobOut:
     """Queued: cancelled at once. Running: stops at its next iteration step (homotopy step,
     BOBYQA evaluation or sweep point). Finished: unchanged."""
     j = get_job(s, tenant, job_id)
@@ -117,7 +118,7 @@ def cancel_job(job_id: str, tenant: Tenant, s: DB) -> JobOut:
 
 
 @router.get("/jobs/{job_id}/result")
-def job_result(job_id: str, tenant: Tenant, s: DB) -> dict[str, Any]:
+def job_result(job_id: Uuid, tenant: Tenant, s: DB) -> dict[str, Any]:
     j = get_job(s, tenant, job_id)
     if j.state != "succeeded" or j.result is None:
         raise HTTPException(409, f"job {job_id} is {j.state}; no result" + (f": {j.error}" if j.error else ""))
@@ -125,7 +126,7 @@ def job_result(job_id: str, tenant: Tenant, s: DB) -> dict[str, Any]:
 
 
 @router.get("/jobs/{job_id}/solutions")
-def job_solutions(job_id: str, tenant: Tenant, s: DB) -> list[dict[str, Any]]:
+def job_solutions(job_id: Uuid, tenant: Tenant, s: DB) -> list[dict[str, Any]]:
     get_job(s, tenant, job_id)
     rows = s.execute(select(JobSolution.role, Solution.id, Solution.p, Solution.objective)
                      .join(Solution, Solution.id == JobSolution.solution_id)

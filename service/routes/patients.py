@@ -13,6 +13,7 @@ from solver.bilevel.worst_case import validate_analysis
 
 from ..auth import DB, Tenant
 from ..models import Intervention, Job, Patient
+from ..params import PatientId, Uuid
 from ..schemas import InterventionCreate, InterventionOut, PatientCreate, PatientOut, PatientUpdate
 from ..validation import patient_model, unprocessable
 
@@ -51,12 +52,12 @@ def list_patients(tenant: Tenant, s: DB) -> list[PatientOut]:
 
 
 @router.get("/patients/{patient_id}", response_model=PatientOut)
-def read_patient(patient_id: str, tenant: Tenant, s: DB) -> PatientOut:
+def read_patient(patient_id: PatientId, tenant: Tenant, s: DB) -> PatientOut:
     return _out(get_patient(s, tenant, patient_id))
 
 
 @router.put("/patients/{patient_id}", response_model=PatientOut)
-def update_patient(patient_id: str, body: PatientUpdate, tenant: Tenant, s: DB) -> PatientOut:
+def update_patient(patient_id: PatientId, body: PatientUpdate, tenant: Tenant, s: DB) -> PatientOut:
     p = get_patient(s, tenant, patient_id)
     data = body.model.model_dump()
     patient_model(data)
@@ -66,7 +67,7 @@ def update_patient(patient_id: str, body: PatientUpdate, tenant: Tenant, s: DB) 
 
 
 @router.delete("/patients/{patient_id}", status_code=204)
-def delete_patient(patient_id: str, tenant: Tenant, s: DB) -> Response:
+def delete_patient(patient_id: PatientId, tenant: Tenant, s: DB) -> Response:
     p = get_patient(s, tenant, patient_id)
     active = s.scalar(select(Job.id).where(Job.tenant_id == tenant, Job.patient_id == patient_id,
                                            Job.state.in_(("queued", "running"))))
@@ -110,7 +111,7 @@ def check_intervention(model_data: dict, spec: dict) -> None:
 
 @router.post("/patients/{patient_id}/interventions", status_code=201, response_model=InterventionOut,
              tags=["interventions"])
-def create_intervention(patient_id: str, body: InterventionCreate, tenant: Tenant, s: DB,
+def create_intervention(patient_id: PatientId, body: InterventionCreate, tenant: Tenant, s: DB,
                         response: Response) -> InterventionOut:
     p = get_patient(s, tenant, patient_id)
     spec = body.model_dump()
@@ -125,7 +126,7 @@ def create_intervention(patient_id: str, body: InterventionCreate, tenant: Tenan
 
 
 @router.get("/patients/{patient_id}/interventions", response_model=list[InterventionOut], tags=["interventions"])
-def list_interventions(patient_id: str, tenant: Tenant, s: DB) -> list[InterventionOut]:
+def list_interventions(patient_id: PatientId, tenant: Tenant, s: DB) -> list[InterventionOut]:
     get_patient(s, tenant, patient_id)
     rows = s.scalars(select(Intervention).where(Intervention.tenant_id == tenant,
                                                 Intervention.patient_id == patient_id)
@@ -142,12 +143,12 @@ def get_intervention(s: DB, tenant: str, patient_id: str, intervention_id: str) 
 
 @router.get("/patients/{patient_id}/interventions/{intervention_id}", response_model=InterventionOut,
             tags=["interventions"])
-def read_intervention(patient_id: str, intervention_id: str, tenant: Tenant, s: DB) -> InterventionOut:
+def read_intervention(patient_id: PatientId, intervention_id: Uuid, tenant: Tenant, s: DB) -> InterventionOut:
     return _iout(get_intervention(s, tenant, patient_id, intervention_id))
 
 
 @router.delete("/patients/{patient_id}/interventions/{intervention_id}", status_code=204, tags=["interventions"])
-def delete_intervention(patient_id: str, intervention_id: str, tenant: Tenant, s: DB) -> Response:
+def delete_intervention(patient_id: PatientId, intervention_id: Uuid, tenant: Tenant, s: DB) -> Response:
     s.delete(get_intervention(s, tenant, patient_id, intervention_id))
     s.commit()
     return Response(status_code=204)

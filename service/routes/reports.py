@@ -11,6 +11,7 @@ from fastapi.security import HTTPAuthorizationCredentials
 
 from ..auth import DB, Tenant, bearer, tenant
 from ..models import Job
+from ..params import Token, Uuid
 from ..reports.bundle import job_zip
 from ..reports.links import sign, verify
 from ..reports.load import job_solution_rows, report_input
@@ -38,8 +39,8 @@ Creds = Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
 
 
 @router.get("/jobs/{job_id}/report", response_class=HTMLResponse)
-def report(job_id: str, request: Request, creds: Creds, s: DB,
-           token: str | None = None) -> HTMLResponse:
+def report(job_id: Uuid, request: Request, creds: Creds, s: DB,
+           token: Token = None) -> HTMLResponse:
     """The clinician's page: verdict, outcome table, plots, animation; refreshes itself while running."""
     j = job_for_viewer(job_id, request, s, token, creds)
     html = render_report(report_input(s, j))
@@ -49,7 +50,7 @@ def report(job_id: str, request: Request, creds: Creds, s: DB,
 
 
 @router.post("/jobs/{job_id}/report-link")
-def report_link(job_id: str, request: Request, who: Tenant, s: DB) -> dict[str, Any]:
+def report_link(job_id: Uuid, request: Request, who: Tenant, s: DB) -> dict[str, Any]:
     """A link to the report (and the ZIP) that works in a browser without the API key, until it expires."""
     j = s.get(Job, job_id)
     if j is None or j.tenant_id != who:
@@ -61,8 +62,8 @@ def report_link(job_id: str, request: Request, who: Tenant, s: DB) -> dict[str, 
 
 
 @router.get("/jobs/{job_id}/export.zip")
-def export_zip(job_id: str, request: Request, creds: Creds, s: DB,
-               token: str | None = None) -> Response:
+def export_zip(job_id: Uuid, request: Request, creds: Creds, s: DB,
+               token: Token = None) -> Response:
     """report.html, result.json, request.json, both phases' .bioMod, and every solution as JSON, CSV, .mot."""
     j = job_for_viewer(job_id, request, s, token, creds)
     if j.state != "succeeded":

@@ -13,6 +13,7 @@ from solver.ocp.solution import GaitSolution
 from ..auth import DB, Tenant
 from ..exports import solution_csv
 from ..models import Job, JobSolution, Solution
+from ..params import Phase, SolutionId
 
 router = APIRouter(tags=["solutions"])
 
@@ -38,29 +39,27 @@ def attachment(body: str, media: str, filename: str) -> Response:
 
 
 @router.get("/solutions/{solution_id}.csv")
-def solution_csv_file(solution_id: int, tenant: Tenant, s: DB) -> Response:
+def solution_csv_file(solution_id: SolutionId, tenant: Tenant, s: DB) -> Response:
     """One row per shooting node: time, phase, stance foot, x (7.15), u, λ (7.20), passive torques."""
     sol = GaitSolution.from_json(get_solution(s, tenant, solution_id).data)
     return attachment(solution_csv(sol), "text/csv", f"solution-{solution_id}.csv")
 
 
 @router.get("/solutions/{solution_id}/export.mot")
-def solution_mot(solution_id: int, tenant: Tenant, s: DB) -> Response:
+def solution_mot(solution_id: SolutionId, tenant: Tenant, s: DB) -> Response:
     """The gait cycle as an OpenSim motion (gait2392 coordinate names, degrees)."""
     sol = GaitSolution.from_json(get_solution(s, tenant, solution_id).data)
     return attachment(to_mot(sol, f"gaitplan-solution-{solution_id}"), "text/plain", f"solution-{solution_id}.mot")
 
 
 @router.get("/solutions/{solution_id}/model.bioMod")
-def solution_biomod(solution_id: int, tenant: Tenant, s: DB, phase: int = 1) -> Response:
+def solution_biomod(solution_id: SolutionId, tenant: Tenant, s: DB, phase: Phase = 1) -> Response:
     """The bioMod of phase 1 (right foot on the ground) or 2 (left foot), as the solve used it."""
-    if phase not in (1, 2):
-        raise HTTPException(422, [{"loc": ["query", "phase"], "msg": "phase: must be 1 or 2", "type": "value_error"}])
     model = model_of(s, get_solution(s, tenant, solution_id))
     return attachment(biomod(model, ("right", "left")[phase - 1]), "text/plain",
                       f"solution-{solution_id}-phase{phase}.bioMod")
 
 
 @router.get("/solutions/{solution_id}")
-def solution_json(solution_id: int, tenant: Tenant, s: DB) -> Response:
+def solution_json(solution_id: SolutionId, tenant: Tenant, s: DB) -> Response:
     return Response(get_solution(s, tenant, solution_id).data, media_type="application/json")
