@@ -29,12 +29,13 @@ def fuzz(url: str) -> dict[str, int]:
     schema.config.generation.update(allow_x00=True)
     seen: dict[str, int] = {}
     for op in (r.ok() for r in schema.get_all_operations()):
+        label = op.label
         for mode in (GenerationMode.POSITIVE, GenerationMode.NEGATIVE):
             @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck), database=None)
             @given(case=op.as_strategy(generation_mode=mode))
-            def run(case, label=op.label):
+            def run(case):
                 r = case.call(headers={"Authorization": f"Bearer {key}"})
-                seen[label] = seen.get(label, 0) + 1
+                seen[case.operation.label] = seen.get(case.operation.label, 0) + 1
                 assert r.status_code < 500, (case.method, case.formatted_path, r.status_code, r.text[:500])
                 if 400 <= r.status_code < 500:
                     body = r.json()
@@ -43,7 +44,7 @@ def fuzz(url: str) -> dict[str, int]:
             try:
                 run()
             except Unsatisfiable:  # nothing invalid to send: an operation without parameters or body
-                assert mode is GenerationMode.NEGATIVE, op.label
+                assert mode is GenerationMode.NEGATIVE, label
     return seen
 
 
