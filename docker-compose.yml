@@ -1,11 +1,14 @@
 # Beyond one machine: Postgres, Redis, the API and N workers (docker compose up --scale worker=N).
 # The same code as the embedded `gaitplan serve`; only DATABASE_URL and REDIS_URL differ.
+# No secret has a default here: set POSTGRES_PASSWORD and GAITPLAN_REPORT_LINK_SECRET (e.g. in .env)
+# or compose refuses to start.
 x-gaitplan: &gaitplan
   build: .
   image: gaitplan:latest
   environment:
-    DATABASE_URL: postgresql+psycopg://gaitplan:gaitplan@postgres:5432/gaitplan
+    DATABASE_URL: postgresql+psycopg://gaitplan:${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD}@postgres:5432/gaitplan
     REDIS_URL: redis://redis:6379/0
+    GAITPLAN_REPORT_LINK_SECRET: ${GAITPLAN_REPORT_LINK_SECRET:?set GAITPLAN_REPORT_LINK_SECRET}
     GAITPLAN_MAX_JOB_S: "3600"
   volumes:
     - solver-cache:/cache
@@ -16,7 +19,10 @@ x-gaitplan: &gaitplan
 services:
   postgres:
     image: postgres:15
-    environment: {POSTGRES_USER: gaitplan, POSTGRES_PASSWORD: gaitplan, POSTGRES_DB: gaitplan}
+    environment:
+      POSTGRES_USER: gaitplan
+      POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD}
+      POSTGRES_DB: gaitplan
     volumes: [pgdata:/var/lib/postgresql/data]
     healthcheck:
       test: ["CMD-SHELL", "pg_isready -U gaitplan"]

@@ -7,28 +7,48 @@ from collections.abc import Callable
 
 from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.responses import JSONResponse, Response
 from sqlalchemy import text
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from .routes import jobs, patients, reports, solutions
+from .middleware import BodyLimit, audit_writer
+from .routes import admin, jobs, patients, reports, solutions
 from .settings import Settings, get_settings
 from .storage import engine_for
 
 
-def _printable(obj: object) -> object:
-    """Validation errors echo the input; NaN and ∞ cannot be JSON, so they are echoed as text."""
+def _printable(obj: object, depth: int = 0) -> object:
+    """Validation errors echo the input: NaN and ∞ as text (JSON has neither), long strings and
+    arrays cut short, deep nesting elided, so that an error is never bigger than what it names."""
     if isinstance(obj, float) and not math.isfinite(obj):
         return str(obj)
+    if isinstance(obj, str) and len(obj) > 200:
+        return obj[:200] + f"… ({len(obj)} characters)"
+    if depth > 8 and isinstance(obj, (dict, list, tuple)):
+        return "…"
     if isinstance(obj, dict):
-        return {k: _printable(v) for k, v in obj.items()}
+        items = list(obj.items())
+        out = {k: _printable(v, depth + 1) for k, v in items[:50]}
+        return out | ({"…": f"{len(items) - 50} more keys"} if len(items) > 50 else {})
     if isinstance(obj, (list, tuple)):
-        return [_printable(v) for v in obj]
+        more = [f"… {len(obj) - 20} more items"] if len(obj) > 20 else []
+        return [_printable(v, depth + 1) for v in obj[:20]] + more
     return obj
 
 
 async def validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
     return JSONResponse({"detail": _printable(jsonable_encoder(exc.errors()))}, status_code=422)
+
+
+async def http_error(request: Request, exc: StarletteHTTPException) -> Response:
+    """FastAPI's own handler, with a reason for the body it could not parse (a RecursionError on
+    deeply nested JSON surfaces as a bare 'error parsing the body')."""
+    if exc.status_code == 400 and exc.detail == "There was an error parsing the body":
+        exc = StarletteHTTPException(400, "body: could not be parsed (malformed, or JSON nested too deeply)")
+    return await http_exception_handler(request, exc)
 
 
 def celery_enqueue(settings: Settings) -> Callable[[str], None]:
@@ -56,12 +76,19 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
         ),
     )
     app.add_exception_handler(RequestValidationError, validation_error)
+    app.add_exception_handler(StarletteHTTPException, http_error)
     app.state.settings = settings
     app.state.enqueue = enqueue or celery_enqueue(settings)
     app.include_router(patients.router)
     app.include_router(jobs.router)
     app.include_router(solutions.router)
     app.include_router(reports.router)
+    app.include_router(admin.router)
+    app.middleware("http")(audit_writer(settings.db_url()))
+    if settings.cors_origins:  # closed unless origins are named
+        app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"],
+                           allow_headers=["Authorization", "Content-Type", "Idempotency-Key"])
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
 
     @app.get("/health", tags=["health"])
     def health() -> dict[str, str]:

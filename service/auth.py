@@ -1,8 +1,8 @@
-"""API keys → tenant. ``Authorization: Bearer KEY``; keys are stored as SHA-256 hashes."""
+"""API keys → tenant. ``Authorization: Bearer KEY``; keys are stored as SHA-256 hashes and checked on
+every request (no cache: a revoked key is refused at once)."""
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterator
 from typing import Annotated
 
@@ -10,11 +10,8 @@ from fastapi import Depends, HTTPException, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
-from .storage import hash_key, sessions, tenant_for_key
-
-KEY_CACHE_S = 30.0
-"""A verified key is trusted this long without a database read (a revocation takes this long)."""
-_verified: dict[str, tuple[str, float]] = {}
+from .models import ApiKey
+from .storage import key_row, sessions
 
 bearer = HTTPBearer(auto_error=False, description="an API key from `gaitplan create-key TENANT`")
 
@@ -27,24 +24,32 @@ def db(request: Request) -> Iterator[Session]:
         s.close()
 
 
-def tenant(
+def principal(
+    request: Request,
     creds: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
     s: Annotated[Session, Depends(db)],
-) -> str:
+) -> ApiKey:
+    """The key's row, looked up on every request (a revoked key stops working at once); the key
+    id is left on the request for the audit log."""
     if creds is None or creds.scheme.lower() != "bearer":
         raise HTTPException(401, "missing API key (Authorization: Bearer KEY)", {"WWW-Authenticate": "Bearer"})
-    digest = hash_key(creds.credentials)
-    hit = _verified.get(digest)
-    if hit is not None and time.monotonic() - hit[1] < KEY_CACHE_S:
-        return hit[0]
-    t = tenant_for_key(s, creds.credentials)
-    if t is None:
-        raise HTTPException(401, "invalid API key", {"WWW-Authenticate": "Bearer"})
-    if len(_verified) > 10_000:
-        _verified.clear()
-    _verified[digest] = (t, time.monotonic())
-    return t
+    key = key_row(s, creds.credentials)
+    if key is None:
+        raise HTTPException(401, "invalid or revoked API key", {"WWW-Authenticate": "Bearer"})
+    request.state.audit = (key.tenant_id, key.id)
+    return key
+
+
+def tenant(key: Annotated[ApiKey, Depends(principal)]) -> str:
+    return key.tenant_id
+
+
+def admin(key: Annotated[ApiKey, Depends(principal)]) -> ApiKey:
+    if not key.admin:
+        raise HTTPException(403, "this needs an admin key of the tenant (gaitplan create-key TENANT --admin)")
+    return key
 
 
 Tenant = Annotated[str, Depends(tenant)]
+Admin = Annotated[ApiKey, Depends(admin)]
 DB = Annotated[Session, Depends(db)]

@@ -43,7 +43,7 @@ def _local_key(data_dir: Path, url: str) -> str:
         with session_scope(url) as s:
             if tenant_for_key(s, key):
                 return key
-    key = create_key(url, "local")
+    key = create_key(url, "local", admin=True)
     path.write_text(key + "\n")
     path.chmod(0o600)
     return key
@@ -108,7 +108,7 @@ def cmd_create_key(args: argparse.Namespace) -> int:
 
     url = _db_url(_data_dir(args.data_dir))
     migrate(url)
-    print(create_key(url, args.tenant))
+    print(create_key(url, args.tenant, admin=args.admin))
     return 0
 
 
@@ -137,6 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     k = sub.add_parser("create-key", help="create an API key for a tenant (prints only the key)")
     k.add_argument("tenant")
     k.add_argument("--data-dir")
+    k.add_argument("--admin", action="store_true", help="the key may read the audit log and manage keys")
     k.set_defaults(func=cmd_create_key)
     g = sub.add_parser("migrate", help="alembic upgrade head on DATABASE_URL (or the data dir's SQLite)")
     g.add_argument("--data-dir")

@@ -26,6 +26,20 @@ class Settings(BaseSettings):
     """HMAC key of shareable report links; unset, each API process draws a random one (links then
     stop working when it restarts; set it when several API processes serve one database)."""
     report_link_ttl_s: int = 3600
+    max_body_bytes: int = 1_000_000
+    """Larger request bodies are refused with 413 (a patient model is about 3 kB)."""
+    cors_origins: list[str] = []
+    """Origins a browser app may call the API from; none by default (CORS closed)."""
+    max_active_jobs: int = 20
+    """Per tenant, queued + running; beyond it POST /jobs is a 429. A tenant row's ``limits`` overrides
+    this and the two below by name."""
+    max_sweep_points: int = 441
+    max_starts: int = 16
+
+    def limits(self, overrides: dict[str, int] | None = None) -> dict[str, int]:
+        base = {"max_active_jobs": self.max_active_jobs, "max_sweep_points": self.max_sweep_points,
+                "max_starts": self.max_starts}
+        return base | {k: int(v) for k, v in (overrides or {}).items() if k in base}
 
     def db_url(self) -> str:
         return self.database_url or f"sqlite:///{(self.data_dir / 'gaitplan.db').resolve()}"

@@ -74,7 +74,7 @@ def hash_key(key: str) -> str:
     return hashlib.sha256(key.encode()).hexdigest()
 
 
-def create_key(url: str, tenant: str) -> str:
+def create_key(url: str, tenant: str, admin: bool = False) -> str:
     """A new API key for ``tenant`` (created if new); only its hash is stored."""
     tenant = tenant.strip()
     if not tenant or len(tenant) > 64 or not all(c.isalnum() or c in "-_." for c in tenant):
@@ -84,12 +84,17 @@ def create_key(url: str, tenant: str) -> str:
         if s.get(Tenant, tenant) is None:
             s.add(Tenant(id=tenant))
             s.flush()
-        s.add(ApiKey(tenant_id=tenant, key_hash=hash_key(key), prefix=key[:10]))
+        s.add(ApiKey(tenant_id=tenant, key_hash=hash_key(key), prefix=key[:10], admin=admin))
     return key
 
 
+def key_row(s: Session, key: str) -> ApiKey | None:
+    """The key's row unless it is unknown or revoked."""
+    return s.scalar(select(ApiKey).where(ApiKey.key_hash == hash_key(key), ApiKey.revoked.is_(False)))
+
+
 def tenant_for_key(s: Session, key: str) -> str | None:
-    row = s.scalar(select(ApiKey).where(ApiKey.key_hash == hash_key(key), ApiKey.revoked.is_(False)))
+    row = key_row(s, key)
     return row.tenant_id if row else None
 
 

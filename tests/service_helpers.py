@@ -23,6 +23,19 @@ def reset_postgres(url: str = POSTGRES_URL) -> None:
     eng.dispose()
 
 
+def fresh_database(kind: str, tmp_path_factory: Any) -> str:
+    """A migrated, empty database: a new SQLite file, or the machine's Postgres reset."""
+    from service.storage import migrate
+
+    if kind == "sqlite":
+        url = f"sqlite:///{tmp_path_factory.mktemp('db') / 'gaitplan.db'}"
+    else:
+        url = POSTGRES_URL
+        reset_postgres(url)
+    migrate(url)
+    return url
+
+
 def thesis_model() -> dict[str, Any]:
     return copy.deepcopy(thesis_patient().to_dict())
 

@@ -11,19 +11,14 @@ from fastapi.testclient import TestClient
 
 from service.app import create_app
 from service.settings import Settings
-from service.storage import create_key, migrate
+from service.storage import create_key
 
-from .service_helpers import POSTGRES_URL, intervention, reset_postgres, thesis_model
+from .service_helpers import fresh_database, intervention, thesis_model
 
 
 @pytest.fixture(params=["sqlite", "postgres"], scope="module")
 def service(request, tmp_path_factory):
-    if request.param == "sqlite":
-        url = f"sqlite:///{tmp_path_factory.mktemp('db') / 'gaitplan.db'}"
-    else:
-        url = POSTGRES_URL
-        reset_postgres(url)
-    migrate(url)
+    url = fresh_database(request.param, tmp_path_factory)
     queued: list[str] = []
     app = create_app(Settings(data_dir=tmp_path_factory.mktemp("data"), DATABASE_URL=url), enqueue=queued.append)
     keys = {t: create_key(url, t) for t in ("clinic-a", "clinic-b")}

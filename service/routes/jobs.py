@@ -9,10 +9,13 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Header, HTTPException, Request
 from fastapi.responses import JSONResponse
-from sqlalchemy import select
+from sqlalchemy import func, select
+
+from solver.bilevel.training import n_starts
 
 from ..auth import DB, Tenant
 from ..models import Job, JobSolution, Solution, now
+from ..models import Tenant as TenantRow
 from ..params import JobState, Limit, Uuid
 from ..schemas import JobCreate, JobOut, JobType, SolutionLink
 from ..storage import request_hash
@@ -53,6 +56,29 @@ def get_job(s: DB, tenant: str, job_id: str) -> Job:
     return j
 
 
+def check_limits(s: DB, tenant: str, settings: Any, body: JobCreate, spec: dict[str, Any] | None) -> None:
+    """The tenant's limits: grid points per sweep and BOBYQA starts (422), active jobs (429)."""
+    lim = settings.limits((s.get(TenantRow, tenant) or TenantRow(limits=None)).limits)
+    dim = len(spec["box_deg"]) if spec else 0
+    if body.type == JobType.sweep and body.options.points_per_axis ** dim > lim["max_sweep_points"]:
+        unprocessable((),
+                      f"options.points_per_axis: {body.options.points_per_axis}^{dim} grid points exceed this "
+                      f"clinic's limit max_sweep_points = {lim['max_sweep_points']}")
+    if body.type in (JobType.worst_case, JobType.best_treatment):
+        try:
+            k = n_starts(dim, body.options.starts)
+        except ValueError as e:
+            unprocessable((), f"options.{e}")
+        if k > lim["max_starts"]:
+            unprocessable((), f"options.starts: {k} starts exceed this clinic's limit "
+                                                 f"max_starts = {lim['max_starts']}")
+    active = s.scalar(select(func.count()).select_from(Job).where(
+        Job.tenant_id == tenant, Job.state.in_(("queued", "running"))))
+    if active >= lim["max_active_jobs"]:
+        raise HTTPException(429, f"{active} jobs are queued or running; this clinic's limit is max_active_jobs = "
+                                 f"{lim['max_active_jobs']}: retry when one has finished", {"Retry-After": "30"})
+
+
 @router.post("/jobs", status_code=202, response_model=JobOut)
 def submit(body: JobCreate, request: Request, tenant: Tenant, s: DB,
            idempotency_key: Annotated[str | None, Header(max_length=200)] = None) -> JSONResponse:
@@ -71,6 +97,7 @@ def submit(body: JobCreate, request: Request, tenant: Tenant, s: DB,
             unprocessable(("intervention_id",), f"intervention_id: a {body.type.value} job needs an intervention")
         spec = get_intervention(s, tenant, body.patient_id, body.intervention_id).spec
         model["parameters"] = spec["parameters"]
+    check_limits(s, tenant, request.app.state.settings, body, spec)
     j = Job(id=str(uuid.uuid4()), tenant_id=tenant, type=body.type.value, patient_id=body.patient_id,
             intervention_id=body.intervention_id, state="queued",
             request={"model": model, "intervention": spec, "options": body.options.model_dump(mode="json")},

@@ -9,7 +9,7 @@ from fastapi import APIRouter, Depends, HTTPException, Request, Response
 from fastapi.responses import HTMLResponse
 from fastapi.security import HTTPAuthorizationCredentials
 
-from ..auth import DB, Tenant, bearer, tenant
+from ..auth import DB, Tenant, bearer, principal
 from ..models import Job
 from ..params import Token, Uuid
 from ..reports.bundle import job_zip
@@ -28,8 +28,9 @@ def job_for_viewer(job_id: str, request: Request, s: DB, token: str | None,
         secret = request.app.state.settings.report_link_secret
         if j is None or not verify(secret, token, job_id, j.tenant_id):
             raise HTTPException(404, f"job {job_id!r} not found (or the link expired)")
+        request.state.audit = (j.tenant_id, 0)  # key 0 in the audit log: a signed link
         return j
-    who = tenant(creds, s)
+    who = principal(request, creds, s).tenant_id
     if j is None or j.tenant_id != who:
         raise HTTPException(404, f"job {job_id!r} not found")
     return j

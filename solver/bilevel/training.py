@@ -102,6 +102,24 @@ class _Stop(Exception):
 Starts = int | str | list[tuple[float, ...]]
 
 
+def n_starts(dim: int, starts: Starts) -> int:
+    """How many starts ``starts`` asks for in a ``dim``-dimensional box, at most (before
+    duplicates are dropped), without building them; ValueError naming 'starts' if malformed."""
+    if isinstance(starts, list):
+        return len(starts)
+    if isinstance(starts, int) or (isinstance(starts, str) and starts.isdigit()):
+        if int(starts) < 1:
+            raise ValueError(f"starts: must be at least 1, got {starts}")
+        return min(int(starts), 2 + 2**dim)
+    if starts == "corners":
+        return 1 + 2**dim
+    if starts == "centre":
+        return 2
+    if isinstance(starts, str) and starts.startswith("grid:") and starts[5:].isdigit() and int(starts[5:]) >= 1:
+        return 1 + int(starts[5:]) ** dim
+    raise ValueError(f"starts: expected a count, 'corners', 'centre' or 'grid:K' (K ≥ 1), got {starts!r}")
+
+
 def start_points(box: Box, nominal: tuple[float, ...], starts: Starts) -> list[tuple[float, ...]]:
     """The starts of the multi-start search: an int k takes the first k of (p_nom, the corners,
     the centre); 'corners', 'centre' and 'grid:K' name the set; p_nom always comes first. A list
