@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+import threading
+from collections.abc import AsyncIterator, Callable
+from contextlib import asynccontextmanager
 
 from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
@@ -12,9 +14,11 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse, Response
 from sqlalchemy import text
+from sqlalchemy.exc import InterfaceError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from .middleware import BodyLimit, audit_writer
+from .reaper import Reaper, celery_active
 from .routes import admin, jobs, patients, reports, solutions
 from .settings import Settings, get_settings
 from .storage import engine_for
@@ -51,20 +55,44 @@ async def http_error(request: Request, exc: StarletteHTTPException) -> Response:
     return await http_exception_handler(request, exc)
 
 
-def celery_enqueue(settings: Settings) -> Callable[[str], None]:
-    """Send the job id (and nothing else) to the Celery queue."""
-    from worker.celery_app import make_celery
+async def dependency_down(_: Request, exc: Exception) -> JSONResponse:
+    """The database cannot be reached: 503 with the reason, never a 500 (the client retries)."""
+    reason = str(getattr(exc, "orig", None) or exc).strip().splitlines()[0][:300]
+    return JSONResponse({"detail": f"database unavailable: {reason}"}, status_code=503, headers={"Retry-After": "5"})
 
-    app = make_celery(settings)
 
-    def enqueue(job_id: str) -> None:
-        app.send_task("gaitplan.run_job", args=[job_id])
+class CeleryQueue:
+    """Send the job id (and nothing else) to the Celery queue; ask the workers what they run."""
 
-    return enqueue
+    def __init__(self, settings: Settings) -> None:
+        from worker.celery_app import make_celery
+
+        self.app = make_celery(settings)
+
+    def __call__(self, job_id: str) -> None:
+        self.app.send_task("gaitplan.run_job", args=[job_id])
+
+    def ping(self) -> None:
+        with self.app.connection_for_write() as c:
+            c.ensure_connection(max_retries=1, timeout=2)
 
 
 def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] | None = None) -> FastAPI:
+    """The API; with no ``enqueue`` given, jobs go to Celery and the reaper (service/reaper.py)
+    runs in this process every ``reaper_interval_s``."""
     settings = settings or get_settings()
+    queue = CeleryQueue(settings) if enqueue is None else None
+
+    @asynccontextmanager
+    async def lifespan(_: FastAPI) -> AsyncIterator[None]:
+        stop = threading.Event()
+        if queue is not None and settings.reaper_interval_s > 0:
+            reaper = Reaper(settings.db_url(), celery_active(queue.app), queue)
+            threading.Thread(target=reaper.run_every, args=(settings.reaper_interval_s, stop), daemon=True,
+                             name="gaitplan-reaper").start()
+        yield
+        stop.set()
+
     app = FastAPI(
         title="gaitplan",
         version="0.1.0",
@@ -74,11 +102,14 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
             "intervention and its uncertainty, submit a job, poll it, read the result. Angles in degrees "
             "(`_deg`), masses in kg, lengths in m. Authenticate with `Authorization: Bearer KEY`."
         ),
+        lifespan=lifespan,
     )
     app.add_exception_handler(RequestValidationError, validation_error)
     app.add_exception_handler(StarletteHTTPException, http_error)
+    app.add_exception_handler(OperationalError, dependency_down)
+    app.add_exception_handler(InterfaceError, dependency_down)
     app.state.settings = settings
-    app.state.enqueue = enqueue or celery_enqueue(settings)
+    app.state.enqueue = enqueue or queue
     app.include_router(patients.router)
     app.include_router(jobs.router)
     app.include_router(solutions.router)
@@ -91,9 +122,21 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
 
     @app.get("/health", tags=["health"])
-    def health() -> dict[str, str]:
-        with engine_for(settings.db_url()).connect() as c:
-            c.execute(text("SELECT 1"))
-        return {"status": "ok"}
+    def health() -> JSONResponse:
+        """200 when the database (and the job queue, under Celery) answer; 503 naming what does not."""
+        down = {}
+        try:
+            with engine_for(settings.db_url()).connect() as c:
+                c.execute(text("SELECT 1"))
+        except Exception as e:
+            down["database"] = str(e).strip().splitlines()[0][:300]
+        if queue is not None:
+            try:
+                queue.ping()
+            except Exception as e:
+                down["queue"] = str(e).strip().splitlines()[0][:300]
+        if down:
+            return JSONResponse({"status": "unavailable", "detail": down}, status_code=503)
+        return JSONResponse({"status": "ok"})
 
     return app

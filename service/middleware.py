@@ -5,8 +5,10 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from sqlalchemy.exc import SQLAlchemyError
 from starlette.concurrency import run_in_threadpool
 from starlette.requests import Request
+from starlette.responses import JSONResponse
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from .models import AuditEvent
@@ -62,7 +64,8 @@ class _TooLarge(Exception):
 
 def audit_writer(db_url: str):
     """An ``http`` middleware that writes one audit row per request whose key (or signed link) was
-    checked: tenant, key id, action, route template, path ids, status, time."""
+    checked: tenant, key id, action, route template, path ids, status, time. If the row cannot be
+    written the answer is a 503 instead: nothing is served unaudited."""
 
     def write(row: dict[str, Any]) -> None:
         with session_scope(db_url) as s:
@@ -73,10 +76,16 @@ def audit_writer(db_url: str):
         who = getattr(request.state, "audit", None)
         if who is not None:
             route = request.scope.get("route")
-            await run_in_threadpool(write, {
-                "tenant_id": who[0], "key_id": who[1], "action": ACTIONS.get(request.method, request.method.lower()),
-                "route": getattr(route, "path", request.url.path)[:200],
-                "resource_ids": dict(request.path_params), "status": response.status_code})
+            try:
+                await run_in_threadpool(write, {
+                    "tenant_id": who[0], "key_id": who[1],
+                    "action": ACTIONS.get(request.method, request.method.lower()),
+                    "route": getattr(route, "path", request.url.path)[:200],
+                    "resource_ids": dict(request.path_params), "status": response.status_code})
+            except SQLAlchemyError as e:  # no unaudited access: the answer is withheld, not sent
+                reason = str(getattr(e, "orig", None) or e).strip().splitlines()[0][:300]
+                return JSONResponse({"detail": f"database unavailable (audit log): {reason}"}, status_code=503,
+                                    headers={"Retry-After": "5"})
         return response
 
     return middleware

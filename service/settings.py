@@ -22,6 +22,8 @@ class Settings(BaseSettings):
     progress_interval_s: float = 0.5
     """Progress is written to the job row at most this often (the last event always)."""
 
+    reaper_interval_s: float = 30.0
+    """How often the API looks for jobs left running by a lost worker (0: never); see service/reaper.py."""
     report_link_secret: str | None = None
     """HMAC key of shareable report links; unset, each API process draws a random one (links then
     stop working when it restarts; set it when several API processes serve one database)."""

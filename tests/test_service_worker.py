@@ -18,8 +18,10 @@ import redis
 from fastapi.testclient import TestClient
 
 from service.app import create_app
+from service.reaper import Reaper, celery_active
 from service.settings import Settings
 from service.storage import create_key, migrate
+from worker.celery_app import make_celery
 
 from .service_helpers import intervention, thesis_model
 
@@ -51,7 +53,7 @@ def live(tmp_path_factory):
     migrate(url)
     env = {**os.environ, "DATABASE_URL": url, "REDIS_URL": REDIS_URL, "GAITPLAN_PROGRESS_INTERVAL_S": "0.2"}
     workers = {"w": start_worker(env)}
-    app = create_app(Settings(DATABASE_URL=url, REDIS_URL=REDIS_URL))
+    app = create_app(Settings(DATABASE_URL=url, REDIS_URL=REDIS_URL, reaper_interval_s=2.0))
     key = create_key(url, "clinic-a")
     with TestClient(app) as client:
         client.headers["Authorization"] = f"Bearer {key}"
@@ -179,12 +181,16 @@ def test_a_failing_solve_is_a_failed_job_with_ipopts_reason(live):
 
 
 def test_cancel_a_running_job(live):
-    client, _, _ = live
+    client, _, env = live
     iid = setup_patient(client, "w-cancel", iv=intervention())
     body = {"type": "worst_case", "patient_id": "w-cancel", "intervention_id": iid}
     jid = client.post("/jobs", json=body).json()["id"]
     wait(client, jid, until=("running",))
-    time.sleep(2.0)
+    # While its worker lives, the reaper leaves the running job alone (the worker reports it active).
+    probe = Reaper(env["DATABASE_URL"], celery_active(make_celery(Settings(DATABASE_URL=env["DATABASE_URL"],
+                                                                             REDIS_URL=REDIS_URL))), print)
+    assert probe.sweep() == [] and probe.sweep() == [] and probe.suspects == set()
+    assert client.get(f"/jobs/{jid}").json()["state"] == "running"
     assert client.delete(f"/jobs/{jid}").status_code == 202
     job, _ = wait(client, jid, timeout=120)
     assert job["state"] == "cancelled"
@@ -213,3 +219,46 @@ def test_a_killed_worker_process_loses_nothing(live):
     res = client.get(f"/jobs/{jid}/result").json()
     assert res["status"] == "success" and res["p_deg"] == pytest.approx([25.0, 25.0])
     assert [s["role"] for s in client.get(f"/jobs/{jid}/solutions").json()].count("preop") == 1
+
+
+def test_a_worker_killed_as_a_whole_mid_worst_case_loses_nothing(live):
+    """SIGKILL to the worker and its pool: its message stays unacknowledged (for the visibility
+    timeout, an hour), so the reaper finds the job running on no live worker and queues it again;
+    the next worker resumes it from the solutions already stored."""
+    client, workers, env = live
+    iid = setup_patient(client, "w-reap", iv=intervention(p=(18.5, 18.5), box=((18.0, 19.0), (18.0, 19.0))))
+    jid = client.post("/jobs", json={"type": "worst_case", "patient_id": "w-reap", "intervention_id": iid}).json()["id"]
+    t0 = time.time()
+    while "BOBYQA evaluation 3" not in (client.get(f"/jobs/{jid}").json()["progress"].get("message") or ""):
+        assert time.time() - t0 < 300 and client.get(f"/jobs/{jid}").json()["state"] in ("queued", "running")
+        time.sleep(0.1)
+    w = workers["w"]
+    for pid in [*subprocess.run(["pgrep", "-P", str(w.pid)], capture_output=True, text=True).stdout.split(), w.pid]:
+        os.kill(int(pid), signal.SIGKILL)
+    w.wait()
+    stored_before = len(client.get(f"/jobs/{jid}/solutions").json())
+    assert stored_before >= 3 and client.get(f"/jobs/{jid}").json()["state"] == "running"
+    # No worker at all: within two looks of the reaper the job is queued again, waiting for one.
+    wait(client, jid, timeout=60, until=("queued",))
+    workers["w"] = start_worker(env)
+    job, _ = wait(client, jid)
+    assert job["state"] == "succeeded" and job["attempts"] == 2, job
+    res = client.get(f"/jobs/{jid}/result").json()
+    assert res["cache_hits"] >= 3 and res["lower_level_solves"] < res["upper_level_evaluations"], res
+    roles = [s["role"] for s in client.get(f"/jobs/{jid}/solutions").json()]
+    assert roles.count("worst") == 1 and roles.count("nominal") == 1
+    assert client.get("/jobs", params={"state": "running"}).json() == []
+
+
+def test_a_job_over_its_time_limit_fails_with_time_limit(live):
+    client, workers, env = live
+    stop_worker(workers["w"])
+    quick = start_worker({**env, "GAITPLAN_MAX_JOB_S": "3"})
+    try:
+        iid = setup_patient(client, "w-slow", iv=intervention(p=(17.5, 17.5), box=((17.0, 18.0), (17.0, 18.0))))
+        body = {"type": "worst_case", "patient_id": "w-slow", "intervention_id": iid}
+        job, _ = wait(client, client.post("/jobs", json=body).json()["id"], timeout=300)
+    finally:
+        stop_worker(quick)
+        workers["w"] = start_worker(env)
+    assert job["state"] == "failed" and job["error"].startswith("time limit"), job

@@ -115,7 +115,8 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
         set_state(url, job_id, state="failed", error=str(e))
         return
     except SoftTimeLimitExceeded:
-        set_state(url, job_id, state="failed", error=f"the job ran longer than {settings.max_job_s} s")
+        set_state(url, job_id, state="failed", error=f"time limit: the job ran longer than {settings.max_job_s} s "
+                                                     "(GAITPLAN_MAX_JOB_S)")
         return
     except Exception as e:  # never a lost job: the reason goes into the row
         log.exception("job %s crashed", job_id)
