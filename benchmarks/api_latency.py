@@ -106,7 +106,7 @@ def main() -> None:
         url = os.environ.get("DATABASE_URL") or f"sqlite:///{d}/bench.db"
         migrate(url)
         key = create_key(url, "bench")
-        env = {**os.environ, "DATABASE_URL": url, "REDIS_URL": REDIS_URL}
+        env = {**os.environ, "DATABASE_URL": url, "REDIS_URL": REDIS_URL, "GAITPLAN_MAX_ACTIVE_JOBS": "100000"}
         srv = subprocess.Popen([sys.executable, "-m", "uvicorn", "--factory", "service.app:create_app",
                                 "--port", str(a.port), "--log-level", "warning"], env=env)
         try:

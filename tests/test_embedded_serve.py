@@ -59,22 +59,44 @@ def _healthy(url: str) -> bool:
         return False
 
 
-def test_serve_supervises_and_stops_everything(tmp_path):
-    port = _port()
+def _serve(data_dir, port: int) -> tuple[subprocess.Popen, str, list[str]]:
     env = {k: v for k, v in os.environ.items() if k not in ("DATABASE_URL", "REDIS_URL")}
-    serve = subprocess.Popen([sys.executable, "-m", "service.cli", "serve", "--data-dir", str(tmp_path),
+    serve = subprocess.Popen([sys.executable, "-m", "service.cli", "serve", "--data-dir", str(data_dir),
                               "--port", str(port)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                              text=True)
     lines: list[str] = []
+    while not any(line.startswith("API key:") for line in lines):
+        line = serve.stdout.readline()
+        assert line, "".join(lines)
+        lines.append(line)
+    _until(lambda: _healthy(f"http://127.0.0.1:{port}"))
+    return serve, next(line for line in lines if line.startswith("API key:")).split()[-1], lines
+
+
+def _live(pids) -> list[int]:
+    return [p for p in pids if os.path.exists(f"/proc/{p}")
+            and b"zombie" not in open(f"/proc/{p}/status", "rb").read().lower()]
+
+
+def _our_redis(data_dir) -> list[int]:
+    """redis-server processes (daemons, outside serve's process tree) serving this data dir."""
+    out = []
+    for d in os.listdir("/proc"):
+        try:
+            title = open(f"/proc/{d}/cmdline", "rb").read()  # redis-server retitles itself with its socket
+        except OSError:
+            continue
+        if b"redis-server" in title and str(data_dir).encode() in title:
+            out.append(int(d))
+    return out
+
+
+def test_serve_supervises_and_stops_everything(tmp_path):
+    port = _port()
+    serve, key, lines = _serve(tmp_path, port)
     try:
-        while not any(line.startswith("API key:") for line in lines):
-            line = serve.stdout.readline()
-            assert line, "".join(lines)
-            lines.append(line)
         assert f"Docs: http://127.0.0.1:{port}/docs\n" in lines
-        key = next(line for line in lines if line.startswith("API key:")).split()[-1]
         url, auth = f"http://127.0.0.1:{port}", {"Authorization": f"Bearer {key}"}
-        _until(lambda: _healthy(url))
         # The worker, killed as a whole, comes back.
         celery = [p for p in _children(serve.pid) if b"celery" in open(f"/proc/{p}/cmdline", "rb").read()]
         assert len(celery) == 1
@@ -100,8 +122,35 @@ def test_serve_supervises_and_stops_everything(tmp_path):
         serve.send_signal(signal.SIGTERM)
         serve.wait(60)
     time.sleep(1.0)
-    alive = [p for p in started if os.path.exists(f"/proc/{p}") and b"zombie" not in
-             open(f"/proc/{p}/status", "rb").read().lower()]
+    alive = _live(started)
     assert serve.returncode == 0 and not alive, alive
     ping = subprocess.run(["redis-cli", "-s", str(tmp_path / "redis.sock"), "ping"], capture_output=True, text=True)
-    assert "PONG" not in ping.stdout  # the embedded Redis is gone too
+    assert "PONG" not in ping.stdout and not _our_redis(tmp_path)  # the embedded Redis is gone too
+
+
+def test_a_killed_serve_comes_back_and_its_jobs_continue(tmp_path):
+    """SIGKILL to serve itself: its worker follows it (PDEATHSIG), its Redis is stopped by the next
+    serve, which queues the unfinished job again; the job then finishes."""
+    serve, key, _ = _serve(tmp_path, port := _port())
+    url, auth = f"http://127.0.0.1:{port}", {"Authorization": f"Bearer {key}"}
+    assert httpx.post(f"{url}/patients", json={"id": "k-1", "model": thesis_model()}, headers=auth).status_code == 201
+    jid = httpx.post(f"{url}/jobs", json={"type": "preop", "patient_id": "k-1"}, headers=auth).json()["id"]
+    first = _tree(serve.pid)
+    serve.kill()
+    serve.wait()
+    _until(lambda: not _live(first), timeout=300)  # the worker ends with its parent (after its task, if any)
+    assert len(_our_redis(tmp_path)) == 1  # the killed serve's Redis outlived it
+    again, key2, _ = _serve(tmp_path, port2 := _port())
+    try:
+        assert len(_our_redis(tmp_path)) == 1  # the new serve stopped it and runs its own
+        assert key2 == key  # the data dir keeps its key
+        url = f"http://127.0.0.1:{port2}"
+        job = _until(lambda: (j := httpx.get(f"{url}/jobs/{jid}", headers=auth).json())["state"]
+                     in ("succeeded", "failed") and j, timeout=600, every=1.0)
+        assert job["state"] == "succeeded", job
+        second = _tree(again.pid)
+    finally:
+        again.send_signal(signal.SIGTERM)
+        again.wait(60)
+    time.sleep(1.0)
+    assert not _live(first | second) and not _our_redis(tmp_path)
