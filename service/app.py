@@ -17,7 +17,7 @@ from sqlalchemy import text
 from sqlalchemy.exc import InterfaceError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from .middleware import BodyLimit, audit_writer
+from .middleware import AuditLog, BodyLimit
 from .reaper import Reaper, celery_active
 from .routes import admin, jobs, patients, reports, solutions
 from .settings import Settings, get_settings
@@ -115,7 +115,7 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
     app.include_router(solutions.router)
     app.include_router(reports.router)
     app.include_router(admin.router)
-    app.middleware("http")(audit_writer(settings.db_url()))
+    app.add_middleware(AuditLog, db_url=settings.db_url())
     if settings.cors_origins:  # closed unless origins are named
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"],
                            allow_headers=["Authorization", "Content-Type", "Idempotency-Key"])

@@ -2,17 +2,21 @@
 
 from __future__ import annotations
 
+import atexit
 import json
+import logging
+import threading
 from typing import Any
 
+from sqlalchemy import insert
 from sqlalchemy.exc import SQLAlchemyError
-from starlette.concurrency import run_in_threadpool
-from starlette.requests import Request
-from starlette.responses import JSONResponse
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from .models import AuditEvent
-from .storage import session_scope
+from .models import AuditEvent, now
+from .storage import engine_for
+
+log = logging.getLogger("gaitplan.audit")
+AUDIT_LOGS: dict[str, list[AuditLog]] = {}
 
 ACTIONS = {"POST": "create", "GET": "read", "HEAD": "read", "PUT": "update", "PATCH": "update", "DELETE": "delete"}
 
@@ -62,30 +66,73 @@ class _TooLarge(Exception):
     pass
 
 
-def audit_writer(db_url: str):
-    """An ``http`` middleware that writes one audit row per request whose key (or signed link) was
-    checked: tenant, key id, action, route template, path ids, status, time. If the row cannot be
-    written the answer is a 503 instead: nothing is served unaudited."""
+def flush_audit(db_url: str) -> None:
+    """Write the rows still waiting (GET /audit calls this, so it shows every request so far)."""
+    for a in AUDIT_LOGS.get(db_url, []):
+        a.flush()
 
-    def write(row: dict[str, Any]) -> None:
-        with session_scope(db_url) as s:
-            s.add(AuditEvent(**row))
 
-    async def middleware(request: Request, call_next: Any) -> Any:
-        response = await call_next(request)
-        who = getattr(request.state, "audit", None)
-        if who is not None:
-            route = request.scope.get("route")
+class AuditLog:
+    """One audit row per request whose key (or signed link) was checked: tenant, key id, action,
+    route template, path ids, status, time. Rows are written in batches by a background thread
+    every ``flush_s`` (one INSERT and one commit for all of them), so that auditing costs a
+    request microseconds; a row waits at most ``flush_s`` (and is retried while the database is
+    down). Pure ASGI: the response is not buffered."""
+
+    def __init__(self, app: ASGIApp, db_url: str, flush_s: float = 0.2) -> None:
+        self.app, self.db_url, self.flush_s = app, db_url, flush_s
+        self.pending: list[dict[str, Any]] = []
+        self.lock = threading.Lock()
+        self.wake = threading.Event()
+        threading.Thread(target=self._flusher, daemon=True, name="gaitplan-audit").start()
+        atexit.register(self._last_flush)
+        AUDIT_LOGS.setdefault(db_url, []).append(self)
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        status = {"code": 500}
+
+        async def tracked(msg: Message) -> None:
+            if msg["type"] == "http.response.start":
+                status["code"] = msg["status"]
+            await send(msg)
+
+        try:
+            await self.app(scope, receive, tracked)
+        finally:
+            who = scope.get("state", {}).get("audit")
+            if who is not None:
+                route = scope.get("route")
+                with self.lock:
+                    self.pending.append({
+                        "tenant_id": who[0], "key_id": who[1], "action": ACTIONS.get(scope["method"], "other"),
+                        "route": getattr(route, "path", scope["path"])[:200],
+                        "resource_ids": dict(scope.get("path_params", {})), "status": status["code"], "at": now()})
+
+    def flush(self) -> None:
+        with self.lock:
+            rows, self.pending = self.pending, []
+        if not rows:
+            return
+        try:
+            with engine_for(self.db_url).begin() as c:
+                c.execute(insert(AuditEvent), rows)
+        except SQLAlchemyError:
+            with self.lock:  # the database is down: keep them for the next flush
+                self.pending[:0] = rows
+            raise
+
+    def _last_flush(self) -> None:
+        try:
+            self.flush()
+        except Exception as e:
+            log.warning("%d audit rows could not be written at exit: %s", len(self.pending), str(e).splitlines()[0])
+
+    def _flusher(self) -> None:
+        while True:
+            self.wake.wait(self.flush_s)
             try:
-                await run_in_threadpool(write, {
-                    "tenant_id": who[0], "key_id": who[1],
-                    "action": ACTIONS.get(request.method, request.method.lower()),
-                    "route": getattr(route, "path", request.url.path)[:200],
-                    "resource_ids": dict(request.path_params), "status": response.status_code})
-            except SQLAlchemyError as e:  # no unaudited access: the answer is withheld, not sent
-                reason = str(getattr(e, "orig", None) or e).strip().splitlines()[0][:300]
-                return JSONResponse({"detail": f"database unavailable (audit log): {reason}"}, status_code=503,
-                                    headers={"Retry-After": "5"})
-        return response
-
-    return middleware
+                self.flush()
+            except Exception as e:
+                log.warning("audit rows not written yet, kept for the next flush: %s", str(e).splitlines()[0])

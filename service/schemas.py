@@ -86,6 +86,13 @@ class PatientUpdate(Strict):
     model: PatientModelIn
 
 
+class PatientSummary(BaseModel):
+    id: str
+    created_at: dt.datetime
+    updated_at: dt.datetime
+    href: str
+
+
 class PatientOut(BaseModel):
     id: str
     model: dict[str, Any]
@@ -159,4 +166,4 @@ class JobOut(BaseModel):
     timings: dict[str, float | None]
     links: dict[str, str]
     solutions: list[SolutionLink] | None = Field(
-        default=None, description="GET /jobs/{id} only: every solution the job produced or used")
+        default=None, description="GET /jobs/{id} of a finished job: every solution it produced or used")

@@ -10,6 +10,7 @@ from pydantic import BaseModel, Field
 from sqlalchemy import select
 
 from ..auth import DB, Admin
+from ..middleware import flush_audit
 from ..models import ApiKey, AuditEvent
 from ..models import Tenant as TenantRow
 from ..params import Limit
@@ -24,11 +25,12 @@ class KeyCreate(BaseModel):
 
 
 @router.get("/audit")
-def audit_log(key: Admin, s: DB, limit: Limit = 100,
+def audit_log(key: Admin, s: DB, request: Request, limit: Limit = 100,
               since: Annotated[dt.datetime | None, Query(description="only events at or after this time")] = None
               ) -> list[dict[str, Any]]:
     """Who (key id; 0 is a signed report link) did what (action, route, ids, status) and when,
     newest first: every authenticated request of this tenant."""
+    flush_audit(request.app.state.settings.db_url())
     q = select(AuditEvent).where(AuditEvent.tenant_id == key.tenant_id)
     if since is not None:
         q = q.where(AuditEvent.at >= since)

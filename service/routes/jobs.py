@@ -123,7 +123,10 @@ def list_jobs(tenant: Tenant, s: DB, state: JobState = None, limit: Limit = 100)
 
 @router.get("/jobs/{job_id}", response_model=JobOut)
 def read_job(job_id: Uuid, tenant: Tenant, s: DB) -> JobOut:
-    out = job_out(get_job(s, tenant, job_id))
+    j = get_job(s, tenant, job_id)
+    out = job_out(j)
+    if j.state not in FINAL:  # polled while it runs: the links come with the finished job
+        return out
     rows = s.execute(select(JobSolution.solution_id, JobSolution.role).where(JobSolution.job_id == job_id)
                      .order_by(JobSolution.solution_id)).all()
     out.solutions = [SolutionLink(id=r.solution_id, role=r.role, href=f"/solutions/{r.solution_id}") for r in rows]

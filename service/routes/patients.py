@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import math
 import uuid
+from typing import Annotated
 
-from fastapi import APIRouter, HTTPException, Response
+from fastapi import APIRouter, HTTPException, Query, Response
 from sqlalchemy import select
 
 from solver.bilevel.box import Box
@@ -13,8 +14,8 @@ from solver.bilevel.worst_case import validate_analysis
 
 from ..auth import DB, Tenant
 from ..models import Intervention, Job, Patient
-from ..params import PatientId, Uuid
-from ..schemas import InterventionCreate, InterventionOut, PatientCreate, PatientOut, PatientUpdate
+from ..params import PSEUDONYM, Limit, PatientId, Uuid
+from ..schemas import InterventionCreate, InterventionOut, PatientCreate, PatientOut, PatientSummary, PatientUpdate
 from ..validation import patient_model, unprocessable
 
 router = APIRouter(tags=["patients"])
@@ -46,9 +47,17 @@ def create_patient(body: PatientCreate, tenant: Tenant, s: DB, response: Respons
     return _out(p)
 
 
-@router.get("/patients", response_model=list[PatientOut])
-def list_patients(tenant: Tenant, s: DB) -> list[PatientOut]:
-    return [_out(p) for p in s.scalars(select(Patient).where(Patient.tenant_id == tenant).order_by(Patient.id))]
+@router.get("/patients", response_model=list[PatientSummary])
+def list_patients(tenant: Tenant, s: DB, limit: Limit = 100,
+                  after: Annotated[str | None, Query(pattern=PSEUDONYM, description="the last id of the previous page")]
+                  = None) -> list[PatientSummary]:
+    """The clinic's patients by id, a page at a time (``after`` the last id seen); the model is at
+    ``href``."""
+    q = select(Patient.id, Patient.created_at, Patient.updated_at).where(Patient.tenant_id == tenant)
+    if after is not None:
+        q = q.where(Patient.id > after)
+    return [PatientSummary(id=r.id, created_at=r.created_at, updated_at=r.updated_at, href=f"/patients/{r.id}")
+            for r in s.execute(q.order_by(Patient.id).limit(limit))]
 
 
 @router.get("/patients/{patient_id}", response_model=PatientOut)
