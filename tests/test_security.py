@@ -254,3 +254,24 @@ def test_no_secret_has_a_default_outside_the_embedded_mode():
     assert env["GAITPLAN_REPORT_LINK_SECRET"].startswith("${GAITPLAN_REPORT_LINK_SECRET:?")
     assert "${POSTGRES_PASSWORD:?" in env["DATABASE_URL"] and not re.search(r"gaitplan:gaitplan@", text_)
     assert Settings().report_link_secret is None and Settings().cors_origins == []
+
+
+def test_results_never_contain_nan(svc):
+    """A solver answer with NaN or ±∞ (say, a failed point's objective) is stored and served as null."""
+    from service.storage import set_state
+
+    client, keys, url, _ = svc
+    a = h(keys["a"])
+    client.post("/patients", json={"id": "nan-1", "model": thesis_model()}, headers=a)
+    jid = client.post("/jobs", json={"type": "preop", "patient_id": "nan-1"}, headers=a).json()["id"]
+    set_state(url, jid, state="succeeded", result={"status": "success", "objective": float("nan"),
+                                                   "points": [{"value": float("inf")}, {"value": -float("inf")}]},
+              progress={"message": "done", "value": float("nan")})
+    r = client.get(f"/jobs/{jid}/result", headers=a)
+    body = json.loads(r.text, parse_constant=lambda c: pytest.fail(f"{c} in the result"))
+    assert body == {"status": "success", "objective": None, "points": [{"value": None}, {"value": None}]}
+    job = json.loads(client.get(f"/jobs/{jid}", headers=a).text, parse_constant=lambda c: pytest.fail(c))
+    assert job["progress"]["value"] is None
+    tiny = tiny_solution([0.2])
+    tiny.objective = float("nan")
+    assert "NaN" not in tiny.to_json() and json.loads(tiny.to_json())["objective"] is None
