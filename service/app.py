@@ -18,7 +18,7 @@ from sqlalchemy.exc import InterfaceError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from .middleware import AuditLog, BodyLimit
-from .reaper import Reaper, celery_active
+from .reaper import Reaper, celery_look
 from .routes import admin, jobs, patients, reports, solutions
 from .settings import Settings, get_settings
 from .storage import engine_for
@@ -87,7 +87,7 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
     async def lifespan(_: FastAPI) -> AsyncIterator[None]:
         stop = threading.Event()
         if queue is not None and settings.reaper_interval_s > 0:
-            reaper = Reaper(settings.db_url(), celery_active(queue.app), queue)
+            reaper = Reaper(settings.db_url(), celery_look(queue.app), queue, settings.reaper_queued_grace_s)
             threading.Thread(target=reaper.run_every, args=(settings.reaper_interval_s, stop), daemon=True,
                              name="gaitplan-reaper").start()
         yield

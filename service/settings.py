@@ -24,6 +24,8 @@ class Settings(BaseSettings):
 
     reaper_interval_s: float = 30.0
     """How often the API looks for jobs left running by a lost worker (0: never); see service/reaper.py."""
+    reaper_queued_grace_s: float = 30.0
+    """A queued job younger than this may still be on its way to the broker: the reaper waits."""
     report_link_secret: str | None = None
     """HMAC key of shareable report links; unset, each API process draws a random one (links then
     stop working when it restarts; set it when several API processes serve one database)."""

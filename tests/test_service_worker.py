@@ -18,7 +18,7 @@ import redis
 from fastapi.testclient import TestClient
 
 from service.app import create_app
-from service.reaper import Reaper, celery_active
+from service.reaper import Reaper, celery_look
 from service.settings import Settings
 from service.storage import create_key, migrate
 from worker.celery_app import make_celery
@@ -187,7 +187,7 @@ def test_cancel_a_running_job(live):
     jid = client.post("/jobs", json=body).json()["id"]
     wait(client, jid, until=("running",))
     # While its worker lives, the reaper leaves the running job alone (the worker reports it active).
-    probe = Reaper(env["DATABASE_URL"], celery_active(make_celery(Settings(DATABASE_URL=env["DATABASE_URL"],
+    probe = Reaper(env["DATABASE_URL"], celery_look(make_celery(Settings(DATABASE_URL=env["DATABASE_URL"],
                                                                              REDIS_URL=REDIS_URL))), print)
     assert probe.sweep() == [] and probe.sweep() == [] and probe.suspects == set()
     assert client.get(f"/jobs/{jid}").json()["state"] == "running"
