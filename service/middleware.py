@@ -9,7 +9,7 @@ import threading
 from typing import Any
 
 from sqlalchemy import insert
-from sqlalchemy.exc import SQLAlchemyError
+from sqlalchemy.exc import IntegrityError, InterfaceError, OperationalError, SQLAlchemyError
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from .models import AuditEvent, now
@@ -69,7 +69,10 @@ class _TooLarge(Exception):
 def flush_audit(db_url: str) -> None:
     """Write the rows still waiting (GET /audit calls this, so it shows every request so far)."""
     for a in AUDIT_LOGS.get(db_url, []):
-        a.flush()
+        try:
+            a.flush()
+        except SQLAlchemyError as e:  # another app's rows on the same database: not this request's
+            log.warning("audit flush failed: %s", str(e).splitlines()[0])
 
 
 class AuditLog:
@@ -118,10 +121,25 @@ class AuditLog:
         try:
             with engine_for(self.db_url).begin() as c:
                 c.execute(insert(AuditEvent), rows)
-        except SQLAlchemyError:
+        except IntegrityError:  # rows no database will take (their tenant is gone): one at a time
+            self._one_by_one(rows)
+        except (OperationalError, InterfaceError):
             with self.lock:  # the database is down: keep them for the next flush
                 self.pending[:0] = rows
             raise
+        except SQLAlchemyError as e:  # no audit table (a database reset under us): nothing to retry
+            log.error("%d audit rows dropped: %s", len(rows), str(e).splitlines()[0])
+
+    def _one_by_one(self, rows: list[dict[str, Any]]) -> None:
+        dropped = 0
+        for row in rows:
+            try:
+                with engine_for(self.db_url).begin() as c:
+                    c.execute(insert(AuditEvent), [row])
+            except IntegrityError:
+                dropped += 1
+        if dropped:
+            log.error("%d audit rows refused by the database (integrity) and dropped", dropped)
 
     def _last_flush(self) -> None:
         try:

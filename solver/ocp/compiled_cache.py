@@ -14,6 +14,7 @@ import json
 import os
 import shutil
 import tempfile
+import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -70,6 +71,8 @@ def load_or_build(key: str, name: str, build: Callable[[], ca.Function]) -> tupl
     try:
         f.save(tmp)
         os.replace(tmp, path)
+    except (OSError, RuntimeError) as e:  # not cached this time; the solver itself is fine
+        warnings.warn(f"compiled solver {name} not cached: {e}", RuntimeWarning, stacklevel=2)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
