@@ -23,6 +23,15 @@ def reset_postgres(url: str = POSTGRES_URL) -> None:
     eng.dispose()
 
 
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 nobody listens on right now."""
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
 def fresh_database(kind: str, tmp_path_factory: Any) -> str:
     """A migrated, empty database: a new SQLite file, or the machine's Postgres reset."""
     from service.storage import migrate

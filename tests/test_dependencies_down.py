@@ -17,20 +17,14 @@ from service.app import create_app
 from service.settings import Settings
 from service.storage import create_key
 
-from .service_helpers import fresh_database, thesis_model
-
-
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from .service_helpers import free_port, fresh_database, thesis_model
 
 
 class Relay:
     """127.0.0.1:port → target; ``cut()`` closes the listener and every open connection."""
 
     def __init__(self, target: tuple[str, int]) -> None:
-        self.target, self.port, self.conns, self.server = target, _port(), [], None
+        self.target, self.port, self.conns, self.server = target, free_port(), [], None
 
     def start(self) -> None:
         self.server = socket.create_server(("127.0.0.1", self.port), reuse_port=True)
@@ -100,7 +94,7 @@ def test_the_database_goes_down_and_comes_back(tmp_path_factory):
 def own_redis():
     server = shutil.which("redis-server")
     assert server, "redis-server is not installed"
-    port = _port()
+    port = free_port()
 
     def start() -> subprocess.Popen:
         p = subprocess.Popen([server, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no"],

@@ -7,7 +7,6 @@ from __future__ import annotations
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -15,15 +14,9 @@ import time
 import httpx
 import pytest
 
-from .service_helpers import thesis_model
+from .service_helpers import free_port, thesis_model
 
 pytestmark = pytest.mark.slow
-
-
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _children(pid: int) -> list[int]:
@@ -92,7 +85,7 @@ def _our_redis(data_dir) -> list[int]:
 
 
 def test_serve_supervises_and_stops_everything(tmp_path):
-    port = _port()
+    port = free_port()
     serve, key, lines = _serve(tmp_path, port)
     try:
         assert f"Docs: http://127.0.0.1:{port}/docs\n" in lines
@@ -131,7 +124,7 @@ def test_serve_supervises_and_stops_everything(tmp_path):
 def test_a_killed_serve_comes_back_and_its_jobs_continue(tmp_path):
     """SIGKILL to serve itself: its worker follows it (PDEATHSIG), its Redis is stopped by the next
     serve, which queues the unfinished job again; the job then finishes."""
-    serve, key, _ = _serve(tmp_path, port := _port())
+    serve, key, _ = _serve(tmp_path, port := free_port())
     url, auth = f"http://127.0.0.1:{port}", {"Authorization": f"Bearer {key}"}
     assert httpx.post(f"{url}/patients", json={"id": "k-1", "model": thesis_model()}, headers=auth).status_code == 201
     jid = httpx.post(f"{url}/jobs", json={"type": "preop", "patient_id": "k-1"}, headers=auth).json()["id"]
@@ -140,7 +133,7 @@ def test_a_killed_serve_comes_back_and_its_jobs_continue(tmp_path):
     serve.wait()
     _until(lambda: not _live(first), timeout=300)  # the worker ends with its parent (after its task, if any)
     assert len(_our_redis(tmp_path)) == 1  # the killed serve's Redis outlived it
-    again, key2, _ = _serve(tmp_path, port2 := _port())
+    again, key2, _ = _serve(tmp_path, port2 := free_port())
     try:
         assert len(_our_redis(tmp_path)) == 1  # the new serve stopped it and runs its own
         assert key2 == key  # the data dir keeps its key

@@ -8,7 +8,6 @@ import json
 import math
 import re
 import shutil
-import socket
 import threading
 import time
 import zipfile
@@ -26,7 +25,7 @@ from solver.export.opensim_mot import COLUMNS, read_mot
 from solver.ocp.solution import GaitSolution
 from worker.runner import run_job
 
-from .service_helpers import intervention, thesis_model
+from .service_helpers import free_port, intervention, thesis_model
 
 pytestmark = pytest.mark.slow
 # p_nom is the centre of Ω_p here, so the best treatment's search starts from the plan too.
@@ -209,12 +208,6 @@ def test_an_unfinished_job_reports_its_state_and_refreshes(finished):
     assert client.get(f"/jobs/{jid}/export.zip").status_code == 409
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_a_browser_shows_the_report(finished, tmp_path):
     """Headless Chromium opens a signed report link served over HTTP by uvicorn."""
     from PIL import Image
@@ -226,7 +219,7 @@ def test_a_browser_shows_the_report(finished, tmp_path):
     jid = jobs["worst_case"]
     link = client.post(f"/jobs/{jid}/report-link").json()["url"]
     expected = re.sub(r"<[^>]+>", "", verdict_of(client.get(f"/jobs/{jid}/report").text)).replace("&#39;", "'")
-    port = _free_port()
+    port = free_port()
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
