@@ -197,7 +197,8 @@ def test_reports_and_solutions_are_the_tenants_own(finished):
     assert f'/jobs/{jid}/export.zip?token={token}' in page
     assert client.get(f"/jobs/{jid}/export.zip", params={"token": token}, headers=nobody).status_code == 200
     assert client.get(f"/jobs/{jobs['sweep']}/report", params={"token": token}, headers=nobody).status_code == 404
-    assert client.get(f"/jobs/{jid}/report", params={"token": token[:-1] + "0"}, headers=nobody).status_code == 404
+    altered = token[:-1] + ("1" if token[-1] == "0" else "0")
+    assert client.get(f"/jobs/{jid}/report", params={"token": altered}, headers=nobody).status_code == 404
 
 
 def test_an_unfinished_job_reports_its_state_and_refreshes(finished):
