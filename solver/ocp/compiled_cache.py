@@ -7,11 +7,12 @@ Writes are atomic, so concurrent workers never read half a file.
 
 from __future__ import annotations
 
-import atexit
 import contextlib
+import functools
 import hashlib
 import json
 import os
+import platform
 import shutil
 import tempfile
 import warnings
@@ -37,6 +38,26 @@ def structure_key(parts: dict[str, Any]) -> str:
 
 
 _SCRATCH: list[str] = []
+SCRATCH_PREFIX = "gaitplan-jit-"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _remove_stale_scratch() -> None:
+    """Scratch directories of processes that have exited. A process cannot remove its own at
+    exit: CasADi deletes its files there only when its Functions are destroyed, after atexit."""
+    for d in Path(tempfile.gettempdir()).glob(f"{SCRATCH_PREFIX}*-*"):
+        pid = d.name[len(SCRATCH_PREFIX):].split("-", 1)[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(d, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -44,8 +65,8 @@ def jit_scratch() -> Iterator[None]:
     """Run in a private scratch directory: CasADi's shell compiler writes its .c/.so files
     into the working directory, at build and at load time."""
     if not _SCRATCH:
-        _SCRATCH.append(tempfile.mkdtemp(prefix="gaitplan-jit-"))
-        atexit.register(shutil.rmtree, _SCRATCH[0], True)
+        _remove_stale_scratch()
+        _SCRATCH.append(tempfile.mkdtemp(prefix=f"{SCRATCH_PREFIX}{os.getpid()}-"))
     old = os.getcwd()
     os.chdir(_SCRATCH[0])
     try:
@@ -54,9 +75,24 @@ def jit_scratch() -> Iterator[None]:
         os.chdir(old)
 
 
+@functools.cache
+def machine_tag() -> str:
+    """The CPU the binaries were compiled for (gcc -march=native): a cache shared by machines of
+    different CPUs never hands one an instruction it lacks."""
+    lines = []
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            k = line.split(":", 1)[0].strip()
+            if k in ("model name", "flags", "Features", "CPU part") and line not in lines:
+                lines.append(line)
+    blob = "\n".join([platform.machine(), platform.processor(), *lines])
+    return hashlib.sha256(blob.encode()).hexdigest()[:8]
+
+
 def load_or_build(key: str, name: str, build: Callable[[], ca.Function]) -> tuple[ca.Function, bool]:
-    """The cached Function ``name`` under ``key``, or ``build()`` it and store it; (f, was_cached)."""
-    path = (cache_dir() / key / f"{name}.casadi").resolve()
+    """The cached Function ``name`` under ``key`` for this CPU, or ``build()`` it and store it;
+    (f, was_cached)."""
+    path = (cache_dir() / f"{key}-{machine_tag()}" / f"{name}.casadi").resolve()
     if path.exists():
         try:
             with jit_scratch():

@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import casadi as ca
 
-JIT_FLAGS = ["-O1"]
-"""-O1: 0.11 s per IPOPT iteration after 60 s of gcc; -O0 0.26 s after 27 s; -O2 135 s of gcc."""
+JIT_FLAGS = ["-O1", "-march=native"]
+"""-O1 -march=native: 0.075 s per IPOPT iteration after 54 s of gcc; -O1 alone 0.098 s after 68 s;
+-O2 -march=native 0.074 s after 150 s; -O0 0.26 s. Binaries are cached per CPU (compiled_cache)."""
 
 
 def compiled(f: ca.Function, name: str | None = None) -> ca.Function:
