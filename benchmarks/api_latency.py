@@ -98,6 +98,7 @@ def main() -> None:
     ap.add_argument("--clients", type=int, default=50)
     ap.add_argument("--requests", type=int, default=20, help="POST+GET pairs per client")
     ap.add_argument("--port", type=int, default=8799)
+    ap.add_argument("--processes", type=int, default=1, help="uvicorn worker processes")
     ap.add_argument("--interval", type=float, default=0.0,
                     help="mean pause of each client between its POST+GET pairs (0: back to back)")
     a = ap.parse_args()
@@ -108,7 +109,8 @@ def main() -> None:
         key = create_key(url, "bench")
         env = {**os.environ, "DATABASE_URL": url, "REDIS_URL": REDIS_URL, "GAITPLAN_MAX_ACTIVE_JOBS": "100000"}
         srv = subprocess.Popen([sys.executable, "-m", "uvicorn", "--factory", "service.app:create_app",
-                                "--port", str(a.port), "--log-level", "warning"], env=env)
+                                "--port", str(a.port), "--log-level", "warning", "--workers", str(a.processes)],
+                               env=env)
         try:
             base = f"http://127.0.0.1:{a.port}"
             for _ in range(100):
@@ -125,7 +127,8 @@ def main() -> None:
     ms = lambda v: round(1000 * v, 2)  # noqa: E731
     print(json.dumps({
         "cpu_count": os.cpu_count(), "clients": a.clients, "interval_s": a.interval, "requests": len(post) + len(get),
-        "database": url.split(":")[0], "wall_s": round(wall, 2),
+        "database": url.split(":")[0], "api_processes": a.processes,
+        "api_threads": int(os.environ.get("GAITPLAN_API_THREADS", 4)), "wall_s": round(wall, 2),
         "throughput_rps": round((len(post) + len(get)) / wall, 1),
         "post_jobs_median_ms": ms(statistics.median(post)), "post_jobs_p99_ms": ms(pct(post, 0.99)),
         "get_job_median_ms": ms(statistics.median(get)), "get_job_p99_ms": ms(pct(get, 0.99)),

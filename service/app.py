@@ -7,6 +7,7 @@ import threading
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 
+import anyio.to_thread
 from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exception_handlers import http_exception_handler
@@ -15,6 +16,7 @@ from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse, Response
 from sqlalchemy import text
 from sqlalchemy.exc import InterfaceError, OperationalError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from .middleware import AuditLog, BodyLimit
@@ -85,6 +87,7 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
 
     @asynccontextmanager
     async def lifespan(_: FastAPI) -> AsyncIterator[None]:
+        anyio.to_thread.current_default_thread_limiter().total_tokens = settings.api_threads
         stop = threading.Event()
         if queue is not None and settings.reaper_interval_s > 0:
             reaper = Reaper(settings.db_url(), celery_look(queue.app), queue, settings.reaper_queued_grace_s)
@@ -108,6 +111,7 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
     app.add_exception_handler(StarletteHTTPException, http_error)
     app.add_exception_handler(OperationalError, dependency_down)
     app.add_exception_handler(InterfaceError, dependency_down)
+    app.add_exception_handler(PoolTimeout, dependency_down)
     app.state.settings = settings
     app.state.enqueue = enqueue or queue
     app.include_router(patients.router)

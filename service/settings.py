@@ -19,6 +19,9 @@ class Settings(BaseSettings):
     redis_url: str | None = Field(default=None, validation_alias="REDIS_URL")
     max_job_s: int = 3600
     """Longest allowed job; the broker's visibility timeout is set above it."""
+    api_threads: int = Field(default=4, ge=1, le=64)
+    """Threads that run the blocking route handlers. Few threads serve requests in turn instead of
+    interleaving dozens of them under the GIL, which is what made the latency tail (benchmarks/)."""
     progress_interval_s: float = 0.5
     """Progress is written to the job row at most this often (the last event always)."""
 

@@ -24,8 +24,11 @@ MIGRATIONS = Path(__file__).resolve().parent.parent / "migrations"
 
 @lru_cache(maxsize=8)
 def engine_for(url: str) -> Engine:
+    """One engine per URL. Its pool never makes a request wait: a request can hold a connection
+    while it waits for one of the API's threads (FastAPI runs dependency teardown and response
+    validation there), so a bounded pool deadlocks under load until its timeout."""
     if url.startswith("sqlite"):
-        eng = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
+        eng = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30}, max_overflow=-1)
 
         @event.listens_for(eng, "connect")
         def _pragma(conn: Any, _: Any) -> None:
@@ -37,7 +40,7 @@ def engine_for(url: str) -> Engine:
             cur.close()
 
         return eng
-    return create_engine(url, pool_pre_ping=True, pool_size=20, max_overflow=20)
+    return create_engine(url, pool_pre_ping=True, pool_size=20, max_overflow=-1)
 
 
 def sessions(url: str) -> sessionmaker[Session]:

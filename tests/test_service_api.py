@@ -6,6 +6,10 @@ tests/test_service_worker.py runs a real Celery worker on real Redis).
 
 from __future__ import annotations
 
+import asyncio
+
+import anyio.to_thread
+import httpx
 import pytest
 from fastapi.testclient import TestClient
 
@@ -198,3 +202,22 @@ def test_another_clinics_data_is_404(service):
                     headers=h(b))
     assert r.status_code == 404
     assert client.get(f"/jobs/{jid}", headers=h(a)).status_code == 200
+
+
+def test_many_concurrent_requests_never_wait_for_a_connection(tmp_path_factory):
+    """More requests in flight than the pool has connections, and one API thread: a request holds
+    its connection while it waits for the thread (dependency teardown runs there), so a bounded pool
+    deadlocked here until its 30 s timeout and answered 500."""
+    url = fresh_database("sqlite", tmp_path_factory)
+    app = create_app(Settings(data_dir=tmp_path_factory.mktemp("data"), DATABASE_URL=url), enqueue=lambda _: None)
+    key = create_key(url, "clinic-a")
+
+    async def burst() -> list[int]:
+        anyio.to_thread.current_default_thread_limiter().total_tokens = 1
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://api") as c:
+            rs = await asyncio.gather(*(c.get("/patients", headers=h(key)) for _ in range(40)))
+        return [r.status_code for r in rs]
+
+    codes = asyncio.run(asyncio.wait_for(burst(), 20))
+    assert codes == [200] * 40
