@@ -1,0 +1,98 @@
+"""A sweep of φ(g(p)) over Ω_p (Fig. 7.13) in one part and in two parts; prints one JSON object.
+
+A real Celery worker with two prefork processes (two "workers" on this 2-core machine) on the
+machine's Redis (db 13, flushed) and a fresh SQLite file; the jobs go through the API. Each sweep
+belongs to its own clinic, so neither finds the other's solutions in the cache. Both worker
+processes load the compiled solvers first (two pre-operative jobs), so the times compare solving.
+Usage: python benchmarks/sweep_fanout.py [--points 5] [--box-deg 0:10,0:10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import redis
+from fastapi.testclient import TestClient
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from service.app import create_app  # noqa: E402
+from service.settings import Settings  # noqa: E402
+from service.storage import create_key, migrate  # noqa: E402
+from solver.problems.gait7 import thesis_patient  # noqa: E402
+
+REDIS_URL = "redis://127.0.0.1:6379/13"
+
+
+def finished(client: TestClient, job_id: str, headers: dict[str, str], timeout: float = 1800.0) -> dict[str, Any]:
+    t0 = time.time()
+    while (job := client.get(f"/jobs/{job_id}", headers=headers).json())["state"] in ("queued", "running"):
+        if time.time() - t0 > timeout:
+            raise SystemExit(f"job {job_id} not done after {timeout} s: {job}")
+        time.sleep(0.2)
+    if job["state"] != "succeeded":
+        raise SystemExit(f"job {job_id} {job['state']}: {job['error']}")
+    return job
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--points", type=int, default=5, help="grid points per axis")
+    ap.add_argument("--box-deg", default="0:10,0:10")
+    a = ap.parse_args()
+    box = [[float(v) for v in iv.split(":")] for iv in a.box_deg.split(",")]
+    nominal = [(lo + hi) / 2 for lo, hi in box]
+    redis.Redis.from_url(REDIS_URL).flushdb()
+    with tempfile.TemporaryDirectory() as d:
+        url = f"sqlite:///{d}/bench.db"
+        migrate(url)
+        env = {**os.environ, "DATABASE_URL": url, "REDIS_URL": REDIS_URL}
+        worker = subprocess.Popen(
+            [sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker", "--pool=prefork",
+             "--concurrency=2", "-Q", "gaitplan", "--loglevel=WARNING", "-n", f"bench-{os.getpid()}@%h"], env=env)
+        try:
+            app = create_app(Settings(DATABASE_URL=url, REDIS_URL=REDIS_URL, reaper_interval_s=0))
+            model = thesis_patient().to_dict()
+            out: dict[str, Any] = {"cpu_count": os.cpu_count(), "worker_processes": 2, "points": a.points ** 2,
+                                   "box_deg": box}
+            with TestClient(app) as client:
+                warm = {"Authorization": f"Bearer {create_key(url, 'warm-up')}"}
+                client.post("/patients", json={"id": "w", "model": model}, headers=warm)
+                ids = [client.post("/jobs", json={"type": "preop", "patient_id": "w"}, headers=warm).json()["id"]
+                       for _ in range(2)]
+                for jid in ids:
+                    finished(client, jid, warm)
+                results = {}
+                for parts in (1, 2):
+                    h = {"Authorization": f"Bearer {create_key(url, f'clinic-{parts}')}"}
+                    client.post("/patients", json={"id": "p", "model": model}, headers=h)
+                    iv = client.post("/patients/p/interventions", headers=h, json={
+                        "p_nominal_deg": nominal, "box_deg": box, "assessment": "objective"}).json()["id"]
+                    t = time.perf_counter()
+                    jid = client.post("/jobs", headers=h, json={
+                        "type": "sweep", "patient_id": "p", "intervention_id": iv,
+                        "options": {"points_per_axis": a.points, "parts": parts}}).json()["id"]
+                    finished(client, jid, h)
+                    out[f"parts_{parts}_s"] = round(time.perf_counter() - t, 2)
+                    results[parts] = client.get(f"/jobs/{jid}/result", headers=h).json()
+            out["speedup"] = round(out["parts_1_s"] / out["parts_2_s"], 2)
+            one, two = ([q["value"] for q in results[k]["points"]] for k in (1, 2))
+            out["max_relative_difference"] = max(abs(x - y) / abs(x) for x, y in zip(one, two, strict=True))
+            out["worst_p_deg"] = {k: results[k]["worst"]["p"] for k in (1, 2)}
+        finally:
+            worker.terminate()
+            worker.wait(60)
+    redis.Redis.from_url(REDIS_URL).flushdb()
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
