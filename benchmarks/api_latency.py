@@ -26,6 +26,7 @@ import redis
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from service.settings import Settings  # noqa: E402
 from service.storage import create_key, migrate  # noqa: E402
 from solver.problems.gait7 import thesis_patient  # noqa: E402
 
@@ -128,7 +129,7 @@ def main() -> None:
     print(json.dumps({
         "cpu_count": os.cpu_count(), "clients": a.clients, "interval_s": a.interval, "requests": len(post) + len(get),
         "database": url.split(":")[0], "api_processes": a.processes,
-        "api_threads": int(os.environ.get("GAITPLAN_API_THREADS", 4)), "wall_s": round(wall, 2),
+        "api_threads": Settings().api_threads, "wall_s": round(wall, 2),
         "throughput_rps": round((len(post) + len(get)) / wall, 1),
         "post_jobs_median_ms": ms(statistics.median(post)), "post_jobs_p99_ms": ms(pct(post, 0.99)),
         "get_job_median_ms": ms(statistics.median(get)), "get_job_p99_ms": ms(pct(get, 0.99)),
