@@ -7,6 +7,7 @@ analysis; a solve that fails; cancellation of a running job; a worker process ki
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -229,7 +230,13 @@ def test_a_worker_killed_as_a_whole_mid_worst_case_loses_nothing(live):
     iid = setup_patient(client, "w-reap", iv=intervention(p=(18.5, 18.5), box=((18.0, 19.0), (18.0, 19.0))))
     jid = client.post("/jobs", json={"type": "worst_case", "patient_id": "w-reap", "intervention_id": iid}).json()["id"]
     t0 = time.time()
-    while "BOBYQA evaluation 3" not in (client.get(f"/jobs/{jid}").json()["progress"].get("message") or ""):
+
+    def evaluations() -> int:
+        # Progress is written at most every 0.2 s, so "evaluation 3" itself may never be shown.
+        m = re.search(r"BOBYQA evaluation (\d+)", client.get(f"/jobs/{jid}").json()["progress"].get("message") or "")
+        return int(m.group(1)) if m else 0
+
+    while evaluations() < 3:
         assert time.time() - t0 < 300 and client.get(f"/jobs/{jid}").json()["state"] in ("queued", "running")
         time.sleep(0.1)
     w = workers["w"]
