@@ -58,6 +58,7 @@ def main() -> None:
             current = s
     print(json.dumps({
         "cpu_count": os.cpu_count(),
+        "threads": ocp.options.threads,
         "build_s": round(build_s, 2),
         "build_cached_s": round(build_cached_s, 2),
         "cold_solve_s": round(cold_s, 3),

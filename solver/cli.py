@@ -78,6 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--intervals", type=int, default=10, help="shooting intervals per phase (10)")
         p.add_argument("--substeps", type=int, default=4, help="RK4 substeps per interval (4)")
         p.add_argument("--no-compile", action="store_true", help="do not compile the dynamics to C")
+        p.add_argument("--threads", type=int, default=2, help="threads evaluating the intervals (2)")
 
     s = sub.add_parser("solve", help="solve (7.32) for the patient at p (default p_pre)")
     common(s)

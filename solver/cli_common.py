@@ -33,9 +33,10 @@ def load_patient(path: str) -> PatientModel:
 
 
 def build_ocp(model: PatientModel, args: argparse.Namespace) -> GaitOCP:
-    opts = OCPOptions(n_intervals=args.intervals, substeps=args.substeps, compile=not args.no_compile)
+    opts = OCPOptions(n_intervals=args.intervals, substeps=args.substeps, compile=not args.no_compile,
+                      threads=args.threads)
     if not args.json:
-        print("building the gait OCP (first time for this model: compiling, about a minute) ...",
+        print("building the gait OCP (first time for this model: compiling, about two minutes) ...",
               file=sys.stderr, flush=True)
     return GaitOCP(model, opts)
 

@@ -52,6 +52,7 @@ def add_gait_constraints(
     model: PatientModel,
     dyn: WalkerDynamics,
     F: list[ca.Function],
+    grf: list[ca.Function],
     X: list[ca.MX],
     U: list[ca.MX],
     H: ca.MX,
@@ -59,17 +60,17 @@ def add_gait_constraints(
     N: int,
 ) -> tuple[ca.MX, ca.MX, ca.MX]:
     """Add (7.17)–(7.28) and (7.32e–f) for node states X, controls U, durations H, bounds b to
-    ``c``; return the objective (7.31), the effort term and x(T2⁺)."""
+    ``c``; return the objective (7.31), the effort term and x(T2⁺). F[j] is phase j's shooting
+    interval mapped over the N intervals, grf[j] its ground reaction mapped over the N+1 nodes."""
     m = model
     mu = m.gait.friction
     effort = 0
     for j in range(2):
-        ph = dyn.phases[j]
         h = H[j] / N
         # (7.32e) dynamics: continuity of the multiple-shooting nodes.
-        xf, swing_y = F[j].map(N)(X[j][:, :-1], U[j][:, :-1], U[j][:, 1:], h, b)
+        xf, swing_y = F[j](X[j][:, :-1], U[j][:, :-1], U[j][:, 1:], h, b)
         c.eq("(7.32e) continuity", xf - X[j][:, 1:])
-        lam = ph.ground_reaction.map(N + 1)(X[j], U[j], b)
+        lam = grf[j](X[j], U[j], b)
         tag = ("7.20", "7.21", "7.22") if j == 0 else ("7.24a", "7.24b", "7.24c")
         c.geq(f"({tag[0]}) vertical ground reaction", lam[1, :])
         c.geq(f"({tag[1]}) friction cone", mu * lam[1, :] - lam[0, :])

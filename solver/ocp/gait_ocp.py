@@ -45,12 +45,17 @@ class OCPOptions:
     max_wall_s: float = 600.0
     compile: bool = True
     """Compile the phase dynamics to C (cached on disk); False runs CasADi's SX virtual machine."""
+    threads: int = 2
+    """Threads that evaluate the shooting intervals and the ground reactions, whose derivatives
+    are 80 % of an IPOPT iteration: with 2 the Hessian takes 30 ms instead of 54 ms here."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_intervals, int) or self.n_intervals < 2:
             raise ValueError(f"n_intervals: must be an integer ≥ 2, got {self.n_intervals!r}")
         if not isinstance(self.substeps, int) or self.substeps < 1:
             raise ValueError(f"substeps: must be an integer ≥ 1, got {self.substeps!r}")
+        if not isinstance(self.threads, int) or self.threads < 1:
+            raise ValueError(f"threads: must be an integer ≥ 1, got {self.threads!r}")
         if not (self.tol > 0 and math.isfinite(self.tol)):
             raise ValueError(f"tol: must be positive, got {self.tol!r}")
         if not 0 < self.min_phase_duration < self.max_phase_duration:
@@ -86,11 +91,16 @@ class GaitOCP:
         swing = [
             ca.Function(f"swing_height_{j}", [xs], [self.dyn.feet(xs)[SWING_Y[j]]]) for j in range(2)
         ]
+        par = ("thread", o.threads) if o.threads > 1 else ("serial", 1)
         self._F = [
-            rk4_interval(ode, o.substeps, f"F_{s}", compiled(sw) if o.compile else sw)
+            rk4_interval(ode, o.substeps, f"F_{s}", compiled(sw) if o.compile else sw).map(N, *par)
             for ode, s, sw in zip(odes, STANCE, swing, strict=True)
         ]
-        J, effort, xend = add_gait_constraints(c, m, self.dyn, self._F, X, U, H, b, N)
+        self._grf = [
+            (compiled(ph.ground_reaction) if o.compile else ph.ground_reaction).map(N + 1, *par)
+            for ph in self.dyn.phases
+        ]
+        J, effort, xend = add_gait_constraints(c, m, self.dyn, self._F, self._grf, X, U, H, b, N)
         self._dense = dense_integrators(self.dyn, odes, N, o.substeps, CheckTolerances().samples_per_interval)
 
         # Simple bounds: (7.29), (7.30), (7.32b), (7.32c), (7.18a).
@@ -159,7 +169,7 @@ class GaitOCP:
         self.family = structure_key({"model": self.structure(), "options": {
             "n": N, "m": o.substeps, "tol": o.tol, "max_iter": o.max_iter,
             "h": [o.min_phase_duration, o.max_phase_duration], "wall": o.max_wall_s,
-            "jit": JIT_FLAGS if o.compile else None,
+            "jit": JIT_FLAGS if o.compile else None, "threads": o.threads,
         }})
         # The solution family: everything in the OCP but p — the graph, and the bounds that are
         # not intervention parameters. Solutions of one family warm-start each other.
