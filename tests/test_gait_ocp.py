@@ -1,6 +1,8 @@
 """The gait OCP (7.32) against Table 7.6 and against physics."""
 
 import math
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import pytest
@@ -99,23 +101,36 @@ def test_gait_at_uses_homotopy(ocp, preop):
     _assert_physical(pred.nominal)
 
 
-@pytest.mark.parametrize(
-    "label,mass,length,p_pre_deg",
-    [
-        ("heavier", 1.2, 1.0, 20.0),
-        ("lighter", 0.8, 1.0, 20.0),
-        ("longer", 1.0, 1.2, 20.0),
-        ("shorter", 1.0, 0.8, 20.0),
-        ("no crouch", 1.0, 1.0, 0.0),
-        ("deep crouch", 1.0, 1.0, 30.0),
-    ],
-)
-def test_cold_start_converges_for_variations(label, mass, length, p_pre_deg):
+VARIATIONS = {
+    "heavier": (1.2, 1.0, 20.0),
+    "lighter": (0.8, 1.0, 20.0),
+    "longer": (1.0, 1.2, 20.0),
+    "shorter": (1.0, 0.8, 20.0),
+    "no crouch": (1.0, 1.0, 0.0),
+    "deep crouch": (1.0, 1.0, 30.0),
+}
+
+
+def _cold_start(mass: float, length: float, p_pre_deg: float) -> tuple[dict, float]:
+    """Build the varied patient's OCP and solve it from the kinematic guess alone."""
+    model = thesis_patient().scaled(mass=mass, length=length).with_p(rad(p_pre_deg, p_pre_deg))
+    return GaitOCP(model).solve_from_guess(model.p()).to_dict(), model.gait.x_end
+
+
+@pytest.fixture(scope="module")
+def cold_starts(ocp) -> dict[str, tuple[GaitSolution, float]]:
+    """Every variation, two at a time in worker processes: four are new model structures, and
+    each one's compile (two minutes of gcc) uses one core. ``ocp`` has compiled the thesis
+    patient's structure, which the crouch variations load."""
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {k: pool.submit(_cold_start, *v) for k, v in VARIATIONS.items()}
+        return {k: (GaitSolution.from_dict(f.result()[0]), f.result()[1]) for k, f in futures.items()}
+
+
+@pytest.mark.parametrize("label", list(VARIATIONS))
+def test_cold_start_converges_for_variations(cold_starts, label):
     """The kinematic guess converges with no stored solution for ±20 % patients and p_pre 0°–30°."""
-    base = thesis_patient()
-    model = base.scaled(mass=mass, length=length).with_p(rad(p_pre_deg, p_pre_deg))
-    ocp = GaitOCP(model)
-    sol = ocp.solve_from_guess(model.p())
+    sol, x_end = cold_starts[label]
     assert sol.success, f"{label}: {sol.reason}"
     _assert_physical(sol)
-    assert sol.phases[1].x[-1][0] >= model.gait.x_end - 1e-6
+    assert sol.phases[1].x[-1][0] >= x_end - 1e-6
