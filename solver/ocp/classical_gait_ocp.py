@@ -81,7 +81,7 @@ class ClassicalGaitOCP:
             off = 2 + 2 * nu + s * 2 * nx
             X = [ca.reshape(w[off + j * nx: off + (j + 1) * nx], NX, N + 1) for j in range(2)]
             # (6.1b): every constraint of (7.32) for this scenario's bounds.
-            Js, _, _ = add_gait_constraints(c, m, ocp.dyn, ocp._F, ocp._grf, X, U, H, B[:, s], N)
+            Js, _, _ = add_gait_constraints(c, m, ocp._node_dyn, ocp._F, ocp._grf, X, U, H, B[:, s], N)
             if s == 0:
                 J, x0_first = Js, X[0][:, 0]
             elif shared_initial_state:

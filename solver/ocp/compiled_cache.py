@@ -22,7 +22,7 @@ from typing import Any
 
 import casadi as ca
 
-FORMAT_VERSION = "6"
+FORMAT_VERSION = "7"
 """Bump when the transcription changes in a way the key does not see."""
 
 

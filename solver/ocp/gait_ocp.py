@@ -6,6 +6,8 @@ parameters p are a subset) are a parameter of the NLP, so a new p never rebuilds
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -20,6 +22,7 @@ from ..transcription.multiple_shooting import JIT_FLAGS, compiled, rk4_interval
 from .compiled_cache import jit_scratch, load_or_build, structure_key
 from .gait_constraints import SWING_Y, XP, Constraints, add_gait_constraints, state_bounds
 from .initial_guess import kinematic_guess
+from .lagrangian_hessian import BlockHessian
 from .layout import Layout
 from .physics_checks import CheckTolerances, check_solution, dense_integrators
 from .solution import GaitSolution, PhaseTrajectory
@@ -48,6 +51,10 @@ class OCPOptions:
     threads: int = 2
     """Threads that evaluate the shooting intervals and the ground reactions, whose derivatives
     are 80 % of an IPOPT iteration: with 2 the Hessian takes 30 ms instead of 54 ms here."""
+
+    block_hessian: bool = True
+    """Assemble the Lagrangian's Hessian from per-interval blocks (lagrangian_hessian.py) instead
+    of CasADi's whole-NLP colouring: 23 directions per interval instead of 27."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_intervals, int) or self.n_intervals < 2:
@@ -92,15 +99,34 @@ class GaitOCP:
             ca.Function(f"swing_height_{j}", [xs], [self.dyn.feet(xs)[SWING_Y[j]]]) for j in range(2)
         ]
         par = ("thread", o.threads) if o.threads > 1 else ("serial", 1)
-        self._F = [
-            rk4_interval(ode, o.substeps, f"F_{s}", compiled(sw) if o.compile else sw).map(N, *par)
+        intervals = [
+            rk4_interval(ode, o.substeps, f"F_{s}", compiled(sw) if o.compile else sw)
             for ode, s, sw in zip(odes, STANCE, swing, strict=True)
         ]
-        self._grf = [
-            (compiled(ph.ground_reaction) if o.compile else ph.ground_reaction).map(N + 1, *par)
-            for ph in self.dyn.phases
-        ]
-        J, effort, xend = add_gait_constraints(c, m, self.dyn, self._F, self._grf, X, U, H, b, N)
+        grfs = [compiled(ph.ground_reaction) if o.compile else ph.ground_reaction for ph in self.dyn.phases]
+        self._F = [F.map(N, *par) for F in intervals]
+        self._grf = [g.map(N + 1, *par) for g in grfs]
+        # The feet and the impact maps (7.32f) too: in the SX virtual machine their Hessians
+        # were 15 % of a homotopy's time.
+        self._node_dyn = (
+            dataclasses.replace(
+                self.dyn,
+                feet=compiled(self.dyn.feet),
+                phases=tuple(dataclasses.replace(ph, impact=compiled(ph.impact)) for ph in self.dyn.phases),
+            )
+            if o.compile else self.dyn
+        )
+        J, effort, xend = add_gait_constraints(c, m, self._node_dyn, self._F, self._grf, X, U, H, b, N)
+        self._hess_lag: Callable[[], ca.Function] | None = None
+        if o.block_hessian:
+            def around(Fs: list, gs: list) -> tuple[ca.MX, ca.MX]:
+                c2 = Constraints()
+                J2, _, _ = add_gait_constraints(c2, m, self._node_dyn, Fs, gs, X, U, H, b, N)
+                return J2, ca.vertcat(*c2.g)
+
+            # Built only when a solver is: differentiating the compiled dynamics runs gcc.
+            self._hess_lag = functools.cache(
+                lambda: BlockHessian(L, intervals, grfs, par).function(w, b, X, U, H, around))
         self._dense = dense_integrators(self.dyn, odes, N, o.substeps, CheckTolerances().samples_per_interval)
 
         # Simple bounds: (7.29), (7.30), (7.32b), (7.32c), (7.18a).
@@ -170,6 +196,7 @@ class GaitOCP:
             "n": N, "m": o.substeps, "tol": o.tol, "max_iter": o.max_iter,
             "h": [o.min_phase_duration, o.max_phase_duration], "wall": o.max_wall_s,
             "jit": JIT_FLAGS if o.compile else None, "threads": o.threads,
+            "block_hessian": o.block_hessian,
         }})
         # The solution family: everything in the OCP but p — the graph, and the bounds that are
         # not intervention parameters. Solutions of one family warm-start each other.
@@ -194,7 +221,8 @@ class GaitOCP:
             name, opts = self._solver_name(kind), self._solver_options[kind]
 
             def build() -> ca.Function:
-                return ca.nlpsol(name, "ipopt", self._nlp, opts)
+                extra = {"hess_lag": self._hess_lag()} if self._hess_lag is not None else {}
+                return ca.nlpsol(name, "ipopt", self._nlp, {**opts, **extra})
 
             self._solvers[kind] = load_or_build(self.family, name, build)[0] if self.options.compile else build()
         return self._solvers[kind]
