@@ -19,10 +19,10 @@ import numpy as np
 from ..dynamics.multibody import NB, NX, STANCE, WalkerDynamics, build_dynamics
 from ..model.patient import BOUND_NAMES, PatientModel, check_p
 from ..transcription.multiple_shooting import JIT_FLAGS, compiled, rk4_interval
+from .block_derivatives import BlockDerivatives
 from .compiled_cache import jit_scratch, load_or_build, structure_key
 from .gait_constraints import SWING_Y, XP, Constraints, add_gait_constraints, state_bounds
 from .initial_guess import kinematic_guess
-from .lagrangian_hessian import BlockHessian
 from .layout import Layout
 from .physics_checks import CheckTolerances, check_solution, dense_integrators
 from .solution import GaitSolution, PhaseTrajectory
@@ -50,11 +50,12 @@ class OCPOptions:
     """Compile the phase dynamics to C (cached on disk); False runs CasADi's SX virtual machine."""
     threads: int = 2
     """Threads that evaluate the shooting intervals and the ground reactions, whose derivatives
-    are 80 % of an IPOPT iteration: with 2 the Hessian takes 30 ms instead of 54 ms here."""
+    are most of an IPOPT iteration (with 2, CasADi's own Hessian took 30 ms instead of 54 ms)."""
 
-    block_hessian: bool = True
-    """Assemble the Lagrangian's Hessian from per-interval blocks (lagrangian_hessian.py) instead
-    of CasADi's whole-NLP colouring: 23 directions per interval instead of 27."""
+    block_derivatives: bool = True
+    """Assemble IPOPT's Hessian and Jacobian from per-interval blocks (block_derivatives.py)
+    instead of CasADi's whole-NLP colouring: 23 directions per interval instead of 27 and 37;
+    Hessian 27 → 17 ms, Jacobian 8 → 4 ms per evaluation here."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_intervals, int) or self.n_intervals < 2:
@@ -117,16 +118,19 @@ class GaitOCP:
             if o.compile else self.dyn
         )
         J, effort, xend = add_gait_constraints(c, m, self._node_dyn, self._F, self._grf, X, U, H, b, N)
-        self._hess_lag: Callable[[], ca.Function] | None = None
-        if o.block_hessian:
+        self._derivatives: Callable[[], dict[str, ca.Function]] | None = None
+        if o.block_derivatives:
             def around(Fs: list, gs: list) -> tuple[ca.MX, ca.MX]:
                 c2 = Constraints()
                 J2, _, _ = add_gait_constraints(c2, m, self._node_dyn, Fs, gs, X, U, H, b, N)
                 return J2, ca.vertcat(*c2.g)
 
             # Built only when a solver is: differentiating the compiled dynamics runs gcc.
-            self._hess_lag = functools.cache(
-                lambda: BlockHessian(L, intervals, grfs, par).function(w, b, X, U, H, around))
+            def derivatives() -> dict[str, ca.Function]:
+                d = BlockDerivatives(L, intervals, grfs, par, w, b, X, U, H, around, self._grf)
+                return {"hess_lag": d.hessian(), "jac_g": d.jacobian()}
+
+            self._derivatives = functools.cache(derivatives)
         self._dense = dense_integrators(self.dyn, odes, N, o.substeps, CheckTolerances().samples_per_interval)
 
         # Simple bounds: (7.29), (7.30), (7.32b), (7.32c), (7.18a).
@@ -196,7 +200,7 @@ class GaitOCP:
             "n": N, "m": o.substeps, "tol": o.tol, "max_iter": o.max_iter,
             "h": [o.min_phase_duration, o.max_phase_duration], "wall": o.max_wall_s,
             "jit": JIT_FLAGS if o.compile else None, "threads": o.threads,
-            "block_hessian": o.block_hessian,
+            "block_derivatives": o.block_derivatives,
         }})
         # The solution family: everything in the OCP but p — the graph, and the bounds that are
         # not intervention parameters. Solutions of one family warm-start each other.
@@ -221,7 +225,7 @@ class GaitOCP:
             name, opts = self._solver_name(kind), self._solver_options[kind]
 
             def build() -> ca.Function:
-                extra = {"hess_lag": self._hess_lag()} if self._hess_lag is not None else {}
+                extra = self._derivatives() if self._derivatives is not None else {}
                 return ca.nlpsol(name, "ipopt", self._nlp, {**opts, **extra})
 
             self._solvers[kind] = load_or_build(self.family, name, build)[0] if self.options.compile else build()

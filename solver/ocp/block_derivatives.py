@@ -1,0 +1,173 @@
+"""IPOPT's derivatives of (7.32), assembled from per-interval and per-node blocks.
+
+CasADi's own derivatives colour the whole NLP; because consecutive shooting intervals share a
+control node (piecewise linear controls), the Hessian of the Lagrangian then needs 27 directions
+and the constraint Jacobian 37 in every interval. Here each shooting interval (7.32e) is
+differentiated on its own 23 variables (x_k, u_k, u_{k+1}, T_j) and each node's ground reaction
+(7.20)–(7.25) on its 18, and the blocks are summed into the NLP's matrices: the same matrices,
+with fewer directions through the dynamics' derivatives, the bulk of an iteration. The maps
+enter the constraints only linearly, so the rest of (7.32) is differentiated with their outputs
+held as free symbols Y, and g = g(w, Y(w)) by the chain rule.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import casadi as ca
+import numpy as np
+
+from ..dynamics.multibody import NU, NX
+from .layout import Layout
+
+BuildConstraints = Callable[[list, list], tuple[ca.MX, ca.MX]]
+"""(interval maps, node maps) → (objective, g): (7.31) and (7.17)–(7.32f) around the given maps."""
+
+
+def _block(f: ca.Function, sizes: list[int], scale_last: float | None) -> tuple[ca.Function, ca.Function]:
+    """For f(z₁, …, b): (z, b, ȳ) → triu ∇²_z ȳᵀ vec f, and (z, b) → (vec f, ∂ vec f/∂z), on
+    z = vertcat(zᵢ). With ``scale_last`` the last input enters f divided by it (h = T_j/N).
+    Nothing is compiled until a Function is called or differentiated."""
+    z = ca.MX.sym("z", sum(sizes))
+    b = ca.MX.sym("b", f.size1_in(f.n_in() - 1))
+    parts = ca.vertsplit(z, np.cumsum([0, *sizes]).tolist())
+    if scale_last is not None:
+        parts[-1] = parts[-1] / scale_last
+    outs = f(*parts, b)
+    y = ca.vertcat(*[ca.vec(o) for o in (outs if isinstance(outs, tuple) else (outs,))])
+    ybar = ca.MX.sym("ybar", y.numel())
+    hess = ca.Function(f"hess_{f.name()}", [z, b, ybar], [ca.triu(ca.hessian(ca.dot(ybar, y), z)[0])])
+    # Forward mode with unit seeds, as CasADi's column colouring of the whole NLP does: the
+    # same arithmetic for every entry, so the same Jacobian to the last bit.
+    jac = ca.Function(f"jac_{f.name()}", [z, b], [y, ca.jtimes(y, z, ca.DM.eye(z.numel()))])
+    return hess, jac
+
+
+def _places(sp: ca.Sparsity, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(row, col) in the NLP's matrix of each nonzero of a mapped block (m × nb·K, CasADi's
+    nonzero order): block k's local (a, c) belongs at (rows[k, a], cols[k, c])."""
+    r, c = (np.array(v, dtype=int) for v in sp.get_triplet())
+    k, cl = np.divmod(c, cols.shape[1])
+    return rows[k, r], cols[k, cl]
+
+
+def _assemble(shape: tuple[int, int], values: list[ca.MX],
+              entries: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]) -> ca.MX:
+    """The sparse matrix with Σ weight·v[src] at each (row, col); v = the values' nonzeros, one
+    (row, col, src, weight) tuple of arrays per value, src counted within that value."""
+    offs = np.cumsum([0] + [v.nnz() for v in values])
+    r, c, src, wt = (np.concatenate([e[i] + (offs[k] if i == 2 else 0) for k, e in enumerate(entries)])
+                     for i in range(4))
+    total = ca.Sparsity.triplet(*shape, r.tolist(), c.tolist())
+    tr, tc = (np.array(v, dtype=int) for v in total.get_triplet())
+    slot = dict(zip((tc * shape[0] + tr).tolist(), range(total.nnz()), strict=True))
+    dst = [slot[k] for k in (c * shape[0] + r).tolist()]
+    S = ca.DM.triplet(dst, src.tolist(), ca.DM(wt), total.nnz(), int(offs[-1]))
+    return ca.MX(total, ca.mtimes(S, ca.vertcat(*[v.nz[:] for v in values])))
+
+
+class BlockDerivatives:
+    """``hessian()`` and ``jacobian()``: IPOPT's nlp_hess_l and nlp_jac_g for (7.32)."""
+
+    def __init__(self, layout: Layout, intervals: list[ca.Function], grfs: list[ca.Function],
+                 par: tuple[str, int], w: ca.MX, b: ca.MX, X: list[ca.MX], U: list[ca.MX],
+                 H: ca.MX, build: BuildConstraints, grf_maps: list[ca.Function]) -> None:
+        L, N = layout, layout.n
+        self.n, self.w, self.b, self.X, self.U, self.H = L.size, w, b, X, U, H
+        f = [_block(F, [NX, NU, NU, 1], N) for F in intervals]
+        g = [_block(G, [NX, NU], None) for G in grfs]
+        self._hf, self._jf = [h.map(N, *par) for h, _ in f], [j.map(N, *par) for _, j in f]
+        self._hg = [h.map(N + 1, *par) for h, _ in g]
+        m = [F.size_out(1)[0] * F.size_out(1)[1] for F in intervals]  # observations per interval
+
+        # The constraints with every map output a free symbol.
+        yx = [ca.MX.sym(f"yx{j}", NX, N) for j in range(2)]
+        yo = [ca.MX.sym(f"yo{j}", intervals[j].size_out(1)[0], intervals[j].size_out(1)[1] * N) for j in range(2)]
+        yg = [ca.MX.sym(f"yg{j}", 2, N + 1) for j in range(2)]
+        fake_F = [lambda *a, j=j: (yx[j], yo[j]) for j in range(2)]
+        J, gexpr = build(fake_F, [lambda *a, j=j: yg[j] for j in range(2)])
+        self.ng = gexpr.numel()
+        free = [ca.vec(v) for v in (yx[0], yo[0], yg[0], yx[1], yo[1], yg[1])]
+        Y = ca.vertcat(*free)
+        self._J, self._g, self._Y = J, gexpr, Y
+        # For the Jacobian only the intervals' outputs are free; the ground reactions are real.
+        self._g_f = build(fake_F, grf_maps)[1]
+        self._Y_f = ca.vertcat(*[ca.vec(v) for v in (yx[0], yo[0], yx[1], yo[1])])
+        start = np.cumsum([0] + [v.numel() for v in free])
+        # Where interval k's outputs (x_f, then the observations) and node k's λ sit in Y.
+        k = np.arange(N)[:, None]
+        self._yrows_f = [np.hstack([start[3 * j] + NX * k + np.arange(NX),
+                                    start[3 * j + 1] + m[j] * k + np.arange(m[j])]) for j in range(2)]
+        kn = np.arange(N + 1)[:, None]
+        self._yrows_g = [start[3 * j + 2] + 2 * kn + np.arange(2) for j in range(2)]
+        self._cols_f = [np.hstack([L.x[j].start + NX * k + np.arange(NX), L.u[j].start + NU * k + np.arange(NU),
+                                   L.u[j].start + NU * (k + 1) + np.arange(NU), np.full((N, 1), L.h.start + j)])
+                        for j in range(2)]
+        self._cols_g = [np.hstack([L.x[j].start + NX * kn + np.arange(NX), L.u[j].start + NU * kn + np.arange(NU)])
+                        for j in range(2)]
+
+    def _map_inputs(self, j: int) -> tuple[ca.MX, ca.MX]:
+        X, U, H, N = self.X[j], self.U[j], self.H[j], self.X[j].shape[1] - 1
+        return ca.vertcat(X[:, :-1], U[:, :-1], U[:, 1:], ca.repmat(H, 1, N)), ca.vertcat(X, U)
+
+    def hessian(self) -> ca.Function:
+        """(w, b, λ_f, λ_g) → triu ∇²_w (λ_f J + λ_gᵀ g)."""
+        w, b, n = self.w, self.b, self.n
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", self.ng)
+        h_rest = ca.triu(ca.hessian(lam_f * self._J + ca.dot(lam_g, self._g), w)[0])
+        ybar = ca.gradient(ca.dot(lam_g, self._g), self._Y)
+        # Neither depends on Y: g is linear in it.
+        rest = ca.Function("hess_rest", [w, b, lam_f, lam_g, self._Y], [h_rest, ybar])
+        h_rest, ybar = rest(w, b, lam_f, lam_g, ca.DM.zeros(self._Y.numel()))
+        values = [h_rest]
+        r, c = (np.array(v, dtype=int) for v in h_rest.sparsity().get_triplet())
+        entries = [(r, c, np.arange(len(r)), np.ones(len(r)))]
+        for j in range(2):
+            zf, zg = self._map_inputs(j)
+            for hmap, z, yrows, cols in ((self._hf[j], zf, self._yrows_f[j], self._cols_f[j]),
+                                         (self._hg[j], zg, self._yrows_g[j], self._cols_g[j])):
+                K = yrows.shape[0]
+                hv = hmap(z, b, ca.reshape(ybar[yrows.ravel().tolist()], yrows.shape[1], K))
+                values.append(hv)
+                r, c = _places(hv.sparsity(), cols, cols)
+                assert np.all(r <= c), "a block's variables must follow w's order"
+                entries.append((r, c, np.arange(len(r)), np.ones(len(r))))
+        hess = _assemble((n, n), values, entries)
+        return ca.Function("nlp_hess_l", [w, b, lam_f, lam_g], [hess],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+
+    def jacobian(self) -> ca.Function:
+        """(w, b) → (g, ∂g/∂w) = (g(w, Y), ∂g/∂w + ∂g/∂Y · ∂Y/∂w) over the intervals' outputs Y.
+        The ground reactions stay in CasADi's own Jacobian: computed here, their entries differed
+        from it in the last bits, and that was enough to send a cold solve to another minimum."""
+        w, b = self.w, self.b
+        dg_dY = ca.Function("dg_dY", [w, b, self._Y], [ca.jacobian(self._g, self._Y)])
+        G = dg_dY(np.zeros(self.n), np.zeros(self.b.numel()), np.zeros(self._Y.numel()))
+        into: dict[int, list[tuple[int, float]]] = {}
+        for gi, fi, v in zip(*G.sparsity().get_triplet(), G.nonzeros(), strict=True):
+            into.setdefault(fi, []).append((gi, v))
+        ys, values, entries = [], [], []
+        for j in range(2):
+            yv, jv = self._jf[j](self._map_inputs(j)[0], b)
+            ys.append(yv)
+            values.append(jv)
+            fr, wc = _places(jv.sparsity(), self._yrows_f[j], self._cols_f[j])
+            # Each output enters g in the rows where ∂g/∂Y is nonzero, with that weight.
+            rr, cc, src, wt = [], [], [], []
+            for i, (fi, ci) in enumerate(zip(fr.tolist(), wc.tolist(), strict=True)):
+                for gi, gw in into.get(fi, []):
+                    rr.append(gi)
+                    cc.append(ci)
+                    src.append(i)
+                    wt.append(gw)
+            entries.append((np.array(rr), np.array(cc), np.array(src), np.array(wt)))
+        # Y_f = (x_f, observations) of phase 1, then of phase 2, as the map outputs are stacked.
+        Yv = ca.vertcat(*[ca.vec(part) for y in ys for part in (y[:NX, :], y[NX:, :])])
+        rest = ca.Function("jac_rest", [w, b, self._Y_f], [self._g_f, ca.jacobian(self._g_f, w)])
+        g, j_rest = rest(w, b, Yv)
+        r, c = (np.array(v, dtype=int) for v in j_rest.sparsity().get_triplet())
+        values.insert(0, j_rest)
+        entries.insert(0, (r, c, np.arange(len(r)), np.ones(len(r))))
+        jac = _assemble((self.ng, self.n), values, entries)
+        return ca.Function("nlp_jac_g", [w, b], [g, jac], ["x", "p"], ["g", "jac_g_x"])
