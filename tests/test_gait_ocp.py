@@ -120,7 +120,7 @@ def _cold_start(mass: float, length: float, p_pre_deg: float) -> tuple[dict, flo
 @pytest.fixture(scope="module")
 def cold_starts(ocp) -> dict[str, tuple[GaitSolution, float]]:
     """Every variation, two at a time in worker processes: four are new model structures, and
-    each one's compile (two minutes of gcc) uses one core. ``ocp`` has compiled the thesis
+    each one's compile (80 s of gcc) uses one core. ``ocp`` has compiled the thesis
     patient's structure, which the crouch variations load."""
     with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = {k: pool.submit(_cold_start, *v) for k, v in VARIATIONS.items()}
