@@ -1,5 +1,7 @@
 """The phase dynamics against biorbd's own RBDL routines and against mechanics."""
 
+import locale
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -108,3 +110,12 @@ def test_passive_reset_forces_716(model, dyn):
     assert pas[0] == 0 and pas[2] == 0
     assert np.isclose(pas[1], np.exp(30 * 0.01) - np.exp(30 * (x[4] - b[3])))
     assert np.isclose(pas[3], np.exp(-30 * (x[6] - b[6])) - np.exp(30 * 0.02))
+
+
+def test_loading_a_model_keeps_the_process_locale(model):
+    """biorbd's reader sets the C locale; left so, every later open() without an encoding
+    in the worker (and subprocess text in the tests) would be ASCII."""
+    before, encoding = locale.setlocale(locale.LC_ALL), locale.getpreferredencoding(False)
+    load_biorbd(biomod(model, "right"))
+    assert locale.setlocale(locale.LC_ALL) == before
+    assert locale.getpreferredencoding(False) == encoding

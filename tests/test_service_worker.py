@@ -184,7 +184,9 @@ def test_a_failing_solve_is_a_failed_job_with_ipopts_reason(live):
 def test_cancel_a_running_job(live):
     client, _, env = live
     iid = setup_patient(client, "w-cancel", iv=intervention())
-    body = {"type": "worst_case", "patient_id": "w-cancel", "intervention_id": iid}
+    # A sweep long enough (81 points) that it is still running when the cancel arrives; the
+    # worst case alone now takes about 10 s.
+    body = {"type": "sweep", "patient_id": "w-cancel", "intervention_id": iid, "options": {"points_per_axis": 9}}
     jid = client.post("/jobs", json=body).json()["id"]
     wait(client, jid, until=("running",))
     # While its worker lives, the reaper leaves the running job alone (the worker reports it active).

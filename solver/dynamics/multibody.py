@@ -8,6 +8,7 @@ model so that their derivatives are cheap; they take x = (q, q̇) ∈ R¹⁴ (7.
 
 from __future__ import annotations
 
+import locale
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,11 +29,17 @@ STANCE = ("right", "left")
 
 
 def load_biorbd(text: str) -> biorbd.Model:
-    """A biorbd model from bioMod text (biorbd reads files only)."""
-    with tempfile.TemporaryDirectory() as d:
-        path = Path(d) / "model.bioMod"
-        path.write_text(text)
-        return biorbd.Model(str(path))
+    """A biorbd model from bioMod text (biorbd reads files only). biorbd's reader switches the
+    process to the C locale; the caller's is restored, or every later ``open`` without an
+    encoding (and ``subprocess`` text) would be ASCII."""
+    saved = locale.setlocale(locale.LC_ALL)
+    try:
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / "model.bioMod"
+            path.write_text(text)
+            return biorbd.Model(str(path))
+    finally:
+        locale.setlocale(locale.LC_ALL, saved)
 
 
 @dataclass(frozen=True)
