@@ -5,10 +5,10 @@ control node (piecewise linear controls), the Hessian of the Lagrangian then nee
 and the constraint Jacobian 37 in every interval. Here each shooting interval (7.32e) is
 differentiated on its own 23 variables (x_k, u_k, u_{k+1}, T_j) and each node's ground reaction
 (7.20)–(7.25) on its 18 (for the Hessian; the Jacobian leaves those to CasADi), and the blocks
-are summed into the NLP's matrices: the same matrices,
-with fewer directions through the dynamics' derivatives, the bulk of an iteration. The maps
-enter the constraints only linearly, so the rest of (7.32) is differentiated with their outputs
-held as free symbols Y, and g = g(w, Y(w)) by the chain rule.
+are summed into the NLP's matrices: the same matrices, with fewer directions through the
+dynamics' derivatives, the bulk of an iteration. The maps enter the constraints only linearly,
+so the rest of (7.32) is differentiated with their outputs held as free symbols Y, and
+g = g(w, Y(w)) by the chain rule.
 """
 
 from __future__ import annotations
