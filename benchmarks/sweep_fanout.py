@@ -4,7 +4,7 @@ A real Celery worker with two prefork processes (two "workers" on this 2-core ma
 machine's Redis (db 13, flushed) and a fresh SQLite file; the jobs go through the API. Each sweep
 belongs to its own clinic, so neither finds the other's solutions in the cache. Both worker
 processes load the compiled solvers first (two pre-operative jobs), so the times compare solving.
-Usage: python benchmarks/sweep_fanout.py [--points 5] [--box-deg 0:10,0:10]
+Usage: python benchmarks/sweep_fanout.py [--points 5] [--box-deg 0:10,0:10] [--threads 2]
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--points", type=int, default=5, help="grid points per axis")
     ap.add_argument("--box-deg", default="0:10,0:10")
+    ap.add_argument("--threads", type=int, default=2, help="threads per solve (GAITPLAN_SOLVER_THREADS)")
     a = ap.parse_args()
     box = [[float(v) for v in iv.split(":")] for iv in a.box_deg.split(",")]
     nominal = [(lo + hi) / 2 for lo, hi in box]
@@ -54,14 +55,15 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         url = f"sqlite:///{d}/bench.db"
         migrate(url)
-        env = {**os.environ, "DATABASE_URL": url, "REDIS_URL": REDIS_URL}
+        env = {**os.environ, "DATABASE_URL": url, "REDIS_URL": REDIS_URL, "GAITPLAN_SOLVER_THREADS": str(a.threads)}
         worker = subprocess.Popen(
             [sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker", "--pool=prefork",
              "--concurrency=2", "-Q", "gaitplan", "--loglevel=WARNING", "-n", f"bench-{os.getpid()}@%h"], env=env)
         try:
             app = create_app(Settings(DATABASE_URL=url, REDIS_URL=REDIS_URL, reaper_interval_s=0))
             model = thesis_patient().to_dict()
-            out: dict[str, Any] = {"cpu_count": os.cpu_count(), "worker_processes": 2, "points": a.points ** 2,
+            out: dict[str, Any] = {"cpu_count": os.cpu_count(), "worker_processes": 2, "threads_per_solve": a.threads,
+                                   "points": a.points ** 2,
                                    "box_deg": box}
             with TestClient(app) as client:
                 warm = {"Authorization": f"Bearer {create_key(url, 'warm-up')}"}

@@ -22,6 +22,10 @@ class Settings(BaseSettings):
     api_threads: int = Field(default=4, ge=1, le=64)
     """Threads that run the blocking route handlers. Few threads serve requests in turn instead of
     interleaving dozens of them under the GIL, which is what made the latency tail (benchmarks/)."""
+    solver_threads: int = Field(default=2, ge=1, le=64)
+    """Threads per solve (OCPOptions.threads). 2 makes one analysis fastest on a 2-core machine;
+    with as many worker processes as cores, 1 lets parts of a fanned-out job run side by side
+    instead of sharing the cores (benchmarks/sweep_fanout.py --threads)."""
     progress_interval_s: float = 0.5
     """Progress is written to the job row at most this often (the last event always)."""
 

@@ -29,3 +29,7 @@ def test_threaded_hessian_and_jacobian_equal_the_serial_ones(patient):
     for serial, threaded in zip(out[1], out[2], strict=True):
         assert np.array_equal(serial, threaded)
     assert np.count_nonzero(out[2][2]) > 1000
+    # So a solution found with either warm-starts the other (the service's cache), while each
+    # keeps its own compiled solver.
+    assert built[1].solution_family == built[2].solution_family
+    assert built[1].family != built[2].family

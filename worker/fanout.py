@@ -68,7 +68,7 @@ def run_part(job_id: str, k: int, settings: Settings | None = None) -> None:
     model = PatientModel.from_dict(job.request["model"])
     state, result = "failed", {}
     try:
-        ocp = ocp_for(model)
+        ocp = ocp_for(model, settings.solver_threads)
         if job.type in ("worst_case", "best_treatment"):
             state, result = _start_part(job, ctx, ocp, model, spec, given, k, parts)
             raise _Done

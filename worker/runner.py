@@ -25,7 +25,7 @@ from solver.bilevel.training import start_points
 from solver.bilevel.worst_case import analyse, at, gait_sweep, reach_nominal, usable
 from solver.homotopy.patient_gait import solve_preop
 from solver.model.patient import PatientModel
-from solver.ocp.gait_ocp import GaitOCP
+from solver.ocp.gait_ocp import GaitOCP, OCPOptions
 from solver.ocp.solution import GaitSolution, json_safe
 
 from .fanout import EnqueuePart, start_parts
@@ -41,12 +41,12 @@ class JobCancelled(Exception):
     pass
 
 
-def ocp_for(model: PatientModel) -> GaitOCP:
-    key = json.dumps(model.to_dict(), sort_keys=True)
+def ocp_for(model: PatientModel, threads: int = 2) -> GaitOCP:
+    key = json.dumps([model.to_dict(), threads], sort_keys=True)
     if key not in _OCPS:
         if len(_OCPS) >= 8:
             _OCPS.pop(next(iter(_OCPS)))
-        _OCPS[key] = GaitOCP(model)
+        _OCPS[key] = GaitOCP(model, OCPOptions(threads=threads))
     return _OCPS[key]
 
 
@@ -137,7 +137,7 @@ def _run(job: Job, ctx: JobContext) -> dict[str, Any]:
     req = job.request
     model = PatientModel.from_dict(req["model"])
     ctx.progress({"stage": "build", "message": "loading the compiled gait OCP"})
-    ocp = ocp_for(model)
+    ocp = ocp_for(model, ctx.settings.solver_threads)
     with session_scope(ctx.url) as s:
         known = cached_solutions(s, ctx.tenant, ocp.solution_family, near=focus(req, model))
         pre = solution_at(s, ctx.tenant, ocp.solution_family, list(model.p()))

@@ -196,17 +196,18 @@ class GaitOCP:
                 "ipopt.warm_start_slack_bound_push": 1e-8,
             },
         }
-        self.family = structure_key({"model": self.structure(), "options": {
+        graph = {
             "n": N, "m": o.substeps, "tol": o.tol, "max_iter": o.max_iter,
             "h": [o.min_phase_duration, o.max_phase_duration], "wall": o.max_wall_s,
-            "jit": JIT_FLAGS if o.compile else None, "threads": o.threads,
-            "block_derivatives": o.block_derivatives,
-        }})
+            "jit": JIT_FLAGS if o.compile else None, "block_derivatives": o.block_derivatives,
+        }
+        self.family = structure_key({"model": self.structure(), "options": {**graph, "threads": o.threads}})
         # The solution family: everything in the OCP but p — the graph, and the bounds that are
-        # not intervention parameters. Solutions of one family warm-start each other.
+        # not intervention parameters. Solutions of one family warm-start each other. The thread
+        # count is not in it: threaded and serial maps compute the same NLP bit for bit.
         bounds = dict(zip(BOUND_NAMES, m.bounds(), strict=True))
         self.solution_family = structure_key({
-            "ocp": self.family, "parameters": list(m.parameters),
+            "ocp": structure_key({"model": self.structure(), "options": graph}), "parameters": list(m.parameters),
             "fixed": {k: round(v, 12) for k, v in bounds.items() if k not in m.parameters},
             "gait": {k: m.to_dict()["gait"][k] for k in BOUNDS_NOT_IN_GRAPH}})
         self.on_solution: Callable[[GaitSolution], None] | None = None
