@@ -25,23 +25,30 @@ BuildConstraints = Callable[[list, list], tuple[ca.MX, ca.MX]]
 """(interval maps, node maps) → (objective, g): (7.31) and (7.17)–(7.32f) around the given maps."""
 
 
-def _block(f: ca.Function, sizes: list[int], scale_last: float | None) -> tuple[ca.Function, ca.Function]:
-    """For f(z₁, …, b): (z, b, ȳ) → triu ∇²_z ȳᵀ vec f, and (z, b) → (vec f, ∂ vec f/∂z), on
-    z = vertcat(zᵢ). With ``scale_last`` the last input enters f divided by it (h = T_j/N).
-    Nothing is compiled until a Function is called or differentiated."""
+def _inputs(f: ca.Function, sizes: list[int], scale_last: float | None) -> tuple[ca.MX, ca.MX, ca.MX]:
+    """(z, b, vec f(z₁, …, b)) on z = vertcat(zᵢ). With ``scale_last`` the last input enters f
+    divided by it (h = T_j/N)."""
     z = ca.MX.sym("z", sum(sizes))
     b = ca.MX.sym("b", f.size1_in(f.n_in() - 1))
     parts = ca.vertsplit(z, np.cumsum([0, *sizes]).tolist())
     if scale_last is not None:
         parts[-1] = parts[-1] / scale_last
     outs = f(*parts, b)
-    y = ca.vertcat(*[ca.vec(o) for o in (outs if isinstance(outs, tuple) else (outs,))])
+    return z, b, ca.vertcat(*[ca.vec(o) for o in (outs if isinstance(outs, tuple) else (outs,))])
+
+
+def _hessian_block(f: ca.Function, sizes: list[int], scale_last: float | None) -> ca.Function:
+    """(z, b, ȳ) → triu ∇²_z ȳᵀ vec f."""
+    z, b, y = _inputs(f, sizes, scale_last)
     ybar = ca.MX.sym("ybar", y.numel())
-    hess = ca.Function(f"hess_{f.name()}", [z, b, ybar], [ca.triu(ca.hessian(ca.dot(ybar, y), z)[0])])
-    # Forward mode with unit seeds, as CasADi's column colouring of the whole NLP does: the
-    # same arithmetic for every entry, so the same Jacobian to the last bit.
-    jac = ca.Function(f"jac_{f.name()}", [z, b], [y, ca.jtimes(y, z, ca.DM.eye(z.numel()))])
-    return hess, jac
+    return ca.Function(f"hess_{f.name()}", [z, b, ybar], [ca.triu(ca.hessian(ca.dot(ybar, y), z)[0])])
+
+
+def _jacobian_block(f: ca.Function, sizes: list[int], scale_last: float | None) -> ca.Function:
+    """(z, b) → (vec f, ∂ vec f/∂z) by forward mode with unit seeds, as CasADi's column colouring
+    of the whole NLP does: the same arithmetic for every entry, so the same Jacobian to the last bit."""
+    z, b, y = _inputs(f, sizes, scale_last)
+    return ca.Function(f"jac_{f.name()}", [z, b], [y, ca.jtimes(y, z, ca.DM.eye(z.numel()))])
 
 
 def _places(sp: ca.Sparsity, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -72,13 +79,12 @@ class BlockDerivatives:
 
     def __init__(self, layout: Layout, intervals: list[ca.Function], grfs: list[ca.Function],
                  par: tuple[str, int], w: ca.MX, b: ca.MX, X: list[ca.MX], U: list[ca.MX],
-                 H: ca.MX, build: BuildConstraints, grf_maps: list[ca.Function]) -> None:
+                 H: ca.MX, build: BuildConstraints) -> None:
         L, N = layout, layout.n
         self.n, self.w, self.b, self.X, self.U, self.H = L.size, w, b, X, U, H
-        f = [_block(F, [NX, NU, NU, 1], N) for F in intervals]
-        g = [_block(G, [NX, NU], None) for G in grfs]
-        self._hf, self._jf = [h.map(N, *par) for h, _ in f], [j.map(N, *par) for _, j in f]
-        self._hg = [h.map(N + 1, *par) for h, _ in g]
+        self._hf = [_hessian_block(F, [NX, NU, NU, 1], N).map(N, *par) for F in intervals]
+        self._jf = [_jacobian_block(F, [NX, NU, NU, 1], N).map(N, *par) for F in intervals]
+        self._hg = [_hessian_block(G, [NX, NU], None).map(N + 1, *par) for G in grfs]
         m = [F.size_out(1)[0] * F.size_out(1)[1] for F in intervals]  # observations per interval
 
         # The constraints with every map output a free symbol.
@@ -92,7 +98,7 @@ class BlockDerivatives:
         Y = ca.vertcat(*free)
         self._J, self._g, self._Y = J, gexpr, Y
         # For the Jacobian only the intervals' outputs are free; the ground reactions are real.
-        self._g_f = build(fake_F, grf_maps)[1]
+        self._g_f = build(fake_F, [G.map(N + 1, *par) for G in grfs])[1]
         self._Y_f = ca.vertcat(*[ca.vec(v) for v in (yx[0], yo[0], yx[1], yo[1])])
         start = np.cumsum([0] + [v.numel() for v in free])
         # Where interval k's outputs (x_f, then the observations) and node k's λ sit in Y.

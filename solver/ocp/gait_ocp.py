@@ -127,7 +127,7 @@ class GaitOCP:
 
             # Built only when a solver is: differentiating the compiled dynamics runs gcc.
             def derivatives() -> dict[str, ca.Function]:
-                d = BlockDerivatives(L, intervals, grfs, par, w, b, X, U, H, around, self._grf)
+                d = BlockDerivatives(L, intervals, grfs, par, w, b, X, U, H, around)
                 return {"hess_lag": d.hessian(), "jac_g": d.jacobian()}
 
             self._derivatives = functools.cache(derivatives)
