@@ -60,7 +60,13 @@ class SolvedPoints:
         return float(np.max(np.abs(np.asarray(a, dtype=float) - np.asarray(b, dtype=float))))
 
     def by_distance(self, p: tuple[float, ...]) -> list[Any]:
-        return sorted(self.solutions, key=lambda s: self.distance(s.p, p))
+        """Nearest first; ties in the largest change go to the smaller Euclidean one, so on a grid
+        the neighbour along one axis is preferred to the diagonal one (it warm-starts better: on
+        the 9×9 sweep a diagonal start once failed after 500 iterations where the axis one took 31)."""
+        def key(s: Any) -> tuple[float, float]:
+            d = np.asarray(s.p, dtype=float) - np.asarray(p, dtype=float)
+            return float(np.max(np.abs(d))), float(np.linalg.norm(d))
+        return sorted(self.solutions, key=key)
 
     def reach(self, p: tuple[float, ...]) -> Reached:
         """g(p): warm from the nearest solution if close, else (or on failure) by homotopy from

@@ -43,6 +43,11 @@ class OCPOptions:
     but then the cold start of the −20 % mass patient fails; see README."""
     tol: float = 1e-6
     max_iter: int = 500
+    warm_max_iter: int = 50
+    """Iteration limit of a warm start. Converging warm starts took 4–45 iterations on the 9×9
+    sweep (walked backward a few took 60–82); one that has not converged by then is halved by
+    the homotopy (two 0.625° steps of 4 iterations each where one 1.25° step ran into the
+    limit of 500, 75 s), so a failing warm start costs about 4 s."""
     min_phase_duration: float = 0.05
     max_phase_duration: float = 2.0
     max_wall_s: float = 600.0
@@ -64,6 +69,8 @@ class OCPOptions:
             raise ValueError(f"substeps: must be an integer ≥ 1, got {self.substeps!r}")
         if not isinstance(self.threads, int) or self.threads < 1:
             raise ValueError(f"threads: must be an integer ≥ 1, got {self.threads!r}")
+        if not isinstance(self.warm_max_iter, int) or self.warm_max_iter < 1:
+            raise ValueError(f"warm_max_iter: must be an integer ≥ 1, got {self.warm_max_iter!r}")
         if not (self.tol > 0 and math.isfinite(self.tol)):
             raise ValueError(f"tol: must be positive, got {self.tol!r}")
         if not 0 < self.min_phase_duration < self.max_phase_duration:
@@ -177,6 +184,7 @@ class GaitOCP:
             # another local solution (φ 0.3049 instead of 0.2744 at 5°); this one follows g(p).
             "warm": {
                 **base,
+                "ipopt.max_iter": o.warm_max_iter,
                 "ipopt.warm_start_init_point": "yes",
                 "ipopt.mu_init": 1e-5,
                 "ipopt.warm_start_bound_push": 1e-6,
@@ -188,6 +196,7 @@ class GaitOCP:
             # 0.2643 at (3°, 5°)), so it is kept to 1°.
             "warm_near": {
                 **base,
+                "ipopt.max_iter": o.warm_max_iter,
                 "ipopt.mu_strategy": "adaptive",
                 "ipopt.warm_start_init_point": "yes",
                 "ipopt.mu_init": 1e-6,
@@ -197,7 +206,7 @@ class GaitOCP:
             },
         }
         graph = {
-            "n": N, "m": o.substeps, "tol": o.tol, "max_iter": o.max_iter,
+            "n": N, "m": o.substeps, "tol": o.tol, "max_iter": o.max_iter, "warm_max_iter": o.warm_max_iter,
             "h": [o.min_phase_duration, o.max_phase_duration], "wall": o.max_wall_s,
             "jit": JIT_FLAGS if o.compile else None, "block_derivatives": o.block_derivatives,
         }
