@@ -4,7 +4,11 @@ A real Celery worker with two prefork processes (two "workers" on this 2-core ma
 machine's Redis (db 13, flushed) and a fresh SQLite file; the jobs go through the API. Each sweep
 belongs to its own clinic, so neither finds the other's solutions in the cache. Both worker
 processes load the compiled solvers first (two pre-operative jobs), so the times compare solving.
+With --after-predict each clinic first runs a (untimed) prediction, so the sweep finds g(p_pre)
+and g(p_nom) in the cache, as after the usual order of work; without it the sweep's time includes
+that serial start (pre-operative solve, homotopy to p_nom), which no number of workers shortens.
 Usage: python benchmarks/sweep_fanout.py [--points 5] [--box-deg 0:10,0:10] [--threads 2]
+       [--after-predict] [--dump FILE]
 """
 
 from __future__ import annotations
@@ -48,6 +52,8 @@ def main() -> None:
     ap.add_argument("--points", type=int, default=5, help="grid points per axis")
     ap.add_argument("--box-deg", default="0:10,0:10")
     ap.add_argument("--threads", type=int, default=2, help="threads per solve (GAITPLAN_SOLVER_THREADS)")
+    ap.add_argument("--after-predict", action="store_true", help="g(p_pre) and g(p_nom) cached before the sweep")
+    ap.add_argument("--dump", help="write both sweeps' results (JSON) to this file")
     a = ap.parse_args()
     box = [[float(v) for v in iv.split(":")] for iv in a.box_deg.split(",")]
     nominal = [(lo + hi) / 2 for lo, hi in box]
@@ -64,7 +70,7 @@ def main() -> None:
             model = thesis_patient().to_dict()
             out: dict[str, Any] = {"cpu_count": os.cpu_count(), "worker_processes": 2, "threads_per_solve": a.threads,
                                    "points": a.points ** 2,
-                                   "box_deg": box}
+                                   "box_deg": box, "after_predict": a.after_predict}
             with TestClient(app) as client:
                 warm = {"Authorization": f"Bearer {create_key(url, 'warm-up')}"}
                 client.post("/patients", json={"id": "w", "model": model}, headers=warm)
@@ -78,6 +84,9 @@ def main() -> None:
                     client.post("/patients", json={"id": "p", "model": model}, headers=h)
                     iv = client.post("/patients/p/interventions", headers=h, json={
                         "p_nominal_deg": nominal, "box_deg": box, "assessment": "objective"}).json()["id"]
+                    if a.after_predict:
+                        finished(client, client.post("/jobs", headers=h, json={
+                            "type": "predict", "patient_id": "p", "intervention_id": iv}).json()["id"], h)
                     t = time.perf_counter()
                     jid = client.post("/jobs", headers=h, json={
                         "type": "sweep", "patient_id": "p", "intervention_id": iv,
@@ -89,10 +98,19 @@ def main() -> None:
             one, two = ([q["value"] for q in results[k]["points"]] for k in (1, 2))
             out["max_relative_difference"] = max(abs(x - y) / abs(x) for x, y in zip(one, two, strict=True))
             out["worst_p_deg"] = {k: results[k]["worst"]["p"] for k in (1, 2)}
+            out["parts_points"] = results[2].get("parts_points")
+            out["parts_wall_s"] = [round(w, 2) for w in results[2].get("parts_wall_s") or [] if w is not None]
+            for k in (1, 2):
+                pts = results[k]["points"]
+                out[f"parts_{k}_iterations"] = sum(q["iterations"] for q in pts)
+                out[f"parts_{k}_point_s"] = round(sum(q["wall_s"] for q in pts), 2)
+                out[f"parts_{k}_routes"] = {r: sum(q["route"] == r for q in pts) for r in {q["route"] for q in pts}}
         finally:
             worker.terminate()
             worker.wait(60)
     redis.Redis.from_url(REDIS_URL).flushdb()
+    if a.dump:
+        Path(a.dump).write_text(json.dumps(results))
     print(json.dumps(out))
 
 

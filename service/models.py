@@ -117,6 +117,20 @@ class JobPart(Base):
     finished_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
 
 
+class GridPoint(Base):
+    """One point of a fanned-out sweep: which part claimed it (the claim is a conditional UPDATE,
+    so two parts never solve one point) and, once solved, its answer."""
+
+    __tablename__ = "sweep_points"
+    job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
+    point: Mapped[int] = mapped_column(Integer, primary_key=True)
+    """Position in the walk of the grid (Box.grid order)."""
+    part: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    state: Mapped[str] = mapped_column(String(16), default="open")
+    """open, claimed (being solved), done."""
+    result: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+
+
 class AuditEvent(Base):
     """Who (key), what (method, route, ids, status), when: one row per authenticated request."""
 

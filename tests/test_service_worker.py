@@ -147,6 +147,10 @@ def test_a_sweep_fans_out_in_parts(live):
         runs[parts] = client.get(f"/jobs/{jid}/result", headers=headers).json()
     two, one = runs[2], runs[1]
     assert two["parts"] == 2 and len(two["points"]) == len(one["points"]) == 9
+    # Each point claimed by one part, in grid order. (One worker process here runs the parts one
+    # after the other, so the first claims the whole grid; test_sweep_parts interleaves them.)
+    assert [q["index"] for q in two["points"]] == list(range(9))
+    assert sorted(two["parts_points"]) == [0, 9]
     assert np.allclose([q["p"] for q in two["points"]], [q["p"] for q in one["points"]])
     # Within 0.1 %: the parts reach their points along other continuation paths (see test_worst_case).
     assert [q["value"] for q in two["points"]] == pytest.approx([q["value"] for q in one["points"]], rel=1e-3)

@@ -1,11 +1,13 @@
-"""Jobs fanned out over workers: a sweep's grid in K contiguous parts, a multi-start worst case
-(or best treatment) one BOBYQA start per part.
+"""Jobs fanned out over workers: a sweep's grid over K parts, a multi-start worst case (or best
+treatment) one BOBYQA start per part.
 
 The parent task solves g(p_pre) and g(p_nom) (stored in the cache), writes the job_parts rows
-and enqueues one task per part. Each part works from the cached solutions, stores its answer,
-and the part that finishes last assembles the job's result — decided by a conditional UPDATE
-on the job row, so it is written once even if two parts finish together. No Celery result
-backend is needed: the database is the join.
+(and for a sweep one sweep_points row per grid point) and enqueues one task per part. A sweep's
+parts walk the grid from both ends of their segments (solver.bilevel.sweep.walk) and claim each
+point by a conditional UPDATE, so the parts share the grid by speed and no point is solved
+twice; each answer is stored in its row as it is found. The part that finishes last assembles
+the job's result — decided by a conditional UPDATE on the job row, so it is written once even
+if two parts finish together. No Celery result backend is needed: the database is the join.
 """
 
 from __future__ import annotations
@@ -16,13 +18,13 @@ from typing import Any
 
 from sqlalchemy import select, update
 
-from service.models import Job, JobPart, now
+from service.models import GridPoint, Job, JobPart, now
 from service.settings import Settings, get_settings
 from service.storage import cached_solutions, session_scope, solution_at
 from solver.bilevel.assessment import assessment_for
 from solver.bilevel.box import Box
 from solver.bilevel.solved_points import SolvedPoints
-from solver.bilevel.sweep import sweep
+from solver.bilevel.sweep import SweepPoint, sweep
 from solver.bilevel.worst_case import analyse, usable
 from solver.homotopy.continuation import MAX_STEP_DEG
 from solver.model.patient import PatientModel
@@ -32,14 +34,18 @@ EnqueuePart = Callable[[str, int], None]
 
 
 def start_parts(job_id: str, parts: int, url: str, enqueue_part: EnqueuePart,
-                inputs: list[dict[str, Any]] | None = None) -> dict[str, Any]:
-    """Create the parts (once) and enqueue those not started: a redelivered parent does not
-    start a part twice (a running part's own message is redelivered if its worker dies)."""
+                inputs: list[dict[str, Any]] | None = None, grid_points: int = 0) -> dict[str, Any]:
+    """Create the parts (and a sweep's ``grid_points`` rows) once and enqueue the parts not
+    started: a redelivered parent does not start a part twice (a running part's own message is
+    redelivered if its worker dies)."""
     with session_scope(url) as s:
         for k in range(parts):
             if s.get(JobPart, (job_id, k)) is None:
                 s.add(JobPart(job_id=job_id, part=k, parts=parts, state="queued",
                               result={"input": inputs[k]} if inputs else None))
+        for i in range(grid_points):
+            if s.get(GridPoint, (job_id, i)) is None:
+                s.add(GridPoint(job_id=job_id, point=i, state="open"))
         s.flush()
         waiting = list(s.scalars(select(JobPart.part).where(JobPart.job_id == job_id, JobPart.state == "queued")))
     for k in waiting:
@@ -82,13 +88,15 @@ def run_part(job_id: str, k: int, settings: Settings | None = None) -> None:
         try:
             res = sweep(points, assessment_for(model, spec.get("assessment", "objective")), box,
                         opts.get("points_per_axis", 5), cancelled=ctx.is_cancelled, part=(k, parts),
+                        claim=lambda i: claim(url, job_id, i, k),
+                        on_point=lambda q: answer(url, job_id, q),
                         progress=lambda e: ctx.progress({**e, "message": f"part {k + 1}/{parts}: {e['message']}"}))
         finally:
             ocp.on_solution = None
         for sol in res.solutions:  # cache hits too: the job lists every grid point's solution
             ctx.keep(sol, "solve")
         state = {"success": "succeeded", "cancelled": "cancelled"}.get(res.status, "failed")
-        result = res.summary(lambda p: [math.degrees(v) for v in p])
+        result = res.summary(_degrees)
     except _Done:
         pass
     except JobCancelled:
@@ -103,6 +111,29 @@ def run_part(job_id: str, k: int, settings: Settings | None = None) -> None:
 
 class _Done(Exception):
     pass
+
+
+def _degrees(p: list[float]) -> list[float]:
+    return [math.degrees(v) for v in p]
+
+
+def claim(url: str, job_id: str, point: int, part: int) -> bool:
+    """May ``part`` solve grid ``point``? Yes if nobody had claimed it, or this part had (it is
+    then a redelivered part, whose solved points come back from the cache)."""
+    with session_scope(url) as s:
+        got = s.execute(update(GridPoint).where(
+            GridPoint.job_id == job_id, GridPoint.point == point, GridPoint.part.is_(None),
+        ).values(part=part, state="claimed")).rowcount
+        if got == 1:
+            return True
+        row = s.get(GridPoint, (job_id, point))
+        return row is not None and row.part == part
+
+
+def answer(url: str, job_id: str, q: SweepPoint) -> None:
+    with session_scope(url) as s:
+        s.execute(update(GridPoint).where(GridPoint.job_id == job_id, GridPoint.point == q.index).values(
+            state="done", result=json_safe(q.summary(_degrees))))
 
 
 def _start_part(job: Job, ctx: Any, ocp: Any, model: PatientModel, spec: dict[str, Any], given: dict[str, Any],
@@ -157,22 +188,27 @@ def _join_analysis(kind: str, parts: list[JobPart]) -> dict[str, Any]:
     return best
 
 
-def _join_sweep(parts: list[JobPart]) -> dict[str, Any]:
-    """Every part's points in grid order, and the worst of them."""
-    points = [q for p in parts for q in (p.result or {}).get("points", [])]
+def _join_sweep(parts: list[JobPart], grid: list[GridPoint]) -> dict[str, Any]:
+    """Every grid point's answer in grid order (from its row), and the worst of them."""
+    points = [g.result for g in grid if g.state == "done" and g.result]
+    missing = [g.point for g in grid if g.state != "done"]
     failed = [p for p in parts if p.state == "failed"]
     first = parts[0].result or {}
     ok = [q for q in points if q["status"] == "success"]
     higher = (first.get("assessment") or {}).get("worse", "higher") == "higher"
     worst = (max if higher else min)(ok, key=lambda q: q["value"]) if ok else None
+    reasons = [(p.result or {}).get("reason", "") for p in failed]
+    if missing and not failed:
+        reasons.append(f"grid points {missing} were not solved")
     return {
-        "status": "success" if not failed else "failed",
-        "reason": "; ".join((p.result or {}).get("reason", "") for p in failed),
+        "status": "success" if not reasons else "failed",
+        "reason": "; ".join(reasons),
         "assessment": first.get("assessment"), "points_per_axis": first.get("points_per_axis"),
         "parts": len(parts), "points": points,
         "worst": {"p": worst["p"], "value": worst["value"]} if worst else None,
         "cache_hits": sum(1 for q in points if q.get("route") == "memory"),
         "parts_wall_s": [(p.result or {}).get("wall_s") for p in parts],
+        "parts_points": [sum(1 for g in grid if g.part == p.part and g.state == "done") for p in parts],
     }
 
 
@@ -184,7 +220,11 @@ def join(job_id: str, url: str) -> None:
             return
         job = s.get(Job, job_id)
         analysis = job is not None and job.type in ("worst_case", "best_treatment")
-        result = _join_analysis(job.type, parts) if analysis else _join_sweep(parts)
+        if analysis:
+            result = _join_analysis(job.type, parts)
+        else:
+            grid = list(s.scalars(select(GridPoint).where(GridPoint.job_id == job_id).order_by(GridPoint.point)))
+            result = _join_sweep(parts, grid)
         if any(p.state == "cancelled" for p in parts):
             final: dict[str, Any] = {"state": "cancelled", "progress": {"message": "cancelled"}}
         elif result["status"] != "success":

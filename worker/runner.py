@@ -218,7 +218,8 @@ def _dispatch(kind: str, req: dict[str, Any], ocp: GaitOCP, preop: GaitSolution,
         if pred.status != "success":
             return {"status": "failed", "reason": f"homotopy to p_nom failed: {pred.reason}"}
         ctx.keep(pred.nominal, "nominal")
-        return start_parts(ctx.job_id, opts["parts"], ctx.url, ctx.enqueue_part)
+        grid = opts.get("points_per_axis", 5) ** len(spec["box_deg"])
+        return start_parts(ctx.job_id, opts["parts"], ctx.url, ctx.enqueue_part, grid_points=grid)
     if kind == "sweep":
         sw = gait_sweep(ocp, _box(spec), opts.get("points_per_axis", 5), p_nom, spec.get("assessment", "objective"),
                         preop=preop, progress=ctx.progress, cancelled=ctx.is_cancelled, known=stored)

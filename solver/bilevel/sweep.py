@@ -21,6 +21,8 @@ from .solved_points import LowerLevelFailure, SolvedPoints
 
 @dataclass
 class SweepPoint:
+    index: int
+    """Position in the grid's walk (Box.grid order)."""
     p: list[float]
     value: float
     objective: float
@@ -29,6 +31,9 @@ class SweepPoint:
     route: str
     iterations: int
     wall_s: float
+
+    def summary(self, to_user: Callable[[list[float]], list[float]] = list) -> dict[str, Any]:
+        return {**asdict(self), "p": to_user(self.p)}
 
 
 @dataclass
@@ -56,15 +61,22 @@ class SweepResult:
             "points_per_axis": self.points_per_axis, "wall_s": self.wall_s,
             "phi_preop": self.phi_preop, "homotopy_solves": self.homotopy_solves,
             "worst": None if w is None else {"p": to_user(w.p), "value": w.value},
-            "points": [{**asdict(q), "p": to_user(q.p)} for q in self.points],
+            "points": [q.summary(to_user) for q in self.points],
         }
 
 
-def piece(n: int, k: int, parts: int) -> tuple[int, int]:
-    """[lo, hi) of the k-th of ``parts`` contiguous, nearly equal pieces of range(n)."""
-    if not (isinstance(parts, int) and parts >= 1 and 0 <= k < parts):
+def walk(n: int, k: int, parts: int) -> list[int]:
+    """The grid indices part k visits, in order. range(n) is cut into ⌈K/2⌉ segments, sized by
+    their walkers (two each; one in the last if K is odd); part 2j walks segment j forward from
+    its start, part 2j+1 backward from its end. Each stops where the other has claimed."""
+    if not (isinstance(parts, int) and parts >= 1 and isinstance(k, int) and 0 <= k < parts):
         raise ValueError(f"parts: need 0 ≤ k < parts, got k={k}, parts={parts}")
-    return (n * k) // parts, (n * (k + 1)) // parts
+    walkers = [2] * (parts // 2) + [1] * (parts % 2)
+    ends = [0]
+    for w in walkers:
+        ends.append(ends[-1] + w)
+    lo, hi = (n * ends[k // 2]) // parts, (n * ends[k // 2 + 1]) // parts
+    return list(range(lo, hi)) if k % 2 == 0 else list(range(hi - 1, lo - 1, -1))
 
 
 def sweep(
@@ -75,36 +87,47 @@ def sweep(
     progress: Progress | None = None,
     cancelled: Callable[[], bool] | None = None,
     part: tuple[int, int] = (0, 1),
+    claim: Callable[[int], bool] | None = None,
+    on_point: Callable[[SweepPoint], None] | None = None,
 ) -> SweepResult:
-    """Solve the lower level at each grid point of ``box`` (``per_axis`` points per axis);
-    ``part = (k, K)``: only the k-th of K contiguous pieces of the walk (for K workers)."""
+    """Solve the lower level at each grid point of ``box`` (``per_axis`` points per axis).
+    ``part = (k, K)``: only part k's ``walk``, as long as ``claim(index)`` grants each point
+    (the claims of the K parts must exclude each other); ``on_point`` gets each answer."""
     t0 = time.perf_counter()
     grid = box.grid(per_axis)
-    lo, hi = piece(len(grid), *part)
-    grid = grid[lo:hi]
+    order = walk(len(grid), *part)
+    if part[1] > 1 and claim is None:
+        raise ValueError("claim: a sweep in parts needs claim(index), so that two parts never solve one point")
     out: list[SweepPoint] = []
     failures: list[str] = []
     sols: list[Any] = []
-    for k, p in enumerate(grid):
+    for i in order:
+        p = grid[i]
         if cancelled and cancelled():
             return SweepResult("cancelled", "cancelled", assessment.describe(), per_axis, out, sols,
                                time.perf_counter() - t0)
+        if claim is not None and not claim(i):
+            break
         t = time.perf_counter()
         try:
             r = points.reach(p)
             s = r.solution
-            q = SweepPoint(list(p), assessment.value(s), float(s.objective), s.status, s.reason, r.route,
+            q = SweepPoint(i, list(p), assessment.value(s), float(s.objective), s.status, s.reason, r.route,
                            int(s.iterations), time.perf_counter() - t)
             sols.append(s)
         except LowerLevelFailure as e:
-            q = SweepPoint(list(p), math.nan, math.nan, "failed", e.reason, "failed", 0, time.perf_counter() - t)
+            q = SweepPoint(i, list(p), math.nan, math.nan, "failed", e.reason, "failed", 0, time.perf_counter() - t)
             failures.append(f"p = {list(p)}: {e.reason}")
         out.append(q)
+        if on_point:
+            on_point(q)
         if progress:
+            where = (f"sweep point {len(out)}/{len(grid)}" if part[1] == 1
+                     else f"grid point {i + 1}/{len(grid)} ({len(out)} in this part)")
             progress({
-                "stage": "sweep", "point": k + 1, "points": len(grid), "p": list(p), "value": q.value,
-                "message": f"sweep point {k + 1}/{len(grid)}: {assessment.name} = {q.value:.5g}",
+                "stage": "sweep", "point": len(out), "index": i, "points": len(grid), "p": list(p),
+                "value": q.value, "message": f"{where}: {assessment.name} = {q.value:.5g}",
             })
     status = "success" if not failures else "failed"
-    reason = "" if not failures else f"{len(failures)} of {len(grid)} points failed; first: {failures[0]}"
+    reason = "" if not failures else f"{len(failures)} of {len(out)} points failed; first: {failures[0]}"
     return SweepResult(status, reason, assessment.describe(), per_axis, out, sols, time.perf_counter() - t0)
