@@ -7,6 +7,8 @@ processes load the compiled solvers first (two pre-operative jobs), so the times
 With --after-predict each clinic first runs a (untimed) prediction, so the sweep finds g(p_pre)
 and g(p_nom) in the cache, as after the usual order of work; without it the sweep's time includes
 that serial start (pre-operative solve, homotopy to p_nom), which no number of workers shortens.
+Two figures say how much of two cores the machine gave: the hypervisor's steal share during each
+sweep (/proc/stat) and the speed-up of a floating-point kernel in two processes over one.
 Usage: python benchmarks/sweep_fanout.py [--points 5] [--box-deg 0:10,0:10] [--threads 2]
        [--after-predict] [--dump FILE]
 """
@@ -34,6 +36,34 @@ from service.storage import create_key, migrate  # noqa: E402
 from solver.problems.gait7 import thesis_patient  # noqa: E402
 
 REDIS_URL = "redis://127.0.0.1:6379/13"
+FP_KERNEL = "import time, numpy as np\na = np.random.rand(200, 200)\nt = time.perf_counter()\n" \
+            "for _ in range(1500): a @ a\nprint(time.perf_counter() - t)"
+
+
+def cpu_times() -> list[int]:
+    """The machine's CPU counters (/proc/stat): user nice system idle iowait irq softirq steal."""
+    return [int(v) for v in Path("/proc/stat").read_text().split("\n")[0].split()[1:9]]
+
+
+def steal_share(before: list[int], after: list[int]) -> float:
+    """The share of CPU time the hypervisor gave to others meanwhile (0 on a machine of one's own)."""
+    d = [b - a for a, b in zip(before, after, strict=True)]
+    return round(d[7] / max(sum(d), 1), 3)
+
+
+def two_process_ceiling() -> float:
+    """What two single-threaded floating-point processes get out of this machine at once: 2 × (time
+    alone) / (time side by side); 2.0 on two free cores, less where they share one (SMT, a busy host)."""
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+
+    def run(n: int) -> float:
+        ps = [subprocess.Popen([sys.executable, "-c", FP_KERNEL], env=env, stdout=subprocess.PIPE, text=True)
+              for _ in range(n)]
+        return max(float(p.communicate()[0]) for p in ps)
+
+    alone = min(run(1) for _ in range(2))
+    together = min(run(2) for _ in range(2))
+    return round(2 * alone / together, 2)
 
 
 def finished(client: TestClient, job_id: str, headers: dict[str, str], timeout: float = 1800.0) -> dict[str, Any]:
@@ -87,14 +117,16 @@ def main() -> None:
                     if a.after_predict:
                         finished(client, client.post("/jobs", headers=h, json={
                             "type": "predict", "patient_id": "p", "intervention_id": iv}).json()["id"], h)
-                    t = time.perf_counter()
+                    t, cpu = time.perf_counter(), cpu_times()
                     jid = client.post("/jobs", headers=h, json={
                         "type": "sweep", "patient_id": "p", "intervention_id": iv,
                         "options": {"points_per_axis": a.points, "parts": parts}}).json()["id"]
                     finished(client, jid, h)
                     out[f"parts_{parts}_s"] = round(time.perf_counter() - t, 2)
+                    out[f"parts_{parts}_cpu_steal"] = steal_share(cpu, cpu_times())
                     results[parts] = client.get(f"/jobs/{jid}/result", headers=h).json()
             out["speedup"] = round(out["parts_1_s"] / out["parts_2_s"], 2)
+            out["machine_two_process_ceiling"] = two_process_ceiling()
             one, two = ([q["value"] for q in results[k]["points"]] for k in (1, 2))
             out["max_relative_difference"] = max(abs(x - y) / abs(x) for x, y in zip(one, two, strict=True))
             out["worst_p_deg"] = {k: results[k]["worst"]["p"] for k in (1, 2)}

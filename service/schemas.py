@@ -133,7 +133,8 @@ class JobOptions(Strict):
     starts: int | str = Field(default=1, description="BOBYQA starts: K, 'corners', 'centre' or 'grid:K'")
     steps: int | None = Field(default=None, ge=1, le=100, description="homotopy steps (predict)")
     points_per_axis: int = Field(default=5, ge=2, le=21, description="sweep grid")
-    parts: int = Field(default=2, ge=1, le=16, description="sweep: pieces of the grid run by different workers")
+    parts: int = Field(default=2, ge=1, le=16, description="sweep: worker tasks that share the grid, "
+                       "claiming one point at a time (one per worker process)")
     parallel: bool = Field(default=True, description="multi-start: one BOBYQA start per worker task")
     samples: int = Field(default=0, ge=0, le=20, description="classical: interior scenarios")
 
