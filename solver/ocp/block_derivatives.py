@@ -51,7 +51,7 @@ def _jacobian_block(f: ca.Function, sizes: list[int], scale_last: float | None) 
     return ca.Function(f"jac_{f.name()}", [z, b], [y, ca.jtimes(y, z, ca.DM.eye(z.numel()))])
 
 
-def _places(sp: ca.Sparsity, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def block_places(sp: ca.Sparsity, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(row, col) in the NLP's matrix of each nonzero of a mapped block (m × nb·K, CasADi's
     nonzero order): block k's local (a, c) belongs at (rows[k, a], cols[k, c])."""
     r, c = (np.array(v, dtype=int) for v in sp.get_triplet())
@@ -59,7 +59,7 @@ def _places(sp: ca.Sparsity, rows: np.ndarray, cols: np.ndarray) -> tuple[np.nda
     return rows[k, r], cols[k, cl]
 
 
-def _assemble(shape: tuple[int, int], values: list[ca.MX],
+def assemble_blocks(shape: tuple[int, int], values: list[ca.MX],
               entries: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]) -> ca.MX:
     """The sparse matrix with Σ weight·v[src] at each (row, col); v = the values' nonzeros, one
     (row, col, src, weight) tuple of arrays per value, src counted within that value."""
@@ -137,10 +137,10 @@ class BlockDerivatives:
                 K = yrows.shape[0]
                 hv = hmap(z, b, ca.reshape(ybar[yrows.ravel().tolist()], yrows.shape[1], K))
                 values.append(hv)
-                r, c = _places(hv.sparsity(), cols, cols)
+                r, c = block_places(hv.sparsity(), cols, cols)
                 assert np.all(r <= c), "a block's variables must follow w's order"
                 entries.append((r, c, np.arange(len(r)), np.ones(len(r))))
-        hess = _assemble((n, n), values, entries)
+        hess = assemble_blocks((n, n), values, entries)
         return ca.Function("nlp_hess_l", [w, b, lam_f, lam_g], [hess],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
@@ -159,7 +159,7 @@ class BlockDerivatives:
             yv, jv = self._jf[j](self._map_inputs(j)[0], b)
             ys.append(yv)
             values.append(jv)
-            fr, wc = _places(jv.sparsity(), self._yrows_f[j], self._cols_f[j])
+            fr, wc = block_places(jv.sparsity(), self._yrows_f[j], self._cols_f[j])
             # Each output enters g in the rows where ∂g/∂Y is nonzero, with that weight.
             rr, cc, src, wt = [], [], [], []
             for i, (fi, ci) in enumerate(zip(fr.tolist(), wc.tolist(), strict=True)):
@@ -176,5 +176,5 @@ class BlockDerivatives:
         r, c = (np.array(v, dtype=int) for v in j_rest.sparsity().get_triplet())
         values.insert(0, j_rest)
         entries.insert(0, (r, c, np.arange(len(r)), np.ones(len(r))))
-        jac = _assemble((self.ng, self.n), values, entries)
+        jac = assemble_blocks((self.ng, self.n), values, entries)
         return ca.Function("nlp_jac_g", [w, b], [g, jac], ["x", "p"], ["g", "jac_g_x"])

@@ -69,6 +69,8 @@ class Relaxation:
     """g ≥ 0: θ − [β·first + (1 − β)·second] (5.10)/(5.12)/(5.14)."""
     cost: ca.MX
     """The relaxed switching cost contributed by this grid point (without π)."""
+    upper: ca.MX
+    """≥ 0 when θ is also bounded above: (first − θ, second − θ), so that θ equals the min."""
 
 
 def relaxation(kind: str, n: int, a: ca.MX, a_next: ca.MX, name: str = "") -> Relaxation:
@@ -77,19 +79,22 @@ def relaxation(kind: str, n: int, a: ca.MX, a_next: ca.MX, name: str = "") -> Re
         raise ValueError(f"indicators: expected one of {', '.join(INDICATORS)}, got {kind!r}")
     if n < 2:
         raise ValueError(f"modes: a switched system needs at least two modes, got {n}")
+    m = n * (n - 1) if kind == "omniscient" else n
+    th, be = ca.MX.sym(f"theta{name}", m), ca.MX.sym(f"beta{name}", m)
+    first, second = min_terms(kind, n, a, a_next)
+    rhs = be * first + (1 - be) * second  # (5.10), (5.12), (5.14)
+    cost = 0.5 * ca.sum1(th) if kind == "involved" else ca.sum1(th)
+    return Relaxation(th, be, th - rhs, cost, ca.vertcat(first - th, second - th))
+
+
+def min_terms(kind: str, n: int, b: Any, c: Any) -> tuple[Any, Any]:
+    """The two arguments of each min in (5.11), (5.13), (5.15), one row per indicator."""
     if kind == "omniscient":
         pairs = [(j1, j2) for j1 in range(n) for j2 in range(n) if j1 != j2]
-        th = ca.MX.sym(f"theta{name}", len(pairs))
-        be = ca.MX.sym(f"beta{name}", len(pairs))
-        rhs = [be[k] * a[j1] + (1 - be[k]) * a_next[j2] for k, (j1, j2) in enumerate(pairs)]  # (5.10)
-        return Relaxation(th, be, th - ca.vertcat(*rhs), ca.sum1(th))
-    th = ca.MX.sym(f"theta{name}", n)
-    be = ca.MX.sym(f"beta{name}", n)
+        return ca.vertcat(*[b[j1] for j1, _ in pairs]), ca.vertcat(*[c[j2] for _, j2 in pairs])
     if kind == "involved":
-        rhs = [be[j] * (a[j] + a_next[j]) + (1 - be[j]) * (2 - a[j] - a_next[j]) for j in range(n)]  # (5.12)
-        return Relaxation(th, be, th - ca.vertcat(*rhs), 0.5 * ca.sum1(th))
-    rhs = [be[j] * a_next[j] + (1 - be[j]) * (1 - a[j]) for j in range(n)]  # (5.14)
-    return Relaxation(th, be, th - ca.vertcat(*rhs), ca.sum1(th))
+        return ca.vertcat(*[b[j] + c[j] for j in range(n)]), ca.vertcat(*[2 - b[j] - c[j] for j in range(n)])
+    return ca.vertcat(*[c[j] for j in range(n)]), ca.vertcat(*[1 - b[j] for j in range(n)])
 
 
 def aggregated_jump(kind: str, n: int, jumps: dict[Any, Callable[[Any], Any]], x: Any, z: Any) -> Any:
