@@ -10,6 +10,7 @@ from typing import Any
 
 from .cli_analyses import add_commands
 from .cli_common import build_ocp, load_patient, p_rad, parse_deg, progress_printer
+from .cli_switched import add_switched_commands
 from .homotopy.patient_gait import Prediction, gait_at, solve_cold, solve_preop
 from .ocp.solution import json_safe
 
@@ -92,6 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=4, help="homotopy steps n_s (4)")
     p.set_defaults(func=cmd_predict)
     add_commands(sub, common, parse_deg)
+    add_switched_commands(sub)
     return ap
 
 

@@ -79,3 +79,24 @@ def test_create_key_prints_only_the_key(tmp_path):
                        capture_output=True, text=True, env={**__import__("os").environ, "DATABASE_URL": ""})
     assert r.returncode == 0, r.stderr
     assert r.stdout.count("\n") == 1 and r.stdout.startswith("gp_")
+
+
+def test_switched_walker_json():
+    r = run("switched-walker", "--gamma-acc", "2.6e-3", "--compare", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    for key in ("t_f", "switches", "mode_sequence", "max_fractional_alpha", "max_fractional_theta",
+                "homotopy_iterations", "wall_s"):
+        assert key in out
+    assert out["homotopy_iterations"] == 2 and out["mode_sequence"] == [1, 2, 1, 2] and out["switches"] == 3
+    assert [i["intervals"] for i in out["iterations"]][0] == 20
+    assert out["fixed_order"]["status"] == "success" and out["fixed_order"]["steps"] == 4
+
+
+@pytest.mark.parametrize(("args", "field"), [(["--indicators", "involved"], "indicators"),
+                                             (["--rho", "1.5"], "rho"), (["--gamma0", "0"], "gamma0"),
+                                             (["--steps", "0"], "steps")])
+def test_switched_walker_bad_input(args, field):
+    r = run("switched-walker", *args)
+    assert r.returncode == 2
+    assert field in r.stderr

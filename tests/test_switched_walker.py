@@ -6,6 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from solver.problems.multistage_walker import solve_multistage
 from solver.problems.switched_walker import (
     EPS_C,
     EPS_P,
@@ -129,3 +130,36 @@ def test_subsequent_indicators_coincide_with_omniscient_for_two_modes():
     assert subs.mode_sequence == omni.mode_sequence
     assert subs.t_f == pytest.approx(omni.t_f, rel=1e-4)
     assert subs.objective == pytest.approx(omni.objective, rel=1e-4)
+
+
+def _walks(r, eps_c=EPS_C):
+    assert r.status == "success", r.reason
+    assert r.min_foot_height_m >= -EPS_P - 1e-6  # (7.6) at every collocation node
+    assert r.cyclicity_max_abs <= eps_c + 1e-6
+
+
+def test_fixed_order_multistage_walker_walks():
+    r = solve_multistage("fixed_order", steps=4)
+    _walks(r)
+    assert r.x_h_end_m >= 1.8 - 1e-6 and r.mode_sequence == [1, 2, 1, 2]
+    assert len(r.phase_durations) == 4 and min(r.phase_durations) > 0.5
+    assert r.objective == pytest.approx(r.effort + r.t_f + 3)  # (7.9) with |S| = 3
+
+
+@pytest.mark.slow
+def test_appendix_a2_gait_cycle():
+    r = solve_multistage("appendix_a2", weight=0.5)
+    _walks(r, eps_c=1e-6)  # (A.11), (A.12) hold exactly
+    assert r.steps == 2 and r.x_h_end_m >= 1.0 - 1e-6  # x_end = l
+    assert r.objective == pytest.approx(0.5 * r.t_f + 0.5 * r.effort)  # (A.13)
+
+
+@pytest.mark.slow
+def test_switched_and_fixed_order_agree_on_the_same_walk(walk):
+    """The free sequence found the fixed order's four steps; with the switch times free in the
+    multi-stage model (not on grid points) its objective is at most slightly lower."""
+    fixed = solve_multistage("fixed_order", steps=len(walk.mode_sequence))
+    assert fixed.mode_sequence == walk.mode_sequence
+    assert fixed.objective <= walk.objective + 1e-3
+    assert walk.objective == pytest.approx(fixed.objective, rel=0.02)
+    assert walk.t_f == pytest.approx(fixed.t_f, rel=0.02)

@@ -125,6 +125,26 @@ def test_relaxation_minimum_is_phi(kind):
         assert float(res["f"]) == pytest.approx(PHI[kind](b, c), abs=1e-6)
 
 
+@pytest.mark.parametrize("kind", ["omniscient", "involved", "subsequent"])
+def test_upper_bounds_pin_theta_to_the_indicator(kind):
+    """With θ ≤ both arguments of its min as well, even the largest feasible cost is φ; without
+    them θ can grow to its bound 1 (the partial jumps without a switch that Section 5.7 warns of)."""
+    n = 3
+    rng = np.random.default_rng(3)
+    a0, a1 = ca.MX.sym("a0", n), ca.MX.sym("a1", n)
+    r = relaxation(kind, n, a0, a1)
+    w = ca.vertcat(r.theta, r.beta)
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-10}
+    pinned = ca.nlpsol("s", "ipopt", {"x": w, "p": ca.vertcat(a0, a1), "f": -r.cost, "g": ca.vertcat(r.g, r.upper)},
+                       opts)
+    loose = ca.nlpsol("l", "ipopt", {"x": w, "p": ca.vertcat(a0, a1), "f": -r.cost, "g": r.g}, opts)
+    for _ in range(5):
+        b, c = rng.dirichlet(np.ones(n)), rng.dirichlet(np.ones(n))
+        args = {"x0": 0.5, "p": np.concatenate([b, c]), "lbx": 0, "ubx": 1, "lbg": 0, "ubg": np.inf}
+        assert -float(pinned(**args)["f"]) == pytest.approx(PHI[kind](b, c), abs=1e-6)
+        assert -float(loose(**args)["f"]) > PHI[kind](b, c) + 0.1
+
+
 def test_aggregated_jumps_reduce_to_the_single_jump_for_binary_switches():
     x = np.array([1.0, 2.0])
     jumps = {(0, 1): lambda v: v + 10, (1, 0): lambda v: v - 10}

@@ -74,28 +74,35 @@ def walker_problem(indicators: str = "omniscient", p: WalkerParameters | None = 
     )
 
 
-def walking_guess(n_intervals: int = 20, steps: int = 4, distance: float = 2.0, T: float = 5.4,
-                  degree: int = 3) -> Discretisation:
-    """A kinematic walk: ``steps`` stance phases, the stance leg straight, the swing foot moving
-    along the ground from behind to in front; modes alternate 1, 2, …; controls zero."""
-    h = np.full(n_intervals, 1.0 / n_intervals)
-    nodes = np.array((0.0, *radau_points(degree)))
+def kinematic_walk(s: float, steps: int, distance: float = 2.0, T: float = 5.4, eps: float = 1e-4) -> np.ndarray:
+    """x at s ∈ [0, 1] of a kinematic walk: ``steps`` stance phases, the stance leg straight, the
+    swing foot moving along the ground from behind to in front; velocities by central differences."""
     stride = distance / steps
 
-    def state(s: float) -> np.ndarray:
+    def q(s: float) -> np.ndarray:
         k = min(int(s * steps), steps - 1)
         xh = distance * s
         stance = stride * (k + 0.5)
         swing = stance - stride + 2 * stride * (s * steps - k)
         ph_st = math.asin(max(-0.99, min(0.99, xh - stance)))
         ph_sw = math.asin(max(-0.99, min(0.99, xh - swing)))
-        yh = math.cos(ph_st)
         left, right = (ph_st, ph_sw) if k % 2 == 0 else (ph_sw, ph_st)
-        return np.array([xh, yh, left, right])
+        return np.array([xh, math.cos(ph_st), left, right])
 
-    def full(s: float, eps: float = 1e-4) -> np.ndarray:
-        qd = (state(min(s + eps, 1)) - state(max(s - eps, 0))) / (min(s + eps, 1) - max(s - eps, 0)) / T
-        return np.concatenate([state(s), qd])
+    lo, hi = max(s - eps, 0.0), min(s + eps, 1.0)
+    return np.concatenate([q(s), (q(hi) - q(lo)) / (hi - lo) / T])
+
+
+def walking_guess(n_intervals: int = 20, steps: int = 4, distance: float = 2.0, T: float = 5.4,
+                  degree: int = 3) -> Discretisation:
+    """``kinematic_walk`` on the equidistant grid; modes alternate 1, 2, …; controls zero."""
+    if not isinstance(steps, int) or not 1 <= steps <= n_intervals:
+        raise ValueError(f"steps: need an integer in [1, {n_intervals}], got {steps!r}")
+    h = np.full(n_intervals, 1.0 / n_intervals)
+    nodes = np.array((0.0, *radau_points(degree)))
+
+    def full(s: float) -> np.ndarray:
+        return kinematic_walk(s, steps, distance, T)
 
     X, Z, U, A = [], [], [], []
     t = 0.0
