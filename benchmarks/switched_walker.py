@@ -12,9 +12,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from solver.cli_switched import switched_summary  # noqa: E402
 from solver.ocp.solution import json_safe  # noqa: E402
-from solver.problems.switched_walker import switched_walker  # noqa: E402
+from solver.problems.switched_walker import switched_summary, switched_walker  # noqa: E402
 
 
 def main() -> None:

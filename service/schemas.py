@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import datetime as dt
 from enum import StrEnum
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -127,6 +127,7 @@ class JobType(StrEnum):
     classical = "classical"
     best_treatment = "best_treatment"
     sweep = "sweep"
+    switched_gait = "switched_gait"
 
 
 class JobOptions(Strict):
@@ -137,6 +138,13 @@ class JobOptions(Strict):
                        "claiming one point at a time (one per worker process)")
     parallel: bool = Field(default=True, description="multi-start: one BOBYQA start per worker task")
     samples: int = Field(default=0, ge=0, le=20, description="classical: interior scenarios")
+    indicators: Literal["omniscient", "subsequent"] = Field(
+        default="omniscient", description="switched_gait: switching indicators (5.10) or (5.14); 'involved' "
+        "(5.12) needs symmetric jumps, which the walker's impacts are not")
+    guess_steps: int = Field(default=4, ge=1, le=20, description="switched_gait: stance phases of the initial guess")
+    homotopy_iterations: int | None = Field(
+        default=None, ge=1, le=20, description="switched_gait: stop after this many NLPs of γ ← ργ "
+        "(default: until γ ≤ 1e-5, 10 NLPs as in Section 7.1.6)")
 
 
 class JobCreate(Strict):

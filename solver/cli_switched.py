@@ -10,28 +10,8 @@ from typing import Any
 
 from .ocp.solution import json_safe
 from .problems.multistage_walker import solve_multistage
-from .problems.switched_walker import T_F_THESIS, WALKER_OPTIONS, switched_walker
+from .problems.switched_walker import T_F_THESIS, WALKER_OPTIONS, switched_summary, switched_walker
 from .switched.indicators import INDICATORS
-from .switched.problem import SwitchedResult
-
-
-def switched_summary(res: SwitchedResult) -> dict[str, Any]:
-    """The CLI's and the service's JSON of a switched-walker run."""
-    its = [dataclasses.asdict(i) for i in res.iterations]
-    return {
-        "status": res.status, "reason": res.reason,
-        "t_f": res.t_f, "t_f_thesis": T_F_THESIS, "objective": res.objective, "effort": res.effort,
-        "switches": res.switches, "steps": len(res.mode_sequence), "mode_sequence": res.mode_sequence,
-        "max_fractional_alpha": res.max_fractional_alpha, "max_fractional_theta": res.max_fractional_theta,
-        "homotopy_iterations": len(res.iterations), "iterations": its, "checks": res.checks,
-        "wall_s": res.wall_s,
-    }
-
-
-def switched_trajectory(res: SwitchedResult) -> dict[str, Any]:
-    """Grid, modes, α, θ, states before and after each grid point, controls: Fig. 7.3 and 7.4."""
-    return {"grid": res.grid, "modes": res.modes, "alpha": res.alpha, "theta": res.theta,
-            "states": res.states, "states_after": res.states_after, "controls": res.controls, "t_f": res.t_f}
 
 
 def cmd_switched_walker(args: argparse.Namespace) -> int:

@@ -265,3 +265,39 @@ def test_a_browser_shows_the_report(finished, tmp_path):
     assert tuple(img[top, left].astype(int)) == (0x1f, 0x77, 0xb4)  # the verdict's blue border is on screen
     region = img[int(box["y"]):int(box["y"] + box["height"]), int(box["x"] + 10):int(box["x"] + box["width"])]
     assert (region.mean(axis=2) < 100).mean() > 0.01  # and dark text is written in it
+
+
+def test_the_report_of_a_switched_gait_job(tmp_path):
+    """Fig. 7.4 and friends: the mode sequence, α and θ over time, coordinates and velocities with
+    the impact jumps, the torques and the deviation from binary per iteration — each with data."""
+    url = f"sqlite:///{tmp_path / 'gaitplan.db'}"
+    migrate(url)
+    settings = Settings(DATABASE_URL=url, REDIS_URL="redis://127.0.0.1:6379/15")
+    queued: list[str] = []
+    client = TestClient(create_app(settings, enqueue=queued.append))
+    client.headers["Authorization"] = f"Bearer {create_key(url, 'clinic-a')}"
+    assert client.post("/patients", json={"id": "sw-1", "model": thesis_model()}).status_code == 201
+    r = client.post("/jobs", json={"type": "switched_gait", "patient_id": "sw-1",
+                                   "options": {"homotopy_iterations": 2, "indicators": "omniscient"}})
+    assert r.status_code == 202, r.text
+    run_job(queued.pop(), settings)
+    job = client.get(f"/jobs/{r.json()['id']}").json()
+    assert job["state"] == "succeeded", job
+    res = client.get(f"/jobs/{job['id']}/result").json()
+    assert res["homotopy_iterations"] == 2 and res["mode_sequence"] == [1, 2, 1, 2]
+    html = client.get(f"/jobs/{job['id']}/report").text
+    v = verdict_of(html)
+    assert "The walker walks 1.80 m" in v and "4 steps" in v and "3 switches" in v
+    phases = re.findall(r"<tr><td>(\d)</td><td>(left|right) foot down</td>", html)
+    assert [side for _, side in phases] == ["left", "right", "left", "right"]
+    charts = re.findall(r'<svg class="chart".*?</svg>', html, re.S)
+    assert len(charts) == 4 + 4 + 4 + 2 + 1
+    n = len(res["trajectory"]["grid"])
+    for c in charts:
+        series = re.findall(r'class="series" data-label="[^"]+" data-n="(\d+)" points="([^"]*)"', c)
+        assert series and all(int(k) >= 2 for k, _ in series)
+    alpha = re.findall(r'data-label="α_1" data-n="(\d+)"', html)
+    assert alpha == [str(2 * (n - 1))]  # a step line: every interval's value at both of its ends
+    bad = client.post("/jobs", json={"type": "switched_gait", "patient_id": "sw-1",
+                                     "options": {"indicators": "involved"}})
+    assert bad.status_code == 422 and "indicators" in bad.text

@@ -105,6 +105,20 @@ def test_preop_job_runs_on_the_worker(live):
     assert lines[0].startswith("time_s,phase,stance,x_p") and len(lines) == 1 + 22
 
 
+def test_a_switched_gait_job_runs_on_the_worker_with_progress(live):
+    client, _, _ = live
+    setup_patient(client, "w-switched")
+    r = client.post("/jobs", json={"type": "switched_gait", "patient_id": "w-switched",
+                                   "options": {"homotopy_iterations": 3}})
+    assert r.status_code == 202, r.text
+    job, seen = wait(client, r.json()["id"])
+    assert job["state"] == "succeeded", job
+    assert any(m and m.startswith("γ = ") for m in seen)  # the homotopy's steps, as they happen
+    res = client.get(f"/jobs/{job['id']}/result").json()
+    assert res["homotopy_iterations"] == 3 and res["status"] == "success"
+    assert res["max_fractional_alpha"] < 1e-3 and res["checks"]["x_h_end_m"] >= 1.8 - 1e-6
+
+
 def test_worst_case_then_the_cache(live):
     client, _, _ = live
     iid = setup_patient(client, "w-wc", iv=intervention(p=(19.5, 19.5), box=((19.0, 20.0), (19.0, 20.0))))

@@ -29,6 +29,7 @@ from solver.ocp.gait_ocp import GaitOCP, OCPOptions
 from solver.ocp.solution import GaitSolution, json_safe
 
 from .fanout import EnqueuePart, start_parts
+from .switched import run_switched
 
 log = logging.getLogger("gaitplan.worker")
 MAX_ATTEMPTS = 3
@@ -135,6 +136,8 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
 
 def _run(job: Job, ctx: JobContext) -> dict[str, Any]:
     req = job.request
+    if job.type == "switched_gait":
+        return run_switched(req.get("options") or {}, ctx.progress)
     model = PatientModel.from_dict(req["model"])
     ctx.progress({"stage": "build", "message": "loading the compiled gait OCP"})
     ocp = ocp_for(model, ctx.settings.solver_threads)

@@ -20,6 +20,7 @@ from .content import (
     trajectory_charts,
     verdict,
 )
+from .switched import mode_table, switched_charts, switched_verdict
 
 _ENV = Environment(loader=FileSystemLoader(Path(__file__).parent / "templates"),
                    autoescape=select_autoescape(("html", "j2")), trim_blocks=True, lstrip_blocks=True)
@@ -30,10 +31,15 @@ _ENV.filters["deg"] = deg
 def render_report(r: ReportInput) -> str:
     """The whole page; SVG built by :mod:`.svg` (which escapes its text) goes in as markup."""
     done = r.state == "succeeded"
-    charts = {k: [Markup(c) for c in v] for k, v in trajectory_charts(r).items()} if done else {}
-    anim, phimap = (animation(r), phi_map_svg(r)) if done else (None, None)
+    switched = r.type == "switched_gait"
+    charts = {k: [Markup(c) for c in v] for k, v in trajectory_charts(r).items()} if done and not switched else {}
+    anim, phimap = (animation(r), phi_map_svg(r)) if done and not switched else (None, None)
+    sw = ({k: [Markup(c) for c in v] for k, v in switched_charts(r.result or {}).items()}
+          if done and switched else {})
     return _ENV.get_template("report.html.j2").render(
-        r=r, verdict=verdict(r), rows=table_rows(r) if done else [], columns=assessment_columns(r.model),
+        r=r, verdict=switched_verdict(r.result or {}, r.state) if done and switched else verdict(r),
+        switched=sw, phases=mode_table(r.result or {}) if sw else [],
+        rows=table_rows(r) if done and not switched else [], columns=assessment_columns(r.model),
         charts=charts, animation=Markup(anim) if anim else None, phi_map=Markup(phimap) if phimap else None,
         parameter_words=PARAMETER_WORDS, generated=dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         refresh=r.state in ("queued", "running"),

@@ -92,7 +92,7 @@ def submit(body: JobCreate, request: Request, tenant: Tenant, s: DB,
             return JSONResponse(job_out(old).model_dump(mode="json"), 202, {"Location": f"/jobs/{old.id}"})
     p = get_patient(s, tenant, body.patient_id)
     model, spec = dict(p.model), None
-    if body.type != JobType.preop:
+    if body.type not in (JobType.preop, JobType.switched_gait):
         if body.intervention_id is None:
             unprocessable(("intervention_id",), f"intervention_id: a {body.type.value} job needs an intervention")
         spec = get_intervention(s, tenant, body.patient_id, body.intervention_id).spec

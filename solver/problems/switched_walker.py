@@ -7,6 +7,7 @@ objective (7.12), ε_c = 1/20, ε_p = 1/10 (Section 7.1.4); masses 1 kg, legs 1 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from typing import Any
@@ -164,3 +165,22 @@ def switched_walker(indicators: str = "omniscient", opts: HomotopyOptions | None
     if res.iterations and not math.isnan(res.t_f):
         res.checks = walker_checks(s, np.array(res.theta), degree=opts.degree)
     return res
+
+
+def switched_summary(res: SwitchedResult) -> dict[str, Any]:
+    """The CLI's and the service's JSON of a switched-walker run."""
+    its = [dataclasses.asdict(i) for i in res.iterations]
+    return {
+        "status": res.status, "reason": res.reason,
+        "t_f": res.t_f, "t_f_thesis": T_F_THESIS, "objective": res.objective, "effort": res.effort,
+        "switches": res.switches, "steps": len(res.mode_sequence), "mode_sequence": res.mode_sequence,
+        "max_fractional_alpha": res.max_fractional_alpha, "max_fractional_theta": res.max_fractional_theta,
+        "homotopy_iterations": len(res.iterations), "iterations": its, "checks": res.checks,
+        "wall_s": res.wall_s,
+    }
+
+
+def switched_trajectory(res: SwitchedResult) -> dict[str, Any]:
+    """Grid, modes, α, θ, states before and after each grid point, controls: Fig. 7.3 and 7.4."""
+    return {"grid": res.grid, "modes": res.modes, "alpha": res.alpha, "theta": res.theta,
+            "states": res.states, "states_after": res.states_after, "controls": res.controls, "t_f": res.t_f}
