@@ -83,7 +83,7 @@ def solve_switched(prob: SwitchedProblem, guess: Discretisation, opts: HomotopyO
         marked = marked_intervals(s_new, th, gamma)
         its.append(Iteration(gamma, nlp.N, w.size, nlp.lbg.size, st["return_status"], int(st["iter_count"]), f,
                              frac(s_new.A), frac(th), int(marked.sum()) if ok else 0, nlp.build_s,
-                             st["wall_s"]))
+                             st["wall_s"], st.get("retried_after", "")))
         say({"stage": "switched", "iteration": len(its), "of": planned_iterations(opts), "gamma": gamma,
              "message": f"γ = {gamma:.2e}: {st['return_status']} in {st['iter_count']} iterations, "
                         f"{nlp.N} intervals, fractional α {frac(s_new.A):.1e}, θ {frac(th):.1e}"})
@@ -115,9 +115,16 @@ def _final(last: tuple[SwitchedNLP, np.ndarray] | None, fallback: Discretisation
 
 
 def _solve(nlp: SwitchedNLP, x0: np.ndarray, gamma: float) -> tuple[dict[str, Any], np.ndarray, float]:
+    """IPOPT from x0; a failure other than infeasibility is retried once with the monotone barrier."""
     t = time.perf_counter()
-    res = nlp.solver(x0=x0, p=gamma, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
-    return {**nlp.solver.stats(), "wall_s": time.perf_counter() - t}, np.asarray(res["x"]).ravel(), float(res["f"])
+    args = {"x0": x0, "p": gamma, "lbx": nlp.lbw, "ubx": nlp.ubw, "lbg": nlp.lbg, "ubg": nlp.ubg}
+    res = nlp.solver(**args)
+    st = dict(nlp.solver.stats())
+    if not st["success"] and st["return_status"] != "Infeasible_Problem_Detected":
+        first = st["return_status"]
+        res = nlp.monotone(**args)
+        st = {**nlp.monotone.stats(), "retried_after": first}
+    return {**st, "wall_s": time.perf_counter() - t}, np.asarray(res["x"]).ravel(), float(res["f"])
 
 
 def _next(prob: SwitchedProblem, s: Discretisation, opts: HomotopyOptions) -> tuple[SwitchedNLP, np.ndarray]:

@@ -152,12 +152,19 @@ class SwitchedNLP:
         # ordering halved MUMPS's time per iteration (the KKT matrix is banded), and the adaptive
         # barrier update needed 32–42 iterations per NLP where the monotone one needed 52–182
         # (whole homotopy 62 s against 201 s, same solution).
-        self.solver = ca.nlpsol("switched", "ipopt", self.nlp, {
-            **self.derivatives, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-            "ipopt.tol": opts.tol, "ipopt.max_iter": opts.max_iter,
-            "ipopt.mumps_pivot_order": 5, "ipopt.mu_strategy": "adaptive",
-        })
+        self._options = {**self.derivatives, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+                         "ipopt.tol": opts.tol, "ipopt.max_iter": opts.max_iter, "ipopt.mumps_pivot_order": 5}
+        self.solver = ca.nlpsol("switched", "ipopt", self.nlp, {**self._options, "ipopt.mu_strategy": "adaptive"})
+        self._monotone: ca.Function | None = None
         self.build_s = time.perf_counter() - t0
+
+    @property
+    def monotone(self) -> ca.Function:
+        """The same NLP with IPOPT's default (monotone) barrier update: the fallback when the
+        adaptive one fails in its step computation (the subsequent indicators at γ ≈ 4e-5)."""
+        if self._monotone is None:
+            self._monotone = ca.nlpsol("switched_monotone", "ipopt", self.nlp, self._options)
+        return self._monotone
 
     def _offsets(self) -> np.ndarray:
         return np.cumsum([0, *self.sizes])

@@ -126,6 +126,8 @@ class Iteration:
     refined: int
     build_s: float
     solve_s: float
+    retried_after: str = ""
+    """IPOPT's status of the adaptive-barrier attempt, when the monotone retry solved this NLP."""
 
 
 @dataclass
