@@ -60,6 +60,21 @@ def test_block_derivatives_are_casadis(upper):
     assert np.allclose(np.asarray(ca.densify(hess)), np.asarray(ca.densify(ref_h(x, 1e-3, lf, lg))), atol=1e-9)
 
 
+def test_integrality_penalty_5_23():
+    """π₂ Σ_j ∫ α_j (1 − α_j) dt, in transformed time Σ_i h_i T_i Σ_j a_ij (1 − a_ij)."""
+    h = np.array([0.2, 0.3, 0.1, 0.4])
+    plain = SwitchedNLP(walker_problem(), h, HomotopyOptions())
+    pen = SwitchedNLP(walker_problem(), h, HomotopyOptions(integrality_penalty=2.0))
+    f0 = ca.Function("f0", [plain.nlp["x"], plain.nlp["p"]], [plain.nlp["f"]])
+    f1 = ca.Function("f1", [pen.nlp["x"], pen.nlp["p"]], [pen.nlp["f"]])
+    w = np.random.default_rng(4).uniform(0.1, 0.9, plain.lbw.size)
+    s, _, _ = plain.unpack(w)
+    T = w[-len(h):]
+    expected = 2.0 * float(np.sum(h * T * np.sum(s.A * (1 - s.A), axis=1)))
+    assert float(f1(w, 1e-3) - f0(w, 1e-3)) == pytest.approx(expected, rel=1e-12)
+    assert expected > 0
+
+
 def test_warm_start_indicators_are_the_min():
     """Section 7.1.5: θ^i = min(α_j1(t_i), α_j2(t_{i+1})), so the relaxation holds with equality."""
     g = walking_guess()
