@@ -63,10 +63,13 @@ def switched_charts(res: dict[str, Any]) -> dict[str, list[str]]:
                            lab, "N·m") for j, side in ((0, "left"), (1, "right"))]
     its = res.get("iterations") or res.get("nlp_sizes") or []
     k = list(range(1, len(its) + 1))
-    fig75 = [line_chart("deviation from binary per iteration (Fig. 7.5)", [
-        Series("max min(a, 1 − a)", k, [i["max_fractional_alpha"] for i in its], "#1f77b4"),
-        Series("max min(θ, 1 − θ)", k, [i["max_fractional_theta"] for i in its], "#2ca02c")],
-        "homotopy iteration k", "deviation")] if its else []
+    def log10(v: float) -> float:
+        return math.log10(max(v, 1e-16))
+
+    fig75 = [line_chart("distance from binary (Fig. 7.5)", [
+        Series("max min(a, 1 − a)", k, [log10(i["max_fractional_alpha"]) for i in its], "#1f77b4"),
+        Series("max min(θ, 1 − θ)", k, [log10(i["max_fractional_theta"]) for i in its], "#2ca02c")],
+        "homotopy iteration k", "log₁₀ max min(v, 1 − v)")] if its else []
     return {"modes": modes, "coordinates": coords, "velocities": vels, "controls": controls, "homotopy": fig75}
 
 
