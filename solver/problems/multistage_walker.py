@@ -93,6 +93,7 @@ def solve_multistage(setup: str = "fixed_order", steps: int = 4, intervals: int 
     def foot_velocity(x: ca.MX, j: int) -> ca.MX:
         return ca.vertcat(x[4] - L * ca.cos(x[2 + j]) * x[6 + j], x[5] + L * ca.sin(x[2 + j]) * x[6 + j])
 
+    weights = _radau_weights(degree)
     effort, Ts, nodes = 0, [], []
     x_start: ca.MX | None = None
     first: ca.MX | None = None
@@ -118,7 +119,6 @@ def solve_multistage(setup: str = "fixed_order", steps: int = 4, intervals: int 
                 u = Ui[:, 0] + tau[c - 1] * (Ui[:, 1] - Ui[:, 0])
                 dx = ca.mtimes(Xi, ca.DM(D[c - 1]))
                 add(dx - Tk / intervals * dyn.ode[j](Xi[:, c], u), 0.0, 0.0)
-            weights = _radau_weights(degree)
             effort += Tk / intervals * sum(weights[c - 1] * ca.sumsqr(Ui[:, 0] + tau[c - 1] * (Ui[:, 1] - Ui[:, 0]))
                                            for c in range(1, degree + 1))
             add(sw.path(Xi[:, degree], Ui[:, 1]), 0.0, np.inf)  # (7.6) / A.2's path constraints
