@@ -178,3 +178,16 @@ def test_switched_and_fixed_order_agree_on_the_same_walk(walk):
     assert fixed.objective <= walk.objective + 1e-3
     assert walk.objective == pytest.approx(fixed.objective, rel=0.02)
     assert walk.t_f == pytest.approx(fixed.t_f, rel=0.02)
+
+
+def test_one_problem_with_two_penalties_keeps_both_hessians_right():
+    """The blocks are cached per problem; π₂ weights their Hessian, so it must be part of the key."""
+    prob, h = walker_problem(), np.array([0.2, 0.3, 0.1, 0.4])
+    SwitchedNLP(prob, h, HomotopyOptions())
+    nlp = SwitchedNLP(prob, h, HomotopyOptions(integrality_penalty=2.0))
+    w = np.random.default_rng(1).uniform(0.1, 0.9, nlp.lbw.size)
+    lg = np.random.default_rng(2).normal(size=nlp.lbg.size)
+    x, f, g = nlp.nlp["x"], nlp.nlp["f"], nlp.nlp["g"]
+    ref = ca.Function("h", [x, nlp.nlp["p"]], [ca.triu(ca.hessian(f + ca.dot(lg, g), x)[0])])(w, 1e-3)
+    ours = nlp.derivatives["hess_lag"](w, 1e-3, 1.0, lg)
+    assert np.allclose(np.asarray(ca.densify(ours)), np.asarray(ca.densify(ref)), atol=1e-9)

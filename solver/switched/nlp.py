@@ -79,9 +79,10 @@ class Blocks:
 
 
 def blocks(prob: SwitchedProblem, opts: HomotopyOptions) -> Blocks:
-    """The problem's functions, built once for the life of ``prob``."""
+    """The problem's functions, built once for the life of ``prob`` per set of what they depend on
+    (the Hessian blocks carry π and π₂ as the weights of their costs)."""
     cache = prob.__dict__.setdefault("_blocks", {})
-    key = (opts.degree, opts.theta_upper_bounds)
+    key = (opts.degree, opts.theta_upper_bounds, opts.integrality_penalty, prob.switch_cost)
     if key not in cache:
         cache[key] = Blocks(prob, opts)
     return cache[key]
