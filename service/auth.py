@@ -1,12 +1,18 @@
 """API keys → tenant. ``Authorization: Bearer KEY``; keys are stored as SHA-256 hashes and checked on
-every request (no cache: a revoked key is refused at once)."""
+every request (no cache: a revoked key is refused at once).
+
+A request makes as few trips between the event loop and the thread pool as it can (each is two
+thread switches and a GIL hand-over, which under load is most of a short request's latency): the
+key lookup is one, the route one; the session is opened in the loop (no I/O) and, on SQLite,
+closed there too (a local call of microseconds; over a network it is closed in the pool)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import AsyncIterator
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request
+from fastapi.concurrency import run_in_threadpool
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
@@ -16,12 +22,16 @@ from .storage import key_row, sessions
 bearer = HTTPBearer(auto_error=False, description="an API key from `gaitplan create-key TENANT`")
 
 
-def db(request: Request) -> Iterator[Session]:
-    s = sessions(request.app.state.settings.db_url())()
+async def db(request: Request) -> AsyncIterator[Session]:
+    url = request.app.state.settings.db_url()
+    s = sessions(url)()
     try:
         yield s
     finally:
-        s.close()
+        if url.startswith("sqlite"):
+            s.close()
+        else:
+            await run_in_threadpool(s.close)
 
 
 def principal(
@@ -40,11 +50,11 @@ def principal(
     return key
 
 
-def tenant(key: Annotated[ApiKey, Depends(principal)]) -> str:
+async def tenant(key: Annotated[ApiKey, Depends(principal)]) -> str:
     return key.tenant_id
 
 
-def admin(key: Annotated[ApiKey, Depends(principal)]) -> ApiKey:
+async def admin(key: Annotated[ApiKey, Depends(principal)]) -> ApiKey:
     if not key.admin:
         raise HTTPException(403, "this needs an admin key of the tenant (gaitplan create-key TENANT --admin)")
     return key
