@@ -1,6 +1,6 @@
 """``gaitplan serve`` as a user runs it: it prints the docs URL and a key, answers, supervises its
-worker and its Redis (each killed with SIGKILL is restarted and a job then runs), and SIGTERM
-stops everything it started."""
+worker, its API processes and its Redis (each killed with SIGKILL is restarted and a job then
+runs), and SIGTERM stops everything it started."""
 
 from __future__ import annotations
 
@@ -22,6 +22,10 @@ pytestmark = pytest.mark.slow
 def _children(pid: int) -> list[int]:
     out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
     return [int(p) for p in out]
+
+
+def _api_processes(pid: int) -> list[int]:
+    return [p for p in _children(pid) if b"service.api_process" in open(f"/proc/{p}/cmdline", "rb").read()]
 
 
 def _tree(pid: int) -> set[int]:
@@ -96,6 +100,13 @@ def test_serve_supervises_and_stops_everything(tmp_path):
         os.kill(celery[0], signal.SIGKILL)
         _until(lambda: [p for p in _children(serve.pid) if p != celery[0]
                         and b"celery" in open(f"/proc/{p}/cmdline", "rb").read()])
+        # So does an API process; the other one answers meanwhile.
+        api = _api_processes(serve.pid)
+        assert len(api) == 2, api
+        os.kill(api[0], signal.SIGKILL)
+        assert _healthy(url)
+        _until(lambda: len(new := _api_processes(serve.pid)) == 2 and api[0] not in new, timeout=30)
+        _until(lambda: _healthy(url), timeout=30)
         # So does the embedded Redis.
         info = subprocess.run(["redis-cli", "-s", str(tmp_path / "redis.sock"), "info", "server"],
                               capture_output=True, text=True).stdout

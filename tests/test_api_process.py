@@ -1,0 +1,55 @@
+"""serve's API processes: each listens on its own SO_REUSEPORT socket with TCP_NODELAY on every
+connection, and serve refuses a port that something else already listens on."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import socket
+import subprocess
+import sys
+
+from service.api_process import listening_socket
+
+from .service_helpers import free_port
+
+
+def test_connections_have_tcp_nodelay_and_the_port_is_shared_by_reuseport():
+    port = free_port()
+    a, b = listening_socket("127.0.0.1", port), listening_socket("127.0.0.1", port)  # a second one binds too
+    seen: list[int] = []
+
+    async def run() -> None:
+        def accepted(_r: asyncio.StreamReader, w: asyncio.StreamWriter) -> None:
+            sock = w.get_extra_info("socket")
+            seen.append(sock.getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY))
+            w.close()
+
+        servers = [await asyncio.start_server(accepted, sock=s) for s in (a, b)]
+        for _ in range(8):
+            _, w = await asyncio.open_connection("127.0.0.1", port)
+            w.close()
+        await asyncio.sleep(0.2)
+        for s in servers:
+            s.close()
+
+    asyncio.run(run())
+    assert len(seen) == 8 and all(seen), seen  # Nagle off: no 40 ms wait for the client's delayed ACK
+
+
+def test_serve_refuses_a_port_in_use(tmp_path):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        r = subprocess.run([sys.executable, "-m", "service.cli", "serve", "--data-dir", str(tmp_path),
+                            "--port", str(port)], capture_output=True, text=True, timeout=60,
+                           env={k: v for k, v in os.environ.items() if k not in ("DATABASE_URL", "REDIS_URL")})
+    assert r.returncode == 2 and f"--port: 127.0.0.1:{port} is not free" in r.stderr, r.stderr
+    assert not (tmp_path / "gaitplan.db").exists()  # refused before anything was started
+
+
+def test_serve_needs_at_least_one_api_process(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "service.cli", "serve", "--data-dir", str(tmp_path),
+                        "--api-processes", "0"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--api-processes" in r.stderr and "at least 1" in r.stderr, r.stderr
