@@ -5,7 +5,7 @@
 the first solve, the cache answers them), poll the job about once a second until it is done,
 read the patient list now and then, start over. Reports requests/s, median and p99 latency per
 kind of request and overall, and the error rate (any answer but the expected 2xx is an error).
-Usage: python benchmarks/load.py [--clients 50] [--seconds 60] [--port 8797]
+Usage: python benchmarks/load.py [--clients 50] [--seconds 60] [--port 8797] [--api-processes 2]
 """
 
 from __future__ import annotations
@@ -71,11 +71,13 @@ def main() -> None:
     ap.add_argument("--clients", type=int, default=50)
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--port", type=int, default=8797)
+    ap.add_argument("--api-processes", type=int, default=2, help="serve's --api-processes")
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         env = {k: v for k, v in os.environ.items() if k not in ("DATABASE_URL", "REDIS_URL")}
         env["GAITPLAN_MAX_ACTIVE_JOBS"] = "100000"  # the test measures the API, not the per-clinic limit
-        srv = subprocess.Popen([sys.executable, "-m", "service.cli", "serve", "--data-dir", d, "--port", str(a.port)],
+        srv = subprocess.Popen([sys.executable, "-m", "service.cli", "serve", "--data-dir", d, "--port", str(a.port),
+                                "--api-processes", str(a.api_processes)],
                                env=env, stdout=subprocess.PIPE, text=True)
         try:
             key = ""
@@ -109,7 +111,8 @@ def main() -> None:
     every = [v for xs in lat.values() for v in xs]
     ms = lambda v: round(1000 * v, 2)  # noqa: E731
     print(json.dumps({
-        "cpu_count": os.cpu_count(), "clients": a.clients, "seconds": round(wall, 1), "requests": len(every),
+        "cpu_count": os.cpu_count(), "api_processes": a.api_processes, "clients": a.clients,
+        "seconds": round(wall, 1), "requests": len(every),
         "throughput_rps": round(len(every) / wall, 1), "median_ms": ms(statistics.median(every)),
         "p99_ms": ms(pct(every, 0.99)), "errors": sum(errors.values()),
         "error_rate": round(sum(errors.values()) / max(len(every), 1), 5), "error_kinds": dict(errors),
