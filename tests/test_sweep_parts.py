@@ -17,40 +17,42 @@ from solver.problems.rocket_car import RocketCar, t_nominal
 @given(n=st.integers(0, 60), parts=st.integers(1, 7), schedule=st.lists(st.integers(0, 6), max_size=200))
 @settings(max_examples=300, deadline=None)
 def test_claiming_parts_cover_the_grid_once_at_any_speeds(n, parts, schedule):
-    """``schedule`` says which part moves next (the rest run to the end in turn)."""
+    """``schedule`` says which part moves next (the rest run to the end in turn). A part walks
+    each of its runs until a point is taken, then goes on with its next run."""
     owner: dict[int, int] = {}
-    cursor = [0] * parts
-    walks = [walk(n, k, parts) for k in range(parts)]
-    stopped = [False] * parts
+    runs = [walk(n, k, parts) for k in range(parts)]
+    at = [[0, 0] for _ in range(parts)]  # (run, position in it)
 
-    def step(k: int) -> None:
-        if stopped[k] or cursor[k] >= len(walks[k]):
-            stopped[k] = True
-            return
-        i = walks[k][cursor[k]]
-        if i in owner:
-            stopped[k] = True
-            return
-        owner[i] = k
-        cursor[k] += 1
+    def step(k: int) -> bool:
+        """One claim attempt of part k; False once it has no run left."""
+        r, c = at[k]
+        if r >= len(runs[k]):
+            return False
+        if c >= len(runs[k][r]) or runs[k][r][c] in owner:
+            at[k] = [r + 1, 0]
+            return True
+        owner[runs[k][r][c]] = k
+        at[k][1] += 1
+        return True
 
     for k in schedule:
         step(k % parts)
     for k in range(parts):
-        while not stopped[k]:
-            step(k)
+        while step(k):
+            pass
     assert sorted(owner) == list(range(n))
-    for k in range(parts):  # a part's points are the start of its walk, in order
-        mine = [i for i in walks[k] if owner.get(i) == k]
-        assert mine == walks[k][:len(mine)]
+    for k in range(parts):  # a part's points in each run are the start of that run
+        for run in runs[k]:
+            mine = [i for i in run if owner.get(i) == k]
+            assert mine == run[:len(mine)]
 
 
-def test_walk_pairs_walk_a_segment_from_both_ends():
-    assert walk(10, 0, 1) == list(range(10))
-    assert walk(10, 0, 2) == list(range(10)) and walk(10, 1, 2) == list(range(9, -1, -1))
-    # Three parts: two walk the first 2/3 from both ends, one the rest.
-    assert walk(9, 0, 3) == [0, 1, 2, 3, 4, 5] and walk(9, 1, 3) == [5, 4, 3, 2, 1, 0]
-    assert walk(9, 2, 3) == [6, 7, 8]
+def test_each_part_walks_its_segment_forward_then_the_others_back():
+    assert walk(10, 0, 1) == [list(range(10))]
+    assert walk(10, 0, 2) == [[0, 1, 2, 3, 4], [9, 8, 7, 6, 5]]
+    assert walk(10, 1, 2) == [[5, 6, 7, 8, 9], [4, 3, 2, 1, 0]]
+    assert walk(9, 1, 3) == [[3, 4, 5], [8, 7, 6], [2, 1, 0]]
+    assert walk(2, 2, 3) == [[1], [0]]  # an empty segment is no run
     with pytest.raises(ValueError, match="parts"):
         walk(9, 3, 3)
 
@@ -62,8 +64,9 @@ def test_a_sweep_in_parts_needs_claims():
 
 
 def test_two_parts_in_lock_step_share_a_rocket_car_sweep():
-    """Two threads take turns (one IPOPT solve at a time): each claims the next point of its end
-    of the grid, they meet in the middle, and the answers are (6.12)'s, as in one part."""
+    """Two threads take turns (one IPOPT solve at a time): each walks its half forward, the one
+    done first takes what is left of the other's from its end, and the answers are (6.12)'s, as
+    in one part."""
     car = RocketCar(64)
     box, n = Box((2.0,), (4.0,)), 9
     one = sweep(SolvedPoints(car, [car.solve(3.0)], 0.5), OBJECTIVE, box, n)
@@ -107,7 +110,8 @@ def test_two_parts_in_lock_step_share_a_rocket_car_sweep():
     got = sorted((q for r in results.values() for q in r.points), key=lambda q: q.index)
     assert [q.index for q in got] == list(range(n))
     assert {len(results[0].points), len(results[1].points)} == {4, 5}
-    assert [q.index for q in results[1].points] == list(range(n - 1, n - 1 - len(results[1].points), -1))
+    assert [q.index for q in results[0].points] == [0, 1, 2, 3, 8]  # its half, then the other's last
+    assert [q.index for q in results[1].points] == [4, 5, 6, 7]
     for q, r in zip(got, one.points, strict=True):
         assert q.p == r.p and q.status == "success"
         assert q.value == pytest.approx(r.value, rel=1e-6)

@@ -3,11 +3,12 @@ treatment) one BOBYQA start per part.
 
 The parent task solves g(p_pre) and g(p_nom) (stored in the cache), writes the job_parts rows
 (and for a sweep one sweep_points row per grid point) and enqueues one task per part. A sweep's
-parts walk the grid from both ends of their segments (solver.bilevel.sweep.walk) and claim each
-point by a conditional UPDATE, so the parts share the grid by speed and no point is solved
-twice; each answer is stored in its row as it is found. The part that finishes last assembles
-the job's result — decided by a conditional UPDATE on the job row, so it is written once even
-if two parts finish together. No Celery result backend is needed: the database is the join.
+parts walk their segments of the grid forward and then the others' from their ends
+(solver.bilevel.sweep.walk), claiming each point by a conditional UPDATE, so the parts share the
+grid by speed and no point is solved twice; each answer is stored in its row as it is found.
+The part that finishes last assembles the job's result — decided by a conditional UPDATE on
+the job row, so it is written once even if two parts finish together. No Celery result
+backend is needed: the database is the join.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -65,18 +65,26 @@ class SweepResult:
         }
 
 
-def walk(n: int, k: int, parts: int) -> list[int]:
-    """The grid indices part k visits, in order. range(n) is cut into ⌈K/2⌉ segments, sized by
-    their walkers (two each; one in the last if K is odd); part 2j walks segment j forward from
-    its start, part 2j+1 backward from its end. Each stops where the other has claimed."""
+def walk(n: int, k: int, parts: int) -> list[list[int]]:
+    """The runs of grid indices part k visits, in order. range(n) is cut into K equal segments;
+    part k walks its own segment forward — the single walk's direction, so each point is warm-
+    started from the same side as in one part — and then the other segments backward from their
+    ends (k + 1, k + 2, … mod K), taking what their own parts have not reached. Each run stops at
+    the first point another part has claimed."""
     if not (isinstance(parts, int) and parts >= 1 and isinstance(k, int) and 0 <= k < parts):
         raise ValueError(f"parts: need 0 ≤ k < parts, got k={k}, parts={parts}")
-    walkers = [2] * (parts // 2) + [1] * (parts % 2)
-    ends = [0]
-    for w in walkers:
-        ends.append(ends[-1] + w)
-    lo, hi = (n * ends[k // 2]) // parts, (n * ends[k // 2 + 1]) // parts
-    return list(range(lo, hi)) if k % 2 == 0 else list(range(hi - 1, lo - 1, -1))
+    segments = [range((n * j) // parts, (n * (j + 1)) // parts) for j in range(parts)]
+    others = [list(reversed(segments[(k + m) % parts])) for m in range(1, parts)]
+    return [run for run in [list(segments[k]), *others] if run]
+
+
+def _claimed(runs: list[list[int]], claim: Callable[[int], bool] | None) -> Iterator[int]:
+    """The points of each run up to the first that ``claim`` refuses."""
+    for run in runs:
+        for i in run:
+            if claim is not None and not claim(i):
+                break
+            yield i
 
 
 def sweep(
@@ -95,19 +103,17 @@ def sweep(
     (the claims of the K parts must exclude each other); ``on_point`` gets each answer."""
     t0 = time.perf_counter()
     grid = box.grid(per_axis)
-    order = walk(len(grid), *part)
+    runs = walk(len(grid), *part)
     if part[1] > 1 and claim is None:
         raise ValueError("claim: a sweep in parts needs claim(index), so that two parts never solve one point")
     out: list[SweepPoint] = []
     failures: list[str] = []
     sols: list[Any] = []
-    for i in order:
+    for i in _claimed(runs, claim):
         p = grid[i]
         if cancelled and cancelled():
             return SweepResult("cancelled", "cancelled", assessment.describe(), per_axis, out, sols,
                                time.perf_counter() - t0)
-        if claim is not None and not claim(i):
-            break
         t = time.perf_counter()
         try:
             r = points.reach(p)
