@@ -7,7 +7,8 @@ processes load the compiled solvers first (two pre-operative jobs), so the times
 With --after-predict each clinic first runs a (untimed) prediction, so the sweep finds g(p_pre)
 and g(p_nom) in the cache, as after the usual order of work; without it the sweep's time includes
 that serial start (pre-operative solve, homotopy to p_nom), which no number of workers shortens.
-Two figures say how much of two cores the machine gave: the hypervisor's steal share during each
+A sweep's time is the job's own (created → finished, as the service records it); the client
+polls once a second. Two figures say how much of two cores the machine gave: the hypervisor's steal share during each
 sweep (/proc/stat) and the speed-up of a floating-point kernel in two processes over one.
 Usage: python benchmarks/sweep_fanout.py [--points 5] [--box-deg 0:10,0:10] [--threads 2]
        [--after-predict] [--dump FILE]
@@ -67,11 +68,12 @@ def two_process_ceiling() -> float:
 
 
 def finished(client: TestClient, job_id: str, headers: dict[str, str], timeout: float = 1800.0) -> dict[str, Any]:
+    """Poll once a second, as ``gaitplan demo`` does (on two busy cores, the poller's CPU is the parts')."""
     t0 = time.time()
     while (job := client.get(f"/jobs/{job_id}", headers=headers).json())["state"] in ("queued", "running"):
         if time.time() - t0 > timeout:
             raise SystemExit(f"job {job_id} not done after {timeout} s: {job}")
-        time.sleep(0.2)
+        time.sleep(1.0)
     if job["state"] != "succeeded":
         raise SystemExit(f"job {job_id} {job['state']}: {job['error']}")
     return job
@@ -121,8 +123,9 @@ def main() -> None:
                     jid = client.post("/jobs", headers=h, json={
                         "type": "sweep", "patient_id": "p", "intervention_id": iv,
                         "options": {"points_per_axis": a.points, "parts": parts}}).json()["id"]
-                    finished(client, jid, h)
-                    out[f"parts_{parts}_s"] = round(time.perf_counter() - t, 2)
+                    job = finished(client, jid, h)
+                    out[f"parts_{parts}_s"] = round(job["timings"]["total_s"], 2)  # the service's own clock
+                    out[f"parts_{parts}_polled_s"] = round(time.perf_counter() - t, 2)
                     out[f"parts_{parts}_cpu_steal"] = steal_share(cpu, cpu_times())
                     results[parts] = client.get(f"/jobs/{jid}/result", headers=h).json()
             out["speedup"] = round(out["parts_1_s"] / out["parts_2_s"], 2)
