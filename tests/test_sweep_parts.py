@@ -14,47 +14,58 @@ from solver.bilevel.sweep import sweep, walk
 from solver.problems.rocket_car import RocketCar, t_nominal
 
 
-@given(n=st.integers(0, 60), parts=st.integers(1, 7), schedule=st.lists(st.integers(0, 6), max_size=200))
-@settings(max_examples=300, deadline=None)
-def test_claiming_parts_cover_the_grid_once_at_any_speeds(n, parts, schedule):
-    """``schedule`` says which part moves next (the rest run to the end in turn). A part walks
-    each of its runs until a point is taken, then goes on with its next run."""
-    owner: dict[int, int] = {}
-    runs = [walk(n, k, parts) for k in range(parts)]
-    at = [[0, 0] for _ in range(parts)]  # (run, position in it)
+@given(n=st.integers(0, 60), parts=st.integers(1, 7), schedule=st.lists(st.integers(0, 6), max_size=200),
+       held=st.dictionaries(st.integers(0, 59), st.integers(0, 6), max_size=20))
+@settings(max_examples=400, deadline=None)
+def test_claiming_parts_cover_the_grid_once_at_any_speeds(n, parts, schedule, held):
+    """``schedule`` says which part moves next (the rest run to the end in turn); ``held`` are
+    points a part claimed in an earlier delivery, under any walk. Every point is solved, once,
+    and by the part that holds it."""
+    owner = {i: k % parts for i, k in held.items() if i < n}
+    before = dict(owner)
+
+    def claim_for(k: int):
+        def claim(i: int) -> bool:
+            if i in owner:
+                return owner[i] == k
+            owner[i] = k
+            return True
+        return claim
+
+    walks = [walk(n, k, parts, claim_for(k)) for k in range(parts)]
+    solved: list[tuple[int, int]] = []
 
     def step(k: int) -> bool:
-        """One claim attempt of part k; False once it has no run left."""
-        r, c = at[k]
-        if r >= len(runs[k]):
-            return False
-        if c >= len(runs[k][r]) or runs[k][r][c] in owner:
-            at[k] = [r + 1, 0]
-            return True
-        owner[runs[k][r][c]] = k
-        at[k][1] += 1
-        return True
+        i = next(walks[k], None)
+        if i is not None:
+            solved.append((i, k))
+        return i is not None
 
     for k in schedule:
         step(k % parts)
     for k in range(parts):
         while step(k):
             pass
-    assert sorted(owner) == list(range(n))
-    for k in range(parts):  # a part's points in each run are the start of that run
-        for run in runs[k]:
-            mine = [i for i in run if owner.get(i) == k]
-            assert mine == run[:len(mine)]
+    assert sorted(i for i, _ in solved) == list(range(n))
+    assert all(owner[i] == k for i, k in solved) and all(owner[i] == k for i, k in before.items())
 
 
-def test_each_part_walks_its_segment_forward_then_the_others_back():
-    assert walk(10, 0, 1) == [list(range(10))]
-    assert walk(10, 0, 2) == [[0, 1, 2, 3, 4], [9, 8, 7, 6, 5]]
-    assert walk(10, 1, 2) == [[5, 6, 7, 8, 9], [4, 3, 2, 1, 0]]
-    assert walk(9, 1, 3) == [[3, 4, 5], [8, 7, 6], [2, 1, 0]]
-    assert walk(2, 2, 3) == [[1], [0]]  # an empty segment is no run
+def test_each_part_walks_its_segment_forward_then_the_others():
+    def alone(n, k, parts, taken=()):
+        return list(walk(n, k, parts, lambda i: i not in taken))
+
+    assert alone(10, 0, 1) == list(range(10))
+    # One worker for two parts: the first walks the whole grid forward, as one part would.
+    assert alone(10, 0, 2) == list(range(10))
+    # The other part began: its segment is taken from the end.
+    assert alone(10, 0, 2, taken={5, 6}) == [0, 1, 2, 3, 4, 9, 8, 7]
+    assert alone(10, 1, 2, taken={0}) == [5, 6, 7, 8, 9, 4, 3, 2, 1]
+    assert alone(9, 1, 3, taken={6, 0}) == [3, 4, 5, 8, 7, 2, 1]
+    # Points left by an earlier walk's parts are swept up at the end.
+    assert alone(9, 0, 2, taken={4, 8}) == [0, 1, 2, 3, 5, 6, 7]
+    assert alone(9, 1, 2, taken={4, 0, 1, 2}) == [3, 5, 6, 7, 8]
     with pytest.raises(ValueError, match="parts"):
-        walk(9, 3, 3)
+        list(walk(9, 3, 3))
 
 
 def test_a_sweep_in_parts_needs_claims():
@@ -85,7 +96,7 @@ def test_two_parts_in_lock_step_share_a_rocket_car_sweep():
                 turn.wait_for(lambda: baton["holder"] in (None, k))
                 baton["holder"], baton["held"][k] = k, True
             if i in owner:
-                return False
+                return owner[i] == k
             owner[i] = k
             return True
         return claim
@@ -110,8 +121,8 @@ def test_two_parts_in_lock_step_share_a_rocket_car_sweep():
     got = sorted((q for r in results.values() for q in r.points), key=lambda q: q.index)
     assert [q.index for q in got] == list(range(n))
     assert {len(results[0].points), len(results[1].points)} == {4, 5}
-    assert [q.index for q in results[0].points] == [0, 1, 2, 3, 8]  # its half, then the other's last
-    assert [q.index for q in results[1].points] == [4, 5, 6, 7]
+    assert [q.index for q in results[0].points][:4] == [0, 1, 2, 3]  # each its own half first
+    assert [q.index for q in results[1].points][:4] == [4, 5, 6, 7]
     for q, r in zip(got, one.points, strict=True):
         assert q.p == r.p and q.status == "success"
         assert q.value == pytest.approx(r.value, rel=1e-6)

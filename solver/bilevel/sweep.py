@@ -65,25 +65,34 @@ class SweepResult:
         }
 
 
-def walk(n: int, k: int, parts: int) -> list[list[int]]:
-    """The runs of grid indices part k visits, in order. range(n) is cut into K equal segments;
-    part k walks its own segment forward — the single walk's direction, so each point is warm-
-    started from the same side as in one part — and then the other segments backward from their
-    ends (k + 1, k + 2, … mod K), taking what their own parts have not reached. Each run stops at
-    the first point another part has claimed."""
+def walk(n: int, k: int, parts: int, claim: Callable[[int], bool] | None = None) -> Iterator[int]:
+    """The grid indices part k of K solves, in order, each as ``claim(index)`` grants it (claims
+    exclude each other across parts, and grant again what the part already holds).
+
+    range(n) is cut into K equal segments. Part k walks its own forward — the single walk's
+    direction, so every point is warm-started from the same side as in one part — and then the
+    others, k + 1, k + 2, … mod K: forward from the start if that is still free (its part has not
+    begun; with fewer workers than parts, one part thus walks the whole grid as one would), else
+    backward from the end, taking what its part has not reached. A run ends at the first point
+    refused. Last, any point not yet taken: parts begun under another walk (a job redelivered
+    across an upgrade) still cover the grid."""
     if not (isinstance(parts, int) and parts >= 1 and isinstance(k, int) and 0 <= k < parts):
         raise ValueError(f"parts: need 0 ≤ k < parts, got k={k}, parts={parts}")
+    grant = claim or (lambda _: True)
     segments = [range((n * j) // parts, (n * (j + 1)) // parts) for j in range(parts)]
-    others = [list(reversed(segments[(k + m) % parts])) for m in range(1, parts)]
-    return [run for run in [list(segments[k]), *others] if run]
-
-
-def _claimed(runs: list[list[int]], claim: Callable[[int], bool] | None) -> Iterator[int]:
-    """The points of each run up to the first that ``claim`` refuses."""
-    for run in runs:
-        for i in run:
-            if claim is not None and not claim(i):
+    taken: set[int] = set()
+    for m in range(parts):
+        seg = segments[(k + m) % parts]
+        if not seg:
+            continue
+        for i in seg if m == 0 or grant(seg[0]) else reversed(seg):
+            if not grant(i):
                 break
+            taken.add(i)
+            yield i
+    for i in range(n):
+        if i not in taken and grant(i):
+            taken.add(i)
             yield i
 
 
@@ -99,21 +108,21 @@ def sweep(
     on_point: Callable[[SweepPoint], None] | None = None,
 ) -> SweepResult:
     """Solve the lower level at each grid point of ``box`` (``per_axis`` points per axis).
-    ``part = (k, K)``: only part k's ``walk``, as long as ``claim(index)`` grants each point
-    (the claims of the K parts must exclude each other); ``on_point`` gets each answer."""
+    ``part = (k, K)``: only part k's ``walk``, the points ``claim(index)`` grants (the claims of
+    the K parts must exclude each other); ``on_point`` gets each answer."""
     t0 = time.perf_counter()
     grid = box.grid(per_axis)
-    runs = walk(len(grid), *part)
     if part[1] > 1 and claim is None:
         raise ValueError("claim: a sweep in parts needs claim(index), so that two parts never solve one point")
+
+    def grant(i: int) -> bool:  # once cancelled, nothing more is claimed
+        return not (cancelled and cancelled()) and (claim is None or claim(i))
+
     out: list[SweepPoint] = []
     failures: list[str] = []
     sols: list[Any] = []
-    for i in _claimed(runs, claim):
+    for i in walk(len(grid), *part, claim=grant):
         p = grid[i]
-        if cancelled and cancelled():
-            return SweepResult("cancelled", "cancelled", assessment.describe(), per_axis, out, sols,
-                               time.perf_counter() - t0)
         t = time.perf_counter()
         try:
             r = points.reach(p)
@@ -134,6 +143,9 @@ def sweep(
                 "stage": "sweep", "point": len(out), "index": i, "points": len(grid), "p": list(p),
                 "value": q.value, "message": f"{where}: {assessment.name} = {q.value:.5g}",
             })
+    if cancelled and cancelled():
+        return SweepResult("cancelled", "cancelled", assessment.describe(), per_axis, out, sols,
+                           time.perf_counter() - t0)
     status = "success" if not failures else "failed"
     reason = "" if not failures else f"{len(failures)} of {len(out)} points failed; first: {failures[0]}"
     return SweepResult(status, reason, assessment.describe(), per_axis, out, sols, time.perf_counter() - t0)
