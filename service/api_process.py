@@ -1,11 +1,13 @@
-"""One of ``gaitplan serve``'s API processes: uvicorn on its own listening socket with SO_REUSEPORT.
+"""One of ``gaitplan serve``'s API processes: uvicorn on a listening socket of its own.
 
 Several processes serve the API because one Python process under load spends much of its time
-handing the GIL between the event loop and its threads (benchmarks/api_latency.py: 181 req/s in
-one process, 422 in two). Each binds the port itself, so the kernel spreads new connections
-evenly over them; with one socket shared, as uvicorn's ``--workers`` does, the first process to
-wake accepts a whole burst of keep-alive connections and keeps them.
-Usage (serve starts it): python -m service.api_process HOST PORT
+handing the GIL between the event loop and its threads (benchmarks/load.py: p99 157 ms with one
+process, 30–62 ms with two). serve binds one socket per process with SO_REUSEPORT and passes it
+down (``pass_fds``), so the kernel spreads new connections evenly over the processes; with one
+socket shared, as uvicorn's ``--workers`` does, the first process to wake accepts a whole burst
+of keep-alive connections and keeps them. A restarted process takes over its predecessor's
+socket, so the connections queued on it meanwhile are served, not refused.
+Usage (serve starts it): python -m service.api_process FD
 """
 
 from __future__ import annotations
@@ -17,10 +19,10 @@ import uvicorn
 
 from .app import create_app
 from .settings import get_settings
-from .supervisor import die_with_parent
 
 
 def listening_socket(host: str, port: int) -> socket.socket:
+    """Bound and listening, SO_REUSEPORT, inheritable (serve keeps it for the process's life)."""
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     # IPPROTO_TCP named, not 0: asyncio sets TCP_NODELAY only on sockets whose proto says TCP, and
     # without it Nagle holds a response's body for the client's delayed ACK (40 ms per request).
@@ -29,14 +31,17 @@ def listening_socket(host: str, port: int) -> socket.socket:
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
     sock.bind((host, port))
     sock.listen(2048)
-    sock.set_inheritable(False)
+    sock.set_inheritable(True)
     return sock
 
 
+def inherited_socket(fd: int) -> socket.socket:
+    """The socket serve passed down; family, type and protocol are read back from the descriptor."""
+    return socket.socket(fileno=fd)
+
+
 def main(argv: list[str]) -> None:
-    host, port = argv[0], int(argv[1])
-    die_with_parent()
-    sock = listening_socket(host, port)
+    sock = inherited_socket(int(argv[0]))
     uvicorn.Server(uvicorn.Config(create_app(get_settings()), log_level="warning")).run(sockets=[sock])
 
 

@@ -3,8 +3,9 @@ every request (no cache: a revoked key is refused at once).
 
 A request makes as few trips between the event loop and the thread pool as it can (each is two
 thread switches and a GIL hand-over, which under load is most of a short request's latency): the
-key lookup is one, the route one; the session is opened in the loop (no I/O) and, on SQLite,
-closed there too (a local call of microseconds; over a network it is closed in the pool)."""
+key lookup is one, the route one (FastAPI validates a route's response model in the pool too);
+the session is opened in the loop (no I/O) and, on SQLite, closed there too (a local call of
+microseconds; over a network it is closed in the pool)."""
 
 from __future__ import annotations
 

@@ -50,19 +50,14 @@ def _local_key(data_dir: Path, url: str) -> str:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    import socket
-
     from .app import CeleryQueue
     from .settings import Settings
     from .storage import migrate, unfinished_jobs
-    from .supervisor import Supervisor
+    from .supervisor import GaveUp, Supervisor
 
-    with socket.socket(socket.AF_INET6 if ":" in args.host else socket.AF_INET) as probe:
-        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:  # without SO_REUSEPORT: a port some other service listens on is refused, not shared
-            probe.bind((args.host, args.port))
-        except OSError as e:
-            raise ValueError(f"--port: {args.host}:{args.port} is not free ({e.strerror})") from None
+    if not 1 <= args.port <= 65535:
+        raise ValueError(f"--port: must be 1 to 65535, not {args.port}")
+    sockets = _bind(args.host, args.port, args.api_processes)
     data_dir = _data_dir(args.data_dir)
     url = _db_url(data_dir)
     migrate(url)
@@ -84,13 +79,14 @@ def cmd_serve(args: argparse.Namespace) -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, stop)
-    sup = Supervisor(env, args.workers, data_dir if redis_server is not None else None, redis_server,
-                     args.host, args.port, args.api_processes)
-    print(f"Docs: http://127.0.0.1:{args.port}/docs", flush=True)
-    print(f"API key: {key}", flush=True)
-    print(f"Data: {data_dir} (database {url.split('://')[0]}, queue {redis_url.split('://')[0]}; "
-          f"{args.api_processes} API processes, {args.workers} worker)", flush=True)
+    sup: Supervisor | None = None
     try:
+        sup = Supervisor(env, args.workers, data_dir if redis_server is not None else None, redis_server, sockets)
+        _until_answering(args.host, args.port, sup)
+        print(f"Docs: http://127.0.0.1:{args.port}/docs", flush=True)
+        print(f"API key: {key}", flush=True)
+        print(f"Data: {data_dir} (database {url.split('://')[0]}, queue {redis_url.split('://')[0]}; "
+              f"{args.api_processes} API processes, {args.workers} worker)", flush=True)
         # Jobs left queued or running when the service last stopped (or died) run again: the
         # runner resumes them from the stored solutions, and a finished job is never rerun.
         queue = CeleryQueue(Settings(data_dir=data_dir, DATABASE_URL=url, REDIS_URL=redis_url))
@@ -99,20 +95,65 @@ def cmd_serve(args: argparse.Namespace) -> int:
         sup.watch()
     except KeyboardInterrupt:
         pass
+    except GaveUp as e:
+        print(f"gaitplan serve: {e}; stopping", file=sys.stderr, flush=True)
+        return 1
     finally:
-        sup.stop()
+        if sup is not None:
+            sup.stop()
+        elif redis_server is not None:
+            redis_server.shutdown()
     return 0
+
+
+def _bind(host: str, port: int, n: int) -> list[Any]:
+    """n listening sockets on host:port with SO_REUSEPORT, bound at once — after a plain bind
+    that fails if anything else listens there, so that the port is not shared silently (a
+    process of the same user that binds it with SO_REUSEPORT later still can)."""
+    import socket
+
+    from .api_process import listening_socket
+
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind((host, port))
+        except OSError as e:
+            raise ValueError(f"--port: {host}:{port} is not free ({e.strerror})") from None
+    return [listening_socket(host, port) for _ in range(n)]
+
+
+def _until_answering(host: str, port: int, sup: Any, timeout_s: float = 120.0) -> None:
+    """Wait until an API process answers HTTP on the port (its socket accepts from the start)."""
+    import httpx
+
+    deadline = time.monotonic() + timeout_s
+    where = f"[{host}]" if ":" in host else host
+    while time.monotonic() < deadline:
+        try:
+            httpx.get(f"http://{where}:{port}/docs", timeout=2.0)
+            return
+        except httpx.HTTPError:
+            sup.check()
+            time.sleep(0.2)
+    print(f"gaitplan serve: no API process answered within {timeout_s:.0f} s", file=sys.stderr, flush=True)
 
 
 def _local_secret(data_dir: Path) -> str:
     """The report links' HMAC key, kept (0600) in the data dir: shared by the API processes, and
-    links stay valid across restarts until they expire."""
+    links stay valid across restarts until they expire. Written whole or not at all."""
     import secrets
 
     path = data_dir / "report_link_secret"
-    if not path.exists():
-        path.touch(0o600)
-        path.write_text(secrets.token_urlsafe(32) + "\n")
+    text = path.read_text().strip() if path.exists() else ""
+    if text:
+        path.chmod(0o600)
+        return text
+    tmp = data_dir / f".report_link_secret.{os.getpid()}"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(secrets.token_urlsafe(32) + "\n")
+    os.replace(tmp, path)
     return path.read_text().strip()
 
 

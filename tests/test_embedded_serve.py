@@ -100,11 +100,10 @@ def test_serve_supervises_and_stops_everything(tmp_path):
         os.kill(celery[0], signal.SIGKILL)
         _until(lambda: [p for p in _children(serve.pid) if p != celery[0]
                         and b"celery" in open(f"/proc/{p}/cmdline", "rb").read()])
-        # So does an API process; the other one answers meanwhile.
+        # So does an API process (it takes over its predecessor's socket).
         api = _api_processes(serve.pid)
         assert len(api) == 2, api
         os.kill(api[0], signal.SIGKILL)
-        assert _healthy(url)
         _until(lambda: len(new := _api_processes(serve.pid)) == 2 and api[0] not in new, timeout=30)
         _until(lambda: _healthy(url), timeout=30)
         # So does the embedded Redis.
@@ -121,6 +120,9 @@ def test_serve_supervises_and_stops_everything(tmp_path):
         job = _until(lambda: (j := httpx.get(f"{url}/jobs/{jid}", headers=auth).json())["state"]
                      in ("succeeded", "failed") and j, timeout=600, every=1.0)
         assert job["state"] == "succeeded", job
+        # A report link signed by one API process opens on any: fresh connections land on both.
+        link = httpx.post(f"{url}/jobs/{jid}/report-link", headers=auth).json()["url"]
+        assert [httpx.get(f"{url}{link}").status_code for _ in range(12)] == [200] * 12
         started = _tree(serve.pid)
     finally:
         serve.send_signal(signal.SIGTERM)
@@ -144,11 +146,10 @@ def test_a_killed_serve_comes_back_and_its_jobs_continue(tmp_path):
     serve.wait()
     _until(lambda: not _live(first), timeout=300)  # the worker ends with its parent (after its task, if any)
     assert len(_our_redis(tmp_path)) == 1  # the killed serve's Redis outlived it
-    again, key2, _ = _serve(tmp_path, port2 := free_port())
+    again, key2, _ = _serve(tmp_path, port)  # the same port: nothing of the killed serve holds it
     try:
         assert len(_our_redis(tmp_path)) == 1  # the new serve stopped it and runs its own
         assert key2 == key  # the data dir keeps its key
-        url = f"http://127.0.0.1:{port2}"
         job = _until(lambda: (j := httpx.get(f"{url}/jobs/{jid}", headers=auth).json())["state"]
                      in ("succeeded", "failed") and j, timeout=600, every=1.0)
         assert job["state"] == "succeeded", job
