@@ -99,6 +99,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         print(f"gaitplan serve: {e}; stopping", file=sys.stderr, flush=True)
         return 1
     finally:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not cut the stop short
         if sup is not None:
             sup.stop()
         elif redis_server is not None:
@@ -131,7 +132,7 @@ def _until_answering(host: str, port: int, sup: Any, timeout_s: float = 120.0) -
     where = f"[{host}]" if ":" in host else host
     while time.monotonic() < deadline:
         try:
-            httpx.get(f"http://{where}:{port}/docs", timeout=2.0)
+            httpx.get(f"http://{where}:{port}/docs", timeout=2.0, trust_env=False)  # never via a proxy
             return
         except httpx.HTTPError:
             sup.check()
@@ -149,11 +150,16 @@ def _local_secret(data_dir: Path) -> str:
     if text:
         path.chmod(0o600)
         return text
-    tmp = data_dir / f".report_link_secret.{os.getpid()}"
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-    with os.fdopen(fd, "w") as f:
-        f.write(secrets.token_urlsafe(32) + "\n")
-    os.replace(tmp, path)
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(prefix=".report_link_secret.", dir=data_dir)  # 0600
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(secrets.token_urlsafe(32) + "\n")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
     return path.read_text().strip()
 
 

@@ -62,7 +62,11 @@ class Child:
             raise GaveUp(f"the {self.name} exited {QUICK_EXITS} times in a row within {QUICK_EXIT_S:.0f} s "
                          f"of starting (last exit code {self.proc.returncode}); not restarting it")
         print(f"{self.name} exited ({self.proc.returncode}); restarting it", file=sys.stderr, flush=True)
-        self.proc, self.started = self.start(), time.monotonic()
+        self.started = time.monotonic()
+        try:
+            self.proc = self.start()
+        except OSError as e:  # not even started (no fds, no memory): counts as dying young
+            print(f"{self.name} could not be started: {e}", file=sys.stderr, flush=True)
 
 
 class Supervisor:

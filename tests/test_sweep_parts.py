@@ -127,3 +127,21 @@ def test_two_parts_in_lock_step_share_a_rocket_car_sweep():
         assert q.p == r.p and q.status == "success"
         assert q.value == pytest.approx(r.value, rel=1e-6)
         assert q.value == pytest.approx(t_nominal(q.p[0]), rel=1e-3)
+
+
+def test_a_cancel_stops_the_sweep_and_claims_nothing_more():
+    car = RocketCar(16)
+    box, claimed = Box((2.0,), (4.0,)), []
+    done: list[int] = []
+
+    def claim(i: int) -> bool:
+        claimed.append(i)
+        return True
+
+    cut = sweep(SolvedPoints(car, [car.solve(3.0)], 0.5), OBJECTIVE, box, 5, part=(0, 2), claim=claim,
+                cancelled=lambda: len(done) >= 2, on_point=lambda q: done.append(q.index))
+    assert cut.status == "cancelled" and [q.index for q in cut.points] == [0, 1] and claimed == [0, 1]
+    # A cancel that comes after the last point leaves the finished sweep as it is.
+    whole = sweep(SolvedPoints(car, [car.solve(3.0)], 0.5), OBJECTIVE, box, 5,
+                  cancelled=lambda: len(done) >= 7, on_point=lambda q: done.append(q.index))
+    assert whole.status == "success" and len(whole.points) == 5

@@ -115,8 +115,12 @@ def sweep(
     if part[1] > 1 and claim is None:
         raise ValueError("claim: a sweep in parts needs claim(index), so that two parts never solve one point")
 
+    stopped = False
+
     def grant(i: int) -> bool:  # once cancelled, nothing more is claimed
-        return not (cancelled and cancelled()) and (claim is None or claim(i))
+        nonlocal stopped
+        stopped = stopped or bool(cancelled and cancelled())
+        return not stopped and (claim is None or claim(i))
 
     out: list[SweepPoint] = []
     failures: list[str] = []
@@ -143,7 +147,7 @@ def sweep(
                 "stage": "sweep", "point": len(out), "index": i, "points": len(grid), "p": list(p),
                 "value": q.value, "message": f"{where}: {assessment.name} = {q.value:.5g}",
             })
-    if cancelled and cancelled():
+    if stopped:  # a point was left because of the cancel (one that finished all of them is not cancelled)
         return SweepResult("cancelled", "cancelled", assessment.describe(), per_axis, out, sols,
                            time.perf_counter() - t0)
     status = "success" if not failures else "failed"
