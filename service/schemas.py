@@ -1,4 +1,4 @@
-"""HTTP schemas (pydantic): they mirror the solver's dataclasses, units in the field names.
+"""HTTP schemas (pydantic); the patient model is the solver's own declaration, units in the field names.
 
 A patient is a pseudonym and a model; there is no field for a name or a birth date, and
 unknown fields are rejected (``extra='forbid'``), so none can be smuggled in either.
@@ -13,6 +13,8 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from solver.bilevel.assessment import ASSESSMENT_NAMES
+from solver.model.parameters import INTERVENABLE
+from solver.model.patient_json import PatientJSON
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -25,56 +27,8 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-class SegmentIn(Strict):
-    mass_kg: Positive
-    com_m: tuple[Finite, Finite]
-    inertia_kgm2: Positive
-    length_m: NonNegative = 0.0
-
-
-class SegmentsIn(Strict):
-    upper_body: SegmentIn
-    thigh_left: SegmentIn
-    shank_left: SegmentIn
-    thigh_right: SegmentIn
-    shank_right: SegmentIn
-
-
-class JointIn(Strict):
-    tau_max_Nm: Positive
-    damping: NonNegative
-    lower_deg: Finite
-    upper_deg: Finite
-    c_lower: Positive = 30.0
-    c_upper: Positive = 30.0
-    passive: bool = True
-
-
-class JointsIn(Strict):
-    hip_left: JointIn
-    knee_left: JointIn
-    hip_right: JointIn
-    knee_right: JointIn
-
-
-class GaitIn(Strict):
-    friction_coefficient: Positive = 0.65
-    x_end_m: Positive = 0.9
-    eps_pass: Positive = 0.1
-    angle_bound_rad: Positive = 3.0
-    velocity_bound: Positive = 10.0
-    duration_weight: NonNegative = 0.1
-
-
-class PatientModelIn(Strict):
-    """The solver's PatientModel (solver/model/patient.py) in its JSON form."""
-
-    name: str = Field(default="patient", max_length=100, description="a label for the model, not the patient")
-    segments: SegmentsIn
-    hip_offset_m: Finite = 0.08091
-    joints: JointsIn
-    gait: GaitIn = GaitIn()
-    parameters: list[str] = ["knee_left_lower", "knee_right_lower"]
+PatientModelIn = PatientJSON
+"""The solver's patient JSON form (solver/model/patient_json.py), generated from the registry."""
 
 
 class PatientCreate(Strict):
@@ -102,20 +56,34 @@ class PatientOut(BaseModel):
     updated_at: dt.datetime
 
 
+ParameterName = Annotated[str, Field(max_length=64, description="a registry name: " + ", ".join(INTERVENABLE))]
+Values = Annotated[list[Finite], Field(max_length=16)]
+Intervals = Annotated[list[tuple[Finite, Finite]], Field(max_length=16)]
+
+
 class InterventionCreate(Strict):
-    parameters: list[str] | None = Field(
-        default=None, description="which virtual bounds the operation changes (default: the model's)")
-    p_nominal_deg: list[Finite] = Field(description="the plan p_nom, one value per parameter")
-    box_deg: list[tuple[Finite, Finite]] = Field(description="the uncertainty set Ω_p, [lo, hi] per parameter")
-    assessment: str = Field(default="objective", description="one of " + ", ".join(ASSESSMENT_NAMES))
+    """What the operation changes (registry names), the plan and its uncertainty set, each value
+    in its parameter's unit (degrees for angles); ``p_nominal_deg``/``box_deg`` for angles only."""
+
+    parameters: Annotated[list[ParameterName], Field(max_length=16)] | None = Field(
+        default=None, description="the patient parameters the operation changes (default: the model's)")
+    p_nominal: Values | None = Field(default=None, description="the plan p_nom, one value per parameter, "
+                                     "in its unit")
+    box: Intervals | None = Field(default=None, description="the uncertainty set Ω_p, [lo, hi] per parameter")
+    p_nominal_deg: Values | None = Field(default=None, description="p_nom in degrees (angle parameters only)")
+    box_deg: Intervals | None = Field(default=None, description="Ω_p in degrees (angle parameters only)")
+    assessment: str = Field(default="objective", max_length=64, description="one of " + ", ".join(ASSESSMENT_NAMES))
 
 
 class InterventionOut(BaseModel):
     id: str
     patient_id: str
     parameters: list[str]
-    p_nominal_deg: list[float]
-    box_deg: list[list[float]]
+    units: list[str]
+    p_nominal: list[float]
+    box: list[list[float]]
+    p_nominal_deg: list[float] | None = None
+    box_deg: list[list[float]] | None = None
     assessment: str
     created_at: dt.datetime
 

@@ -7,7 +7,7 @@ from typing import Any, NoReturn
 
 from fastapi.exceptions import RequestValidationError
 
-from solver.model.patient import JOINTS, SEGMENT_NAMES, PatientModel
+from solver.model.patient import PatientModel
 
 _FIELD = re.compile(r"^([A-Za-z_][\w.\[\]]*): ")
 
@@ -19,11 +19,8 @@ def unprocessable(where: tuple[str, ...], err: ValueError | str) -> NoReturn:
     loc: list[Any] = ["body", *where]
     if m:
         parts = m.group(1).replace("[", ".").replace("]", "").split(".")
-        if where and where[-1] == "model":
-            if parts[0] in SEGMENT_NAMES:
-                parts = ["segments", *parts]
-            elif parts[0] in JOINTS:
-                parts = ["joints", *parts]
+        if where and parts[0] == where[-1]:
+            parts = parts[1:]
         loc += [int(p) if p.isdigit() else p for p in parts]
     raise RequestValidationError([{"type": "value_error", "loc": tuple(loc), "msg": msg, "input": None}])
 

@@ -59,6 +59,8 @@ def test_p_outside_bounds_names_parameter():
     with pytest.raises(ValueError, match="expected 2 values"):
         m.with_p((0.1,))
     with pytest.raises(ValueError, match="physical range"):
+        m.with_p((math.radians(-175), 0.1))
+    with pytest.raises(ValueError, match=r"p\.knee_left_lower: must be between -180 and 180 deg"):
         m.with_p((-3.5, 0.1))
 
 
@@ -70,3 +72,53 @@ def test_scaled_variation():
     assert math.isclose(s.upper_body.inertia, 0.2176 * 0.8 * 1.44)
     with pytest.raises(ValueError, match="mass_kg"):
         replace(m, thigh_left=Segment(mass=-1, com=(0, -0.17), inertia=0.1, length=0.4))
+
+
+def test_registry_declares_every_number_of_the_json_form_once():
+    """Every number of the JSON form is one registry entry (its field, its range); θ holds the
+    ones that enter the graph, and the pydantic schema is generated from them."""
+    from solver.model.parameters import REGISTRY, THETA
+    from solver.model.patient_json import PatientJSON
+
+    def numbers(d, prefix=""):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                yield from numbers(v, f"{prefix}{k}.")
+            elif isinstance(v, list) and k == "com_m":
+                yield from (f"{prefix}{k}[{i}]" for i in range(len(v)))
+            elif isinstance(v, float):
+                yield f"{prefix}{k}"
+
+    fields = sorted(numbers(thesis_patient().to_dict()))
+    assert fields == sorted(p.field for p in REGISTRY)
+    assert len({p.name for p in REGISTRY}) == len(REGISTRY)
+    m = thesis_patient()
+    assert m.theta().tolist() == [m.value(p.name) for p in THETA]
+    schema = PatientJSON.model_json_schema()
+    thigh = schema["$defs"]["Segment_thigh_left"]["properties"]["mass_kg"]
+    assert thigh["minimum"] > 0 and "left thigh" in thigh["description"]
+
+
+@pytest.mark.parametrize("value", [True, "10.48", None])
+def test_numbers_are_strict(value):
+    _bad(lambda d: d["segments"]["thigh_left"].update(mass_kg=value), r"segments\.thigh_left\.mass_kg")
+
+
+def test_value_outside_registry_range_names_field_and_range():
+    _bad(lambda d: d["segments"]["shank_left"].update(length_m=2.0), r"segments\.shank_left\.length_m.*0\.7")
+    _bad(lambda d: d["joints"]["hip_right"].update(tau_max_Nm=5000), r"joints\.hip_right\.tau_max_Nm")
+
+
+def test_any_registry_parameter_can_be_an_intervention_parameter():
+    m = thesis_patient().with_parameters(("knee_left_tau_max", "thigh_right_length"))
+    assert m.p() == (100.0, 0.422)
+    moved = m.with_p((60.0, 0.40))
+    assert moved.knee_left.tau_max == 60.0 and moved.thigh_right.length == 0.40
+    from solver.model.parameters import index
+
+    assert moved.theta()[index("knee_left_tau_max")] == 60.0
+    assert m.theta_for((60.0, 0.40))[index("thigh_right_length")] == 0.40
+    with pytest.raises(ValueError, match=r"p\.thigh_right_length: must be between"):
+        m.with_p((60.0, 1.5))
+    with pytest.raises(ValueError, match="choose from"):
+        thesis_patient().with_parameters(("ankle_left_lower",))
