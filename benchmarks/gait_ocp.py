@@ -20,6 +20,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from solver.homotopy.continuation import homotopy  # noqa: E402
+from solver.ocp import compiled_cache  # noqa: E402
 from solver.ocp.gait_ocp import GaitOCP  # noqa: E402
 from solver.problems.gait7 import thesis_patient  # noqa: E402
 
@@ -37,6 +38,7 @@ def main() -> None:
         t = time.perf_counter()
         GaitOCP(model)
         build_s = time.perf_counter() - t
+        compiled_cache._LOADED.clear()  # as a fresh process would: read the compiled solvers from disk
         t = time.perf_counter()
         ocp = GaitOCP(model)
         build_cached_s = time.perf_counter() - t

@@ -18,8 +18,10 @@ def test_block_derivatives_equal_casadis_whole_nlp_ones(patient):
     block = GaitOCP(patient, OCPOptions(compile=False, block_derivatives=True))
     for name in ("nlp_hess_l", "nlp_jac_g"):
         sp = [o._solver("cold").get_function(name).sparsity_out(name == "nlp_jac_g") for o in (own, block)]
-        assert sp[0] == sp[1], name
-    b = np.array(patient.bounds_for(p))
+        # The blocks hold every structural nonzero of CasADi's (the projection onto the contact
+        # leaves a few entries CasADi proves zero structurally nonzero in the blocks).
+        assert sp[0].is_subset(sp[1]), name
+    b = patient.theta_for(p)
     rng = np.random.default_rng(3)
     guess = own.initial_guess(p)
     for w in (guess, guess + 0.01 * rng.normal(size=guess.size)):

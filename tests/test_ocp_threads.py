@@ -16,7 +16,7 @@ def test_threaded_hessian_and_jacobian_equal_the_serial_ones(patient):
     p = patient.p()
     built = {n: GaitOCP(patient, OCPOptions(compile=False, threads=n)) for n in (1, 2)}
     w = built[1].initial_guess(p)
-    b = np.array(patient.bounds_for(p))
+    b = patient.theta_for(p)
     lam = np.random.default_rng(0).normal(size=len(built[1].lbg))
     out = {}
     for n, ocp in built.items():

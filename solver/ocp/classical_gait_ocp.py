@@ -20,7 +20,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..dynamics.multibody import NB, NU, NX
+from ..dynamics.multibody import NTHETA, NU, NX
 from .compiled_cache import jit_scratch, load_or_build, structure_key
 from .gait_constraints import XP, Constraints, add_gait_constraints, state_bounds
 from .gait_ocp import GaitOCP
@@ -71,7 +71,7 @@ class ClassicalGaitOCP:
         nu, nx = NU * (N + 1), NX * (N + 1)
         self.size = 2 + 2 * nu + S * 2 * nx
         w = ca.MX.sym("w", self.size)
-        B = ca.MX.sym("B", NB, S)
+        B = ca.MX.sym("B", NTHETA, S)
         H = w[0:2]
         U = [ca.reshape(w[2 + j * nu: 2 + (j + 1) * nu], NU, N + 1) for j in range(2)]
         c = Constraints()
@@ -122,7 +122,7 @@ class ClassicalGaitOCP:
             raise ValueError(f"scenarios: expected {self.S}, got {len(scenarios)}")
         for p in scenarios:
             self.ocp.check_p(p, "scenarios")
-        B = np.column_stack([self.ocp.model.bounds_for(p) for p in scenarios])
+        B = np.column_stack([self.ocp.model.theta_for(p) for p in scenarios])
         t0 = time.perf_counter()
         try:
             res = self._solver(x0=self.guess_from(guess), p=B.T.ravel(), lbx=self.lbw, ubx=self.ubw,

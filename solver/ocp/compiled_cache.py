@@ -22,7 +22,7 @@ from typing import Any
 
 import casadi as ca
 
-FORMAT_VERSION = "7"
+FORMAT_VERSION = "9"
 """Bump when the transcription changes in a way the key does not see."""
 
 
@@ -89,14 +89,22 @@ def machine_tag() -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:8]
 
 
+_LOADED: dict[Path, ca.Function] = {}
+"""Functions this process has loaded or built, by path: a second patient of one topology (or a
+second OCP of one patient) reuses them without reading the file again."""
+
+
 def load_or_build(key: str, name: str, build: Callable[[], ca.Function]) -> tuple[ca.Function, bool]:
     """The cached Function ``name`` under ``key`` for this CPU, or ``build()`` it and store it;
     (f, was_cached)."""
     path = (cache_dir() / f"{key}-{machine_tag()}" / f"{name}.casadi").resolve()
+    if path in _LOADED:
+        return _LOADED[path], True
     if path.exists():
         try:
             with jit_scratch():
-                return ca.Function.load(str(path)), True
+                _LOADED[path] = ca.Function.load(str(path))
+                return _LOADED[path], True
         except RuntimeError:
             path.unlink(missing_ok=True)
     with jit_scratch():
@@ -112,4 +120,5 @@ def load_or_build(key: str, name: str, build: Callable[[], ca.Function]) -> tupl
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+    _LOADED[path] = f
     return f, False

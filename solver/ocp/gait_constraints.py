@@ -6,12 +6,11 @@ controls and durations shared): both call ``add_gait_constraints`` with their ow
 
 from __future__ import annotations
 
-import math
-
 import casadi as ca
 import numpy as np
 
 from ..dynamics.multibody import NQ, WalkerDynamics
+from ..dynamics.planar_chain import par
 from ..model.patient import JOINTS, PatientModel
 from ..transcription.multiple_shooting import effort_interval
 
@@ -59,11 +58,12 @@ def add_gait_constraints(
     b: ca.MX,
     N: int,
 ) -> tuple[ca.MX, ca.MX, ca.MX]:
-    """Add (7.17)–(7.28) and (7.32e–f) for node states X, controls U, durations H, bounds b to
-    ``c``; return the objective (7.31), the effort term and x(T2⁺). F[j] is phase j's shooting
-    interval mapped over the N intervals, grf[j] its ground reaction mapped over the N+1 nodes."""
+    """Add (7.17)–(7.28) and (7.32e–f) for node states X, controls U, durations H and the patient
+    vector θ = ``b`` to ``c``; return the objective (7.31), the effort term and x(T2⁺). F[j] is
+    phase j's shooting interval mapped over the N intervals, grf[j] its ground reaction mapped
+    over the N+1 nodes. ``model`` gives the topology only (which joints are passive)."""
     m = model
-    mu = m.gait.friction
+    mu = par(b, "friction")
     effort = 0
     for j in range(2):
         h = H[j] / N
@@ -82,31 +82,31 @@ def add_gait_constraints(
 
     x0, x1m = X[0][:, 0], X[0][:, -1]
     x2p, x2m = X[1][:, 0], X[1][:, -1]
-    f0, f1, f2 = dyn.feet(x0), dyn.feet(x1m), dyn.feet(x2m)
+    f0, f1, f2 = dyn.feet(x0, b), dyn.feet(x1m, b), dyn.feet(x2m, b)
     c.eq("(7.17a) both feet on the ground at t=0", ca.vertcat(f0[FYL], f0[FYR]))
     c.eq("(7.17b) right foot at rest at t=0", ca.vertcat(f0[FVXR], f0[FVYR]))
     c.geq("(7.18b) left foot behind right foot", f0[FXR] - f0[FXL])
-    eps = math.log(m.gait.eps_pass)
+    eps = ca.log(par(b, "eps_pass"))
     for i, name in enumerate(JOINTS):
-        a = m.joint(name)
-        if a.passive:
+        if m.joint(name).passive:
             qi = x0[[HIP_L, KNEE_L, HIP_R, KNEE_R][i]]
-            c.geq("(7.19) initial passive forces below eps_pass", qi - (b[2 * i] - eps / a.c_lower))
-            c.geq("(7.19) initial passive forces below eps_pass", (b[2 * i + 1] + eps / a.c_upper) - qi)
+            lo, hi = par(b, f"{name}_lower"), par(b, f"{name}_upper")
+            c.geq("(7.19) initial passive forces below eps_pass", qi - (lo - eps / par(b, f"{name}_c_lower")))
+            c.geq("(7.19) initial passive forces below eps_pass", (hi + eps / par(b, f"{name}_c_upper")) - qi)
     c.eq("(7.23a) left foot lands at T1", f1[FYL])
     c.add("(7.23b) left foot moves down at T1", f1[FVYL], -np.inf, 0.0)
-    c.eq("(7.32f) impact map Δ1 at T1", x2p - dyn.phases[1].impact(x1m))
+    c.eq("(7.32f) impact map Δ1 at T1", x2p - dyn.phases[1].impact(x1m, b))
     c.eq("(7.25a) right foot lands at T2", f2[FYR])
     c.add("(7.25b) right foot moves down at T2", f2[FVYR], -np.inf, 0.0)
-    xend = dyn.phases[0].impact(x2m)
-    c.add("(7.26) walk forward", x2m[XP], m.gait.x_end, np.inf)
+    xend = dyn.phases[0].impact(x2m, b)
+    c.geq("(7.26) walk forward", x2m[XP] - par(b, "x_end"))
     c.eq("(7.27) cyclic posture", x0[[YP, PHI_P, HIP_L, HIP_R]] - x2m[[YP, PHI_P, HIP_L, HIP_R]])
     pos = [NQ + i for i in (XP, YP, PHI_P, HIP_L, KNEE_L)]
     c.eq("(7.28) cyclic velocities", x0[pos] - xend[pos])
 
     # (7.31) objective: duration weight · T2 + ∫ Σ u² dt.
     T2 = H[0] + H[1]
-    J = m.gait.duration_weight * T2 + effort
+    J = par(b, "duration_weight") * T2 + effort
     return J, effort, xend
 
 

@@ -1,7 +1,8 @@
 """The parametric two-phase gait OCP (7.32) of Section 7.2.2, transcribed by multiple shooting.
 
-The NLP is built once per patient model; the eight virtual bounds b (of which the intervention
-parameters p are a subset) are a parameter of the NLP, so a new p never rebuilds a graph.
+The NLP is built once per model topology: every patient constant is an entry of the NLP
+parameter θ (``parameters.THETA``), of which the intervention parameters p are a subset, so
+neither a new p nor a new patient rebuilds or recompiles a graph.
 """
 
 from __future__ import annotations
@@ -16,21 +17,21 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..dynamics.multibody import NB, NX, STANCE, WalkerDynamics, build_dynamics
-from ..model.patient import BOUND_NAMES, PatientModel, check_p
+from ..dynamics.multibody import NTHETA, NX, STANCE, Topology, WalkerDynamics, biorbd_dynamics, build_dynamics
+from ..model.parameters import BOUND_NAMES, BY_NAME, THETA, THETA_INDEX
+from ..model.patient import PatientModel, check_p
 from ..transcription.multiple_shooting import JIT_FLAGS, compiled, rk4_interval
 from .block_derivatives import BlockDerivatives
 from .compiled_cache import jit_scratch, load_or_build, structure_key
 from .gait_constraints import SWING_Y, XP, Constraints, add_gait_constraints, state_bounds
-from .initial_guess import kinematic_guess
+from .initial_guess import VARIANTS, kinematic_guess
 from .layout import Layout
 from .physics_checks import CheckTolerances, check_solution, dense_integrators
 from .solution import GaitSolution, PhaseTrajectory
 
-BOUNDS_NOT_IN_GRAPH = ("x_end_m", "angle_bound_rad", "velocity_bound")
-"""Gait settings that only enter lbx/lbg, not the compiled graph."""
-NEAR_STEP = math.radians(1.0)
-"""Largest change of p (any component) for which a warm start uses the fast option set."""
+NEAR_STEP = 0.25
+"""Largest change of p (any component, in its homotopy step ``p_step``: 1° for an angle) for
+which a warm start uses the fast option set."""
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,15 @@ class OCPOptions:
     """Threads that evaluate the shooting intervals and the ground reactions, whose derivatives
     are most of an IPOPT iteration (with 2, CasADi's own Hessian took 30 ms instead of 54 ms)."""
 
+    dynamics: str = "chain"
+    """'chain': the planar chain in θ (planar_chain.py), one graph per topology; 'biorbd': RBDL
+    through biorbd-casadi with the patient's segment numbers baked in, one graph per patient
+    (the transcription before θ, kept for benchmarks/parametric_ocp.py)."""
+    contact_projection: bool = True
+    """Put each shooting interval's end state back on the stance-foot contact (multibody.py)."""
+    contact_stabilisation: float = 0.0
+    """Baumgarte's α (1/s) for the stance-foot contact (multibody.py); 0 integrates (4.6) as is."""
+
     block_derivatives: bool = True
     """Assemble IPOPT's Hessian and Jacobian from per-interval blocks (block_derivatives.py)
     instead of CasADi's whole-NLP colouring: 23 directions per interval instead of 27 and 37;
@@ -75,6 +85,10 @@ class OCPOptions:
             raise ValueError(f"tol: must be positive, got {self.tol!r}")
         if not 0 < self.min_phase_duration < self.max_phase_duration:
             raise ValueError("min_phase_duration: must be positive and below max_phase_duration")
+        if self.dynamics not in ("chain", "biorbd"):
+            raise ValueError(f"dynamics: must be 'chain' or 'biorbd', got {self.dynamics!r}")
+        if not (self.contact_stabilisation >= 0 and math.isfinite(self.contact_stabilisation)):
+            raise ValueError(f"contact_stabilisation: must be ≥ 0, got {self.contact_stabilisation!r}")
 
 
 class GaitOCP:
@@ -84,7 +98,12 @@ class GaitOCP:
         t0 = time.perf_counter()
         self.model = model
         self.options = options or OCPOptions()
-        self.dyn: WalkerDynamics = build_dynamics(model)
+        self.topology = Topology.of(model)
+        self.p_step = tuple(BY_NAME[n].step_internal for n in model.parameters)
+        """Each intervention parameter's homotopy step (registry), in solver units."""
+        alpha = self.options.contact_stabilisation
+        self.dyn: WalkerDynamics = (build_dynamics(self.topology, alpha) if self.options.dynamics == "chain"
+                                    else biorbd_dynamics(model, alpha))
         self.layout = Layout(self.options.n_intervals)
         with jit_scratch():
             self._build_nlp()
@@ -96,20 +115,22 @@ class GaitOCP:
         m, o, L = self.model, self.options, self.layout
         N = o.n_intervals
         w = ca.MX.sym("w", L.size)
-        b = ca.MX.sym("b", NB)
+        b = ca.MX.sym("theta", NTHETA)
         X = [L.X(w, j) for j in range(2)]
         U = [L.U(w, j) for j in range(2)]
         H = w[L.h]
         c = Constraints()
         odes = [compiled(ph.ode) if o.compile else ph.ode for ph in self.dyn.phases]
-        xs = ca.SX.sym("x", NX)
+        xs, th = ca.SX.sym("x", NX), ca.SX.sym("theta", NTHETA)
         swing = [
-            ca.Function(f"swing_height_{j}", [xs], [self.dyn.feet(xs)[SWING_Y[j]]]) for j in range(2)
+            ca.Function(f"swing_height_{j}", [xs, th], [self.dyn.feet(xs, th)[SWING_Y[j]]]) for j in range(2)
         ]
         par = ("thread", o.threads) if o.threads > 1 else ("serial", 1)
+        projections = [(compiled(ph.project) if o.compile else ph.project) if o.contact_projection else None
+                       for ph in self.dyn.phases]
         intervals = [
-            rk4_interval(ode, o.substeps, f"F_{s}", compiled(sw) if o.compile else sw)
-            for ode, s, sw in zip(odes, STANCE, swing, strict=True)
+            rk4_interval(ode, o.substeps, f"F_{s}", compiled(sw) if o.compile else sw, proj)
+            for ode, s, sw, proj in zip(odes, STANCE, swing, projections, strict=True)
         ]
         grfs = [compiled(ph.ground_reaction) if o.compile else ph.ground_reaction for ph in self.dyn.phases]
         self._F = [F.map(N, *par) for F in intervals]
@@ -209,16 +230,19 @@ class GaitOCP:
             "n": N, "m": o.substeps, "tol": o.tol, "max_iter": o.max_iter, "warm_max_iter": o.warm_max_iter,
             "h": [o.min_phase_duration, o.max_phase_duration], "wall": o.max_wall_s,
             "jit": JIT_FLAGS if o.compile else None, "block_derivatives": o.block_derivatives,
+            "dynamics": o.dynamics, "alpha": o.contact_stabilisation, "projection": o.contact_projection,
         }
         self.family = structure_key({"model": self.structure(), "options": {**graph, "threads": o.threads}})
-        # The solution family: everything in the OCP but p — the graph, and the bounds that are
-        # not intervention parameters. Solutions of one family warm-start each other. The thread
-        # count is not in it: threaded and serial maps compute the same NLP bit for bit.
-        bounds = dict(zip(BOUND_NAMES, m.bounds(), strict=True))
-        self.solution_family = structure_key({
-            "ocp": structure_key({"model": self.structure(), "options": graph}), "parameters": list(m.parameters),
-            "fixed": {k: round(v, 12) for k, v in bounds.items() if k not in m.parameters},
-            "gait": {k: m.to_dict()["gait"][k] for k in BOUNDS_NOT_IN_GRAPH}})
+        # The topology family: solutions of every patient of this graph (warm starts across patients).
+        self.topology_family = structure_key({"model": self.structure(), "options": graph})
+        # The solution family: everything in the OCP but p — the graph, and every patient constant
+        # that is not an intervention parameter. Solutions of one family warm-start each other. The
+        # thread count is not in it: threaded and serial maps compute the same NLP bit for bit.
+        fixed = {par.name: round(m.value(par.name), 12) for par in (*THETA, BY_NAME["angle_bound"],
+                                                                   BY_NAME["velocity_bound"])
+                 if par.name not in m.parameters}
+        self.solution_family = structure_key({"ocp": self.topology_family, "parameters": list(m.parameters),
+                                              "fixed": fixed})
         self.on_solution: Callable[[GaitSolution], None] | None = None
         """Called with every converged solution as soon as it exists (the service stores it)."""
         self._solvers: dict[str, ca.Function] = {}
@@ -242,16 +266,12 @@ class GaitOCP:
         return self._solvers[kind]
 
     def structure(self) -> dict[str, object]:
-        """What the NLP graph depends on: the model without its virtual bounds and names."""
-        d = self.model.to_dict()
-        d.pop("name")
-        d.pop("parameters")
-        for j in d["joints"].values():
-            j.pop("lower_deg")
-            j.pop("upper_deg")
-        for k in BOUNDS_NOT_IN_GRAPH:
-            d["gait"].pop(k)
-        return d
+        """What the NLP graph depends on beyond θ: the topology (and, for the biorbd dynamics,
+        the segments baked into it)."""
+        out: dict[str, object] = {"topology": list(self.topology.passive)}
+        if self.options.dynamics == "biorbd":
+            out["segments"] = self.model.to_dict()["segments"]
+        return out
 
     # -- solving ------------------------------------------------------------------------------
 
@@ -265,12 +285,17 @@ class GaitOCP:
         guess: GaitSolution | np.ndarray,
         warm: bool | None = None,
         kind: str | None = None,
+        theta: np.ndarray | None = None,
     ) -> GaitSolution:
         """Solve (7.32) at p (rad) from a guess: an earlier solution (warm: primal and dual) or a
         primal vector. ``kind`` picks the IPOPT option set ('cold', 'cold_monotone', 'warm',
-        'warm_near'); by default warm starts within NEAR_STEP use 'warm_near'."""
+        'warm_near'); by default warm starts within NEAR_STEP use 'warm_near'. ``theta``: another
+        patient vector of this topology (a step of the homotopy between patients); its solution
+        belongs to no patient's family and is not passed to ``on_solution``."""
         check_p(self.model, p)
-        b = np.array(self.model.bounds_for(p))
+        b = self.model.theta_for(p) if theta is None else np.asarray(theta, dtype=float)
+        if b.shape != (NTHETA,):
+            raise ValueError(f"theta: expected {NTHETA} values, got {b.shape}")
         args: dict[str, object] = {
             "p": b, "lbx": self.lbw, "ubx": self.ubw, "lbg": self.lbg, "ubg": self.ubg,
         }
@@ -289,9 +314,11 @@ class GaitOCP:
         else:
             args["x0"] = np.asarray(guess, dtype=float)
             use_warm = False if warm is None else warm
+        if kind is None and theta is not None:
+            kind = "warm" if use_warm else "cold"
         if kind is None:
             near = use_warm and isinstance(guess, GaitSolution) and max(
-                abs(a - c) for a, c in zip(p, guess.p, strict=True)) <= NEAR_STEP + 1e-12
+                abs(a - c) / s for a, c, s in zip(p, guess.p, self.p_step, strict=True)) <= NEAR_STEP + 1e-12
             kind = ("warm_near" if near else "warm") if use_warm else "cold"
         solver = self._solver(kind)
         t0 = time.perf_counter()
@@ -311,34 +338,48 @@ class GaitOCP:
         wall = time.perf_counter() - t0
         sol = self._solution(p, b, res, stats, wall)
         if np.all(np.isfinite(sol.w)):
-            sol.checks = check_solution(self.dyn, sol, self.model.gait.friction, self.options.substeps,
+            sol.checks = check_solution(self.dyn, sol, float(b[THETA_INDEX["friction"]]), self.options.substeps,
                                         integrators=self._dense)
             if sol.success and not sol.checks["all_passed"]:
                 failed = [k for k, v in sol.checks.items() if v is False]
                 sol.status = "failed"
                 sol.reason = f"{sol.reason}, but physical checks failed: {', '.join(failed)}"
-        if sol.success and self.on_solution is not None:
+        sol.start = "warm start" if isinstance(guess, GaitSolution) else "kinematic guess"
+        if theta is not None:
+            sol.family, sol.start = "", "patient homotopy"
+        elif sol.success and self.on_solution is not None:
             self.on_solution(sol)
         return sol
 
     def solve_from_guess(self, p: list[float] | tuple[float, ...]) -> GaitSolution:
-        """(7.32) at p from the kinematic guess: adaptive barrier first, monotone if that fails."""
-        w0 = self.initial_guess(p)
-        first = self.solve(p, w0, kind="cold")
-        if first.success:
-            return first
-        second = self.solve(p, w0, kind="cold_monotone")
-        if not second.success:
-            second.reason = f"{second.reason} (adaptive barrier first: {first.reason})"
-        second.iterations += first.iterations
-        second.wall_s += first.wall_s
-        return second
+        """(7.32) at p from the kinematic guess: adaptive barrier first, monotone if that fails;
+        then the other guesses of ``initial_guess.VARIANTS`` until one converges to a gait that
+        passes every physical check. Iterations and wall time are the attempts' sum."""
+        tried: list[GaitSolution] = []
+        for k, (dur, lift) in enumerate(VARIANTS):
+            w0 = self.initial_guess(p, dur, lift)
+            for kind in ("cold", "cold_monotone") if k == 0 else ("cold",):
+                sol = self.solve(p, w0, kind=kind)
+                tried.append(sol)
+                if sol.success:
+                    break
+            if sol.success:
+                break
+        sol.iterations = sum(t.iterations for t in tried)
+        sol.wall_s = sum(t.wall_s for t in tried)
+        if len(tried) > 1:
+            earlier = "; ".join(t.reason for t in tried[:-1])
+            sol.start = f"kinematic guess (attempt {len(tried)}; before: {earlier})"[:500]
+            if not sol.success:
+                sol.reason = f"{sol.reason} (earlier attempts: {earlier})"
+        return sol
 
-    def initial_guess(self, p: list[float] | tuple[float, ...]) -> np.ndarray:
+    def initial_guess(self, p: list[float] | tuple[float, ...], duration_scale: float = 1.0,
+                      lift_scale: float = 1.0) -> np.ndarray:
         """The kinematic guess at p (no stored solution needed)."""
         check_p(self.model, p)
         odes = (self.dyn.phases[0].ode, self.dyn.phases[1].ode)
-        return kinematic_guess(self.model, self.layout, self.model.bounds_for(p), odes)
+        return kinematic_guess(self.model.with_p(p), self.layout, odes, duration_scale, lift_scale)
 
     def max_violation(self, w: np.ndarray, b: np.ndarray, g: np.ndarray) -> float:
         viol = max(
@@ -386,7 +427,8 @@ class GaitOCP:
             reason=reason,
             p=[float(v) for v in p],
             parameters=list(self.model.parameters),
-            bounds=[float(v) for v in b],
+            bounds=[float(b[THETA_INDEX[n]]) for n in BOUND_NAMES],
+            theta=[float(v) for v in b],
             objective=float(J.item()),
             T1=T1,
             T2=T2,

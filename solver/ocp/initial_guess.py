@@ -47,26 +47,26 @@ def reach(l1: float, l2: float, knee: float) -> float:
 class KinematicGait:
     """The prescribed two-step motion q(t) for one patient at the virtual bounds ``b``."""
 
-    def __init__(self, model: PatientModel, b: tuple[float, ...]) -> None:
+    def __init__(self, model: PatientModel, duration_scale: float = 1.0, lift_scale: float = 1.0) -> None:
         self.model = model
         self.legs = {
             s: (getattr(model, f"thigh_{s}").length, getattr(model, f"shank_{s}").length)
             for s in ("left", "right")
         }
-        knee_lo = {"left": b[2], "right": b[6]}
-        knee_hi = {"left": b[3], "right": b[7]}
+        knee_lo = {s: model.value(f"knee_{s}_lower") for s in ("left", "right")}
+        knee_hi = {s: model.value(f"knee_{s}_upper") for s in ("left", "right")}
         self.flex = {
             s: min(knee_lo[s] + KNEE_MARGIN, 0.5 * (knee_lo[s] + knee_hi[s])) for s in ("left", "right")
         }
         self.step = model.gait.x_end / 2
         leg = max(sum(v) for v in self.legs.values())
-        self.lift = LIFT_FRACTION * leg
+        self.lift = LIFT_FRACTION * leg * lift_scale
         d = {s: reach(*self.legs[s], self.flex[s]) for s in self.legs}
         half = self.step / 2
         self.height0 = min(math.sqrt(max(d[s] ** 2 - half**2, 1e-4)) for s in d)
         self.reach = d
         mean_bound = 0.5 * (knee_lo["left"] + knee_lo["right"])
-        self.phase_duration = max(0.2, 0.6 - 0.6 * mean_bound) * math.sqrt(leg / 0.856)
+        self.phase_duration = max(0.2, 0.6 - 0.6 * mean_bound) * math.sqrt(leg / 0.856) * duration_scale
 
     def q(self, phase: int, s: float) -> np.ndarray:
         """Generalized coordinates at phase ``phase`` (0, 1) and normalized time s ∈ [0, 1]."""
@@ -102,20 +102,25 @@ class KinematicGait:
 
 
 def fitted_controls(ode: ca.Function, x: np.ndarray, qdd: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """u ∈ [−1, 1]⁴ whose accelerations ode(x, u, b) come closest to ``qdd`` (least squares)."""
+    """u ∈ [−1, 1]⁴ whose accelerations ode(x, u, θ = b) come closest to ``qdd`` (least squares)."""
     a = np.asarray(ode(x, np.zeros(4), b)).ravel()[7:]
     B = np.column_stack([np.asarray(ode(x, e, b)).ravel()[7:] - a for e in np.eye(4)])
     u, *_ = np.linalg.lstsq(B, qdd - a, rcond=None)
     return np.clip(u, -1.0, 1.0)
 
 
-def kinematic_guess(
-    model: PatientModel, layout: Layout, b: tuple[float, ...], odes: tuple[ca.Function, ca.Function]
-) -> np.ndarray:
-    """The primal vector w of the NLP for the kinematic gait at bounds ``b``."""
-    gait = KinematicGait(model, b)
+VARIANTS = ((1.0, 1.0), (0.85, 1.0), (1.2, 1.0), (1.0, 2.0))
+"""(duration, lift) scales of the guesses ``solve_from_guess`` tries in turn: the first, then a
+quicker, a slower and a higher-stepping gait, where the NLP converged to a gait that fails the
+physical checks (a local solution whose swing foot lands through the ground between nodes)."""
+
+
+def kinematic_guess(model: PatientModel, layout: Layout, odes: tuple[ca.Function, ca.Function],
+                    duration_scale: float = 1.0, lift_scale: float = 1.0) -> np.ndarray:
+    """The primal vector w of the NLP for the kinematic gait of ``model`` (at its own p)."""
+    gait = KinematicGait(model, duration_scale, lift_scale)
     n = layout.n
-    bb = np.asarray(b, dtype=float)
+    bb = model.theta()
     X, U = [], []
     for j in range(2):
         xs = [gait.x(j, k / n) for k in range(n + 1)]

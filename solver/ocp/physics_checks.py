@@ -32,8 +32,8 @@ def dense_integrators(dyn: WalkerDynamics, odes: list[ca.Function], n: int, subs
                       samples: int) -> list[ca.Function]:
     """Per phase, RK4 with ``samples × substeps`` steps per interval that returns the state at
     every ``substeps``-th step, mapped over the n intervals: one call per phase."""
-    xs = ca.SX.sym("x", NX)
-    ident = ca.Function("state", [xs], [xs])
+    xs, th = ca.SX.sym("x", NX), ca.SX.sym("theta", odes[0].size1_in(2))
+    ident = ca.Function("state", [xs, th], [xs])
     return [rk4_interval(ode, samples * substeps, f"dense_{j}", ident).map(n) for j, ode in enumerate(odes)]
 
 
@@ -41,7 +41,7 @@ def dense_states(dyn: WalkerDynamics, sol: GaitSolution, substeps: int, samples:
                  integrators: list[ca.Function] | None = None) -> list[np.ndarray]:
     """States re-integrated by RK4 at ``samples`` points inside each shooting interval
     (all intervals of a phase at once, from their own nodes)."""
-    b = np.asarray(sol.bounds)
+    b = np.asarray(sol.theta)
     n = len(sol.phases[0].t) - 1
     integrators = integrators or dense_integrators(dyn, [ph.ode for ph in dyn.phases], n, substeps, samples)
     out = []
@@ -61,11 +61,12 @@ def check_solution(
     ``integrators``: ``dense_integrators`` built once (with compiled odes), else built here."""
     tol = tol or CheckTolerances()
     feet_map = dyn.feet
+    theta = np.asarray(sol.theta)
     dense = dense_states(dyn, sol, substeps, tol.samples_per_interval, integrators)
     min_y = np.inf
     for j, ph in enumerate(sol.phases):
         pts = np.vstack([np.asarray(ph.x), dense[j]])
-        f = np.asarray(feet_map.map(pts.shape[0])(pts.T))
+        f = np.asarray(feet_map.map(pts.shape[0])(pts.T, theta))
         min_y = min(min_y, float(np.min(f[list(FEET_Y), :])))
     lam = np.vstack([np.asarray(ph.ground_reaction) for ph in sol.phases])
     min_normal = float(np.min(lam[:, 1]))
@@ -81,8 +82,8 @@ def check_solution(
     full_end = np.concatenate([xT_minus[:NQ], xT_plus[NQ:]])
     full_end[0] -= xT_minus[0] - x0[0]
     cyc_full = float(np.max(np.abs(full - full_end)))
-    after1 = np.asarray(feet_map(np.asarray(sol.phases[1].x[0]))).ravel()
-    after2 = np.asarray(feet_map(xT_plus)).ravel()
+    after1 = np.asarray(feet_map(np.asarray(sol.phases[1].x[0]), theta)).ravel()
+    after2 = np.asarray(feet_map(xT_plus, theta)).ravel()
     rest = float(max(np.max(np.abs(after1[[4, 5]])), np.max(np.abs(after2[[6, 7]]))))
     checks: dict[str, object] = {
         "min_foot_height_m": min_y,

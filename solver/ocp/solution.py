@@ -75,6 +75,10 @@ class GaitSolution:
     lam_x: list[float] = field(default_factory=list)
     checks: dict[str, Any] = field(default_factory=dict)
     family: str = ""
+    theta: list[float] = field(default_factory=list)
+    """The patient vector θ the NLP was solved with (``parameters.THETA`` order, solver units)."""
+    start: str = ""
+    """Where the solve started: 'kinematic guess', 'warm start', 'homotopy', 'patient homotopy from …'."""
 
     @property
     def success(self) -> bool:

@@ -33,11 +33,13 @@ def compiled(f: ca.Function, name: str | None = None) -> ca.Function:
 
 
 def rk4_interval(
-    ode: ca.Function, substeps: int, name: str = "F", observe: ca.Function | None = None
+    ode: ca.Function, substeps: int, name: str = "F", observe: ca.Function | None = None,
+    project: ca.Function | None = None,
 ) -> ca.Function:
-    """(x0, u0, u1, h, b) → (x(h), [observe(x) at the M substep ends]) for ẋ = ode(x, u(t), b),
+    """(x0, u0, u1, h, b) → (x(h), [observe(x, b) at the M substep ends]) for ẋ = ode(x, u(t), b),
     u linear from u0 to u1 on [0, h]. The observations let path constraints hold between the
-    shooting nodes too, not only at them."""
+    shooting nodes too, not only at them. ``project(x, b)``, if given, maps x(h) back onto the
+    DAE's invariant (the stance foot's contact)."""
     if substeps < 1:
         raise ValueError(f"substeps: must be at least 1, got {substeps}")
     nx, nu, nb = ode.size1_in(0), ode.size1_in(1), ode.size1_in(2)
@@ -58,7 +60,9 @@ def rk4_interval(
         k4 = ode(x + dt * k3, ub, b)
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         if observe is not None:
-            seen.append(observe(x))
+            seen.append(observe(x, b))
+    if project is not None:
+        x = project(x, b)
     obs = ca.horzcat(*seen) if seen else ca.MX(0, substeps)
     return ca.Function(name, [x0, u0, u1, h, b], [x, obs], ["x0", "u0", "u1", "h", "b"], ["xf", "obs"])
 
