@@ -9,7 +9,14 @@ import time
 from typing import Any
 
 from .cli_analyses import add_commands
-from .cli_common import build_ocp, load_patient, p_rad, parse_deg, progress_printer
+from .cli_common import (
+    add_intervention_options,
+    build_ocp,
+    intervention_values,
+    load_patient,
+    parse_deg,
+    progress_printer,
+)
 from .cli_switched import add_switched_commands
 from .homotopy.patient_gait import Prediction, gait_at, solve_cold, solve_preop
 from .ocp.solution import json_safe
@@ -23,8 +30,8 @@ def _print_solution(title: str, s: dict[str, Any]) -> None:
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
-    model = load_patient(args.patient)
-    p = p_rad(model, args.p_deg, "--p-deg") if args.p_deg else model.p()
+    model = load_patient(args.patient, args)
+    p = intervention_values(model, args, "p", required=False) or model.p()
     t0 = time.perf_counter()
     ocp = build_ocp(model, args)
     build_s = time.perf_counter() - t0
@@ -45,8 +52,9 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
 
 def cmd_predict(args: argparse.Namespace) -> int:
-    model = load_patient(args.patient)
-    p_nom = p_rad(model, args.nominal_deg, "--nominal-deg")
+    model = load_patient(args.patient, args)
+    p_nom = intervention_values(model, args, "nominal", required=True)
+    assert p_nom is not None
     if args.steps < 1:
         raise SystemExit("gaitplan: error: --steps: must be at least 1")
     t0 = time.perf_counter()
@@ -83,13 +91,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("solve", help="solve (7.32) for the patient at p (default p_pre)")
     common(s)
-    s.add_argument("--p-deg", type=lambda t: parse_deg(t, "--p-deg"), metavar="L,R")
+    add_intervention_options(s, nominal=False, box=False)
+    s.add_argument("--p", type=lambda t: parse_deg(t, "--p"), metavar="V,V", help="p in each parameter's unit")
+    s.add_argument("--p-deg", type=lambda t: parse_deg(t, "--p-deg"), metavar="L,R", help="p in degrees")
     s.add_argument("--cold", action="store_true", help="solve from the kinematic guess, no homotopy")
     s.set_defaults(func=cmd_solve)
 
     p = sub.add_parser("predict", help="nominal prediction g(p_nom) by homotopy from p_pre")
     common(p)
-    p.add_argument("--nominal-deg", type=lambda t: parse_deg(t, "--nominal-deg"), metavar="L,R", required=True)
+    add_intervention_options(p, box=False)
     p.add_argument("--steps", type=int, default=4, help="homotopy steps n_s (4)")
     p.set_defaults(func=cmd_predict)
     add_commands(sub, common, parse_deg)

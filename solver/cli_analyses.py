@@ -9,10 +9,16 @@ import time
 from typing import Any
 
 from .bilevel.assessment import ASSESSMENT_NAMES
-from .bilevel.box import Box, parse_box_deg
 from .bilevel.classical import classical
 from .bilevel.worst_case import analyse, gait_sweep, validate_analysis
-from .cli_common import build_ocp, load_patient, p_rad, progress_printer
+from .cli_common import (
+    add_intervention_options,
+    build_ocp,
+    intervention_box,
+    intervention_values,
+    load_patient,
+    progress_printer,
+)
 from .ocp.solution import json_safe
 from .problems.rocket_car_robust import APPROACHES, analyse_rocket_car
 
@@ -28,14 +34,10 @@ def _fmt_deg(p: list[float] | None) -> str:
     return "—" if p is None else ", ".join(f"{v:.3g}°" for v in p)
 
 
-def _box(args: argparse.Namespace) -> Box:
-    return parse_box_deg(args.box_deg, "--box-deg")
-
-
 def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
-    model = load_patient(args.patient)
-    box = _box(args)
-    nominal = p_rad(model, args.nominal_deg, "--nominal-deg") if getattr(args, "nominal_deg", None) else None
+    model = load_patient(args.patient, args)
+    box = intervention_box(model, args)
+    nominal = intervention_values(model, args, "nominal", required=kind == "worst_case")
     validate_analysis(model, box, kind, nominal, args.assessment)
     t0 = time.perf_counter()
     ocp = build_ocp(model, args)
@@ -64,15 +66,15 @@ def cmd_best_treatment(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    model = load_patient(args.patient)
-    box = _box(args)
-    nominal = p_rad(model, args.nominal_deg, "--nominal-deg") if args.nominal_deg else None
+    model = load_patient(args.patient, args)
+    box = intervention_box(model, args)
+    nominal = intervention_values(model, args, "nominal", required=False)
     validate_analysis(model, box, "best_treatment", nominal, args.assessment)
     t0 = time.perf_counter()
     ocp = build_ocp(model, args)
     res = gait_sweep(ocp, box, args.points, nominal, args.assessment, progress=progress_printer(args))
     out = res.summary(lambda p: [round(math.degrees(v), 6) for v in p]) | {"wall_s": time.perf_counter() - t0}
-    text = [f"sweep of {out['assessment']['name']} over {args.box_deg}: {out['status']} {out['reason']}"]
+    text = [f"sweep of {out['assessment']['name']} over {args.box or args.box_deg}: {out['status']} {out['reason']}"]
     text += [f"  p = {_fmt_deg(q['p'])}: {q['value']:.5g} ({q['status']})" for q in out["points"]]
     text.append(f"  worst: {out['worst']}; wall {out['wall_s']:.1f} s")
     _emit(args, out, text)
@@ -80,9 +82,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_classical(args: argparse.Namespace) -> int:
-    model = load_patient(args.patient)
-    box = _box(args)
-    nominal = p_rad(model, args.nominal_deg, "--nominal-deg")
+    model = load_patient(args.patient, args)
+    box = intervention_box(model, args)
+    nominal = intervention_values(model, args, "nominal", required=True)
     validate_analysis(model, box, "worst_case", nominal, "objective")
     t0 = time.perf_counter()
     ocp = build_ocp(model, args)
@@ -112,7 +114,6 @@ def cmd_rocket_car(args: argparse.Namespace) -> int:
 
 def add_commands(sub: Any, common: Any, parse_deg: Any) -> None:
     def bilevel_options(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--box-deg", required=True, metavar="LO:HI,LO:HI", help="the box, in degrees")
         p.add_argument("--assessment", default="objective", choices=ASSESSMENT_NAMES,
                        help="what φ(g(p)) assesses (objective)")
         p.add_argument("--starts", default="1", help="BOBYQA starts: K, corners, centre or grid:K (1 = p_nom)")
@@ -120,28 +121,26 @@ def add_commands(sub: Any, common: Any, parse_deg: Any) -> None:
 
     w = sub.add_parser("worst-case", help="worst outcome over Ω_p (Training Approach, BOBYQA)")
     common(w)
-    w.add_argument("--nominal-deg", type=lambda t: parse_deg(t, "--nominal-deg"), metavar="L,R", required=True)
+    add_intervention_options(w)
     bilevel_options(w)
     w.set_defaults(func=cmd_worst_case)
 
     b = sub.add_parser("best-treatment", help="best intervention over the admissible box I_p")
     common(b)
+    add_intervention_options(b, nominal=False)
     bilevel_options(b)
     b.set_defaults(func=cmd_best_treatment)
 
     s = sub.add_parser("sweep", help="φ(g(p)) over a grid of the box (Fig. 7.13)")
     common(s)
-    s.add_argument("--box-deg", required=True, metavar="LO:HI,LO:HI")
+    add_intervention_options(s)
     s.add_argument("--points", type=int, default=5, help="grid points per axis (5)")
-    s.add_argument("--nominal-deg", type=lambda t: parse_deg(t, "--nominal-deg"), metavar="L,R",
-                   help="where the homotopy from p_pre enters the box (default its centre)")
     s.add_argument("--assessment", default="objective", choices=ASSESSMENT_NAMES)
     s.set_defaults(func=cmd_sweep)
 
     c = sub.add_parser("classical", help="classical robust approach (6.7) and its gap to the Training Approach")
     common(c)
-    c.add_argument("--nominal-deg", type=lambda t: parse_deg(t, "--nominal-deg"), metavar="L,R", required=True)
-    c.add_argument("--box-deg", required=True, metavar="LO:HI,LO:HI")
+    add_intervention_options(c)
     c.add_argument("--samples", type=int, default=0, help="interior scenarios besides the vertices (0)")
     c.set_defaults(func=cmd_classical)
 

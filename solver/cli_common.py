@@ -9,6 +9,8 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
+from .bilevel.box import Box, parse_box
+from .model.parameters import BY_NAME
 from .model.patient import PatientModel
 from .ocp.gait_ocp import GaitOCP, OCPOptions
 
@@ -23,13 +25,93 @@ def parse_deg(text: str, option: str) -> tuple[float, ...]:
     return values
 
 
-def load_patient(path: str) -> PatientModel:
+def load_patient(path: str, args: argparse.Namespace | None = None) -> PatientModel:
+    """The patient file, with the intervention parameters of ``--parameters`` if given (exit 2
+    naming the field otherwise)."""
     try:
-        return PatientModel.load(path)
+        model = PatientModel.load(path)
     except FileNotFoundError:
-        raise SystemExit(f"gaitplan: error: PATIENT: no such file {path!r}") from None
+        raise ValueError(f"PATIENT: no such file {path!r}") from None
     except (ValueError, json.JSONDecodeError) as e:
-        raise SystemExit(f"gaitplan: error: {path}: {e}") from None
+        raise ValueError(f"{path}: {e}") from None
+    names = getattr(args, "parameters", None)
+    if names:
+        try:
+            model = model.with_parameters(tuple(n.strip() for n in names.split(",")))
+        except ValueError as e:
+            raise ValueError(f"--parameters: {e}") from None
+    return model
+
+
+def add_intervention_options(p: argparse.ArgumentParser, nominal: bool = True, box: bool = True) -> None:
+    """``--parameters`` with ``--nominal``/``--box`` in the parameters' units, beside the
+    angle-only ``--nominal-deg``/``--box-deg``."""
+    p.add_argument("--parameters", metavar="NAME,NAME", help="registry names of the intervention parameters "
+                   "(default: the patient file's), e.g. knee_left_lower,knee_left_tau_max")
+    if nominal:
+        p.add_argument("--nominal", type=lambda t: parse_deg(t, "--nominal"), metavar="V,V",
+                       help="the plan p_nom, in each parameter's unit")
+        p.add_argument("--nominal-deg", type=lambda t: parse_deg(t, "--nominal-deg"), metavar="L,R",
+                       help="the plan p_nom in degrees (angle parameters)")
+    if box:
+        p.add_argument("--box", metavar="LO:HI,LO:HI", help="Ω_p in each parameter's unit")
+        p.add_argument("--box-deg", metavar="LO:HI,LO:HI", help="Ω_p in degrees (angle parameters)")
+
+
+def _given(args: argparse.Namespace, name: str, required: bool) -> tuple[object, bool] | None:
+    plain, deg = getattr(args, name, None), getattr(args, f"{name}_deg", None)
+    flag = f"--{name.replace('_', '-')}"
+    if plain is not None and deg is not None:
+        raise ValueError(f"{flag}: give {flag} or {flag}-deg, not both")
+    if plain is None and deg is None:
+        if required:
+            raise ValueError(f"{flag}: required (or {flag}-deg for angles)")
+        return None
+    return (deg, True) if deg is not None else (plain, False)
+
+
+def intervention_values(model: PatientModel, args: argparse.Namespace, name: str, required: bool
+                        ) -> tuple[float, ...] | None:
+    """``--nominal``/``--p`` (units) or ``--nominal-deg``/``--p-deg`` as solver values, checked."""
+    given = _given(args, name, required)
+    if given is None:
+        return None
+    values, deg = given
+    flag = f"--{name.replace('_', '-')}{'-deg' if deg else ''}"
+    pars = [BY_NAME[n] for n in model.parameters]
+    if deg and not all(p.angle for p in pars):
+        raise ValueError(f"{flag}: {', '.join(p.name for p in pars if not p.angle)} "
+                         f"not an angle; use --{name.replace('_', '-')}")
+    vals = tuple(values)  # type: ignore[arg-type]
+    if len(vals) != len(pars):
+        raise ValueError(f"{flag}: expected {len(pars)} values ({', '.join(model.parameters)}), "
+                         f"got {len(vals)}")
+    p = tuple(par.to_internal(v) for par, v in zip(pars, vals, strict=True))
+    try:
+        model.with_p(p)
+    except ValueError as e:
+        raise ValueError(f"{flag}: {e}") from None
+    return p
+
+
+def intervention_box(model: PatientModel, args: argparse.Namespace, required: bool = True) -> Box | None:
+    """``--box`` (units) or ``--box-deg`` as a Box in solver units."""
+    given = _given(args, "box", required)
+    if given is None:
+        return None
+    text, deg = given
+    flag = "--box-deg" if deg else "--box"
+    try:
+        box = parse_box(str(text), flag)
+        units = [BY_NAME[n] for n in model.parameters]
+        if box.dim != len(units):
+            raise ValueError(f"{flag}: expected {len(units)} intervals ({', '.join(model.parameters)}), got {box.dim}")
+        if deg and not all(p.angle for p in units):
+            raise ValueError(f"{flag}: {', '.join(p.name for p in units if not p.angle)} not an angle; use --box")
+        return Box(tuple(p.to_internal(v) for p, v in zip(units, box.lower, strict=True)),
+                   tuple(p.to_internal(v) for p, v in zip(units, box.upper, strict=True)))
+    except ValueError as e:
+        raise ValueError(f"{e}") from None
 
 
 def build_ocp(model: PatientModel, args: argparse.Namespace) -> GaitOCP:
@@ -45,12 +127,3 @@ def progress_printer(args: argparse.Namespace) -> Callable[[dict[str, Any]], Non
     if args.json:
         return None
     return lambda ev: print(f"  {ev.get('message', ev)}", file=sys.stderr, flush=True)
-
-
-def p_rad(model: PatientModel, deg: tuple[float, ...], option: str) -> tuple[float, ...]:
-    p = tuple(math.radians(v) for v in deg)
-    try:
-        model.with_p(p)
-    except ValueError as e:
-        raise SystemExit(f"gaitplan: error: {option}: {e}") from None
-    return p

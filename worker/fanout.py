@@ -23,11 +23,10 @@ from service.models import GridPoint, Job, JobPart, now
 from service.settings import Settings, get_settings
 from service.storage import cached_solutions, session_scope, solution_at
 from solver.bilevel.assessment import assessment_for
-from solver.bilevel.box import Box
 from solver.bilevel.solved_points import SolvedPoints
 from solver.bilevel.sweep import SweepPoint, sweep
 from solver.bilevel.worst_case import analyse, usable
-from solver.homotopy.continuation import MAX_STEP_DEG
+from solver.model.intervention import Intervention
 from solver.model.patient import PatientModel
 from solver.ocp.solution import json_safe
 
@@ -82,9 +81,8 @@ def run_part(job_id: str, k: int, settings: Settings | None = None) -> None:
         with session_scope(url) as s:
             known = usable(ocp, cached_solutions(s, ctx.tenant, ocp.solution_family,
                                                     near=focus(job.request, model)))
-        box_deg = spec["box_deg"]
-        box = Box(tuple(lo for lo, _ in box_deg), tuple(hi for _, hi in box_deg)).map(math.radians)
-        points = SolvedPoints(ocp, known, math.radians(MAX_STEP_DEG))
+        box = Intervention.from_spec(spec).box_internal()
+        points = SolvedPoints(ocp, known, 1.0)
         ocp.on_solution = ctx.keep
         try:
             res = sweep(points, assessment_for(model, spec.get("assessment", "objective")), box,
@@ -147,8 +145,9 @@ def _start_part(job: Job, ctx: Any, ocp: Any, model: PatientModel, spec: dict[st
                                                     near=focus(job.request, model)))
         pre = solution_at(s, ctx.tenant, ocp.solution_family, list(model.p()))
     known += usable(ocp, [pre] if pre is not None else [])
-    box = Box(tuple(lo for lo, _ in spec["box_deg"]), tuple(hi for _, hi in spec["box_deg"])).map(math.radians)
-    nominal = None if job.type == "best_treatment" else tuple(math.radians(v) for v in spec["p_nominal_deg"])
+    iv = Intervention.from_spec(spec)
+    box = iv.box_internal()
+    nominal = None if job.type == "best_treatment" else iv.nominal_internal()
     ocp.on_solution = ctx.keep
     try:
         res = analyse(ocp, box, job.type, nominal, spec.get("assessment", "objective"), [tuple(given["start"])],

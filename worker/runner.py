@@ -24,6 +24,7 @@ from solver.bilevel.classical import classical
 from solver.bilevel.training import start_points
 from solver.bilevel.worst_case import analyse, at, gait_sweep, reach_nominal, usable
 from solver.homotopy.patient_gait import solve_preop
+from solver.model.intervention import Intervention
 from solver.model.patient import PatientModel
 from solver.ocp.gait_ocp import GaitOCP, OCPOptions
 from solver.ocp.solution import GaitSolution, json_safe
@@ -167,14 +168,14 @@ def _run(job: Job, ctx: JobContext) -> dict[str, Any]:
 
 def focus(req: dict[str, Any], model: PatientModel) -> list[float]:
     """Where a job works: p_nom if it has an intervention, else p_pre (the cache's nearest first)."""
-    spec = req.get("intervention") or {}
-    if spec.get("p_nominal_deg"):
-        return [math.radians(v) for v in spec["p_nominal_deg"]]
+    spec = req.get("intervention")
+    if spec:
+        return list(Intervention.from_spec(spec).nominal_internal())
     return list(model.p())
 
 
 def _box(spec: dict[str, Any]) -> Box:
-    return Box(tuple(lo for lo, _ in spec["box_deg"]), tuple(hi for _, hi in spec["box_deg"])).map(math.radians)
+    return Intervention.from_spec(spec).box_internal()
 
 
 def _dispatch(kind: str, req: dict[str, Any], ocp: GaitOCP, preop: GaitSolution, stored: list[GaitSolution],
@@ -182,7 +183,7 @@ def _dispatch(kind: str, req: dict[str, Any], ocp: GaitOCP, preop: GaitSolution,
     spec, opts = req.get("intervention") or {}, req.get("options") or {}
     if kind == "preop":
         return preop.summary()
-    p_nom = tuple(math.radians(v) for v in spec["p_nominal_deg"])
+    p_nom = Intervention.from_spec(spec).nominal_internal()
     if kind == "predict":
         pred = reach_nominal(ocp, p_nom, preop, stored, ctx.progress)
         if pred.homotopy is None:
@@ -221,7 +222,7 @@ def _dispatch(kind: str, req: dict[str, Any], ocp: GaitOCP, preop: GaitSolution,
         if pred.status != "success":
             return {"status": "failed", "reason": f"homotopy to p_nom failed: {pred.reason}"}
         ctx.keep(pred.nominal, "nominal")
-        grid = opts.get("points_per_axis", 5) ** len(spec["box_deg"])
+        grid = opts.get("points_per_axis", 5) ** len(spec["parameters"])
         return start_parts(ctx.job_id, opts["parts"], ctx.url, ctx.enqueue_part, grid_points=grid)
     if kind == "sweep":
         sw = gait_sweep(ocp, _box(spec), opts.get("points_per_axis", 5), p_nom, spec.get("assessment", "objective"),

@@ -59,7 +59,7 @@ def get_job(s: DB, tenant: str, job_id: str) -> Job:
 def check_limits(s: DB, tenant: str, settings: Any, body: JobCreate, spec: dict[str, Any] | None) -> None:
     """The tenant's limits: grid points per sweep and BOBYQA starts (422), active jobs (429)."""
     lim = settings.limits((s.get(TenantRow, tenant) or TenantRow(limits=None)).limits)
-    dim = len(spec["box_deg"]) if spec else 0
+    dim = len(spec["parameters"]) if spec else 0
     if body.type == JobType.sweep and body.options.points_per_axis ** dim > lim["max_sweep_points"]:
         unprocessable((),
                       f"options.points_per_axis: {body.options.points_per_axis}^{dim} grid points exceed this "

@@ -9,8 +9,8 @@ from typing import Annotated
 from fastapi import APIRouter, HTTPException, Query, Response
 from sqlalchemy import select
 
-from solver.bilevel.box import Box
 from solver.bilevel.worst_case import validate_analysis
+from solver.model.intervention import Intervention as SolverIntervention
 
 from ..auth import DB, Tenant
 from ..models import Intervention, Job, Patient
@@ -94,28 +94,33 @@ def delete_patient(patient_id: PatientId, tenant: Tenant, s: DB) -> Response:
 
 
 def _iout(i: Intervention) -> InterventionOut:
-    return InterventionOut(id=i.id, patient_id=i.patient_id, created_at=i.created_at, **i.spec)
+    spec = SolverIntervention.from_spec(i.spec).to_spec()
+    return InterventionOut(id=i.id, patient_id=i.patient_id, created_at=i.created_at, **spec)
 
 
-def check_intervention(model_data: dict, spec: dict) -> None:
-    """The solver's checks of Ω_p, p_nom and the assessment, as 422s naming the field."""
-    m = patient_model({**model_data, "parameters": spec["parameters"]})
-    box_deg = spec["box_deg"]
-    if len(box_deg) != len(m.parameters):
-        unprocessable(("box_deg",), f"box_deg: expected {len(m.parameters)} intervals, got {len(box_deg)}")
-    if len(spec["p_nominal_deg"]) != len(m.parameters):
-        unprocessable(("p_nominal_deg",), f"p_nominal_deg: expected {len(m.parameters)} values")
+def check_intervention(model_data: dict, body: dict) -> dict:
+    """The solver's checks of the parameters, Ω_p, p_nom and the assessment, as 422s naming the
+    field; the stored form of the intervention."""
+    deg = body.get("p_nominal") is None and body.get("box") is None
+    names = {"nominal": "p_nominal_deg" if deg else "p_nominal", "box": "box_deg" if deg else "box"}
     try:
-        box = Box(tuple(lo for lo, _ in box_deg), tuple(hi for _, hi in box_deg)).map(math.radians)
-    except ValueError as e:
-        unprocessable(("box_deg",), f"box_deg: {e}")
-    try:
-        validate_analysis(m, box, "worst_case", tuple(math.radians(v) for v in spec["p_nominal_deg"]),
-                          spec["assessment"])
+        iv = SolverIntervention.from_spec(body, model_data.get("parameters", []))
     except ValueError as e:
         field = str(e).split(":", 1)[0]
-        where = {"nominal_deg": "p_nominal_deg", "box_deg": "box_deg", "assessment": "assessment"}.get(field)
+        unprocessable(({"p_nominal": "p_nominal", "box": "box", "p_nominal_deg": "p_nominal_deg",
+                        "box_deg": "box_deg"}.get(field, "parameters"),), e)
+    m = patient_model({**model_data, "parameters": list(iv.parameters)})
+    try:
+        box = iv.box_internal()
+    except ValueError as e:
+        unprocessable((names["box"],), f"{names['box']}: {e}")
+    try:
+        validate_analysis(m, box, "worst_case", iv.nominal_internal(), iv.assessment)
+    except ValueError as e:
+        field = str(e).split(":", 1)[0]
+        where = {"nominal_deg": names["nominal"], "box_deg": names["box"], "assessment": "assessment"}.get(field)
         unprocessable((where,) if where else ("parameters",), e)
+    return iv.to_spec()
 
 
 @router.post("/patients/{patient_id}/interventions", status_code=201, response_model=InterventionOut,
@@ -123,10 +128,7 @@ def check_intervention(model_data: dict, spec: dict) -> None:
 def create_intervention(patient_id: PatientId, body: InterventionCreate, tenant: Tenant, s: DB,
                         response: Response) -> InterventionOut:
     p = get_patient(s, tenant, patient_id)
-    spec = body.model_dump()
-    spec["parameters"] = spec["parameters"] or list(p.model.get("parameters", []))
-    spec["box_deg"] = [list(b) for b in spec["box_deg"]]
-    check_intervention(p.model, spec)
+    spec = check_intervention(p.model, body.model_dump())
     i = Intervention(id=str(uuid.uuid4()), tenant_id=tenant, patient_id=patient_id, spec=spec)
     s.add(i)
     s.commit()

@@ -72,18 +72,23 @@ class Box:
         return Box(tuple(f(v) for v in self.lower), tuple(f(v) for v in self.upper))
 
 
-def parse_box_deg(text: str, field_name: str = "box_deg") -> Box:
-    """'LO:HI,LO:HI' in degrees → Box in rad; ValueError naming ``field_name`` otherwise."""
+def parse_box(text: str, field_name: str = "box") -> Box:
+    """'LO:HI,LO:HI' → Box of those numbers; ValueError naming ``field_name`` otherwise."""
     lower, upper = [], []
     for i, part in enumerate(text.split(",")):
         try:
             lo_s, hi_s = part.split(":")
             lo, hi = float(lo_s), float(hi_s)
         except ValueError:
-            raise ValueError(f"{field_name}[{i}]: expected LO:HI in degrees, got {part!r}") from None
+            raise ValueError(f"{field_name}[{i}]: expected LO:HI, got {part!r}") from None
         lower.append(lo)
         upper.append(hi)
     try:
-        return Box(tuple(lower), tuple(upper)).map(math.radians)
+        return Box(tuple(lower), tuple(upper))
     except ValueError as e:
         raise ValueError(f"{field_name}: {e}") from None
+
+
+def parse_box_deg(text: str, field_name: str = "box_deg") -> Box:
+    """'LO:HI,LO:HI' in degrees → Box in rad; ValueError naming ``field_name`` otherwise."""
+    return parse_box(text, field_name).map(math.radians)

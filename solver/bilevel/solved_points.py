@@ -46,6 +46,8 @@ class SolvedPoints:
 
     def __init__(self, ocp: ParametricOCP, known: list[Any], max_step: float | None,
                  progress: Progress | None = None, max_halvings: int = 3) -> None:
+        """``max_step``: the largest distance (in homotopy steps of each parameter, ``p_step``)
+        taken by one warm start; None: any."""
         if not known or not all(s.success for s in known):
             raise ValueError("known: continuation needs at least one converged solution")
         self.ocp = ocp
@@ -53,18 +55,24 @@ class SolvedPoints:
         self.max_step = max_step
         self.progress = progress
         self.max_halvings = max_halvings
+        self.scale = np.asarray(getattr(ocp, "p_step", None) or np.ones(len(known[0].p)), dtype=float)
 
     @staticmethod
-    def distance(a: tuple[float, ...] | list[float], b: tuple[float, ...] | list[float]) -> float:
-        """Largest change of any component: what decides whether a warm start is safe."""
+    def chebyshev(a: tuple[float, ...] | list[float], b: tuple[float, ...] | list[float]) -> float:
+        """Largest change of any component, in the solver's units."""
         return float(np.max(np.abs(np.asarray(a, dtype=float) - np.asarray(b, dtype=float))))
+
+    def distance(self, a: tuple[float, ...] | list[float], b: tuple[float, ...] | list[float]) -> float:
+        """Largest change of any component in its homotopy step (``ocp.p_step``): what decides
+        whether a warm start is safe, whatever the parameters' units."""
+        return float(np.max(np.abs(np.asarray(a, dtype=float) - np.asarray(b, dtype=float)) / self.scale))
 
     def by_distance(self, p: tuple[float, ...]) -> list[Any]:
         """Nearest first; ties in the largest change go to the smaller Euclidean one, so on a grid
         the neighbour along one axis is preferred to the diagonal one (it warm-starts better: on
         the 9×9 sweep a diagonal start once failed after 500 iterations where the axis one took 31)."""
         def key(s: Any) -> tuple[float, float]:
-            d = np.asarray(s.p, dtype=float) - np.asarray(p, dtype=float)
+            d = (np.asarray(s.p, dtype=float) - np.asarray(p, dtype=float)) / self.scale
             return float(np.max(np.abs(d))), float(np.linalg.norm(d))
         return sorted(self.solutions, key=key)
 
@@ -75,7 +83,7 @@ class SolvedPoints:
         order = self.by_distance(p)
         nearest = order[0]
         d = self.distance(nearest.p, p)
-        if d <= SAME_P:
+        if self.chebyshev(nearest.p, p) <= SAME_P:
             return Reached(nearest, "memory", 0, [])
         attempts: list[str] = []
         homotopy_solves = 0

@@ -149,7 +149,7 @@ def start_points(box: Box, nominal: tuple[float, ...], starts: Starts) -> list[t
         raise ValueError(f"starts: expected a count, 'corners', 'centre' or 'grid:K', got {starts!r}")
     out: list[tuple[float, ...]] = []
     for p in pool:
-        if not any(SolvedPoints.distance(p, q) < 1e-12 for q in out):
+        if not any(SolvedPoints.chebyshev(p, q) < 1e-12 for q in out):
             out.append(tuple(p))
     return out[:k]
 

@@ -13,7 +13,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..homotopy.continuation import MAX_STEP_DEG, Progress
+from ..homotopy.continuation import Progress
 from ..homotopy.patient_gait import Prediction, gait_at, solve_preop
 from ..model.patient import PatientModel, check_p
 from ..ocp.gait_ocp import GaitOCP
@@ -166,8 +166,7 @@ def analyse(
         return failed(f"homotopy to p_nom failed: {pred.reason}", phi_preop=phi_preop, preop=preop,
                       homotopy_solves=h_solves, solutions=[s for s in path if s.success])
     phi_nom = a.value(pred.nominal)
-    points = SolvedPoints(ocp, [*path, pred.nominal, *stored], max_step=math.radians(MAX_STEP_DEG),
-                          progress=progress)
+    points = SolvedPoints(ocp, [*path, pred.nominal, *stored], max_step=1.0, progress=progress)
     maximise = a.higher_is_worse if kind == "worst_case" else not a.higher_is_worse
     res = search(points, a, box, tuple(nominal), maximise, starts, rel_tol, max_evals, initial_step,
                  progress, cancelled)
@@ -217,7 +216,7 @@ def gait_sweep(
         return SweepResult("failed", f"homotopy to the start failed: {pred.reason}", a.describe(), per_axis,
                            [], [], time.perf_counter() - t0, a.value(preop), h)
     path = [preop, *(pred.homotopy.solutions if pred.homotopy else []), pred.nominal, *stored]
-    res = sweep(SolvedPoints(ocp, path, math.radians(MAX_STEP_DEG), progress), a, box, per_axis, progress,
+    res = sweep(SolvedPoints(ocp, path, 1.0, progress), a, box, per_axis, progress,
                 cancelled)
     res.phi_preop, res.homotopy_solves = a.value(preop), h
     res.wall_s = time.perf_counter() - t0
@@ -232,7 +231,7 @@ def usable(ocp: GaitOCP, known: list[GaitSolution] | None) -> list[GaitSolution]
 
 def at(solutions: list[GaitSolution], p: tuple[float, ...]) -> GaitSolution | None:
     """A solution at exactly p (up to rounding), if there is one."""
-    return next((s for s in solutions if SolvedPoints.distance(s.p, p) <= SAME_P), None)
+    return next((s for s in solutions if SolvedPoints.chebyshev(s.p, p) <= SAME_P), None)
 
 
 def reach_nominal(ocp: GaitOCP, p: tuple[float, ...], preop: GaitSolution, stored: list[GaitSolution],

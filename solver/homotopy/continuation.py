@@ -29,7 +29,8 @@ class ParametricOCP(Protocol):
 """Receives events like {"stage": "homotopy", "step": 3, "steps": 8, "p_deg": [...], ...}."""
 
 MAX_STEP_DEG = 4.0
-"""Largest step in p (any component) that ``gait_at`` takes without an intermediate solve."""
+"""Largest step of an angle that ``gait_at`` takes without an intermediate solve; every
+parameter's own is its registry ``homotopy_step`` (``GaitOCP.p_step``)."""
 
 
 @dataclass
@@ -131,7 +132,10 @@ def homotopy(
     return result
 
 
-def steps_for(p_from: list[float] | tuple[float, ...], p_to: list[float] | tuple[float, ...]) -> int:
-    """Number of homotopy steps so that no component moves more than ``MAX_STEP_DEG``."""
-    d = max(abs(math.degrees(a - b)) for a, b in zip(p_from, p_to, strict=True))
-    return max(1, math.ceil(d / MAX_STEP_DEG - 1e-9))
+def steps_for(p_from: list[float] | tuple[float, ...], p_to: list[float] | tuple[float, ...],
+              p_step: tuple[float, ...] | None = None) -> int:
+    """Number of homotopy steps so that no component moves more than its step ``p_step``
+    (default ``MAX_STEP_DEG`` for every component, in rad)."""
+    step = p_step or (math.radians(MAX_STEP_DEG),) * len(p_from)
+    d = max(abs(a - b) / s for a, b, s in zip(p_from, p_to, step, strict=True))
+    return max(1, math.ceil(d - 1e-9))

@@ -14,17 +14,32 @@ from typing import Any
 
 from ..ocp.gait_ocp import GaitOCP
 from ..ocp.solution import GaitSolution
+from .between_patients import from_patient
 from .continuation import HomotopyResult, Progress, homotopy, steps_for
 
 
-def solve_preop(ocp: GaitOCP, stored: GaitSolution | None = None, progress: Progress | None = None) -> GaitSolution:
-    """g(p_pre): from ``stored`` if given (warm), else from the kinematic guess."""
+def solve_preop(ocp: GaitOCP, stored: GaitSolution | None = None, progress: Progress | None = None,
+                neighbour: GaitSolution | None = None) -> GaitSolution:
+    """g(p_pre): from ``stored`` if given (warm); else by homotopy in θ from ``neighbour``, a
+    similar patient's solution of this topology (``between_patients``), if given; else, or if
+    that fails, from the kinematic guess. ``start`` of the result says which."""
     p_pre = ocp.model.p()
     if progress:
         progress({"stage": "preop", "message": "solving the pre-operative gait"})
-    sol = ocp.solve(p_pre, stored) if stored is not None else ocp.solve_from_guess(p_pre)
+    if stored is not None:
+        sol = ocp.solve(p_pre, stored)
+    elif neighbour is not None:
+        sol = from_patient(ocp, neighbour, progress)
+        if not sol.success:
+            first = sol
+            sol = ocp.solve_from_guess(p_pre)
+            sol.start = f"kinematic guess (after {first.reason})"
+            sol.iterations += first.iterations
+    else:
+        sol = ocp.solve_from_guess(p_pre)
     if progress:
-        progress({"stage": "preop", "message": f"pre-operative gait: {sol.status}, φ = {sol.objective:.4f}"})
+        progress({"stage": "preop", "message": f"pre-operative gait: {sol.status}, φ = {sol.objective:.4f} "
+                  f"(from the {sol.start})"})
     return sol
 
 
@@ -82,6 +97,6 @@ def gait_at(
         return Prediction(preop=preop, nominal=preop, homotopy=None, wall_s=time.perf_counter() - t0)
     if all(math.isclose(a, b, abs_tol=1e-12) for a, b in zip(preop.p, p, strict=True)):
         return Prediction(preop=preop, nominal=preop, homotopy=None, wall_s=time.perf_counter() - t0)
-    n = steps if steps is not None else steps_for(preop.p, p)
+    n = steps if steps is not None else steps_for(preop.p, p, ocp.p_step)
     h = homotopy(ocp, preop, p, n, progress=progress)
     return Prediction(preop=preop, nominal=h.final, homotopy=h, wall_s=time.perf_counter() - t0)

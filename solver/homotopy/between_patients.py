@@ -1,0 +1,71 @@
+"""g(p_pre) of a new patient by homotopy in the patient vector θ from a similar patient's gait.
+
+Every patient of one topology shares the NLP (7.32); only θ differs. So a solved patient A
+warm-starts a new patient B along θ(s) = θ_A + s (θ_B − θ_A), s = 0 → 1, with no component
+moving more than its registry ``homotopy_step`` in one solve (halved where a solve fails). The
+intermediate gaits belong to nobody and are not stored; the last solve is B's own NLP at p_pre.
+``benchmarks/population.py`` measures the iterations against the kinematic guess.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..model.parameters import THETA
+from ..ocp.gait_ocp import GaitOCP
+from ..ocp.solution import GaitSolution
+from .continuation import Progress
+
+STEPS = np.array([p.step_internal for p in THETA])
+
+
+def theta_distance(a: list[float] | np.ndarray, b: list[float] | np.ndarray) -> float:
+    """Largest change of any patient constant, in its homotopy step (registry)."""
+    d = np.abs(np.asarray(a, dtype=float) - np.asarray(b, dtype=float))
+    return float(np.max(np.where(STEPS > 0, d / np.where(STEPS > 0, STEPS, 1.0), 0.0)))
+
+
+def nearest_patient(ocp: GaitOCP, candidates: list[GaitSolution]) -> GaitSolution | None:
+    """The converged solution of this topology whose θ is nearest to the patient's own."""
+    own = ocp.model.theta()
+    usable = [c for c in candidates if c.success and len(c.theta) == len(own) and len(c.w) == ocp.layout.size]
+    return min(usable, key=lambda c: theta_distance(c.theta, own), default=None)
+
+
+def from_patient(ocp: GaitOCP, source: GaitSolution, progress: Progress | None = None,
+                 max_halvings: int = 3) -> GaitSolution:
+    """g(p_pre) of ``ocp.model`` by homotopy in θ from ``source`` (another patient's solution of
+    this topology); the result's ``start`` names the path, ``iterations`` and ``wall_s`` are the
+    whole path's."""
+    t0 = time.perf_counter()
+    p_pre = ocp.model.p()
+    theta_a, theta_b = np.asarray(source.theta, dtype=float), ocp.model.theta()
+    n = max(1, math.ceil(theta_distance(theta_a, theta_b) - 1e-9))
+    current, s_done, iterations, solves = source, 0.0, 0, 0
+    ds = 1.0 / n
+    while s_done < 1.0 - 1e-12:
+        step = min(ds, 1.0 - s_done)
+        for halving in range(max_halvings + 1):
+            s = s_done + step
+            last = s >= 1.0 - 1e-12
+            theta = None if last else theta_a + s * (theta_b - theta_a)
+            sol = ocp.solve(p_pre, current, theta=theta)
+            iterations += sol.iterations
+            solves += 1
+            if sol.success:
+                break
+            if halving == max_halvings:
+                sol.reason = f"homotopy between patients failed at s = {s:.3f} after {halving} halvings: {sol.reason}"
+                sol.iterations, sol.wall_s = iterations, time.perf_counter() - t0
+                return sol
+            step /= 2
+        s_done, current = s_done + step, sol
+        if progress:
+            progress({"stage": "patient_homotopy", "fraction": s_done, "objective": sol.objective,
+                      "message": f"from a similar patient: {100 * s_done:.0f} % of the way, φ = {sol.objective:.4f}"})
+    current.iterations, current.wall_s = iterations, time.perf_counter() - t0
+    current.start = f"patient homotopy ({solves} solves)"
+    return current
