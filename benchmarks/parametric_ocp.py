@@ -1,0 +1,83 @@
+"""One NLP per topology: per-iteration speed against the transcription before θ, and a new
+patient's first solve in a fresh process; prints one JSON object.
+
+Both transcriptions solve the thesis patient in one run (g(p_pre) from the kinematic guess, then
+the homotopy 20° → 5° in 4 steps): ``chain`` is the default (the planar chain in θ, the contact
+projected at every node), ``biorbd`` the one before it (RBDL with the patient's numbers baked in,
+one graph per patient). ``iteration_ratio`` = chain's s/iteration over biorbd's.
+
+Then, with the topology compiled, each new patient (children of other sizes, asymmetric
+contractures) runs ``gaitplan solve`` in a fresh process; ``first_solve_wall_s`` is its wall
+time, process start to answer.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from solver.homotopy.continuation import homotopy  # noqa: E402
+from solver.model.anthropometry import Exam, patient_from_exam  # noqa: E402
+from solver.ocp.gait_ocp import GaitOCP, OCPOptions  # noqa: E402
+from solver.problems.gait7 import thesis_patient  # noqa: E402
+
+NEW_PATIENTS = {
+    "child 18 kg, 1.08 m, knees 15°/15°": Exam(body_mass_kg=18.0, height_m=1.08, knee_lower_deg=(15.0, 15.0)),
+    "child 26 kg, 1.25 m, unilateral 20°/5°": Exam(body_mass_kg=26.0, height_m=1.25, knee_lower_deg=(20.0, 5.0)),
+    "adolescent 50 kg, 1.60 m, 25°/10°": Exam(body_mass_kg=50.0, height_m=1.60, knee_lower_deg=(25.0, 10.0)),
+}
+
+
+def transcription(dynamics: str) -> dict[str, object]:
+    projection = dynamics == "chain"
+    t = time.perf_counter()
+    ocp = GaitOCP(thesis_patient(), OCPOptions(dynamics=dynamics, contact_projection=projection))
+    build_s = time.perf_counter() - t
+    pre = ocp.solve_from_guess(ocp.model.p())
+    h = homotopy(ocp, pre, (math.radians(5.0),) * 2, 4)
+    sols = [pre, *h.solutions]
+    iters = sum(s.iterations for s in sols)
+    wall = sum(s.wall_s for s in sols)
+    return {"dynamics": dynamics, "build_s": round(build_s, 1), "status": h.status,
+            "objective_p_pre": round(pre.objective, 4), "objective_5deg": round(h.final.objective, 4),
+            "iterations": iters, "ipopt_wall_s": round(wall, 3), "s_per_iteration": round(wall / iters, 5),
+            "min_foot_height_mm": round(1000 * min(s.checks["min_foot_height_m"] for s in sols), 3)}
+
+
+def first_solve(label: str, exam: Exam, tmp: Path) -> dict[str, object]:
+    path = tmp / "patient.json"
+    path.write_text(json.dumps(patient_from_exam(exam).to_dict()))
+    t = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "service.cli", "solve", str(path), "--json"], cwd=ROOT,
+                       capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - t
+    out = json.loads(r.stdout) if r.stdout.strip() else {}
+    return {"patient": label, "first_solve_wall_s": round(wall, 2), "status": out.get("status", r.stderr[-300:]),
+            "build_s": round(out.get("build_s", math.nan), 2), "iterations": out.get("iterations"),
+            "min_foot_height_mm": round(1000 * out.get("checks", {}).get("min_foot_height_m", math.nan), 3)}
+
+
+def main() -> None:
+    with tempfile.TemporaryDirectory() as d:
+        os.environ.setdefault("GAITPLAN_CACHE_DIR", str(Path(d) / "cache"))
+        rows = [transcription("biorbd"), transcription("chain")]
+        new = [first_solve(k, v, Path(d)) for k, v in NEW_PATIENTS.items()]
+    print(json.dumps({
+        "transcriptions": rows,
+        "iteration_ratio": round(rows[1]["s_per_iteration"] / rows[0]["s_per_iteration"], 3),  # type: ignore[operator]
+        "new_patients": new,
+        "max_first_solve_wall_s": max(r["first_solve_wall_s"] for r in new),  # type: ignore[type-var]
+    }))
+
+
+if __name__ == "__main__":
+    main()
