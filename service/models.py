@@ -92,6 +92,10 @@ class Solution(Base):
     objective: Mapped[float] = mapped_column(Float)
     data: Mapped[str] = mapped_column(Text)
     """GaitSolution.to_json()."""
+    topology: Mapped[str | None] = mapped_column(String(64), index=True, nullable=True)
+    """The OCP graph without the patient (GaitOCP.topology_family): other patients' warm starts."""
+    theta: Mapped[list[Any] | None] = mapped_column(JSON, nullable=True)
+    """The patient vector θ it was solved with."""
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=now)
     __table_args__ = (UniqueConstraint("tenant_id", "family", "p_key", name="uq_solutions_point"),)
 

@@ -15,6 +15,7 @@ from sqlalchemy import Engine, create_engine, event, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
+from solver.homotopy.between_patients import theta_distance
 from solver.ocp.solution import GaitSolution, json_safe
 
 from .models import ApiKey, Job, JobSolution, Solution, Tenant, now
@@ -117,7 +118,7 @@ def store_solution(s: Session, tenant: str, sol: GaitSolution) -> int:
     if existing is not None:
         return existing
     row = Solution(tenant_id=tenant, family=sol.family, p=list(sol.p), p_key=key, objective=sol.objective,
-                   data=sol.to_json())
+                   data=sol.to_json(), topology=sol.topology or None, theta=list(sol.theta) or None)
     try:
         with s.begin_nested():
             s.add(row)
@@ -139,6 +140,20 @@ def cached_solutions(s: Session, tenant: str, family: str, near: list[float] | N
         return []
     data = dict(s.execute(select(Solution.id, Solution.data).where(Solution.id.in_(ids))).all())
     return [GaitSolution.from_json(data[i]) for i in ids]
+
+
+def other_patients_solutions(s: Session, tenant: str, topology: str, family: str, theta: list[float],
+                             limit: int = 3) -> list[GaitSolution]:
+    """The tenant's stored solutions of other patients of this topology, nearest in θ first
+    (warm starts across patients, ``between_patients``)."""
+    rows = s.execute(select(Solution.id, Solution.theta).where(
+        Solution.tenant_id == tenant, Solution.topology == topology, Solution.family != family,
+        Solution.theta.is_not(None))).all()
+    rows = sorted(rows, key=lambda r: theta_distance(r.theta, theta))[:limit]
+    if not rows:
+        return []
+    data = dict(s.execute(select(Solution.id, Solution.data).where(Solution.id.in_([r.id for r in rows]))).all())
+    return [GaitSolution.from_json(data[r.id]) for r in rows]
 
 
 def solution_at(s: Session, tenant: str, family: str, p: list[float]) -> GaitSolution | None:

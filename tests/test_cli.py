@@ -100,3 +100,18 @@ def test_switched_walker_bad_input(args, field):
     r = run("switched-walker", *args)
     assert r.returncode == 2
     assert field in r.stderr
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (("solve", EXAMPLE, "--parameters", "knee_left_tau_max", "--p-deg", "50"), "--p-deg: knee_left_tau_max"),
+    (("worst-case", EXAMPLE, "--parameters", "ankle_left_lower", "--nominal", "5", "--box", "0:10"), "choose from"),
+    (("worst-case", EXAMPLE, "--parameters", "knee_left_tau_max", "--nominal", "5000", "--box", "1:10"),
+     "--nominal: p.knee_left_tau_max: must be between 1 and 1000"),
+    (("worst-case", EXAMPLE, "--nominal-deg", "5,5"), "--box: required"),
+    (("worst-case", EXAMPLE, "--nominal", "5,5", "--nominal-deg", "5,5", "--box-deg", "0:10,0:10"), "not both"),
+    (("sweep", EXAMPLE, "--parameters", "thigh_left_mass", "--box", "9:x"), "--box[0]: expected LO:HI"),
+])
+def test_bad_intervention_flags_exit_2_naming_the_flag(args, words):
+    r = run(*args, "--json")
+    assert r.returncode == 2, r.stderr
+    assert words in r.stderr, r.stderr

@@ -119,9 +119,9 @@ def _cold_start(mass: float, length: float, p_pre_deg: float) -> tuple[dict, flo
 
 @pytest.fixture(scope="module")
 def cold_starts(ocp) -> dict[str, tuple[GaitSolution, float]]:
-    """Every variation, two at a time in worker processes: four are new model structures, and
-    each one's compile (80 s of gcc) uses one core. ``ocp`` has compiled the thesis
-    patient's structure, which the crouch variations load."""
+    """Every variation, two at a time in worker processes. All are one topology: ``ocp`` has
+    compiled its solvers, and each variation is only another θ (nothing is compiled here)."""
+    ocp.load_solvers("cold", "cold_monotone")
     with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = {k: pool.submit(_cold_start, *v) for k, v in VARIATIONS.items()}
         return {k: (GaitSolution.from_dict(f.result()[0]), f.result()[1]) for k, f in futures.items()}
@@ -134,3 +134,58 @@ def test_cold_start_converges_for_variations(cold_starts, label):
     assert sol.success, f"{label}: {sol.reason}"
     _assert_physical(sol)
     assert sol.phases[1].x[-1][0] >= x_end - 1e-6
+
+
+def test_every_patient_of_a_topology_shares_the_compiled_nlp(ocp):
+    """A child of another size and an asymmetric patient are other values of θ: the same
+    compiled solvers (family), another solution family; the hips' passive forces would be
+    another topology."""
+    from dataclasses import replace
+
+    from solver.model.anthropometry import Exam, patient_from_exam
+
+    child = GaitOCP(patient_from_exam(Exam(body_mass_kg=18.0, height_m=1.08, knee_lower_deg=(25.0, 5.0))))
+    assert child.family == ocp.family and child.topology_family == ocp.topology_family
+    assert child.solution_family != ocp.solution_family
+    passive_hips = replace(ocp.model, hip_left=replace(ocp.model.hip_left, passive=True, lower=-1.0, upper=1.0))
+    assert GaitOCP(passive_hips, OCPOptions(compile=False)).topology_family != \
+        GaitOCP(ocp.model, OCPOptions(compile=False)).topology_family
+
+
+@pytest.fixture(scope="module")
+def unilateral(ocp):
+    """The held-out case that sank its stance foot 1.3 mm: left knee 20°, right 5°."""
+    model = ocp.model.with_p(rad(20.0, 5.0))
+    uni = GaitOCP(model)
+    from solver.homotopy.patient_gait import solve_preop
+
+    return uni, solve_preop(uni)
+
+
+def test_unilateral_contracture_passes_every_physical_check(unilateral):
+    uni, pre = unilateral
+    assert pre.success, pre.reason
+    _assert_physical(pre)
+    assert pre.checks["min_foot_height_m"] > -5e-4  # the stance foot no longer sinks
+
+
+def test_one_sided_surgery_on_a_unilateral_patient(unilateral):
+    """Correct only the left knee (20° → 5°): the homotopy's every step is physical."""
+    uni, pre = unilateral
+    pred = gait_at(uni, rad(5.0, 5.0), preop=pre)
+    assert pred.status == "success", pred.reason
+    _assert_physical(pred.nominal)
+    assert pred.nominal.objective < pre.objective
+
+
+def test_a_strength_intervention_in_newton_metres(ocp, preop):
+    """p need not be an angle: the left knee's τ_max 100 → 80 N·m by homotopy in its own unit
+    (registry step 10 N·m: two steps), every solution physical."""
+    strength = GaitOCP(ocp.model.with_parameters(("knee_left_tau_max",)))
+    start = strength.solve(strength.model.p(), preop)
+    assert start.success and start.p == [100.0]
+    pred = gait_at(strength, (80.0,), preop=start)
+    assert pred.status == "success", pred.reason
+    assert pred.homotopy is not None and pred.homotopy.solves >= 2
+    assert pred.nominal.p == [80.0]
+    _assert_physical(pred.nominal)

@@ -70,3 +70,25 @@ def test_mot_reader_names_what_is_wrong():
         read_mot("name\nversion=1\n")
     with pytest.raises(ValueError, match="columns"):
         read_mot("x\nendheader\ntime\ta\n0\t1\t2\n")
+
+
+def test_a_report_names_each_parameter_in_words_and_its_unit():
+    """An intervention on strength and a segment length reads in N·m and m, with the registry's
+    words, and the angle-only form keeps its degrees."""
+    from service.reports.content import ReportInput, box_words, intervention_rows, verdict
+    from solver.problems.gait7 import thesis_patient
+
+    model = thesis_patient().with_parameters(("knee_left_tau_max", "thigh_left_length")).to_dict()
+    spec = {"parameters": ["knee_left_tau_max", "thigh_left_length"], "p_nominal": [80.0, 0.42],
+            "box": [[70.0, 90.0], [0.40, 0.44]], "assessment": "objective"}
+    r = ReportInput(job_id="j", type="worst_case", state="succeeded", patient_id="p", model=model,
+                    intervention=spec, result={"verdict": "recommended", "phi_worst": 0.4, "phi_preop": 0.5,
+                                               "p_worst_deg": [70.0, 0.44]},
+                    error=None, finished_at=None, outcomes={}, solutions=[])
+    rows = intervention_rows(r)
+    assert rows[0]["words"] == "left knee strength (maximal torque)" and rows[0]["plan"] == "80 N·m"
+    assert rows[1]["lo"] == "0.4 m" and "length of the left thigh" in rows[1]["words"]
+    assert box_words(spec) == "±(10 N·m, 0.02 m) around the plan"
+    assert "at 70 N·m, 0.44 m" in verdict(r)
+    angles = {"p_nominal_deg": [5.0, 5.0], "box_deg": [[0.0, 10.0], [0.0, 10.0]]}
+    assert box_words({**angles, "parameters": ["knee_left_lower", "knee_right_lower"]}) == "±5° around the plan"

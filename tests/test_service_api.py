@@ -164,6 +164,40 @@ def test_interventions_and_jobs(service):
     assert client.delete(f"/patients/job-1/interventions/{iid}", headers=h(k)).status_code == 204
 
 
+def test_an_intervention_on_any_registry_parameter_in_its_units(service):
+    """Strength and segment length in N·m and m, stored with their units; the solver's values
+    are SI; a job on it is queued. Unknown names and values outside the registry's range are
+    422s naming the field, and nothing is stored."""
+    from solver.model.intervention import Intervention
+
+    client, keys, _ = service
+    k = keys["clinic-a"]
+    make_patient(client, k, "iv-units")
+    body = {"parameters": ["knee_left_tau_max", "thigh_left_length"], "p_nominal": [80.0, 0.42],
+            "box": [[60.0, 100.0], [0.40, 0.44]]}
+    r = client.post("/patients/iv-units/interventions", json=body, headers=h(k))
+    assert r.status_code == 201, r.text
+    out = r.json()
+    assert out["units"] == ["N·m", "m"] and out["p_nominal"] == [80.0, 0.42] and out["box_deg"] is None
+    assert Intervention.from_spec(out).box_internal().upper == (100.0, 0.44)
+    job = client.post("/jobs", json={"type": "worst_case", "patient_id": "iv-units", "intervention_id": out["id"]},
+                      headers=h(k))
+    assert job.status_code == 202, job.text
+    bad = [
+        ({**body, "parameters": ["knee_left_strength", "thigh_left_length"]}, ("parameters",), "choose from"),
+        ({**body, "p_nominal": [5000.0, 0.42], "box": [[60.0, 6000.0], [0.40, 0.44]]}, ("box",), "1000"),
+        ({**body, "box_deg": body["box"], "p_nominal_deg": body["p_nominal"], "box": None, "p_nominal": None},
+         ("box_deg",), "not an angle"),
+        ({**body, "box": [[60.0, 100.0]]}, ("box",), "expected 2 intervals"),
+    ]
+    for b, loc, words in bad:
+        r = client.post("/patients/iv-units/interventions", json=b, headers=h(k))
+        assert r.status_code == 422, (b, r.text)
+        detail = r.json()["detail"][0]
+        assert tuple(detail["loc"][1:1 + len(loc)]) == loc and words in detail["msg"], detail
+    assert len(client.get("/patients/iv-units/interventions", headers=h(k)).json()) == 1
+
+
 def test_idempotency_key(service):
     client, keys, queued = service
     k = keys["clinic-a"]

@@ -105,6 +105,21 @@ def test_preop_job_runs_on_the_worker(live):
     assert lines[0].startswith("time_s,phase,stance,x_p") and len(lines) == 1 + 22
 
 
+def test_a_new_patient_starts_from_the_clinics_most_similar_patient(live):
+    """After ``w-preop`` (the thesis patient), a smaller, asymmetric patient's g(p_pre) is
+    reached by homotopy in θ from it, says so, compiles nothing and passes every check."""
+    from solver.problems.gait7 import thesis_patient
+
+    client, _, _ = live
+    small = thesis_patient().scaled(mass=0.9, length=0.95).with_values({"knee_right_lower": np.radians(15.0)})
+    setup_patient(client, "w-similar", model=small.to_dict())
+    job, _ = wait(client, client.post("/jobs", json={"type": "preop", "patient_id": "w-similar"}).json()["id"])
+    assert job["state"] == "succeeded", job
+    res = client.get(f"/jobs/{job['id']}/result").json()
+    assert res["preop_start"].startswith("patient homotopy"), res["preop_start"]
+    assert res["checks"]["all_passed"] and res["p_deg"] == pytest.approx([20.0, 15.0])
+
+
 def test_a_switched_gait_job_runs_on_the_worker_with_progress(live):
     client, _, _ = live
     setup_patient(client, "w-switched")

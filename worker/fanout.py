@@ -13,7 +13,7 @@ backend is needed: the database is the join.
 
 from __future__ import annotations
 
-import math
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -27,6 +27,7 @@ from solver.bilevel.solved_points import SolvedPoints
 from solver.bilevel.sweep import SweepPoint, sweep
 from solver.bilevel.worst_case import analyse, usable
 from solver.model.intervention import Intervention
+from solver.model.parameters import to_units
 from solver.model.patient import PatientModel
 from solver.ocp.solution import json_safe
 
@@ -88,14 +89,14 @@ def run_part(job_id: str, k: int, settings: Settings | None = None) -> None:
             res = sweep(points, assessment_for(model, spec.get("assessment", "objective")), box,
                         opts.get("points_per_axis", 5), cancelled=ctx.is_cancelled, part=(k, parts),
                         claim=lambda i: claim(url, job_id, i, k),
-                        on_point=lambda q: answer(url, job_id, q),
+                        on_point=lambda q: answer(url, job_id, q, model.parameters),
                         progress=lambda e: ctx.progress({**e, "message": f"part {k + 1}/{parts}: {e['message']}"}))
         finally:
             ocp.on_solution = None
         for sol in res.solutions:  # cache hits too: the job lists every grid point's solution
             ctx.keep(sol, "solve")
         state = {"success": "succeeded", "cancelled": "cancelled"}.get(res.status, "failed")
-        result = res.summary(_degrees)
+        result = res.summary(_units(model.parameters))
     except _Done:
         pass
     except JobCancelled:
@@ -112,8 +113,9 @@ class _Done(Exception):
     pass
 
 
-def _degrees(p: list[float]) -> list[float]:
-    return [math.degrees(v) for v in p]
+def _units(names: tuple[str, ...]) -> Callable[[list[float]], list[float]]:
+    """p (solver units) in its parameters' units, degrees for angles, for the stored result."""
+    return functools.partial(to_units, names)
 
 
 def claim(url: str, job_id: str, point: int, part: int) -> bool:
@@ -129,10 +131,10 @@ def claim(url: str, job_id: str, point: int, part: int) -> bool:
         return row is not None and row.part == part
 
 
-def answer(url: str, job_id: str, q: SweepPoint) -> None:
+def answer(url: str, job_id: str, q: SweepPoint, names: tuple[str, ...]) -> None:
     with session_scope(url) as s:
         s.execute(update(GridPoint).where(GridPoint.job_id == job_id, GridPoint.point == q.index).values(
-            state="done", result=json_safe(q.summary(_degrees))))
+            state="done", result=json_safe(q.summary(_units(names)))))
 
 
 def _start_part(job: Job, ctx: Any, ocp: Any, model: PatientModel, spec: dict[str, Any], given: dict[str, Any],

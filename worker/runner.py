@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import time
 import traceback
 from typing import Any
@@ -18,13 +17,23 @@ from celery.exceptions import SoftTimeLimitExceeded
 
 from service.models import Job, now
 from service.settings import Settings, get_settings
-from service.storage import cached_solutions, link, session_scope, set_state, solution_at, store_solution
+from service.storage import (
+    cached_solutions,
+    link,
+    other_patients_solutions,
+    session_scope,
+    set_state,
+    solution_at,
+    store_solution,
+)
 from solver.bilevel.box import Box
 from solver.bilevel.classical import classical
 from solver.bilevel.training import start_points
 from solver.bilevel.worst_case import analyse, at, gait_sweep, reach_nominal, usable
+from solver.homotopy.between_patients import nearest_patient
 from solver.homotopy.patient_gait import solve_preop
 from solver.model.intervention import Intervention
+from solver.model.parameters import to_units
 from solver.model.patient import PatientModel
 from solver.ocp.gait_ocp import GaitOCP, OCPOptions
 from solver.ocp.solution import GaitSolution, json_safe
@@ -146,18 +155,24 @@ def _run(job: Job, ctx: JobContext) -> dict[str, Any]:
         known = cached_solutions(s, ctx.tenant, ocp.solution_family, near=focus(req, model))
         pre = solution_at(s, ctx.tenant, ocp.solution_family, list(model.p()))
         known += [pre] if pre is not None else []
+        # A patient nobody has solved: start from the most similar patient of this clinic.
+        others = [] if known else other_patients_solutions(s, ctx.tenant, ocp.topology_family, ocp.solution_family,
+                                                           list(ocp.model.theta()))
     stored = usable(ocp, known)
     hits = {"n": 0}
     ocp.on_solution = ctx.keep
     t0 = time.perf_counter()
     try:
         preop = at(stored, model.p())
+        start = "stored solution"
         if preop is not None:
             hits["n"] += 1
         else:
-            preop = solve_preop(ocp, progress=ctx.progress)
+            preop = solve_preop(ocp, progress=ctx.progress, neighbour=nearest_patient(ocp, others))
+            start = preop.start
         ctx.keep(preop, "preop")
         out = _dispatch(job.type, req, ocp, preop, stored, ctx, hits)
+        out["preop_start"] = start
     finally:
         ocp.on_solution = None
     out["cache_hits"] = out.get("cache_hits", 0) + hits["n"]
@@ -231,7 +246,7 @@ def _dispatch(kind: str, req: dict[str, Any], ocp: GaitOCP, preop: GaitSolution,
             raise JobCancelled
         for sol in sw.solutions:  # cache hits too: the job lists every grid point's solution
             ctx.keep(sol, "solve")
-        out = sw.summary(lambda p: [math.degrees(v) for v in p])
+        out = sw.summary(lambda p: to_units(ocp.model.parameters, p))
         out["cache_hits"] = sum(1 for q in sw.points if q.route == "memory")
         return out
     raise ValueError(f"type: unknown job type {kind!r}")

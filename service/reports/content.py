@@ -13,7 +13,9 @@ from typing import Any
 import numpy as np
 
 from solver.bilevel.assessment import ASSESSMENT_NAMES, assessment_for
+from solver.model.intervention import Intervention
 from solver.model.kinematics import resample_cycle
+from solver.model.parameters import BY_NAME, REGISTRY
 from solver.model.patient import PatientModel
 from solver.ocp.solution import GaitSolution
 
@@ -22,12 +24,18 @@ from .svg import PALETTE, Marker, Series, Walker, line_chart, phi_map, stick_ani
 OUTCOME_LABELS = {"preop": "today (pre-operative)", "nominal": "as planned (nominal)",
                   "worst": "worst case", "best": "best treatment"}
 OUTCOME_ORDER = ("preop", "nominal", "best", "worst")
-PARAMETER_WORDS = {
-    "knee_left_lower": "left knee, lower bound", "knee_right_lower": "right knee, lower bound",
-    "knee_left_upper": "left knee, upper bound", "knee_right_upper": "right knee, upper bound",
-    "hip_left_lower": "left hip, lower bound", "hip_right_lower": "right hip, lower bound",
-    "hip_left_upper": "left hip, upper bound", "hip_right_upper": "right hip, upper bound",
-}
+PARAMETER_WORDS = {p.name: p.words for p in REGISTRY}
+"""What the report calls each patient parameter: the registry's words."""
+
+
+def unit_symbol(name: str) -> str:
+    par = BY_NAME.get(name)
+    return "°" if par is None or par.angle else f" {par.unit}"
+
+
+def intervention_of(r: ReportInput) -> Intervention | None:
+    spec = r.intervention
+    return Intervention.from_spec(spec, r.model.get("parameters", [])) if spec else None
 
 
 @dataclass
@@ -48,8 +56,12 @@ class ReportInput:
     solutions: list[dict[str, Any]] = field(default_factory=list)
 
 
-def deg(p: Any) -> str:
-    return ", ".join(f"{round(v, 2) + 0.0:g}°" for v in p) if p is not None else "—"
+def deg(p: Any, names: list[str] | tuple[str, ...] | None = None) -> str:
+    """p in its parameters' units (``names``; degrees when not given)."""
+    if p is None:
+        return "—"
+    units = [unit_symbol(n) for n in names] if names else ["°"] * len(p)
+    return ", ".join(f"{round(v, 2) + 0.0:g}{u}" for v, u in zip(p, units, strict=False))
 
 
 def num(v: Any, digits: int = 3) -> str:
@@ -57,17 +69,30 @@ def num(v: Any, digits: int = 3) -> str:
 
 
 def box_words(spec: dict[str, Any]) -> str:
-    """'±5° around the plan' when Ω_p is symmetric about p_nom, else the intervals."""
-    box, nom = spec.get("box_deg") or [], spec.get("p_nominal_deg")
-    half = {round((hi - lo) / 2, 6) for lo, hi in box}
-    if nom and len(half) == 1 and all(abs((lo + hi) / 2 - n) < 1e-9 for (lo, hi), n in zip(box, nom, strict=True)):
-        return f"±{half.pop():g}° around the plan"
-    return "the range " + " × ".join(f"[{lo:g}°, {hi:g}°]" for lo, hi in box)
+    """'±5° around the plan' when Ω_p is symmetric about p_nom, else the intervals, in units."""
+    iv = Intervention.from_spec(spec)
+    units = [unit_symbol(n) for n in iv.parameters]
+    halves = [round((hi - lo) / 2, 6) for lo, hi in iv.box]
+    if all(abs((lo + hi) / 2 - n) < 1e-9 for (lo, hi), n in zip(iv.box, iv.p_nominal, strict=True)):
+        if len(set(zip(halves, units, strict=True))) == 1:
+            return f"±{halves[0]:g}{units[0]} around the plan"
+        return "±(" + ", ".join(f"{h:g}{u}" for h, u in zip(halves, units, strict=True)) + ") around the plan"
+    return "the range " + " × ".join(f"[{lo:g}{u}, {hi:g}{u}]" for (lo, hi), u in zip(iv.box, units, strict=True))
+
+
+def intervention_rows(r: ReportInput) -> list[dict[str, str]]:
+    """Each parameter the operation changes, in words: the plan and where it may land."""
+    iv = intervention_of(r)
+    if iv is None:
+        return []
+    return [{"words": PARAMETER_WORDS.get(n, n), "plan": deg([v], [n]), "lo": deg([lo], [n]), "hi": deg([hi], [n])}
+            for n, v, (lo, hi) in zip(iv.parameters, iv.p_nominal, iv.box, strict=True)]
 
 
 def verdict(r: ReportInput) -> str:
     """The one sentence that comes first, with its numbers."""
     res, spec = r.result or {}, r.intervention or {}
+    names = r.model.get("parameters")
     if r.state == "failed":
         return f"The analysis failed: {r.error or 'no reason recorded'}."
     if r.state != "succeeded":
@@ -76,7 +101,7 @@ def verdict(r: ReportInput) -> str:
     phi = "φ" if what == "objective" else what.replace("_", " ")
     if r.type == "worst_case":
         v, pre = res.get("phi_worst"), res.get("phi_preop")
-        where = f"within {box_words(spec)} (at {deg(res.get('p_worst_deg'))}, {phi} = {num(v)})"
+        where = f"within {box_words(spec)} (at {deg(res.get('p_worst_deg'), names)}, {phi} = {num(v)})"
         if res.get("verdict") == "recommended":
             return (f"Recommended despite uncertainty: the worst outcome {where} is still better than today's "
                     f"gait ({phi} = {num(pre)}).")
@@ -84,19 +109,19 @@ def verdict(r: ReportInput) -> str:
             return f"Not recommended: the worst outcome {where} is not better than today's gait ({phi} = {num(pre)})."
         return f"Undetermined: the worst outcome {where} could not be compared with today's gait."
     if r.type == "best_treatment":
-        return (f"The best intervention within {box_words(spec)} is {deg(res.get('p_best_deg'))}: "
+        return (f"The best intervention within {box_words(spec)} is {deg(res.get('p_best_deg'), names)}: "
                 f"{phi} = {num(res.get('phi_best'))}, against today's {num(res.get('phi_preop'))}.")
     if r.type == "predict":
         nom, pre = r.outcomes.get("nominal"), r.outcomes.get("preop")
         if nom is not None and pre is not None:
             change = (nom.objective - pre.objective) / pre.objective * 100
-            return (f"As planned ({deg(spec.get('p_nominal_deg'))}), the predicted gait has φ = {num(nom.objective)} "
+            return (f"As planned ({deg(nom.p_deg, names)}), the predicted gait has φ = {num(nom.objective)} "
                     f"against today's {num(pre.objective)}: {'better' if change < 0 else 'worse'} by "
                     f"{abs(change):.0f} %.")
     if r.type == "preop":
         pre = r.outcomes.get("preop")
         if pre is not None:
-            return (f"Today's gait (pre-operative bounds {deg(pre.p_deg)}): φ = {num(pre.objective)}, "
+            return (f"Today's gait (pre-operative {deg(pre.p_deg, names)}): φ = {num(pre.objective)}, "
                     f"one gait cycle takes {pre.T2:.2f} s.")
     if r.type == "sweep":
         pts = [q for q in res.get("points", []) if q.get("status") == "success"]
@@ -104,7 +129,7 @@ def verdict(r: ReportInput) -> str:
             lo, hi = min(pts, key=lambda q: q["value"]), max(pts, key=lambda q: q["value"])
             failed = len(res.get("points", [])) - len(pts)
             return (f"Over {len(pts)} operations within {box_words(spec)}, {phi} ranges from {num(lo['value'])} "
-                    f"(at {deg(lo['p'])}) to {num(hi['value'])} (at {deg(hi['p'])}); today's gait: "
+                    f"(at {deg(lo['p'], names)}) to {num(hi['value'])} (at {deg(hi['p'], names)}); today's gait: "
                     f"{num(res.get('phi_preop'))}" + (f"; {failed} points could not be solved." if failed else "."))
     if r.type == "classical":
         if res.get("feasible") is False:
@@ -125,8 +150,8 @@ def table_rows(r: ReportInput) -> list[dict[str, Any]]:
         s = r.outcomes.get(role)
         if s is None:
             continue
-        row = {"role": role, "label": OUTCOME_LABELS[role], "p": deg(s.p_deg), "T1": s.T1, "T2_minus_T1": s.T2 - s.T1,
-               "T2": s.T2}
+        row = {"role": role, "label": OUTCOME_LABELS[role], "p": deg(s.p_deg, s.parameters), "T1": s.T1,
+               "T2_minus_T1": s.T2 - s.T1, "T2": s.T2}
         row |= {a: assessment_for(model, a).value(s) for a in ASSESSMENT_NAMES}
         rows.append(row)
     return rows
@@ -187,10 +212,10 @@ def animation(r: ReportInput) -> str | None:
 
 
 def _map_markers(r: ReportInput, p_result: Any, result_label: str) -> list[Marker]:
-    spec = r.intervention or {}
+    iv = intervention_of(r)
     ms = []
-    if spec.get("p_nominal_deg"):
-        ms.append(Marker("p_nom (the plan)", spec["p_nominal_deg"], "circle", "#ffffff"))
+    if iv is not None:
+        ms.append(Marker("p_nom (the plan)", list(iv.p_nominal), "circle", "#ffffff"))
     if p_result is not None:
         ms.append(Marker(result_label, p_result, "cross", "#d62728"))
     return ms
@@ -198,12 +223,11 @@ def _map_markers(r: ReportInput, p_result: Any, result_label: str) -> list[Marke
 
 def phi_map_svg(r: ReportInput) -> str | None:
     """Fig. 7.13: φ(g(p)) over Ω_p — the sweep's grid, or the points the BOBYQA search solved."""
-    res, spec = r.result or {}, r.intervention or {}
-    box = spec.get("box_deg")
-    if not box or len(box) != 2 or r.state != "succeeded":
+    res, spec, iv = r.result or {}, r.intervention or {}, intervention_of(r)
+    if iv is None or len(iv.box) != 2 or r.state != "succeeded":
         return None
-    names = (r.model.get("parameters") or ["p1", "p2"])[:2]
-    axes = tuple(f"{PARAMETER_WORDS.get(n, n)} (deg)" for n in names)
+    box = [list(b) for b in iv.box]
+    axes = tuple(f"{PARAMETER_WORDS.get(n, n)} ({unit_symbol(n).strip()})" for n in iv.parameters)
     what = spec.get("assessment", "objective")
     if r.type == "sweep":
         pts = res.get("points", [])

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import math
-
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from solver.model.intervention import Intervention
+from solver.model.parameters import to_units
 from solver.ocp.solution import GaitSolution
 
 from ..models import Job, JobSolution, Solution
@@ -19,25 +19,32 @@ def job_solution_rows(s: Session, job_id: str) -> list[tuple[str, Solution]]:
         .where(JobSolution.job_id == job_id).order_by(Solution.id)).all()]
 
 
-def _near(p_rad: list[float], p_deg: list[float] | None) -> bool:
-    return p_deg is not None and all(abs(math.degrees(a) - b) < 1e-6 for a, b in zip(p_rad, p_deg, strict=True))
+def _near(sol: Solution, names: list[str], p_units: list[float] | None) -> bool:
+    """Whether the stored solution is at p given in the parameters' units (as results give it)."""
+    return p_units is not None and all(abs(a - b) < 1e-5 for a, b in
+                                       zip(to_units(names, sol.p), p_units, strict=True))
+
+
+def _nominal(job: Job) -> list[float] | None:
+    spec = job.request.get("intervention")
+    return list(Intervention.from_spec(spec).p_nominal) if spec else None
 
 
 def _sweep_outcomes(job: Job, rows: list[tuple[str, Solution]], outcomes: dict[str, GaitSolution]) -> None:
     """A sweep's plan and worst point are grid points: their solutions are among the job's solves."""
-    want = {"worst": ((job.result or {}).get("worst") or {}).get("p"),
-            "nominal": (job.request.get("intervention") or {}).get("p_nominal_deg")}
-    for role, p_deg in want.items():
-        hit = next((sol for _, sol in rows if _near(sol.p, p_deg)), None)
+    names = job.request["model"].get("parameters", [])
+    want = {"worst": ((job.result or {}).get("worst") or {}).get("p"), "nominal": _nominal(job)}
+    for role, p in want.items():
+        hit = next((sol for _, sol in rows if _near(sol, names, p)), None)
         if role not in outcomes and hit is not None:
             outcomes[role] = GaitSolution.from_json(hit.data)
 
 
 def report_input(s: Session, job: Job) -> ReportInput:
     rows = job_solution_rows(s, job.id)
-    p_nom = (job.request.get("intervention") or {}).get("p_nominal_deg")
+    p_nom, names = _nominal(job), job.request["model"].get("parameters", [])
     outcomes = {role: GaitSolution.from_json(sol.data) for role, sol in rows
-                if role in OUTCOME_LABELS and (role != "nominal" or _near(sol.p, p_nom))}
+                if role in OUTCOME_LABELS and (role != "nominal" or _near(sol, names, p_nom))}
     if job.type == "sweep" and job.state == "succeeded":
         _sweep_outcomes(job, rows, outcomes)
     return ReportInput(
@@ -45,5 +52,5 @@ def report_input(s: Session, job: Job) -> ReportInput:
         intervention=job.request.get("intervention"), result=job.result if job.state == "succeeded" else job.progress,
         error=job.error, finished_at=job.finished_at.strftime("%Y-%m-%d %H:%M") if job.finished_at else None,
         outcomes=outcomes,
-        solutions=[{"id": sol.id, "role": role, "p_deg": [math.degrees(v) for v in sol.p]} for role, sol in rows],
+        solutions=[{"id": sol.id, "role": role, "p_deg": to_units(names, sol.p)} for role, sol in rows],
     )

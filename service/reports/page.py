@@ -8,16 +8,19 @@ from pathlib import Path
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 from markupsafe import Markup
 
+from solver.model.parameters import BOUND_NAMES
+
 from .content import (
-    PARAMETER_WORDS,
     ReportInput,
     animation,
     assessment_columns,
     deg,
+    intervention_rows,
     num,
     phi_map_svg,
     table_rows,
     trajectory_charts,
+    unit_symbol,
     verdict,
 )
 from .switched import mode_table, switched_charts, switched_verdict
@@ -41,6 +44,8 @@ def render_report(r: ReportInput) -> str:
         switched=sw, phases=mode_table(r.result or {}) if sw else [],
         rows=table_rows(r) if done and not switched else [], columns=assessment_columns(r.model),
         charts=charts, animation=Markup(anim) if anim else None, phi_map=Markup(phimap) if phimap else None,
-        parameter_words=PARAMETER_WORDS, generated=dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        intervention_rows=intervention_rows(r), bound_names=BOUND_NAMES,
+        p_units=", ".join(unit_symbol(n).strip() for n in r.model.get("parameters", [])),
+        generated=dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         refresh=r.state in ("queued", "running"),
     )

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import datetime as dt
-import math
 import uuid
 from typing import Annotated, Any
 
@@ -12,6 +11,7 @@ from fastapi.responses import JSONResponse
 from sqlalchemy import func, select
 
 from solver.bilevel.training import n_starts
+from solver.model.parameters import to_units
 
 from ..auth import DB, Tenant
 from ..models import Job, JobSolution, Solution, now
@@ -157,11 +157,11 @@ def job_result(job_id: Uuid, tenant: Tenant, s: DB) -> dict[str, Any]:
 
 @router.get("/jobs/{job_id}/solutions")
 def job_solutions(job_id: Uuid, tenant: Tenant, s: DB) -> list[dict[str, Any]]:
-    get_job(s, tenant, job_id)
+    names = (get_job(s, tenant, job_id).request.get("model") or {}).get("parameters", [])
     rows = s.execute(select(JobSolution.role, Solution.id, Solution.p, Solution.objective)
                      .join(Solution, Solution.id == JobSolution.solution_id)
                      .where(JobSolution.job_id == job_id).order_by(Solution.id)).all()
-    return [{"role": r.role, "id": r.id, "p_deg": [math.degrees(v) for v in r.p], "objective": r.objective,
+    return [{"role": r.role, "id": r.id, "p_deg": to_units(names, r.p), "objective": r.objective,
              "links": {"self": f"/solutions/{r.id}", "json": f"/solutions/{r.id}", "csv": f"/solutions/{r.id}.csv",
                        "mot": f"/solutions/{r.id}/export.mot", "biomod": f"/solutions/{r.id}/model.bioMod"}}
             for r in rows]

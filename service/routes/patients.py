@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import uuid
 from typing import Annotated
 
@@ -11,6 +10,7 @@ from sqlalchemy import select
 
 from solver.bilevel.worst_case import validate_analysis
 from solver.model.intervention import Intervention as SolverIntervention
+from solver.model.parameters import to_units
 
 from ..auth import DB, Tenant
 from ..models import Intervention, Job, Patient
@@ -23,7 +23,7 @@ router = APIRouter(tags=["patients"])
 
 def _out(p: Patient) -> PatientOut:
     m = patient_model(p.model)
-    return PatientOut(id=p.id, model=p.model, p_preop_deg=[math.degrees(v) for v in m.p()],
+    return PatientOut(id=p.id, model=p.model, p_preop_deg=to_units(m.parameters, m.p()),
                       parameters=list(m.parameters), created_at=p.created_at, updated_at=p.updated_at)
 
 
@@ -115,11 +115,10 @@ def check_intervention(model_data: dict, body: dict) -> dict:
     except ValueError as e:
         unprocessable((names["box"],), f"{names['box']}: {e}")
     try:
-        validate_analysis(m, box, "worst_case", iv.nominal_internal(), iv.assessment)
+        validate_analysis(m, box, "worst_case", iv.nominal_internal(), iv.assessment, names["box"], names["nominal"])
     except ValueError as e:
-        field = str(e).split(":", 1)[0]
-        where = {"nominal_deg": names["nominal"], "box_deg": names["box"], "assessment": "assessment"}.get(field)
-        unprocessable((where,) if where else ("parameters",), e)
+        field = str(e).split(":", 1)[0].split(".")[0]
+        unprocessable((field,) if field in (*names.values(), "assessment") else ("parameters",), e)
     return iv.to_spec()
 
 

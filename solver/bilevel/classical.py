@@ -7,18 +7,18 @@ g(p) at the Training Approach's worst vertex; its feasible set may be empty (Fig
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
 import numpy as np
 
 from ..homotopy.continuation import Progress
+from ..model.parameters import to_units
 from ..ocp.classical_gait_ocp import ClassicalGaitOCP
 from ..ocp.gait_ocp import GaitOCP
 from ..ocp.solution import GaitSolution
 from .box import Box
-from .worst_case import GaitAnalysis, analyse, box_deg
+from .worst_case import GaitAnalysis, analyse, box_units
 
 
 def scenarios_for(box: Box, samples: int = 0, seed: int = 0) -> list[tuple[float, ...]]:
@@ -51,7 +51,8 @@ def classical(
     if training is None:
         training = analyse(ocp, box, "worst_case", nominal, preop=preop, progress=progress)
     out: dict[str, Any] = {
-        "analysis": "classical", "box_deg": box_deg(box), "p_nominal_deg": [math.degrees(v) for v in nominal],
+        "analysis": "classical", "parameters": list(ocp.model.parameters),
+        "box_deg": box_units(ocp.model.parameters, box), "p_nominal_deg": to_units(ocp.model.parameters, nominal),
         "training": {k: v for k, v in training.summary().items()
                      if k in ("status", "reason", "p_worst_deg", "phi_worst", "phi_preop", "phi_nominal",
                               "lower_level_solves", "homotopy_solves", "verdict")},

@@ -8,6 +8,7 @@ minimising over the admissible interventions I_p.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -15,6 +16,7 @@ from typing import Any
 
 from ..homotopy.continuation import Progress
 from ..homotopy.patient_gait import Prediction, gait_at, solve_preop
+from ..model.parameters import BY_NAME, describe, to_units
 from ..model.patient import PatientModel, check_p
 from ..ocp.gait_ocp import GaitOCP
 from ..ocp.solution import GaitSolution
@@ -37,38 +39,43 @@ def check_box(model: PatientModel, box: Box, field_name: str = "box_deg") -> Non
 
 
 def validate_analysis(
-    model: PatientModel, box: Box, kind: str, nominal: tuple[float, ...] | None, assessment: str
+    model: PatientModel, box: Box, kind: str, nominal: tuple[float, ...] | None, assessment: str,
+    box_field: str = "box_deg", nominal_field: str = "nominal_deg",
 ) -> tuple[Assessment, tuple[float, ...]]:
-    """ValueError naming the field for a bad kind, box, p_nom or assessment; else (φ, start)."""
+    """ValueError naming the field (``box_field``, ``nominal_field``, ``assessment``) for a bad
+    kind, box, p_nom or assessment; else (φ, start)."""
     if kind not in ("worst_case", "best_treatment"):
         raise ValueError(f"kind: expected 'worst_case' or 'best_treatment', got {kind!r}")
     a = assessment_for(model, assessment)
-    check_box(model, box)
+    check_box(model, box, box_field)
+    corners = f"[{describe(model.parameters, box.lower)}] to [{describe(model.parameters, box.upper)}]"
     if kind == "worst_case":
         if nominal is None:
-            raise ValueError("nominal_deg: the worst case needs the planned p_nom")
-        check_p(model, nominal, "nominal_deg")
+            raise ValueError(f"{nominal_field}: the worst case needs the planned p_nom")
+        check_p(model, nominal, nominal_field)
         if not box.contains(nominal):
-            raise ValueError(f"nominal_deg: p_nom = {_deg(nominal)}° lies outside the box {box_deg(box)}")
+            raise ValueError(f"{nominal_field}: p_nom = {describe(model.parameters, nominal)} lies outside the box "
+                             f"{corners}")
         return a, tuple(nominal)
     start = box.centre() if nominal is None else tuple(nominal)
     if not box.contains(start):
-        raise ValueError(f"nominal_deg: the start {_deg(start)}° lies outside the box {box_deg(box)}")
+        raise ValueError(f"{nominal_field}: the start {describe(model.parameters, start)} lies outside the box "
+                         f"{corners}")
     return a, start
 
 
-def _deg(p: list[float] | tuple[float, ...]) -> list[float]:
-    return [round(math.degrees(v), 6) for v in p]
 
 
 @dataclass
 class GaitAnalysis:
-    """Answer of a worst-case or best-treatment analysis (angles in degrees)."""
+    """Answer of a worst-case or best-treatment analysis; every ``*_deg`` value is in its
+    parameter's unit (degrees for angles; ``parameters`` names them)."""
 
     kind: str
     status: str
     reason: str
     assessment: dict[str, Any]
+    parameters: list[str]
     box_deg: list[list[float]]
     p_preop_deg: list[float]
     p_nominal_deg: list[float] | None
@@ -90,12 +97,14 @@ class GaitAnalysis:
     def summary(self) -> dict[str, Any]:
         key = "worst" if self.kind == "worst_case" else "best"
         s = self.search.summary() if self.search else {}
-        evaluations = [{**e, "p_deg": _deg(e.pop("p"))} for e in s.get("evaluations", [])]
-        starts = [{**r, "start_deg": _deg(r.pop("start")), "p_best_deg": _deg(r.pop("p_best"))}
+        u = functools.partial(to_units, self.parameters)
+        evaluations = [{**e, "p_deg": u(e.pop("p"))} for e in s.get("evaluations", [])]
+        starts = [{**r, "start_deg": u(r.pop("start")), "p_best_deg": u(r.pop("p_best"))}
                   for r in s.get("starts", [])]
         return {
             "analysis": self.kind, "status": self.status, "reason": self.reason,
-            "assessment": self.assessment, "box_deg": self.box_deg,
+            "assessment": self.assessment, "parameters": self.parameters,
+            "units": [BY_NAME[n].unit for n in self.parameters], "box_deg": self.box_deg,
             "p_preop_deg": self.p_preop_deg, "p_nominal_deg": self.p_nominal_deg,
             f"p_{key}_deg": self.p_result_deg, f"phi_{key}": self.phi_result,
             "phi_preop": self.phi_preop, "phi_nominal": self.phi_nominal,
@@ -141,11 +150,14 @@ def analyse(
     t0 = time.perf_counter()
     a, nominal = validate_analysis(ocp.model, box, kind, nominal, assessment)
     p_pre = ocp.model.p()
+    names = ocp.model.parameters
+    u = functools.partial(to_units, names)
 
     def failed(reason: str, **kw: Any) -> GaitAnalysis:
         return GaitAnalysis(
-            kind=kind, status="failed", reason=reason, assessment=a.describe(), box_deg=box_deg(box),
-            p_preop_deg=_deg(p_pre), p_nominal_deg=_deg(nominal), p_result_deg=None, phi_result=math.nan,
+            kind=kind, status="failed", reason=reason, assessment=a.describe(), parameters=list(names),
+            box_deg=box_units(names, box), p_preop_deg=u(p_pre), p_nominal_deg=u(nominal), p_result_deg=None,
+            phi_result=math.nan,
             phi_preop=kw.get("phi_preop", math.nan), phi_nominal=kw.get("phi_nominal", math.nan),
             verdict="undetermined", margin=math.nan, search=kw.get("search"),
             homotopy_solves=kw.get("homotopy_solves", 0), wall_s=time.perf_counter() - t0,
@@ -180,8 +192,8 @@ def analyse(
         verdict, margin = "best treatment", (
             (phi_preop - res.value_best) if a.higher_is_worse else (res.value_best - phi_preop))
     return GaitAnalysis(
-        kind=kind, status="success", reason="", assessment=a.describe(), box_deg=box_deg(box),
-        p_preop_deg=_deg(p_pre), p_nominal_deg=_deg(nominal), p_result_deg=_deg(res.p_best),
+        kind=kind, status="success", reason="", assessment=a.describe(), parameters=list(names),
+        box_deg=box_units(names, box), p_preop_deg=u(p_pre), p_nominal_deg=u(nominal), p_result_deg=u(res.p_best),
         phi_result=res.value_best, phi_preop=phi_preop, phi_nominal=phi_nom, verdict=verdict, margin=margin,
         search=res, homotopy_solves=h_solves, wall_s=time.perf_counter() - t0,
         preop=preop, nominal=pred.nominal, result=res.best_solution, solutions=sols,
@@ -243,6 +255,6 @@ def reach_nominal(ocp: GaitOCP, p: tuple[float, ...], preop: GaitSolution, store
     return gait_at(ocp, p, preop=preop, progress=progress)
 
 
-def box_deg(box: Box) -> list[list[float]]:
-    return [[round(math.degrees(lo), 6), round(math.degrees(hi), 6)]
-            for lo, hi in zip(box.lower, box.upper, strict=True)]
+def box_units(names: tuple[str, ...] | list[str], box: Box) -> list[list[float]]:
+    """Ω_p as [lo, hi] per parameter in its unit (degrees for angles)."""
+    return [list(v) for v in zip(to_units(names, box.lower), to_units(names, box.upper), strict=True)]

@@ -98,7 +98,8 @@ def homotopy(
             sol = ocp.solve(tuple(p), current)
             result.steps.append(
                 HomotopyStep(
-                    p_deg=[math.degrees(v) for v in p], status=sol.status, reason=sol.reason,
+                    p_deg=list(getattr(sol, "p_deg", [math.degrees(v) for v in p])), status=sol.status,
+                    reason=sol.reason,
                     objective=sol.objective, iterations=sol.iterations, wall_s=sol.wall_s,
                     halvings=halvings,
                 )
@@ -108,7 +109,7 @@ def homotopy(
             if halvings >= max_halvings:
                 result.status = "failed"
                 result.reason = (
-                    f"homotopy step to p = {[round(math.degrees(v), 4) for v in p]}° failed after "
+                    f"homotopy step to p = {[round(v, 4) for v in getattr(sol, 'p_deg', p)]} failed after "
                     f"{halvings} halvings: {sol.reason}"
                 )
                 result.final = sol
@@ -125,7 +126,7 @@ def homotopy(
                 "stage": "homotopy", "step": step_no, "steps": n_steps,
                 "fraction": s_done, "p_deg": sol.p_deg, "objective": sol.objective,
                 "message": f"homotopy step {step_no}/{n_steps}: p = "
-                + ", ".join(f"{v:.2f}°" for v in sol.p_deg) + f", φ = {sol.objective:.4f}",
+                + ", ".join(f"{v:.4g}" for v in sol.p_deg) + f", φ = {sol.objective:.4f}",
             })
     result.final = current
     result.wall_s = time.perf_counter() - t0

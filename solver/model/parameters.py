@@ -160,6 +160,21 @@ def parameter(name: str, field_name: str = "parameters") -> Parameter:
     return BY_NAME[name]
 
 
+def to_units(names: tuple[str, ...] | list[str], values: tuple[float, ...] | list[float]) -> list[float]:
+    """Solver values (SI, rad) of the parameters ``names`` in their registry units (degrees for
+    angles): what every ``*_deg`` field of a result holds, rounded to 6 decimals."""
+    return [round(BY_NAME[n].to_unit(v), 6) for n, v in zip(names, values, strict=True)]
+
+
+def describe(names: tuple[str, ...] | list[str], values: tuple[float, ...] | list[float]) -> str:
+    """Solver values of the parameters ``names`` in their units: 'knee_left_lower = 5°, …'."""
+    out = []
+    for n, v in zip(names, values, strict=True):
+        par = BY_NAME[n]
+        out.append(f"{n} = {par.to_unit(v):.4g}{'°' if par.angle else ' ' + par.unit}")
+    return ", ".join(out)
+
+
 def index(name: str) -> int:
     """Position of ``name`` in θ."""
     return THETA_INDEX[name]

@@ -21,9 +21,10 @@ import casadi as ca
 import numpy as np
 
 from ..dynamics.multibody import NTHETA, NU, NX
+from ..model.parameters import to_units
 from .compiled_cache import jit_scratch, load_or_build, structure_key
 from .gait_constraints import XP, Constraints, add_gait_constraints, state_bounds
-from .gait_ocp import GaitOCP
+from .gait_ocp import GaitOCP, OCPGraph
 from .solution import GaitSolution
 
 INFEASIBLE = ("Infeasible_Problem_Detected",)
@@ -74,18 +75,22 @@ class ClassicalGaitOCP:
         B = ca.MX.sym("B", NTHETA, S)
         H = w[0:2]
         U = [ca.reshape(w[2 + j * nu: 2 + (j + 1) * nu], NU, N + 1) for j in range(2)]
-        c = Constraints()
-        J = None
-        x0_first = None
-        for s in range(S):
-            off = 2 + 2 * nu + s * 2 * nx
-            X = [ca.reshape(w[off + j * nx: off + (j + 1) * nx], NX, N + 1) for j in range(2)]
-            # (6.1b): every constraint of (7.32) for this scenario's bounds.
-            Js, _, _ = add_gait_constraints(c, m, ocp._node_dyn, ocp._F, ocp._grf, X, U, H, B[:, s], N)
-            if s == 0:
-                J, x0_first = Js, X[0][:, 0]
-            elif shared_initial_state:
-                c.eq("(6.6c) one initial state for every scenario", X[0][:, 0] - x0_first)
+
+        def transcribe(gr: OCPGraph) -> tuple[Constraints, ca.MX]:
+            """(6.1b): every constraint of (7.32) for each scenario's θ, on ``gr``'s dynamics."""
+            c = Constraints()
+            J, x0_first = None, None
+            for s in range(S):
+                off = 2 + 2 * nu + s * 2 * nx
+                X = [ca.reshape(w[off + j * nx: off + (j + 1) * nx], NX, N + 1) for j in range(2)]
+                Js, _, _ = add_gait_constraints(c, m, gr.node_dyn, gr.F, gr.grf, X, U, H, B[:, s], N)
+                if s == 0:
+                    J, x0_first = Js, X[0][:, 0]
+                elif shared_initial_state:
+                    c.eq("(6.6c) one initial state for every scenario", X[0][:, 0] - x0_first)
+            return c, J
+
+        c, _ = transcribe(ocp.graph(False))
         lbw, ubw = np.full(self.size, -np.inf), np.full(self.size, np.inf)
         lbw[0:2], ubw[0:2] = o.min_phase_duration, o.max_phase_duration
         lbw[2:2 + 2 * nu], ubw[2:2 + 2 * nu] = -1.0, 1.0
@@ -97,14 +102,14 @@ class ClassicalGaitOCP:
             lbw[off + XP] = ubw[off + XP] = 0.0
         self.lbw, self.ubw = lbw, ubw
         self.lbg, self.ubg = np.concatenate(c.lb), np.concatenate(c.ub)
-        nlp = {"x": w, "p": ca.vec(B), "f": J, "g": ca.vertcat(*c.g)}
         opts = {**ocp._solver_options["cold"], "ipopt.max_wall_time": min(o.max_wall_s, 900.0)}
         self.shared_initial_state = shared_initial_state
         family = structure_key({"gait": ocp.family, "scenarios": S, "shared_x0": shared_initial_state,
                                 "ipopt": opts})
 
         def build() -> ca.Function:
-            return ca.nlpsol("gait_classical", "ipopt", nlp, opts)
+            cc, J = transcribe(ocp.graph(o.compile))
+            return ca.nlpsol("gait_classical", "ipopt", {"x": w, "p": ca.vec(B), "f": J, "g": ca.vertcat(*cc.g)}, opts)
 
         with jit_scratch():
             self._solver = load_or_build(family, "gait_classical", build)[0] if o.compile else build()
@@ -130,7 +135,7 @@ class ClassicalGaitOCP:
             st = self._solver.stats()
         except RuntimeError as e:
             return ClassicalResult("failed", f"solver error: {str(e).splitlines()[-1][:300]}",
-                                   [[math.degrees(v) for v in p] for p in scenarios], math.nan, math.nan,
+                                   [to_units(self.ocp.model.parameters, p) for p in scenarios], math.nan, math.nan,
                                    math.nan, 0, time.perf_counter() - t0, math.inf)
         wall = time.perf_counter() - t0
         w, g = np.asarray(res["x"]).ravel(), np.asarray(res["g"]).ravel()
@@ -146,7 +151,7 @@ class ClassicalGaitOCP:
         else:
             status, reason = "failed", ipopt if viol <= self.ocp.options.tol else f"{ipopt} (violation {viol:.3g})"
         return ClassicalResult(
-            status=status, reason=reason, scenarios_deg=[[math.degrees(v) for v in p] for p in scenarios],
+            status=status, reason=reason, scenarios_deg=[to_units(self.ocp.model.parameters, p) for p in scenarios],
             objective=float(res["f"]), T1=float(w[0]), T2=float(w[0] + w[1]), iterations=int(st.get("iter_count", 0)),
             wall_s=wall, max_constraint_violation=viol, w=w.tolist(),
         )

@@ -8,7 +8,6 @@ neither a new p nor a new patient rebuilds or recompiles a graph.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import time
 from collections.abc import Callable
@@ -91,6 +90,21 @@ class OCPOptions:
             raise ValueError(f"contact_stabilisation: must be ≥ 0, got {self.contact_stabilisation!r}")
 
 
+@dataclass(frozen=True)
+class OCPGraph:
+    """The NLP's pieces built from one set of dynamics functions (compiled to C or not)."""
+
+    intervals: list[ca.Function]
+    grfs: list[ca.Function]
+    F: list[ca.Function]
+    grf: list[ca.Function]
+    node_dyn: WalkerDynamics
+    c: Constraints
+    J: ca.MX
+    effort: ca.MX
+    xend: ca.MX
+
+
 class GaitOCP:
     """(7.32) for one patient model; ``solve(p)`` for any p of its intervention parameters."""
 
@@ -111,54 +125,66 @@ class GaitOCP:
 
     # -- transcription ------------------------------------------------------------------------
 
+    def graph(self, compile: bool) -> OCPGraph:
+        """The transcription of (7.32) on the symbols ``self._w``, ``self._b``; ``compile`` wraps every
+        SX function in gcc's JIT (needed only to build a solver: the cached one embeds its binaries)."""
+        if compile in self._graphs:
+            return self._graphs[compile]
+        m, o = self.model, self.options
+        N, X, U, H, b = o.n_intervals, self._X, self._U, self._H, self._b
+
+        def c_(f: ca.Function) -> ca.Function:
+            return compiled(f) if compile else f
+
+        xs, th = ca.SX.sym("x", NX), ca.SX.sym("theta", NTHETA)
+        swing = [ca.Function(f"swing_height_{j}", [xs, th], [self.dyn.feet(xs, th)[SWING_Y[j]]]) for j in range(2)]
+        intervals = [
+            rk4_interval(c_(ph.ode), o.substeps, f"F_{s}", c_(sw), c_(ph.project) if o.contact_projection else None)
+            for ph, s, sw in zip(self.dyn.phases, STANCE, swing, strict=True)
+        ]
+        grfs = [c_(ph.ground_reaction) for ph in self.dyn.phases]
+        F = [f.map(N, *self._par) for f in intervals]
+        grf = [g.map(N + 1, *self._par) for g in grfs]
+        # The feet and the impact maps (7.32f) too: in the SX virtual machine their Hessians
+        # were 15 % of a homotopy's time.
+        node_dyn = dataclasses.replace(
+            self.dyn, feet=c_(self.dyn.feet),
+            phases=tuple(dataclasses.replace(ph, impact=c_(ph.impact)) for ph in self.dyn.phases))
+        c = Constraints()
+        J, effort, xend = add_gait_constraints(c, m, node_dyn, F, grf, X, U, H, b, N)
+        self._graphs[compile] = OCPGraph(intervals, grfs, F, grf, node_dyn, c, J, effort, xend)
+        return self._graphs[compile]
+
+    def _derivatives(self) -> dict[str, ca.Function]:
+        """IPOPT's Hessian and Jacobian from per-interval blocks (block_derivatives.py), of the
+        compiled graph: differentiating the compiled dynamics runs gcc, so only on a cache miss."""
+        if not self.options.block_derivatives:
+            return {}
+        gr = self.graph(self.options.compile)
+        m, N, X, U, H, b = self.model, self.options.n_intervals, self._X, self._U, self._H, self._b
+
+        def around(Fs: list, gs: list) -> tuple[ca.MX, ca.MX]:
+            c2 = Constraints()
+            J2, _, _ = add_gait_constraints(c2, m, gr.node_dyn, Fs, gs, X, U, H, b, N)
+            return J2, ca.vertcat(*c2.g)
+
+        d = BlockDerivatives(self.layout, gr.intervals, gr.grfs, self._par, self._w, b, X, U, H, around)
+        return {"hess_lag": d.hessian(), "jac_g": d.jacobian()}
+
     def _build_nlp(self) -> None:
         m, o, L = self.model, self.options, self.layout
         N = o.n_intervals
-        w = ca.MX.sym("w", L.size)
-        b = ca.MX.sym("theta", NTHETA)
-        X = [L.X(w, j) for j in range(2)]
-        U = [L.U(w, j) for j in range(2)]
-        H = w[L.h]
-        c = Constraints()
-        odes = [compiled(ph.ode) if o.compile else ph.ode for ph in self.dyn.phases]
-        xs, th = ca.SX.sym("x", NX), ca.SX.sym("theta", NTHETA)
-        swing = [
-            ca.Function(f"swing_height_{j}", [xs, th], [self.dyn.feet(xs, th)[SWING_Y[j]]]) for j in range(2)
-        ]
-        par = ("thread", o.threads) if o.threads > 1 else ("serial", 1)
-        projections = [(compiled(ph.project) if o.compile else ph.project) if o.contact_projection else None
-                       for ph in self.dyn.phases]
-        intervals = [
-            rk4_interval(ode, o.substeps, f"F_{s}", compiled(sw) if o.compile else sw, proj)
-            for ode, s, sw, proj in zip(odes, STANCE, swing, projections, strict=True)
-        ]
-        grfs = [compiled(ph.ground_reaction) if o.compile else ph.ground_reaction for ph in self.dyn.phases]
-        self._F = [F.map(N, *par) for F in intervals]
-        self._grf = [g.map(N + 1, *par) for g in grfs]
-        # The feet and the impact maps (7.32f) too: in the SX virtual machine their Hessians
-        # were 15 % of a homotopy's time.
-        self._node_dyn = (
-            dataclasses.replace(
-                self.dyn,
-                feet=compiled(self.dyn.feet),
-                phases=tuple(dataclasses.replace(ph, impact=compiled(ph.impact)) for ph in self.dyn.phases),
-            )
-            if o.compile else self.dyn
-        )
-        J, effort, xend = add_gait_constraints(c, m, self._node_dyn, self._F, self._grf, X, U, H, b, N)
-        self._derivatives: Callable[[], dict[str, ca.Function]] | None = None
-        if o.block_derivatives:
-            def around(Fs: list, gs: list) -> tuple[ca.MX, ca.MX]:
-                c2 = Constraints()
-                J2, _, _ = add_gait_constraints(c2, m, self._node_dyn, Fs, gs, X, U, H, b, N)
-                return J2, ca.vertcat(*c2.g)
-
-            # Built only when a solver is: differentiating the compiled dynamics runs gcc.
-            def derivatives() -> dict[str, ca.Function]:
-                d = BlockDerivatives(L, intervals, grfs, par, w, b, X, U, H, around)
-                return {"hess_lag": d.hessian(), "jac_g": d.jacobian()}
-
-            self._derivatives = functools.cache(derivatives)
+        self._w = w = ca.MX.sym("w", L.size)
+        self._b = b = ca.MX.sym("theta", NTHETA)
+        self._X = X = [L.X(w, j) for j in range(2)]
+        self._U = U = [L.U(w, j) for j in range(2)]
+        self._H = w[L.h]
+        self._par = ("thread", o.threads) if o.threads > 1 else ("serial", 1)
+        self._graphs: dict[bool, OCPGraph] = {}
+        plain = self.graph(False)
+        c, J, effort, xend = plain.c, plain.J, plain.effort, plain.xend
+        # The physical checks re-integrate in CasADi's SX virtual machine: no gcc for a new process.
+        odes = [ph.ode for ph in self.dyn.phases]
         self._dense = dense_integrators(self.dyn, odes, N, o.substeps, CheckTolerances().samples_per_interval)
 
         # Simple bounds: (7.29), (7.30), (7.32b), (7.32c), (7.18a).
@@ -177,8 +203,6 @@ class GaitOCP:
         self.lbg = np.concatenate(c.lb)
         self.ubg = np.concatenate(c.ub)
         self.g_labels = c.labels
-        g = ca.vertcat(*c.g)
-        self._nlp = {"x": w, "p": b, "f": J, "g": g}
         self._outputs = ca.Function(
             "outputs", [w, b],
             [J, effort, xend,
@@ -246,7 +270,11 @@ class GaitOCP:
         self.on_solution: Callable[[GaitSolution], None] | None = None
         """Called with every converged solution as soon as it exists (the service stores it)."""
         self._solvers: dict[str, ca.Function] = {}
-        for kind in ("cold", "warm", "warm_near"):
+
+    def load_solvers(self, *kinds: str) -> None:
+        """Load (or build and cache) the IPOPT solvers ``kinds`` now instead of at first use (all
+        four by default): before processes that share the cache start solving."""
+        for kind in kinds or tuple(self._solver_options):
             self._solver(kind)
 
     def _solver_name(self, kind: str) -> str:
@@ -259,8 +287,9 @@ class GaitOCP:
             name, opts = self._solver_name(kind), self._solver_options[kind]
 
             def build() -> ca.Function:
-                extra = self._derivatives() if self._derivatives is not None else {}
-                return ca.nlpsol(name, "ipopt", self._nlp, {**opts, **extra})
+                gr = self.graph(self.options.compile)
+                nlp = {"x": self._w, "p": self._b, "f": gr.J, "g": ca.vertcat(*gr.c.g)}
+                return ca.nlpsol(name, "ipopt", nlp, {**opts, **self._derivatives()})
 
             self._solvers[kind] = load_or_build(self.family, name, build)[0] if self.options.compile else build()
         return self._solvers[kind]
@@ -443,5 +472,6 @@ class GaitOCP:
             lam_g=np.array(res["lam_g"]).ravel().tolist(),
             lam_x=np.array(res["lam_x"]).ravel().tolist(),
             family=self.solution_family,
+            topology=self.topology_family,
         )
         return sol

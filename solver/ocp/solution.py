@@ -77,6 +77,9 @@ class GaitSolution:
     family: str = ""
     theta: list[float] = field(default_factory=list)
     """The patient vector θ the NLP was solved with (``parameters.THETA`` order, solver units)."""
+    topology: str = ""
+    """The topology family (the NLP graph without the patient): solutions of other patients of
+    one topology warm-start each other by homotopy in θ."""
     start: str = ""
     """Where the solve started: 'kinematic guess', 'warm start', 'homotopy', 'patient homotopy from …'."""
 
@@ -86,13 +89,19 @@ class GaitSolution:
 
     @property
     def p_deg(self) -> list[float]:
-        return [math.degrees(v) for v in self.p]
+        """p in each parameter's registry unit: degrees for angles (the usual case), N·m, kg, m …
+        for the others (``parameters`` names them)."""
+        from ..model.parameters import BY_NAME
+
+        return [BY_NAME[n].to_unit(v) if n in BY_NAME else math.degrees(v)
+                for n, v in zip(self.parameters, self.p, strict=True)]
 
     def summary(self) -> dict[str, Any]:
         return {
             "status": self.status,
             "reason": self.reason,
             "p_deg": [round(v, 6) for v in self.p_deg],
+            "parameters": list(self.parameters),
             "objective": self.objective,
             "T1": self.T1,
             "T2": self.T2,
