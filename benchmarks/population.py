@@ -6,7 +6,10 @@ Patients of 15–60 kg and 1.0–1.8 m (segments from body mass and height, Wint
 the nearest patient solved before it (iterations and φ of both); a plan correcting the worse
 knee alone to 5°, a plan correcting both to 5°, and the worst case of the second over
 Ω_p = [0°, 10°]² (Training Approach). A case succeeds when IPOPT converged and every physical
-check passed. ``--seed`` draws other patients (held-out runs), ``--patients`` how many.
+check passed; ``success_rate`` counts the clinical cases (g(p_pre), the two plans, the worst
+case), and the homotopy from another patient, which the service falls back from to the
+kinematic guess, is counted apart. ``--seed`` draws other patients (held-out runs),
+``--patients`` how many.
 One topology: nothing is compiled after the first patient (``compiled_s``).
 """
 
@@ -84,10 +87,12 @@ def run_patient(exam: Exam, solved: list[GaitSolution]) -> tuple[list[dict[str, 
     worse = 0 if exam.knee_lower_deg[0] >= exam.knee_lower_deg[1] else 1
     one = list(pre.p)
     one[worse] = min(one[worse], math.radians(5.0))
-    rows.append(case(exam.name, f"plan: {'left' if worse == 0 else 'right'} knee to 5°",
-                     gait_at(ocp, tuple(one), preop=pre).nominal))
+    for label, p in ((f"plan: {'left' if worse == 0 else 'right'} knee to 5°", tuple(one)),
+                     ("plan: both knees to 5°", (math.radians(5.0), math.radians(5.0)))):
+        pred = gait_at(ocp, p, preop=pre)
+        folds = pred.homotopy.folds if pred.homotopy else 0
+        rows.append(case(exam.name, label, pred.nominal, {"homotopy_folds": folds, "reason": pred.reason[:200]}))
     both = (math.radians(5.0), math.radians(5.0))
-    rows.append(case(exam.name, "plan: both knees to 5°", gait_at(ocp, both, preop=pre).nominal))
     res = analyse(ocp, Box((0.0, 0.0), (math.radians(10.0),) * 2), "worst_case", both, preop=pre)
     rows.append(case(exam.name, "worst case of both knees to 5° on [0°, 10°]²", res.result,
                      {"p_worst_deg": res.p_result_deg, "verdict": res.verdict,
@@ -109,12 +114,14 @@ def main() -> None:
         rows += r
         if pre is not None:
             solved.append(pre)
-    ok = sum(r["success"] for r in rows)
     homotopy = [r for r in rows if "nearest" in r["case"]]
+    clinical = [r for r in rows if "nearest" not in r["case"]]
+    ok = sum(r["success"] for r in clinical)
     cold = {r["patient"]: r for r in rows if "kinematic" in r["case"]}
     print(json.dumps({
-        "seed": args.seed, "patients": args.patients, "cases": rows, "succeeded": ok, "total": len(rows),
-        "success_rate": round(ok / len(rows), 3),
+        "seed": args.seed, "patients": args.patients, "cases": rows, "succeeded": ok, "total": len(clinical),
+        "success_rate": round(ok / len(clinical), 3),
+        "patient_homotopy_succeeded": sum(r["success"] for r in homotopy), "patient_homotopy_tried": len(homotopy),
         "iterations_kinematic_guess": sum(cold[r["patient"]].get("iterations", 0) for r in homotopy),
         "iterations_patient_homotopy": sum(r.get("iterations", 0) for r in homotopy),
         "wall_s": round(time.perf_counter() - t0, 1),

@@ -38,7 +38,8 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
     model = load_patient(args.patient, args)
     box = intervention_box(model, args)
     nominal = intervention_values(model, args, "nominal", required=kind == "worst_case")
-    validate_analysis(model, box, kind, nominal, args.assessment, "--box", "--nominal")
+    validate_analysis(model, box, kind, nominal, args.assessment, "--box-deg" if args.box_deg else "--box",
+                      "--nominal-deg" if getattr(args, "nominal_deg", None) else "--nominal")
     t0 = time.perf_counter()
     ocp = build_ocp(model, args)
     build_s = time.perf_counter() - t0

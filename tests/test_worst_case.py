@@ -66,7 +66,7 @@ def test_every_assessment_states_its_direction(patient):
 
 def test_cli_rejects_a_box_outside_the_joint_range_before_building(capsys):
     code = main(["worst-case", "examples/crouch_patient.json", "--nominal-deg", "5,5", "--box-deg", "0:10,0:200"])
-    assert code == 2 and "box_deg" in capsys.readouterr().err
+    assert code == 2 and "--box-deg.knee_right_lower" in capsys.readouterr().err
 
 
 # -- the thesis's analysis (slow) -----------------------------------------------------------------

@@ -2,7 +2,7 @@
 
 q = (x_p, y_p, φ_p, φ_h,l, φ_k,l, φ_h,r, φ_k,r) of (7.15). A segment hangs at its absolute angle
 from the downward vertical: the upper body at φ_p, a thigh at φ_p + φ_h, a shank at
-φ_p + φ_h − φ_k (knee flexion puts the foot behind the knee, DESIGN.md); each carries its centre
+φ_p + φ_h − φ_k (knee flexion puts the foot behind the knee, docs/model_choices.md); each carries its centre
 of mass at its local (c_x, c_y) and its inertia about it (Table 7.3). From the centres of mass
 and angles follow the pieces of (4.6): H(q) = Σ m JᵀJ + I aaᵀ, the nonlinear effects
 C(q, q̇) = Σ m Jᵀ(J̇q̇) + ∂V/∂q, and each foot point with its Jacobian. biorbd (RBDL) is the

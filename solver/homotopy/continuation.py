@@ -53,6 +53,8 @@ class HomotopyResult:
     steps: list[HomotopyStep] = field(default_factory=list)
     solutions: list[GaitSolution] = field(default_factory=list)
     """Every converged solution along the path (the cache stores these)."""
+    folds: int = 0
+    """Steps where the branch ended and the path continued on another (``solve_past_fold``)."""
     wall_s: float = 0.0
 
     @property
@@ -64,6 +66,7 @@ class HomotopyResult:
             "status": self.status,
             "reason": self.reason,
             "solves": self.solves,
+            "folds": self.folds,
             "wall_s": self.wall_s,
             "steps": [s.__dict__ for s in self.steps],
         }
@@ -106,6 +109,19 @@ def homotopy(
             )
             if sol.success:
                 break
+            if halvings >= max_halvings and hasattr(ocp, "solve_past_fold"):
+                # The branch ends here (a fold, or an active set that changes): the full step from
+                # the last converged gait with the full iteration budget, onto the branch beyond.
+                p = p0 + (s_done + min(delta, 1.0 - s_done)) * (target - p0)
+                sol = ocp.solve_past_fold(tuple(p), current)
+                result.steps.append(HomotopyStep(
+                    p_deg=list(getattr(sol, "p_deg", [math.degrees(v) for v in p])), status=sol.status,
+                    reason=f"past a fold: {sol.reason}", objective=sol.objective, iterations=sol.iterations,
+                    wall_s=sol.wall_s, halvings=halvings))
+                if sol.success:
+                    ds = min(delta, 1.0 - s_done)
+                    result.folds += 1
+                    break
             if halvings >= max_halvings:
                 result.status = "failed"
                 result.reason = (

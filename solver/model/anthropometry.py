@@ -9,7 +9,7 @@ segments (Section 7.2) map onto them as:
   distance above the hip, radius of gyration 0.496 of it; hip at 0.530 H, shoulder at 0.818 H;
 - thigh: 0.100 M, length 0.245 H, centre of mass 0.433 of it below the hip, gyration 0.323;
 - shank = leg and foot: 0.061 M, centre of mass 0.606 of the knee–ankle length (0.246 H) below
-  the knee, gyration 0.416 of it; its foot point (the model's contact, DESIGN.md) is at the
+  the knee, gyration 0.416 of it; its foot point (the model's contact, docs/model_choices.md) is at the
   ground, knee–ankle plus ankle height 0.039 H.
 
 Scope: Dempster's cadavers were adult men; children carry a larger share of their mass in head

@@ -2,7 +2,7 @@
 
 The plane is x–y with gravity (0, −9.81, 0). Generalized coordinates are (7.15):
 q = (x_p, y_p, φ_p, φ_h,l, φ_k,l, φ_h,r, φ_k,r). The shank frames are turned by π about y so
-that a positive knee angle is flexion with the foot behind the knee (DESIGN.md).
+that a positive knee angle is flexion with the foot behind the knee (docs/model_choices.md).
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ def biomod(model: PatientModel, contact: str | None) -> str:
                 flip_x=True,
             )
         )
-        # De Leva's shank length as the foot point (DESIGN.md); fixed to the shank.
+        # De Leva's shank length as the foot point (docs/model_choices.md); fixed to the shank.
         parts.append(
             f"marker {cap}Foot\n    parent {cap}Shank\n    position 0 {-shank.length!r} 0\nendmarker"
         )

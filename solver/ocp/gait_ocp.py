@@ -346,7 +346,7 @@ class GaitOCP:
         if kind is None and theta is not None:
             kind = "warm" if use_warm else "cold"
         if kind is None:
-            near = use_warm and isinstance(guess, GaitSolution) and max(
+            near = use_warm and isinstance(guess, GaitSolution) and len(guess.p) == len(p) and max(
                 abs(a - c) / s for a, c, s in zip(p, guess.p, self.p_step, strict=True)) <= NEAR_STEP + 1e-12
             kind = ("warm_near" if near else "warm") if use_warm else "cold"
         solver = self._solver(kind)
@@ -379,6 +379,11 @@ class GaitOCP:
         elif sol.success and self.on_solution is not None:
             self.on_solution(sol)
         return sol
+
+    def solve_past_fold(self, p: list[float] | tuple[float, ...], guess: GaitSolution) -> GaitSolution:
+        """(7.32) at p from a converged neighbour whose branch ends before p: the adaptive barrier
+        and the full iteration budget from its primal and dual point (a homotopy's last resort)."""
+        return self.solve(p, guess, kind="cold")
 
     def solve_from_guess(self, p: list[float] | tuple[float, ...]) -> GaitSolution:
         """(7.32) at p from the kinematic guess: adaptive barrier first, monotone if that fails;

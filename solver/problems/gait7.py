@@ -31,7 +31,7 @@ def thesis_patient() -> PatientModel:
         c_lower=30.0, c_upper=30.0, passive=True,
     )
     thigh = Segment(mass=10.48, com=(0.0, -0.1728), inertia=0.1388, length=0.4220)
-    # Foot point: de Leva's shank length 0.434 m below the knee (DESIGN.md).
+    # Foot point: de Leva's shank length 0.434 m below the knee (docs/model_choices.md).
     shank = Segment(mass=4.218, com=(0.0, -0.2548), inertia=0.1413, length=0.434)
     return PatientModel(
         upper_body=Segment(mass=44.61, com=(0.0, 0.3436), inertia=0.2176),
