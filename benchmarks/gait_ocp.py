@@ -1,7 +1,7 @@
 """Speed of the gait OCP (7.32) on this machine; prints one JSON object.
 
-build_s: building the NLP and compiling its dynamics from an empty cache (once per model
-structure and machine); build_cached_s: the same with the compiled solver on disk.
+build_s: building the NLP and compiling its four solvers from an empty cache (once per topology
+and machine); build_cached_s: the same with the compiled solvers on disk.
 cold_solve_s: p_pre from the kinematic guess. warm_solve_*: solves 1° away from a neighbour.
 homotopy_s: 20° → 5° in 4 steps from g(p_pre).
 """
@@ -36,11 +36,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         os.environ["GAITPLAN_CACHE_DIR"] = d
         t = time.perf_counter()
-        GaitOCP(model)
+        GaitOCP(model).load_solvers()
         build_s = time.perf_counter() - t
         compiled_cache._LOADED.clear()  # as a fresh process would: read the compiled solvers from disk
         t = time.perf_counter()
         ocp = GaitOCP(model)
+        ocp.load_solvers()
         build_cached_s = time.perf_counter() - t
         p_pre = model.p()
         t = time.perf_counter()

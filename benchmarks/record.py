@@ -26,7 +26,9 @@ HEADLINES = {
                    "iterations_patient_homotopy",
                    "wall_s"],
     "table_7_6": ["wall_s"],
-    "worst_case": ["wall_s"],
+    "worst_case": ["wall_s", "preop_s", "p_worst_deg", "phi_worst", "lower_level_solves"],
+    "gait_ocp": ["build_s", "build_cached_s", "cold_solve_s", "cold_iterations", "homotopy_s", "warm_solve_median_s",
+                 "s_per_iteration_warm"],
 }
 
 
@@ -65,13 +67,13 @@ def render() -> None:
     for name in sorted({r["benchmark"] for r in runs}):
         mine = sorted((r for r in runs if r["benchmark"] == name), key=lambda r: r["date"], reverse=True)
         keys = HEADLINES.get(name, [])
-        lines += [f"## {name}", "", "| date | commit | args | " + " | ".join(keys) + " |",
-                  "| --- | --- | --- |" + " --- |" * len(keys)]
+        lines += [f"## {name}", "", "| " + " | ".join(["date", "commit", "args", *keys]) + " |",
+                  "|" + " --- |" * (3 + len(keys))]
         for r in mine:
             lines.append(f"| {r['date']} | {r['commit']} | {' '.join(r['args']) or '—'} | "
                          + " | ".join(_cell(r["result"].get(k)) for k in keys) + " |")
         lines += ["", f"Machine of the newest run: {mine[0]['machine']}.", "", "Newest run in full:", "", "```json",
-                  json.dumps(mine[0]["result"], ensure_ascii=False, indent=1)[:6000], "```", ""]
+                  json.dumps(mine[0]["result"], ensure_ascii=False)[:8000], "```", ""]
     (HERE / "RESULTS.md").write_text("\n".join(lines))
 
 

@@ -30,10 +30,11 @@ def main() -> None:
         if "--cold-build" in sys.argv:
             os.environ["GAITPLAN_CACHE_DIR"] = d
             t = time.perf_counter()
-            GaitOCP(model)
+            GaitOCP(model).load_solvers()
             out["build_cold_s"] = round(time.perf_counter() - t, 2)
         t = time.perf_counter()
         ocp = GaitOCP(model)
+        ocp.load_solvers()
         out["build_s"] = round(time.perf_counter() - t, 2)
         box = Box(tuple(math.radians(lo) for lo, _ in OMEGA_DEG), tuple(math.radians(hi) for _, hi in OMEGA_DEG))
         t = time.perf_counter()

@@ -160,6 +160,8 @@ class GaitOCP:
         compiled graph: differentiating the compiled dynamics runs gcc, so only on a cache miss."""
         if not self.options.block_derivatives:
             return {}
+        if self._derivs is not None:
+            return self._derivs
         gr = self.graph(self.options.compile)
         m, N, X, U, H, b = self.model, self.options.n_intervals, self._X, self._U, self._H, self._b
 
@@ -169,7 +171,8 @@ class GaitOCP:
             return J2, ca.vertcat(*c2.g)
 
         d = BlockDerivatives(self.layout, gr.intervals, gr.grfs, self._par, self._w, b, X, U, H, around)
-        return {"hess_lag": d.hessian(), "jac_g": d.jacobian()}
+        self._derivs = {"hess_lag": d.hessian(), "jac_g": d.jacobian()}
+        return self._derivs
 
     def _build_nlp(self) -> None:
         m, o, L = self.model, self.options, self.layout
@@ -181,6 +184,7 @@ class GaitOCP:
         self._H = w[L.h]
         self._par = ("thread", o.threads) if o.threads > 1 else ("serial", 1)
         self._graphs: dict[bool, OCPGraph] = {}
+        self._derivs: dict[str, ca.Function] | None = None
         plain = self.graph(False)
         c, J, effort, xend = plain.c, plain.J, plain.effort, plain.xend
         # The physical checks re-integrate in CasADi's SX virtual machine: no gcc for a new process.
