@@ -28,7 +28,7 @@ from pathlib import Path
 import biorbd_casadi as biorbd
 import casadi as ca
 
-from ..model.parameters import SIDES, THETA
+from ..model.parameters import JOINTS, SIDES, THETA
 from ..model.patient import PatientModel
 from .planar_chain import chain, foot_kinematics, mass_matrix_and_effects
 from .torques import generalized_forces, passive_torques
@@ -64,8 +64,8 @@ class Topology:
 
     @classmethod
     def of(cls, model: PatientModel) -> Topology:
-        p = tuple(model.joint(j).passive for j in ("hip_left", "knee_left", "hip_right", "knee_right"))
-        return cls(passive=(p[0], p[1], p[2], p[3]))
+        hl, kl, hr, kr = (model.joint(j).passive for j in JOINTS)
+        return cls(passive=(hl, kl, hr, kr))
 
 
 @dataclass(frozen=True)
