@@ -149,6 +149,7 @@ def other_patients_solutions(s: Session, tenant: str, topology: str, family: str
     rows = s.execute(select(Solution.id, Solution.theta).where(
         Solution.tenant_id == tenant, Solution.topology == topology, Solution.family != family,
         Solution.theta.is_not(None))).all()
+    rows = [r for r in rows if isinstance(r.theta, list) and len(r.theta) == len(theta)]
     rows = sorted(rows, key=lambda r: theta_distance(r.theta, theta))[:limit]
     if not rows:
         return []

@@ -19,12 +19,14 @@ from .cli_common import (
 )
 from .cli_switched import add_switched_commands
 from .homotopy.patient_gait import Prediction, gait_at, solve_cold, solve_preop
+from .model.parameters import BY_NAME, describe
 from .ocp.solution import json_safe
 
 
 def _print_solution(title: str, s: dict[str, Any]) -> None:
     print(f"{title}: {s['status']} ({s['reason']})")
-    print(f"  p = {', '.join(f'{v:g}°' for v in s['p_deg'])}")
+    internal = [BY_NAME[n].to_internal(v) for n, v in zip(s["parameters"], s["p_deg"], strict=True)]
+    print(f"  p: {describe(s['parameters'], internal)}")
     print(f"  objective φ = {s['objective']:.4f}   T1 = {s['T1']:.3f} s   T2 − T1 = {s['T2_minus_T1']:.3f} s")
     print(f"  iterations {s['iterations']}, max constraint violation {s['max_constraint_violation']:.2e}")
 

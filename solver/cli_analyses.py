@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 from typing import Any
 
@@ -19,6 +18,7 @@ from .cli_common import (
     load_patient,
     progress_printer,
 )
+from .model.parameters import BY_NAME, to_units
 from .ocp.solution import json_safe
 from .problems.rocket_car_robust import APPROACHES, analyse_rocket_car
 
@@ -30,8 +30,12 @@ def _emit(args: argparse.Namespace, out: dict[str, Any], text: list[str]) -> Non
         print("\n".join(text))
 
 
-def _fmt_deg(p: list[float] | None) -> str:
-    return "—" if p is None else ", ".join(f"{v:.3g}°" for v in p)
+def _fmt_deg(p: list[float] | None, names: list[str] | None = None) -> str:
+    """p in its parameters' units (results' ``*_deg`` fields); degrees when ``names`` is None."""
+    if p is None:
+        return "—"
+    units = ["°" if n not in BY_NAME or BY_NAME[n].angle else f" {BY_NAME[n].unit}" for n in names or []]
+    return ", ".join(f"{v:.4g}{units[i] if names else '°'}" for i, v in enumerate(p))
 
 
 def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
@@ -51,9 +55,9 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
     text = [
         f"{kind.replace('_', ' ')}: {out['status']} {out['reason']}",
         f"  assessment: {a['name']} ({a['unit']}; {a['worse']} is worse)",
-        f"  p_pre = {_fmt_deg(out['p_preop_deg'])}: φ = {out['phi_preop']:.4f}",
-        f"  start p = {_fmt_deg(out['p_nominal_deg'])}: φ = {out['phi_nominal']:.4f}",
-        f"  {key} p = {_fmt_deg(out[f'p_{key}_deg'])}: φ = {out[f'phi_{key}']:.4f}",
+        f"  p_pre = {_fmt_deg(out['p_preop_deg'], out['parameters'])}: φ = {out['phi_preop']:.4f}",
+        f"  start p = {_fmt_deg(out['p_nominal_deg'], out['parameters'])}: φ = {out['phi_nominal']:.4f}",
+        f"  {key} p = {_fmt_deg(out[f'p_{key}_deg'], out['parameters'])}: φ = {out[f'phi_{key}']:.4f}",
         f"  verdict: {out['verdict']} (margin {out['margin']:+.4f})",
         f"  {out['lower_level_solves']} lower-level solves, {out['homotopy_solves']} homotopy solves; "
         f"starts agree: {out['starts_agree']}; wall {out['wall_s']:.1f} s",
@@ -74,9 +78,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     ocp = build_ocp(model, args)
     res = gait_sweep(ocp, box, args.points, nominal, args.assessment, progress=progress_printer(args))
-    out = res.summary(lambda p: [round(math.degrees(v), 6) for v in p]) | {"wall_s": time.perf_counter() - t0}
+    out = res.summary(lambda p: to_units(model.parameters, p)) | {"wall_s": time.perf_counter() - t0}
     text = [f"sweep of {out['assessment']['name']} over {args.box or args.box_deg}: {out['status']} {out['reason']}"]
-    text += [f"  p = {_fmt_deg(q['p'])}: {q['value']:.5g} ({q['status']})" for q in out["points"]]
+    text += [f"  p = {_fmt_deg(q['p'], list(model.parameters))}: {q['value']:.5g} ({q['status']})"
+             for q in out["points"]]
     text.append(f"  worst: {out['worst']}; wall {out['wall_s']:.1f} s")
     _emit(args, out, text)
     return 0 if res.status == "success" else 1
@@ -95,7 +100,8 @@ def cmd_classical(args: argparse.Namespace) -> int:
     text = [
         f"classical robust approach (6.7): {out['status']} — {out['reason']}",
         f"  feasible: {out.get('feasible')}; φ_classical = {out.get('phi_classical')}",
-        f"  Training Approach worst case: p = {_fmt_deg(tr.get('p_worst_deg'))}, φ = {tr.get('phi_worst')}",
+        f"  Training Approach worst case: p = {_fmt_deg(tr.get('p_worst_deg'), out.get('parameters'))}, "
+        f"φ = {tr.get('phi_worst')}",
         f"  gap (Prop. 6.2, ≥ 0): {out.get('gap_to_training')}; wall {out['wall_s']:.1f} s",
     ]
     _emit(args, out, text)

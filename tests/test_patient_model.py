@@ -122,3 +122,38 @@ def test_any_registry_parameter_can_be_an_intervention_parameter():
         m.with_p((60.0, 1.5))
     with pytest.raises(ValueError, match="choose from"):
         thesis_patient().with_parameters(("ankle_left_lower",))
+
+
+def test_a_model_stored_before_the_registry_still_loads():
+    """Stored patients carry upper_body.length_m = 0.0 from the old schema: accepted, unused."""
+    d = thesis_patient().to_dict()
+    d["segments"]["upper_body"]["length_m"] = 0.0
+    assert PatientModel.from_dict(d) == thesis_patient()
+
+
+def test_constants_that_do_not_act_do_not_count_between_patients():
+    """The thesis hips have no passive forces: their bounds change nothing in the NLP, so they
+    add no homotopy steps between two patients; a segment length does."""
+    from solver.homotopy.between_patients import acting, theta_distance
+
+    a = thesis_patient()
+    b = a.with_values({"hip_left_lower": -1.5, "hip_left_upper": 1.5})
+    mask = acting((False, True, False, True))
+    assert theta_distance(a.theta(), b.theta(), mask) == 0.0
+    c = a.with_values({"thigh_left_length": 0.382})
+    assert theta_distance(a.theta(), c.theta(), mask) == pytest.approx(2.0)
+    assert theta_distance(a.theta(), a.theta()[:-1], mask) == float("inf")
+
+
+def test_peak_knee_torque_uses_the_strength_the_gait_was_solved_with():
+    from solver.bilevel.assessment import assessment_for
+    from solver.ocp.solution import GaitSolution, PhaseTrajectory
+
+    m = thesis_patient()
+    ph = PhaseTrajectory(t=[0.0, 0.1], x=[[0.0] * 14] * 2, u=[[0.0, 0.5, 0.0, 0.0]] * 2,
+                         ground_reaction=[[0.0, 1.0]] * 2, passive=[[0.0] * 4] * 2, stance="right")
+    sol = GaitSolution(status="success", reason="", p=[80.0], parameters=["knee_left_tau_max"], bounds=[],
+                       objective=0.0, T1=0.1, T2=0.2, effort=0.0, iterations=0, wall_s=0.0,
+                       max_constraint_violation=0.0, phases=[ph, ph], x_end_plus=[0.0] * 14, n_intervals=1,
+                       theta=list(m.with_values({"knee_left_tau_max": 80.0}).theta()))
+    assert assessment_for(m, "peak_knee_torque").value(sol) == pytest.approx(40.0)

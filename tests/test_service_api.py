@@ -189,6 +189,7 @@ def test_an_intervention_on_any_registry_parameter_in_its_units(service):
         ({**body, "box_deg": body["box"], "p_nominal_deg": body["p_nominal"], "box": None, "p_nominal": None},
          ("box_deg",), "not an angle"),
         ({**body, "box": [[60.0, 100.0]]}, ("box",), "expected 2 intervals"),
+        ({**body, "p_nominal_deg": [5.0, 5.0]}, ("p_nominal_deg",), "not both"),
     ]
     for b, loc, words in bad:
         r = client.post("/patients/iv-units/interventions", json=b, headers=h(k))

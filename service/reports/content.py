@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from solver.bilevel.assessment import ASSESSMENT_NAMES, assessment_for
+from solver.bilevel.assessment import ASSESSMENT_NAMES, assessment_for, knee_constants
 from solver.model.intervention import Intervention
 from solver.model.kinematics import resample_cycle
 from solver.model.parameters import BY_NAME, REGISTRY
@@ -193,11 +193,12 @@ def trajectory_charts(r: ReportInput) -> dict[str, list[str]]:
             Series(OUTCOME_LABELS[k], cyc[k], grids[k]["u"][:, j], PALETTE[k]) for k in roles],
             x_lab, "fraction of τ_max"))
     model = PatientModel.from_dict(r.model)
-    for side, j in (("left", 1), ("right", 3)):
-        tau_max = model.joint(f"knee_{side}").tau_max
+    default = ((model.knee_left.tau_max, model.knee_right.tau_max), (model.knee_left.damping, model.knee_right.damping))
+    for i, (side, j) in enumerate((("left", 1), ("right", 3))):
         out["passive"].append(line_chart(f"passive {side} knee torque", [
-            Series(OUTCOME_LABELS[k], cyc[k], grids[k]["passive"][:, j] * tau_max, PALETTE[k]) for k in roles],
-            x_lab, "N·m"))
+            Series(OUTCOME_LABELS[k], cyc[k],
+                   grids[k]["passive"][:, j] * knee_constants(r.outcomes[k], default)[0][i], PALETTE[k])
+            for k in roles], x_lab, "N·m"))
     return out
 
 
@@ -207,7 +208,8 @@ def animation(r: ReportInput) -> str | None:
     for k in OUTCOME_ORDER:
         if k in r.outcomes:
             s = r.outcomes[k]
-            walkers.append(Walker(OUTCOME_LABELS[k], s.T2, resample_cycle(s, model, 48).points))
+            # Drawn with the segments the outcome was solved for (an intervention may change a length).
+            walkers.append(Walker(OUTCOME_LABELS[k], s.T2, resample_cycle(s, model.with_p(s.p), 48).points))
     return stick_animation(walkers) if walkers else None
 
 

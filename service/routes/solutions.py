@@ -31,7 +31,10 @@ def model_of(s: DB, row: Solution) -> PatientModel:
                    .where(JobSolution.solution_id == row.id, Job.tenant_id == row.tenant_id).limit(1))
     if job is None:
         raise HTTPException(404, f"solution {row.id}: no job of this tenant stored it")
-    return PatientModel.from_dict(job.request["model"]).with_p(row.p)
+    try:
+        return PatientModel.from_dict(job.request["model"]).with_p(row.p)
+    except ValueError as e:
+        raise HTTPException(409, f"solution {row.id}: its job's patient model is no longer valid: {e}") from None
 
 
 def attachment(body: str, media: str, filename: str) -> Response:

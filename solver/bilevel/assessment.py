@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ..model.parameters import THETA_INDEX
 from ..ocp.solution import GaitSolution
 
 KNEE_L, KNEE_R = 4, 6
@@ -53,7 +54,9 @@ def _speed(s: GaitSolution) -> float:
 
 
 def _knee_torque(s: GaitSolution, tau_max: tuple[float, float], damping: tuple[float, float]) -> float:
-    """max |τ_knee| of (7.16b/d): τ_max (u + τ^pass − β φ̇) at the control nodes, in N·m."""
+    """max |τ_knee| of (7.16b/d): τ_max (u + τ^pass − β φ̇) at the control nodes, in N·m, with the
+    knees' τ_max and β the solution was solved with (an intervention may change them)."""
+    tau_max, damping = knee_constants(s, (tau_max, damping))
     peak = 0.0
     for ph in s.phases:
         x, u, pas = np.asarray(ph.x), np.asarray(ph.u), np.asarray(ph.passive)
@@ -99,6 +102,17 @@ def assessment_for(model: Any, name: str) -> Assessment:
         raise ValueError(f"assessment: unknown {name!r}; choose one of {', '.join(ASSESSMENT_NAMES)}")
     kl, kr = model.joint("knee_left"), model.joint("knee_right")
     return gait_assessments((kl.tau_max, kr.tau_max), (kl.damping, kr.damping))[name]
+
+
+def knee_constants(s: GaitSolution, default: tuple[tuple[float, float], tuple[float, float]]
+                   ) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(τ_max, β) of both knees the solution was solved with (its θ; an intervention may change
+    them), else ``default``."""
+    if not s.theta:
+        return default
+    t = s.theta
+    return ((t[THETA_INDEX["knee_left_tau_max"]], t[THETA_INDEX["knee_right_tau_max"]]),
+            (t[THETA_INDEX["knee_left_damping"]], t[THETA_INDEX["knee_right_damping"]]))
 
 
 OBJECTIVE = Assessment("objective", "1", True, "the lower level's objective", _objective)

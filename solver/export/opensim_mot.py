@@ -8,7 +8,6 @@ Hermite values between them (from q and q̇), so that OpenSim's linear interpola
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,7 +29,8 @@ def to_mot(sol: GaitSolution, name: str = "gaitplan", substeps: int = 5) -> str:
     data = np.column_stack(cols)
     head = [name, "version=1", f"nRows={len(data)}", f"nColumns={len(COLUMNS)}", "inDegrees=yes",
             "Coordinates of gait2392 (knee_angle = -knee flexion); gait cycle of a gaitplan solution, "
-            f"p {', '.join(f'{math.degrees(v):.6g}' for v in sol.p)} deg, T1 {sol.T1:.6g} s, T2 {sol.T2:.6g} s",
+            f"p {', '.join(f'{n} = {v:.6g}' for n, v in zip(sol.parameters, sol.p_deg, strict=True))} (deg for "
+            f"angles), T1 {sol.T1:.6g} s, T2 {sol.T2:.6g} s",
             "endheader", "\t".join(COLUMNS)]
     rows = ["\t".join(f"{v:.10g}" for v in r) for r in data]
     return "\n".join(head + rows) + "\n"

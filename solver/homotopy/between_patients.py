@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from ..model.parameters import THETA
+from ..model.parameters import JOINTS, THETA
 from ..ocp.gait_ocp import GaitOCP
 from ..ocp.solution import GaitSolution
 from .continuation import Progress
@@ -22,17 +22,31 @@ from .continuation import Progress
 STEPS = np.array([p.step_internal for p in THETA])
 
 
-def theta_distance(a: list[float] | np.ndarray, b: list[float] | np.ndarray) -> float:
-    """Largest change of any patient constant, in its homotopy step (registry)."""
-    d = np.abs(np.asarray(a, dtype=float) - np.asarray(b, dtype=float))
-    return float(np.max(np.where(STEPS > 0, d / np.where(STEPS > 0, STEPS, 1.0), 0.0)))
+def acting(passive: tuple[bool, ...] | list[bool]) -> np.ndarray:
+    """Which θ entries enter the NLP of this topology: not the bounds and stiffnesses of a joint
+    without passive reset forces (4.17), nor constants without a homotopy step."""
+    off = {f"{j}_{k}" for j, on in zip(JOINTS, passive, strict=True) if not on
+           for k in ("lower", "upper", "c_lower", "c_upper")}
+    return np.array([p.name not in off and p.homotopy_step > 0 for p in THETA])
+
+
+def theta_distance(a: list[float] | np.ndarray, b: list[float] | np.ndarray,
+                   mask: np.ndarray | None = None) -> float:
+    """Largest change of any patient constant that acts (``mask``), in its homotopy step; inf
+    for vectors of another length (another registry)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.shape != STEPS.shape or b.shape != STEPS.shape:
+        return math.inf
+    m = acting([True] * len(JOINTS)) if mask is None else mask
+    return float(np.max(np.abs(a - b)[m] / STEPS[m]))
 
 
 def nearest_patient(ocp: GaitOCP, candidates: list[GaitSolution]) -> GaitSolution | None:
     """The converged solution of this topology whose θ is nearest to the patient's own."""
-    own = ocp.model.theta()
-    usable = [c for c in candidates if c.success and len(c.theta) == len(own) and len(c.w) == ocp.layout.size]
-    return min(usable, key=lambda c: theta_distance(c.theta, own), default=None)
+    own, mask = ocp.model.theta(), acting(ocp.topology.passive)
+    usable = [c for c in candidates if c.success and len(c.theta) == len(own) and len(c.w) == ocp.layout.size
+              and c.topology == ocp.topology_family]
+    return min(usable, key=lambda c: theta_distance(c.theta, own, mask), default=None)
 
 
 def from_patient(ocp: GaitOCP, source: GaitSolution, progress: Progress | None = None,
@@ -42,8 +56,10 @@ def from_patient(ocp: GaitOCP, source: GaitSolution, progress: Progress | None =
     whole path's."""
     t0 = time.perf_counter()
     p_pre = ocp.model.p()
-    theta_a, theta_b = np.asarray(source.theta, dtype=float), ocp.model.theta()
-    n = max(1, math.ceil(theta_distance(theta_a, theta_b) - 1e-9))
+    theta_b, mask = ocp.model.theta(), acting(ocp.topology.passive)
+    # Constants that do not act are the new patient's from the start.
+    theta_a = np.where(mask, np.asarray(source.theta, dtype=float), theta_b)
+    n = max(1, math.ceil(theta_distance(theta_a, theta_b, mask) - 1e-9))
     current, s_done, iterations, solves = source, 0.0, 0, 0
     ds = 1.0 / n
     while s_done < 1.0 - 1e-12:
@@ -52,7 +68,8 @@ def from_patient(ocp: GaitOCP, source: GaitSolution, progress: Progress | None =
             s = s_done + step
             last = s >= 1.0 - 1e-12
             theta = None if last else theta_a + s * (theta_b - theta_a)
-            sol = ocp.solve(p_pre, current, theta=theta)
+            # The "warm" option set throughout: "warm_near" trusts only a quarter of a step.
+            sol = ocp.solve(p_pre, current, kind="warm", theta=theta)
             iterations += sol.iterations
             solves += 1
             if sol.success:

@@ -14,6 +14,10 @@ from ..bilevel.box import Box
 from .parameters import BY_NAME, parameter
 
 
+def _as_lists(v: Any) -> Any:
+    return [_as_lists(x) for x in v] if isinstance(v, (list, tuple)) else v
+
+
 @dataclass(frozen=True)
 class Intervention:
     parameters: tuple[str, ...]
@@ -59,6 +63,10 @@ class Intervention:
         for n in names:
             parameter(n)
         deg = spec.get("p_nominal") is None and spec.get("box") is None
+        for plain, in_deg in (("p_nominal", "p_nominal_deg"), ("box", "box_deg")):
+            # The stored form repeats angle values under both names; a request giving both must agree.
+            if not deg and spec.get(in_deg) is not None and _as_lists(spec[in_deg]) != _as_lists(spec.get(plain)):
+                raise ValueError(f"{in_deg}: give {plain} or {in_deg}, not both with other values")
         if deg:
             if spec.get("p_nominal_deg") is None or spec.get("box_deg") is None:
                 raise ValueError("p_nominal: give p_nominal and box (or p_nominal_deg and box_deg for angles)")

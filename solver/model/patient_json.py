@@ -42,6 +42,9 @@ def _segment_model(name: str) -> type[BaseModel]:
     com = [pars.pop("com_m[0]"), pars.pop("com_m[1]")]
     for key, par in pars.items():
         fields[key] = _number(par)
+    if "length_m" not in fields:  # the trunk has no length; models stored before the registry carry 0.0
+        fields["length_m"] = (Annotated[float, Strict(), Field(ge=0, allow_inf_nan=False)],
+                              Field(default=0.0, description="not used (the upper body has no distal point)"))
     fields["com_m"] = (tuple[_number(com[0])[0], _number(com[1])[0]],
                        Field(description="centre of mass [x, y] in m from the proximal joint"))
     return create_model(f"Segment_{name}", __base__=_Strict, **fields)

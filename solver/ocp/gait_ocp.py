@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 from ..dynamics.multibody import NTHETA, NX, STANCE, Topology, WalkerDynamics, biorbd_dynamics, build_dynamics
-from ..model.parameters import BOUND_NAMES, BY_NAME, THETA, THETA_INDEX
+from ..model.parameters import BOUND_NAMES, BY_NAME, SEGMENT_NAMES, THETA, THETA_INDEX
 from ..model.patient import PatientModel, check_p
 from ..transcription.multiple_shooting import JIT_FLAGS, compiled, rk4_interval
 from .block_derivatives import BlockDerivatives
@@ -113,6 +113,9 @@ class GaitOCP:
         self.model = model
         self.options = options or OCPOptions()
         self.topology = Topology.of(model)
+        baked = [n for n in model.parameters if BY_NAME[n].path[0] in SEGMENT_NAMES]
+        if self.options.dynamics == "biorbd" and baked:
+            raise ValueError(f"parameters: {', '.join(baked)} are baked into the biorbd dynamics; use dynamics='chain'")
         self.p_step = tuple(BY_NAME[n].step_internal for n in model.parameters)
         """Each intervention parameter's homotopy step (registry), in solver units."""
         alpha = self.options.contact_stabilisation
@@ -301,7 +304,7 @@ class GaitOCP:
     def structure(self) -> dict[str, object]:
         """What the NLP graph depends on beyond θ: the topology (and, for the biorbd dynamics,
         the segments baked into it)."""
-        out: dict[str, object] = {"topology": list(self.topology.passive)}
+        out: dict[str, object] = {"topology": list(self.topology.passive), "theta": [p.name for p in THETA]}
         if self.options.dynamics == "biorbd":
             out["segments"] = self.model.to_dict()["segments"]
         return out
