@@ -144,9 +144,6 @@ class PatientModel:
         """The pre-operative value of the intervention parameters (solver units)."""
         return tuple(self.value(n) for n in self.parameters)
 
-    def bound(self, name: str) -> float:
-        return self.value(name)
-
     def with_p(self, p: tuple[float, ...] | list[float]) -> PatientModel:
         """A copy whose intervention parameters take the values ``p`` (solver units)."""
         check_p(self, p)
@@ -155,10 +152,6 @@ class PatientModel:
     def theta_for(self, p: tuple[float, ...] | list[float]) -> np.ndarray:
         """θ with the intervention parameters set to ``p``."""
         return self.with_p(p).theta()
-
-    def bounds_for(self, p: tuple[float, ...] | list[float]) -> tuple[float, ...]:
-        """The eight virtual bounds with the intervention parameters set to ``p``."""
-        return self.with_p(p).bounds()
 
     def with_parameters(self, names: tuple[str, ...] | list[str]) -> PatientModel:
         """The same patient with other intervention parameters (validated)."""

@@ -45,7 +45,7 @@ def reach(l1: float, l2: float, knee: float) -> float:
 
 
 class KinematicGait:
-    """The prescribed two-step motion q(t) for one patient at the virtual bounds ``b``."""
+    """The prescribed two-step motion q(t) for one patient at its own virtual bounds."""
 
     def __init__(self, model: PatientModel, duration_scale: float = 1.0, lift_scale: float = 1.0) -> None:
         self.model = model
