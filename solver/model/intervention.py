@@ -51,10 +51,6 @@ class Intervention:
         return Box(tuple(p.to_internal(lo) for p, (lo, _) in zip(pars, self.box, strict=True)),
                    tuple(p.to_internal(hi) for p, (_, hi) in zip(pars, self.box, strict=True)))
 
-    def words(self) -> list[str]:
-        """Each parameter in words with its unit, for reports."""
-        return [f"{BY_NAME[n].words} [{BY_NAME[n].unit}]" for n in self.parameters]
-
     @classmethod
     def from_spec(cls, spec: dict[str, Any], default_parameters: tuple[str, ...] | list[str] = ()) -> Intervention:
         """From the JSON form: ``parameters`` (default: the model's), ``p_nominal`` and ``box``
