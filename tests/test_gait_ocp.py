@@ -1,8 +1,11 @@
 """The gait OCP (7.32) against Table 7.6 and against physics."""
 
+import faulthandler
 import math
 import multiprocessing
+import warnings
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 import pytest
@@ -122,9 +125,18 @@ def cold_starts(ocp) -> dict[str, tuple[GaitSolution, float]]:
     """Every variation, two at a time in worker processes. All are one topology: ``ocp`` has
     compiled its solvers, and each variation is only another θ (nothing is compiled here)."""
     ocp.load_solvers("cold", "cold_monotone")
-    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+    out: dict[str, tuple[dict, float]] = {}
+    spawn = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(2, mp_context=spawn, initializer=faulthandler.enable) as pool:
         futures = {k: pool.submit(_cold_start, *v) for k, v in VARIATIONS.items()}
-        return {k: (GaitSolution.from_dict(f.result()[0]), f.result()[1]) for k, f in futures.items()}
+        for k, f in futures.items():
+            try:
+                out[k] = f.result()
+            except BrokenProcessPool:  # a worker process died (its trace is on stderr): solve here
+                warnings.warn(f"{k}: the worker process died; solved in the test process", RuntimeWarning,
+                              stacklevel=1)
+                out[k] = _cold_start(*VARIATIONS[k])
+    return {k: (GaitSolution.from_dict(d), x_end) for k, (d, x_end) in out.items()}
 
 
 @pytest.mark.parametrize("label", list(VARIATIONS))
