@@ -19,8 +19,13 @@ from sqlalchemy.exc import InterfaceError, OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from .authenticate import Authenticate, FailedAttempts
+from .docs import mount_docs
+from .headers import SecurityHeaders
+from .job_types import JOB_TYPE_NAMES
+from .lifecycle import Unit
 from .middleware import AuditLog, BodyLimit
-from .reaper import Reaper, celery_look
+from .reaper import Reaper
 from .routes import admin, jobs, patients, reports, solutions
 from .settings import Settings, get_settings
 from .storage import engine_for
@@ -45,8 +50,18 @@ def _printable(obj: object, depth: int = 0) -> object:
     return obj
 
 
+def _untagged(err: dict) -> dict:
+    """A job body's error without the union's tag in ``loc`` (body.options.x, not
+    body.sweep.options.x): the tag is the body's own ``type``."""
+    loc = list(err.get("loc", ()))
+    if len(loc) > 2 and loc[0] == "body" and loc[1] in JOB_TYPE_NAMES:
+        err = {**err, "loc": [loc[0], *loc[2:]]}
+    return err
+
+
 async def validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
-    return JSONResponse({"detail": _printable(jsonable_encoder(exc.errors()))}, status_code=422)
+    errors = [_untagged(e) for e in jsonable_encoder(exc.errors())]
+    return JSONResponse({"detail": _printable(errors)}, status_code=422)
 
 
 async def http_error(request: Request, exc: StarletteHTTPException) -> Response:
@@ -64,7 +79,7 @@ async def dependency_down(_: Request, exc: Exception) -> JSONResponse:
 
 
 class CeleryQueue:
-    """Send the job id (and nothing else) to the Celery queue; ask the workers what they run."""
+    """Send the job id (and nothing else; a part also its number) to the Celery queue."""
 
     def __init__(self, settings: Settings) -> None:
         from worker.celery_app import make_celery
@@ -73,6 +88,12 @@ class CeleryQueue:
 
     def __call__(self, job_id: str) -> None:
         self.app.send_task("gaitplan.run_job", args=[job_id])
+
+    def send(self, unit: Unit) -> None:
+        if unit.part is None:
+            self(unit.job_id)
+        else:
+            self.app.send_task("gaitplan.run_part", args=[unit.job_id, unit.part])
 
     def ping(self) -> None:
         with self.app.connection_for_write() as c:
@@ -90,7 +111,10 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
         anyio.to_thread.current_default_thread_limiter().total_tokens = settings.api_threads
         stop = threading.Event()
         if queue is not None and settings.reaper_interval_s > 0:
-            reaper = Reaper(settings.db_url(), celery_look(queue.app), queue, settings.reaper_queued_grace_s)
+            from worker.fanout import join
+
+            reaper = Reaper(settings.db_url(), queue.send, lambda job_id: join(job_id, settings.db_url()),
+                            settings.lease_s, settings.queued_resend_s)
             threading.Thread(target=reaper.run_every, args=(settings.reaper_interval_s, stop), daemon=True,
                              name="gaitplan-reaper").start()
         yield
@@ -106,7 +130,10 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
             "(`_deg`), masses in kg, lengths in m. Authenticate with `Authorization: Bearer KEY`."
         ),
         lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
     )
+    mount_docs(app)
     app.add_exception_handler(RequestValidationError, validation_error)
     app.add_exception_handler(StarletteHTTPException, http_error)
     app.add_exception_handler(OperationalError, dependency_down)
@@ -119,11 +146,17 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
     app.include_router(solutions.router)
     app.include_router(reports.router)
     app.include_router(admin.router)
+    # Outermost last: headers on every answer; CORS; the key checked before the body is read;
+    # the audit row of every authenticated request (400/413/422 included); the body limit.
+    app.state.auth_attempts = FailedAttempts(settings.db_url(), settings.max_auth_failures,
+                                             settings.auth_failure_window_s)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(AuditLog, db_url=settings.db_url())
+    app.add_middleware(Authenticate, db_url=settings.db_url(), attempts=app.state.auth_attempts)
     if settings.cors_origins:  # closed unless origins are named
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"],
                            allow_headers=["Authorization", "Content-Type", "Idempotency-Key"])
-    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(SecurityHeaders)
 
     @app.get("/health", tags=["health"])
     def health() -> JSONResponse:

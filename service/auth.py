@@ -1,5 +1,5 @@
-"""API keys → tenant. ``Authorization: Bearer KEY``; keys are stored as SHA-256 hashes and checked on
-every request (no cache: a revoked key is refused at once).
+"""The route's view of the caller: the tenant whose key service/authenticate.py checked (on every
+request, before the body is read; no cache, so a revoked key is refused at once).
 
 A request makes as few trips between the event loop and the thread pool as it can (each is two
 thread switches and a GIL hand-over, which under load is most of a short request's latency): the
@@ -17,8 +17,8 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
-from .models import ApiKey
-from .storage import key_row, sessions
+from .authenticate import Principal
+from .storage import sessions
 
 bearer = HTTPBearer(auto_error=False, description="an API key from `gaitplan create-key TENANT`")
 
@@ -35,32 +35,25 @@ async def db(request: Request) -> AsyncIterator[Session]:
             await run_in_threadpool(s.close)
 
 
-def principal(
-    request: Request,
-    creds: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
-    s: Annotated[Session, Depends(db)],
-) -> ApiKey:
-    """The key's row, looked up on every request (a revoked key stops working at once); the key
-    id is left on the request for the audit log."""
-    if creds is None or creds.scheme.lower() != "bearer":
+def principal(request: Request, creds: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]) -> Principal:
+    """The caller, as service/authenticate.py found it before the route ran (``creds`` is here
+    for the OpenAPI schema's security scheme)."""
+    who = getattr(request.state, "principal", None)
+    if who is None:
         raise HTTPException(401, "missing API key (Authorization: Bearer KEY)", {"WWW-Authenticate": "Bearer"})
-    key = key_row(s, creds.credentials)
-    if key is None:
-        raise HTTPException(401, "invalid or revoked API key", {"WWW-Authenticate": "Bearer"})
-    request.state.audit = (key.tenant_id, key.id)
-    return key
+    return who
 
 
-async def tenant(key: Annotated[ApiKey, Depends(principal)]) -> str:
-    return key.tenant_id
+async def tenant(key: Annotated[Principal, Depends(principal)]) -> str:
+    return key.tenant
 
 
-async def admin(key: Annotated[ApiKey, Depends(principal)]) -> ApiKey:
+async def admin(key: Annotated[Principal, Depends(principal)]) -> Principal:
     if not key.admin:
         raise HTTPException(403, "this needs an admin key of the tenant (gaitplan create-key TENANT --admin)")
     return key
 
 
 Tenant = Annotated[str, Depends(tenant)]
-Admin = Annotated[ApiKey, Depends(admin)]
+Admin = Annotated[Principal, Depends(admin)]
 DB = Annotated[Session, Depends(db)]

@@ -25,7 +25,8 @@ def _data_dir(arg: str | None) -> Path:
     from .settings import get_settings
 
     d = Path(arg) if arg else get_settings().data_dir
-    d.mkdir(parents=True, exist_ok=True)
+    d.mkdir(mode=0o700, parents=True, exist_ok=True)
+    d.chmod(0o700)  # the database, the key and the link secret: the service's user only
     return d.resolve()
 
 
@@ -51,8 +52,9 @@ def _local_key(data_dir: Path, url: str) -> str:
 
 def cmd_serve(args: argparse.Namespace) -> int:
     from .app import CeleryQueue
+    from .lifecycle import unfinished
     from .settings import Settings
-    from .storage import migrate, unfinished_jobs
+    from .storage import migrate
     from .supervisor import GaveUp, Supervisor
 
     if not 1 <= args.port <= 65535:
@@ -90,8 +92,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
         # Jobs left queued or running when the service last stopped (or died) run again: the
         # runner resumes them from the stored solutions, and a finished job is never rerun.
         queue = CeleryQueue(Settings(data_dir=data_dir, DATABASE_URL=url, REDIS_URL=redis_url))
-        for job_id in unfinished_jobs(url):
-            queue(job_id)
+        for unit in unfinished(url):
+            queue.send(unit)
         sup.watch()
     except KeyboardInterrupt:
         pass

@@ -8,6 +8,7 @@ import logging
 import threading
 from typing import Any
 
+from fastapi import HTTPException
 from sqlalchemy import insert
 from sqlalchemy.exc import IntegrityError, InterfaceError, OperationalError, SQLAlchemyError
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -39,8 +40,8 @@ class BodyLimit:
             nonlocal seen
             msg = await receive()
             seen += len(msg.get("body", b""))
-            if seen > self.max_bytes:
-                raise _TooLarge
+            if seen > self.max_bytes:  # an HTTPException: FastAPI's body parsing passes it on as is
+                raise HTTPException(413, self.detail)
             return msg
 
         async def tracked(msg: Message) -> None:
@@ -50,20 +51,20 @@ class BodyLimit:
 
         try:
             await self.app(scope, counted, tracked)
-        except _TooLarge:
-            if not started:
-                await self._refuse(send)
+        except HTTPException as e:  # read outside a route's body parsing
+            if e.status_code != 413 or started:
+                raise
+            await self._refuse(send)
+
+    @property
+    def detail(self) -> str:
+        return f"request body over the limit of {self.max_bytes} bytes (GAITPLAN_MAX_BODY_BYTES)"
 
     async def _refuse(self, send: Send) -> None:
-        body = json.dumps({"detail": f"request body over the limit of {self.max_bytes} bytes "
-                                     "(GAITPLAN_MAX_BODY_BYTES)"}).encode()
+        body = json.dumps({"detail": self.detail}).encode()
         await send({"type": "http.response.start", "status": 413,
                     "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]})
         await send({"type": "http.response.body", "body": body})
-
-
-class _TooLarge(Exception):
-    pass
 
 
 def flush_audit(db_url: str) -> None:

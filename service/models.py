@@ -68,9 +68,14 @@ class Job(Base):
     request: Mapped[dict[str, Any]] = mapped_column(JSON)
     """The solver inputs, frozen at submission: the patient model and the intervention."""
     state: Mapped[str] = mapped_column(String(16), default="queued", index=True)
+    """A JobState (service/lifecycle.py owns every transition)."""
     progress: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
     result: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    heartbeat_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True), nullable=True, index=True)
+    """The lease: renewed by the running worker, set when queued; a stale one is requeued."""
+    lease_owner: Mapped[str | None] = mapped_column(String(128), nullable=True)
+    """host:pid of the process that holds the lease (a dead one on this host is taken over at once)."""
     idempotency_key: Mapped[str | None] = mapped_column(String(200), nullable=True)
     request_hash: Mapped[str] = mapped_column(String(64))
     attempts: Mapped[int] = mapped_column(Integer, default=0)
@@ -86,6 +91,8 @@ class Solution(Base):
     __tablename__ = "solutions"
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     tenant_id: Mapped[str] = mapped_column(ForeignKey("tenants.id"), index=True)
+    patient_id: Mapped[str] = mapped_column(String(64), index=True)
+    """Whose solve it is: erasing the patient erases it (its warm starts go with it)."""
     family: Mapped[str] = mapped_column(String(64), index=True)
     p: Mapped[list[Any]] = mapped_column(JSON)
     p_key: Mapped[str] = mapped_column(String(200))
@@ -97,7 +104,7 @@ class Solution(Base):
     theta: Mapped[list[Any] | None] = mapped_column(JSON, nullable=True)
     """The patient vector θ it was solved with."""
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=now)
-    __table_args__ = (UniqueConstraint("tenant_id", "family", "p_key", name="uq_solutions_point"),)
+    __table_args__ = (UniqueConstraint("tenant_id", "patient_id", "family", "p_key", name="uq_solutions_point"),)
 
 
 class JobSolution(Base):
@@ -118,6 +125,8 @@ class JobPart(Base):
     state: Mapped[str] = mapped_column(String(16), default="queued")
     result: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
+    heartbeat_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    lease_owner: Mapped[str | None] = mapped_column(String(128), nullable=True)
     finished_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
 
 
@@ -136,7 +145,8 @@ class GridPoint(Base):
 
 
 class AuditEvent(Base):
-    """Who (key), what (method, route, ids, status), when: one row per authenticated request."""
+    """Who (key), what (method, route, ids, status), when: one row per authenticated request,
+    whatever its outcome (a body refused with 400, 413 or 422 included)."""
 
     __tablename__ = "audit_log"
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
@@ -147,4 +157,21 @@ class AuditEvent(Base):
     route: Mapped[str] = mapped_column(String(200))
     resource_ids: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     status: Mapped[int] = mapped_column(Integer)
+    at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=now, index=True)
+
+
+class AuthFailure(Base):
+    """A request refused for its credentials (an unknown or revoked key, a bad signed link): when,
+    from where, on which route, why. Never the key or token itself."""
+
+    __tablename__ = "auth_failures"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    client: Mapped[str] = mapped_column(String(64), index=True)
+    """The client's address as the API process saw it."""
+    method: Mapped[str] = mapped_column(String(8))
+    path: Mapped[str] = mapped_column(String(200))
+    reason: Mapped[str] = mapped_column(String(64))
+    """missing key, invalid or revoked key, bad link, or rate limited."""
+    tenant_id: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    """The tenant a bad signed link pointed into, when the job exists."""
     at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=now, index=True)

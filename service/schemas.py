@@ -7,8 +7,7 @@ unknown fields are rejected (``extra='forbid'``), so none can be smuggled in eit
 from __future__ import annotations
 
 import datetime as dt
-from enum import StrEnum
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -16,15 +15,16 @@ from solver.bilevel.assessment import ASSESSMENT_NAMES
 from solver.model.parameters import INTERVENABLE
 from solver.model.patient_json import PatientJSON
 
+from .job_types import JobType, Pseudonym
+from .lifecycle import JobState
+
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
-Pseudonym = Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$",
-                                 description="the clinic's pseudonymous id (no names)")]
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
 
 PatientModelIn = PatientJSON
@@ -58,7 +58,8 @@ class PatientOut(BaseModel):
 
 ParameterName = Annotated[str, Field(max_length=64, description="a registry name: " + ", ".join(INTERVENABLE))]
 Values = Annotated[list[Finite], Field(max_length=16)]
-Intervals = Annotated[list[tuple[Finite, Finite]], Field(max_length=16)]
+Interval = Annotated[list[Finite], Field(min_length=2, max_length=2, description="[lo, hi]")]
+Intervals = Annotated[list[Interval], Field(max_length=16)]
 
 
 class InterventionCreate(Strict):
@@ -88,40 +89,6 @@ class InterventionOut(BaseModel):
     created_at: dt.datetime
 
 
-class JobType(StrEnum):
-    preop = "preop"
-    predict = "predict"
-    worst_case = "worst_case"
-    classical = "classical"
-    best_treatment = "best_treatment"
-    sweep = "sweep"
-    switched_gait = "switched_gait"
-
-
-class JobOptions(Strict):
-    starts: int | str = Field(default=1, description="BOBYQA starts: K, 'corners', 'centre' or 'grid:K'")
-    steps: int | None = Field(default=None, ge=1, le=100, description="homotopy steps (predict)")
-    points_per_axis: int = Field(default=5, ge=2, le=21, description="sweep grid")
-    parts: int = Field(default=2, ge=1, le=16, description="sweep: worker tasks that share the grid, "
-                       "claiming one point at a time (one per worker process)")
-    parallel: bool = Field(default=True, description="multi-start: one BOBYQA start per worker task")
-    samples: int = Field(default=0, ge=0, le=20, description="classical: interior scenarios")
-    indicators: Literal["omniscient", "subsequent"] = Field(
-        default="omniscient", description="switched_gait: switching indicators (5.10) or (5.14); 'involved' "
-        "(5.12) needs symmetric jumps, which the walker's impacts are not")
-    guess_steps: int = Field(default=4, ge=1, le=20, description="switched_gait: stance phases of the initial guess")
-    homotopy_iterations: int | None = Field(
-        default=None, ge=1, le=20, description="switched_gait: stop after this many NLPs of γ ← ργ "
-        "(default: until γ ≤ 1e-5, 10 NLPs as in Section 7.1.6)")
-
-
-class JobCreate(Strict):
-    type: JobType
-    patient_id: Pseudonym
-    intervention_id: str | None = Field(default=None, description="needed by every type but preop")
-    options: JobOptions = JobOptions()
-
-
 class SolutionLink(BaseModel):
     id: int
     role: str
@@ -130,8 +97,8 @@ class SolutionLink(BaseModel):
 
 class JobOut(BaseModel):
     id: str
-    type: str
-    state: str
+    type: JobType
+    state: JobState
     patient_id: str
     intervention_id: str | None
     progress: dict[str, Any]

@@ -29,14 +29,22 @@ class Settings(BaseSettings):
     progress_interval_s: float = 0.5
     """Progress is written to the job row at most this often (the last event always)."""
 
-    reaper_interval_s: float = 30.0
-    """How often the API looks for jobs left running by a lost worker (0: never); see service/reaper.py."""
-    reaper_queued_grace_s: float = 30.0
-    """A queued job younger than this may still be on its way to the broker: the reaper waits."""
+    reaper_interval_s: float = 10.0
+    """How often the API looks for stale leases (0: never); see service/reaper.py."""
+    lease_s: float = Field(default=60.0, gt=0)
+    """A running job's or part's worker renews its lease every lease_s / 4; one not renewed for
+    lease_s is queued again. Workers and API must agree on it (serve passes one environment)."""
+    queued_resend_s: float = Field(default=300.0, gt=0)
+    """A job or part queued this long has its message sent again (a broker that restarted without
+    persistence forgot it; a duplicate is harmless)."""
     report_link_secret: str | None = None
     """HMAC key of shareable report links; unset, each API process draws a random one (links then
     stop working when it restarts; set it when several API processes serve one database)."""
     report_link_ttl_s: int = 3600
+    max_auth_failures: int = Field(default=20, ge=1)
+    """Failed authentications from one client within auth_failure_window_s before it gets 429s
+    (counted per API process)."""
+    auth_failure_window_s: float = Field(default=60.0, gt=0)
     max_body_bytes: int = 1_000_000
     """Larger request bodies are refused with 413 (a patient model is about 3 kB)."""
     cors_origins: list[str] = []

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import os
 import secrets
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -16,9 +18,9 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from solver.homotopy.between_patients import theta_distance
-from solver.ocp.solution import GaitSolution, json_safe
+from solver.ocp.solution import GaitSolution
 
-from .models import ApiKey, Job, JobSolution, Solution, Tenant, now
+from .models import ApiKey, JobSolution, Solution, Tenant
 
 MIGRATIONS = Path(__file__).resolve().parent.parent / "migrations"
 
@@ -30,6 +32,9 @@ def engine_for(url: str) -> Engine:
     validation there), so a bounded pool deadlocks under load until its timeout."""
     if url.startswith("sqlite"):
         eng = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30}, max_overflow=-1)
+        path = eng.url.database
+        if path and path != ":memory:":
+            _owner_only(Path(path))
 
         @event.listens_for(eng, "connect")
         def _pragma(conn: Any, _: Any) -> None:
@@ -38,10 +43,23 @@ def engine_for(url: str) -> Engine:
             cur.execute("PRAGMA synchronous=NORMAL")  # WAL: no fsync per commit, never corrupt
             cur.execute("PRAGMA foreign_keys=ON")
             cur.execute("PRAGMA busy_timeout=30000")
+            cur.execute("PRAGMA secure_delete=ON")  # an erased patient's rows are overwritten in the file
             cur.close()
+            if path and path != ":memory:":
+                _owner_only(Path(path))
 
         return eng
     return create_engine(url, pool_pre_ping=True, pool_size=20, max_overflow=-1)
+
+
+def _owner_only(db: Path) -> None:
+    """The database file, its -wal and -shm: created, or kept, readable by their owner only."""
+    db.parent.mkdir(parents=True, exist_ok=True)
+    os.close(os.open(db, os.O_CREAT | os.O_WRONLY, 0o600))
+    for f in (db, db.with_name(db.name + "-wal"), db.with_name(db.name + "-shm")):
+        with contextlib.suppress(FileNotFoundError):
+            if f.stat().st_mode & 0o077:
+                f.chmod(0o600)
 
 
 def sessions(url: str) -> sessionmaker[Session]:
@@ -110,21 +128,22 @@ def p_key(p: list[float]) -> str:
     return json.dumps([round(v, 12) for v in p])
 
 
-def store_solution(s: Session, tenant: str, sol: GaitSolution) -> int:
-    """Store a converged solution under its family and p (once); its id."""
+def store_solution(s: Session, tenant: str, patient_id: str, sol: GaitSolution) -> int:
+    """Store a converged solution of the patient under its family and p (once); its id."""
     key = p_key(sol.p)
-    existing = s.scalar(select(Solution.id).where(
-        Solution.tenant_id == tenant, Solution.family == sol.family, Solution.p_key == key))
+    where = (Solution.tenant_id == tenant, Solution.patient_id == patient_id, Solution.family == sol.family,
+             Solution.p_key == key)
+    existing = s.scalar(select(Solution.id).where(*where))
     if existing is not None:
         return existing
-    row = Solution(tenant_id=tenant, family=sol.family, p=list(sol.p), p_key=key, objective=sol.objective,
-                   data=sol.to_json(), topology=sol.topology or None, theta=list(sol.theta) or None)
+    row = Solution(tenant_id=tenant, patient_id=patient_id, family=sol.family, p=list(sol.p), p_key=key,
+                   objective=sol.objective, data=sol.to_json(), topology=sol.topology or None,
+                   theta=list(sol.theta) or None)
     try:
         with s.begin_nested():
             s.add(row)
     except IntegrityError:
-        return s.scalar(select(Solution.id).where(
-            Solution.tenant_id == tenant, Solution.family == sol.family, Solution.p_key == key))
+        return s.scalar(select(Solution.id).where(*where))
     return row.id
 
 
@@ -160,7 +179,7 @@ def other_patients_solutions(s: Session, tenant: str, topology: str, family: str
 def solution_at(s: Session, tenant: str, family: str, p: list[float]) -> GaitSolution | None:
     """The tenant's stored solution of ``family`` at exactly p, if any."""
     data = s.scalar(select(Solution.data).where(
-        Solution.tenant_id == tenant, Solution.family == family, Solution.p_key == p_key(list(p))))
+        Solution.tenant_id == tenant, Solution.family == family, Solution.p_key == p_key(list(p))).limit(1))
     return GaitSolution.from_json(data) if data else None
 
 
@@ -174,20 +193,3 @@ def link(s: Session, job_id: str, solution_id: int, role: str) -> None:
 
 def request_hash(body: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()
-
-
-def set_state(url: str, job_id: str, **fields: Any) -> None:
-    with session_scope(url) as s:
-        job = s.get(Job, job_id)
-        if job is None:
-            return
-        for k, v in fields.items():
-            setattr(job, k, json_safe(v) if k in ("progress", "result") else v)
-        if fields.get("state") in ("succeeded", "failed", "cancelled"):
-            job.finished_at = now()
-
-
-def unfinished_jobs(url: str) -> list[str]:
-    """Jobs that are queued or running, oldest first."""
-    with session_scope(url) as s:
-        return list(s.scalars(select(Job.id).where(Job.state.in_(("queued", "running"))).order_by(Job.created_at)))

@@ -28,7 +28,7 @@ def test_jobs_survive_a_broker_restart(tmp_path_factory, own_redis, caplog):  # 
     broker = f"redis://127.0.0.1:{port}/0"
     env = {**os.environ, "DATABASE_URL": url, "REDIS_URL": broker, "GAITPLAN_PROGRESS_INTERVAL_S": "0.2"}
     worker = start_worker(env)
-    app = create_app(Settings(DATABASE_URL=url, REDIS_URL=broker, reaper_interval_s=1.0, reaper_queued_grace_s=3.0))
+    app = create_app(Settings(DATABASE_URL=url, REDIS_URL=broker, reaper_interval_s=1.0, queued_resend_s=3.0))
     try:
         with TestClient(app) as client:
             client.headers["Authorization"] = f"Bearer {create_key(url, 'clinic-a')}"
@@ -49,7 +49,7 @@ def test_jobs_survive_a_broker_restart(tmp_path_factory, own_redis, caplog):  # 
             b, seen = wait(client, queued, timeout=600)
             assert a["state"] == b["state"] == "succeeded", (a, b)
             assert a["attempts"] == 1 and b["attempts"] == 1  # neither ran twice
-            lost = [r.getMessage() for r in caplog.records if "message was lost" in r.getMessage()]
+            lost = [r.getMessage() for r in caplog.records if "message is sent again" in r.getMessage()]
             assert lost and queued in lost[0] and running not in " ".join(lost)  # the reaper found it
             assert client.get("/jobs", params={"state": "queued"}).json() == []
             assert client.get("/jobs", params={"state": "running"}).json() == []
@@ -66,7 +66,7 @@ def test_a_job_survives_the_database_going_away_while_its_worker_writes(tmp_path
     broker = f"redis://127.0.0.1:{port}/0"
     env = {**os.environ, "DATABASE_URL": via, "REDIS_URL": broker, "GAITPLAN_PROGRESS_INTERVAL_S": "0.1"}
     worker = start_worker(env)
-    app = create_app(Settings(DATABASE_URL=via, REDIS_URL=broker, reaper_interval_s=1.0, reaper_queued_grace_s=3.0))
+    app = create_app(Settings(DATABASE_URL=via, REDIS_URL=broker, reaper_interval_s=1.0, queued_resend_s=3.0))
     try:
         with TestClient(app, raise_server_exceptions=False) as client:
             client.headers["Authorization"] = f"Bearer {create_key(via, 'clinic-a')}"

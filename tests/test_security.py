@@ -36,7 +36,8 @@ def tiny_solution(p: list[float], family: str = "fam-1") -> GaitSolution:
 def svc(request, tmp_path_factory):
     url = fresh_database(request.param, tmp_path_factory)
     queued: list[str] = []
-    settings = Settings(DATABASE_URL=url, max_active_jobs=3, max_sweep_points=25, max_starts=4)
+    settings = Settings(DATABASE_URL=url, max_active_jobs=3, max_sweep_points=25, max_starts=4,
+                        max_auth_failures=10_000)
     app = create_app(settings, enqueue=queued.append)
     keys = {"a": create_key(url, "clinic-a"), "b": create_key(url, "clinic-b"),
             "a-admin": create_key(url, "clinic-a", admin=True), "b-admin": create_key(url, "clinic-b", admin=True)}
@@ -78,7 +79,7 @@ def test_another_tenants_data_is_404_everywhere(svc):
     iid = client.post("/patients/iso-1/interventions", json=intervention(), headers=a).json()["id"]
     jid = client.post("/jobs", json={"type": "preop", "patient_id": "iso-1"}, headers=a).json()["id"]
     with session_scope(url) as s:
-        sid = store_solution(s, "clinic-a", tiny_solution([0.1]))
+        sid = store_solution(s, "clinic-a", "iso-1", tiny_solution([0.1]))
     for method, path in [
         ("get", "/patients/iso-1"), ("put", "/patients/iso-1"), ("delete", "/patients/iso-1"),
         ("get", "/patients/iso-1/interventions"), ("post", "/patients/iso-1/interventions"),
@@ -101,7 +102,7 @@ def test_another_tenants_data_is_404_everywhere(svc):
         assert cached_solutions(s, "clinic-b", "fam-1") == []
         assert solution_at(s, "clinic-b", "fam-1", [0.1]) is None
         assert len(cached_solutions(s, "clinic-a", "fam-1")) == 1
-        assert store_solution(s, "clinic-b", tiny_solution([0.1])) != sid
+        assert store_solution(s, "clinic-b", "iso-1", tiny_solution([0.1])) != sid
 
 
 def test_keys_are_stored_hashed(svc):
@@ -207,8 +208,11 @@ def test_the_limits_per_tenant(svc):
     assert r.json()["detail"][0]["loc"] == ["body", "options", "points_per_axis"]
     r = client.post("/jobs", json={**base, "type": "worst_case", "options": {"starts": "grid:3"}}, headers=a)
     assert r.status_code == 422 and "max_starts = 4" in r.text
-    r = client.post("/jobs", json={**base, "type": "worst_case", "options": {"starts": "grid:x"}}, headers=a)
-    assert r.status_code == 422 and "options.starts" in r.text
+    for bad in ("grid:x", "²", "0", 0, -1, "grid:²", "x" * 1000, 1.5, True):
+        r = client.post("/jobs", json={**base, "type": "worst_case", "options": {"starts": bad}}, headers=a)
+        assert r.status_code == 422, (bad, r.text)
+        assert [d["loc"][:3] for d in r.json()["detail"]] == [["body", "options", "starts"]] * len(r.json()["detail"])
+        assert "invalid literal" not in r.text and len(r.text) < 2000
     assert client.get("/limits", headers=h(keys["a-admin"])).json() == {
         "max_active_jobs": 3, "max_sweep_points": 25, "max_starts": 4}
     for j in client.get("/jobs", params={"state": "queued"}, headers=a).json():
@@ -258,15 +262,18 @@ def test_no_secret_has_a_default_outside_the_embedded_mode():
 
 def test_results_never_contain_nan(svc):
     """A solver answer with NaN or ±∞ (say, a failed point's objective) is stored and served as null."""
-    from service.storage import set_state
+    from service import lifecycle
 
     client, keys, url, _ = svc
     a = h(keys["a"])
     client.post("/patients", json={"id": "nan-1", "model": thesis_model()}, headers=a)
     jid = client.post("/jobs", json={"type": "preop", "patient_id": "nan-1"}, headers=a).json()["id"]
-    set_state(url, jid, state="succeeded", result={"status": "success", "objective": float("nan"),
-                                                   "points": [{"value": float("inf")}, {"value": -float("inf")}]},
-              progress={"message": "done", "value": float("nan")})
+    unit = lifecycle.Unit(jid)
+    assert isinstance(lifecycle.start(url, unit, lease_s=60), lifecycle.Started)  # as a worker does
+    assert lifecycle.finish(url, unit, lifecycle.JobState.succeeded,
+                            result={"status": "success", "objective": float("nan"),
+                                    "points": [{"value": float("inf")}, {"value": -float("inf")}]},
+                            message={"message": "done", "value": float("nan")})
     r = client.get(f"/jobs/{jid}/result", headers=a)
     body = json.loads(r.text, parse_constant=lambda c: pytest.fail(f"{c} in the result"))
     assert body == {"status": "success", "objective": None, "points": [{"value": None}, {"value": None}]}

@@ -208,7 +208,7 @@ def test_idempotency_key(service):
     b = client.post("/jobs", json=body, headers=h(k, **{"Idempotency-Key": "abc-1"}))
     assert a.status_code == b.status_code == 202 and a.json()["id"] == b.json()["id"]
     assert queued.count(a.json()["id"]) == 1
-    c = client.post("/jobs", json={**body, "options": {"steps": 3}}, headers=h(k, **{"Idempotency-Key": "abc-1"}))
+    c = client.post("/jobs", json={**body, "patient_id": "idem-2"}, headers=h(k, **{"Idempotency-Key": "abc-1"}))
     assert c.status_code == 422 and "Idempotency-Key" in c.text
     # The same key in another clinic is another job.
     make_patient(client, keys["clinic-b"], "idem")

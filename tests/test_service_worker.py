@@ -19,15 +19,16 @@ import redis
 from fastapi.testclient import TestClient
 
 from service.app import create_app
-from service.reaper import Reaper, celery_look
+from service.reaper import Reaper
 from service.settings import Settings
 from service.storage import create_key, migrate
-from worker.celery_app import make_celery
 
 from .service_helpers import intervention, thesis_model
 
 pytestmark = pytest.mark.slow
 REDIS_URL = os.environ.get("GAITPLAN_TEST_REDIS", "redis://127.0.0.1:6379/15")
+LEASE_S = 4.0
+"""Short leases, so that a lost worker's job is requeued within seconds (the default is a minute)."""
 
 
 def start_worker(env: dict[str, str]) -> subprocess.Popen:
@@ -52,9 +53,10 @@ def live(tmp_path_factory):
     redis.Redis.from_url(REDIS_URL).flushdb()
     url = f"sqlite:///{tmp_path_factory.mktemp('db') / 'gaitplan.db'}"
     migrate(url)
-    env = {**os.environ, "DATABASE_URL": url, "REDIS_URL": REDIS_URL, "GAITPLAN_PROGRESS_INTERVAL_S": "0.2"}
+    env = {**os.environ, "DATABASE_URL": url, "REDIS_URL": REDIS_URL, "GAITPLAN_PROGRESS_INTERVAL_S": "0.2",
+           "GAITPLAN_LEASE_S": str(LEASE_S)}
     workers = {"w": start_worker(env)}
-    app = create_app(Settings(DATABASE_URL=url, REDIS_URL=REDIS_URL, reaper_interval_s=2.0))
+    app = create_app(Settings(DATABASE_URL=url, REDIS_URL=REDIS_URL, reaper_interval_s=1.0, lease_s=LEASE_S))
     key = create_key(url, "clinic-a")
     with TestClient(app) as client:
         client.headers["Authorization"] = f"Bearer {key}"
@@ -222,10 +224,11 @@ def test_cancel_a_running_job(live):
     body = {"type": "sweep", "patient_id": "w-cancel", "intervention_id": iid, "options": {"points_per_axis": 9}}
     jid = client.post("/jobs", json=body).json()["id"]
     wait(client, jid, until=("running",))
-    # While its worker lives, the reaper leaves the running job alone (the worker reports it active).
-    probe = Reaper(env["DATABASE_URL"], celery_look(make_celery(Settings(DATABASE_URL=env["DATABASE_URL"],
-                                                                             REDIS_URL=REDIS_URL))), print)
-    assert probe.sweep() == [] and probe.sweep() == [] and probe.suspects == set()
+    # While its worker lives, it renews the lease: the reaper leaves the running job alone.
+    sent: list = []
+    probe = Reaper(env["DATABASE_URL"], sent.append, sent.append, lease_s=LEASE_S, queued_resend_s=60.0)
+    time.sleep(LEASE_S)
+    assert probe.sweep().requeued == [] and sent == []
     assert client.get(f"/jobs/{jid}").json()["state"] == "running"
     assert client.delete(f"/jobs/{jid}").status_code == 202
     job, _ = wait(client, jid, timeout=120)

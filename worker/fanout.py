@@ -19,7 +19,10 @@ from typing import Any
 
 from sqlalchemy import select, update
 
-from service.models import GridPoint, Job, JobPart, now
+from service import lifecycle
+from service.job_types import options_of
+from service.lifecycle import JobState, Lease, Unit
+from service.models import GridPoint, Job, JobPart
 from service.settings import Settings, get_settings
 from service.storage import cached_solutions, session_scope, solution_at
 from solver.bilevel.assessment import assessment_for
@@ -31,7 +34,8 @@ from solver.model.parameters import to_units
 from solver.model.patient import PatientModel
 from solver.ocp.solution import json_safe
 
-EnqueuePart = Callable[[str, int], None]
+from .context import JobCancelled, JobContext, focus, ocp_for
+from .fanout_types import EnqueuePart
 
 
 def start_parts(job_id: str, parts: int, url: str, enqueue_part: EnqueuePart,
@@ -42,43 +46,42 @@ def start_parts(job_id: str, parts: int, url: str, enqueue_part: EnqueuePart,
     with session_scope(url) as s:
         for k in range(parts):
             if s.get(JobPart, (job_id, k)) is None:
-                s.add(JobPart(job_id=job_id, part=k, parts=parts, state="queued",
-                              result={"input": inputs[k]} if inputs else None))
+                s.add(lifecycle.new_part(job_id, k, parts, inputs[k] if inputs else None))
         for i in range(grid_points):
             if s.get(GridPoint, (job_id, i)) is None:
                 s.add(GridPoint(job_id=job_id, point=i, state="open"))
         s.flush()
-        waiting = list(s.scalars(select(JobPart.part).where(JobPart.job_id == job_id, JobPart.state == "queued")))
+        waiting = list(s.scalars(select(JobPart.part).where(JobPart.job_id == job_id,
+                                                            JobPart.state == JobState.queued)))
     for k in waiting:
         enqueue_part(job_id, k)
     return {"_fanned_out": parts}
 
 
 def run_part(job_id: str, k: int, settings: Settings | None = None) -> None:
-    from .runner import JobCancelled, JobContext, focus, ocp_for
-
+    """Part ``k`` of a fanned-out job, under its own lease (service/lifecycle.py)."""
     settings = settings or get_settings()
-    url = settings.db_url()
-    with session_scope(url) as s:
-        job, part = s.get(Job, job_id), s.get(JobPart, (job_id, k))
-        if job is None or part is None or part.state in ("succeeded", "failed", "cancelled"):
-            return
-        if job.state in ("succeeded", "failed", "cancelled"):
-            return
-        part.state, part.attempts = "running", part.attempts + 1
-        s.flush()
-        s.expunge(job)
-        parts = part.parts
-        given = (part.result or {}).get("input")
+    url, unit = settings.db_url(), Unit(job_id, k)
+    got = lifecycle.start(url, unit, settings.lease_s)
+    if not isinstance(got, lifecycle.Started):
+        if got.join:
+            join(job_id, url)
+        return
+    with Lease(url, unit, settings.lease_s):
+        state, result = _part(got, k, settings)
+        lifecycle.finish(url, unit, state, result=result)
+    join(job_id, url)
+
+
+def _part(got: lifecycle.Started, k: int, settings: Settings) -> tuple[JobState, dict[str, Any]]:
+    job, parts, url = got.job, got.parts, settings.db_url()
     ctx = JobContext(settings, job)
-    spec, opts = job.request["intervention"], job.request.get("options") or {}
+    spec, opts = job.request["intervention"], options_of(job.type, job.request.get("options"))
     model = PatientModel.from_dict(job.request["model"])
-    state, result = "failed", {}
     try:
         ocp = ocp_for(model, settings.solver_threads)
         if job.type in ("worst_case", "best_treatment"):
-            state, result = _start_part(job, ctx, ocp, model, spec, given, k, parts)
-            raise _Done
+            return _start_part(job, ctx, ocp, model, spec, got.given or {}, k, parts)
         with session_scope(url) as s:
             known = usable(ocp, cached_solutions(s, ctx.tenant, ocp.solution_family,
                                                     near=focus(job.request, model)))
@@ -87,30 +90,20 @@ def run_part(job_id: str, k: int, settings: Settings | None = None) -> None:
         ocp.on_solution = ctx.keep
         try:
             res = sweep(points, assessment_for(model, spec.get("assessment", "objective")), box,
-                        opts.get("points_per_axis", 5), cancelled=ctx.is_cancelled, part=(k, parts),
-                        claim=lambda i: claim(url, job_id, i, k),
-                        on_point=lambda q: answer(url, job_id, q, model.parameters),
+                        opts.points_per_axis, cancelled=ctx.is_cancelled, part=(k, parts),
+                        claim=lambda i: claim(url, job.id, i, k),
+                        on_point=lambda q: answer(url, job.id, q, model.parameters),
                         progress=lambda e: ctx.progress({**e, "message": f"part {k + 1}/{parts}: {e['message']}"}))
         finally:
             ocp.on_solution = None
         for sol in res.solutions:  # cache hits too: the job lists every grid point's solution
             ctx.keep(sol, "solve")
-        state = {"success": "succeeded", "cancelled": "cancelled"}.get(res.status, "failed")
-        result = res.summary(_units(model.parameters))
-    except _Done:
-        pass
+        state = {"success": JobState.succeeded, "cancelled": JobState.cancelled}.get(res.status, JobState.failed)
+        return state, res.summary(_units(model.parameters))
     except JobCancelled:
-        state = "cancelled"
+        return JobState.cancelled, {}
     except Exception as e:  # the part's failure fails the job, with the reason
-        result = {"status": "failed", "reason": f"part {k + 1}/{parts}: {e!r}"}
-    with session_scope(url) as s:
-        p = s.get(JobPart, (job_id, k))
-        p.state, p.result, p.finished_at = state, json_safe(result), now()
-    join(job_id, url)
-
-
-class _Done(Exception):
-    pass
+        return JobState.failed, {"status": "failed", "reason": f"part {k + 1}/{parts}: {e!r}"}
 
 
 def _units(names: tuple[str, ...]) -> Callable[[list[float]], list[float]]:
@@ -137,11 +130,9 @@ def answer(url: str, job_id: str, q: SweepPoint, names: tuple[str, ...]) -> None
             state="done", result=json_safe(q.summary(_units(names)))))
 
 
-def _start_part(job: Job, ctx: Any, ocp: Any, model: PatientModel, spec: dict[str, Any], given: dict[str, Any],
-                k: int, parts: int) -> tuple[str, dict[str, Any]]:
+def _start_part(job: Job, ctx: JobContext, ocp: Any, model: PatientModel, spec: dict[str, Any],
+                given: dict[str, Any], k: int, parts: int) -> tuple[JobState, dict[str, Any]]:
     """BOBYQA from this part's start, everything else from the cache (no solve is repeated)."""
-    from .runner import focus
-
     with session_scope(ctx.url) as s:
         known = usable(ocp, cached_solutions(s, ctx.tenant, ocp.solution_family,
                                                     near=focus(job.request, model)))
@@ -158,11 +149,10 @@ def _start_part(job: Job, ctx: Any, ocp: Any, model: PatientModel, spec: dict[st
     finally:
         ocp.on_solution = None
     if res.search and res.search.starts and res.search.starts[-1].reason == "cancelled":
-        return "cancelled", {}
-    for role, sol in (("worst" if job.type == "worst_case" else "best", res.result),):
-        if sol is not None:
-            ctx.keep(sol, role)
-    return ("succeeded" if res.status == "success" else "failed"), res.summary()
+        return JobState.cancelled, {}
+    if res.result is not None:
+        ctx.keep(res.result, "worst" if job.type == "worst_case" else "best")
+    return (JobState.succeeded if res.status == "success" else JobState.failed), res.summary()
 
 
 def _join_analysis(kind: str, parts: list[JobPart]) -> dict[str, Any]:
@@ -194,7 +184,7 @@ def _join_sweep(parts: list[JobPart], grid: list[GridPoint]) -> dict[str, Any]:
     """Every grid point's answer in grid order (from its row), and the worst of them."""
     points = [g.result for g in grid if g.state == "done" and g.result]
     missing = [g.point for g in grid if g.state != "done"]
-    failed = [p for p in parts if p.state == "failed"]
+    failed = [p for p in parts if p.state == JobState.failed]
     first = parts[0].result or {}
     ok = [q for q in points if q["status"] == "success"]
     higher = (first.get("assessment") or {}).get("worse", "higher") == "higher"
@@ -218,7 +208,7 @@ def join(job_id: str, url: str) -> None:
     """If every part is finished, write the job's result (once: the UPDATE is conditional)."""
     with session_scope(url) as s:
         parts = list(s.scalars(select(JobPart).where(JobPart.job_id == job_id).order_by(JobPart.part)))
-        if not parts or any(p.state in ("queued", "running") for p in parts):
+        if not parts or any(p.state in lifecycle.ACTIVE for p in parts):
             return
         job = s.get(Job, job_id)
         analysis = job is not None and job.type in ("worst_case", "best_treatment")
@@ -227,12 +217,14 @@ def join(job_id: str, url: str) -> None:
         else:
             grid = list(s.scalars(select(GridPoint).where(GridPoint.job_id == job_id).order_by(GridPoint.point)))
             result = _join_sweep(parts, grid)
-        if any(p.state == "cancelled" for p in parts):
-            final: dict[str, Any] = {"state": "cancelled", "progress": {"message": "cancelled"}}
+        if any(p.state == JobState.cancelled for p in parts):
+            lifecycle.join_write(s, job_id, JobState.cancelled, {"progress": {"message": "cancelled"}})
         elif result["status"] != "success":
-            final = {"state": "failed", "error": result.get("reason") or "a part failed", "result": json_safe(result)}
+            lifecycle.join_write(s, job_id, JobState.failed, {
+                "error": result.get("reason") or "a part failed", "result": json_safe(result),
+                "progress": {"message": f"failed: {result.get('reason') or 'a part failed'}"}})
         else:
             done = (f"{len(parts)} BOBYQA starts" if analysis
                     else f"{len(result['points'])} points in {len(parts)} parts")
-            final = {"state": "succeeded", "result": json_safe(result), "progress": {"message": f"done: {done}"}}
-        s.execute(update(Job).where(Job.id == job_id, Job.state == "running").values(**final, finished_at=now()))
+            lifecycle.join_write(s, job_id, JobState.succeeded,
+                                 {"result": json_safe(result), "progress": {"message": f"done: {done}"}})

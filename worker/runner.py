@@ -7,25 +7,21 @@ and finds them stored. A finished job is never run (or stored) twice.
 
 from __future__ import annotations
 
-import json
 import logging
 import time
 import traceback
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from celery.exceptions import SoftTimeLimitExceeded
 
-from service.models import Job, now
+from service import lifecycle
+from service.job_types import JOB_TYPES, JobType, options_of
+from service.lifecycle import JobState, Lease, Unit
+from service.models import Job
 from service.settings import Settings, get_settings
-from service.storage import (
-    cached_solutions,
-    link,
-    other_patients_solutions,
-    session_scope,
-    set_state,
-    solution_at,
-    store_solution,
-)
+from service.storage import cached_solutions, other_patients_solutions, session_scope, solution_at
 from solver.bilevel.box import Box
 from solver.bilevel.classical import classical
 from solver.bilevel.training import start_points
@@ -35,119 +31,89 @@ from solver.homotopy.patient_gait import solve_preop
 from solver.model.intervention import Intervention
 from solver.model.parameters import to_units
 from solver.model.patient import PatientModel
-from solver.ocp.gait_ocp import GaitOCP, OCPOptions
-from solver.ocp.solution import GaitSolution, json_safe
+from solver.ocp.gait_ocp import GaitOCP
+from solver.ocp.solution import GaitSolution
 
-from .fanout import EnqueuePart, start_parts
+from .context import JobCancelled, JobContext, focus, ocp_for
+from .fanout import start_parts
+from .fanout_types import EnqueuePart
 from .switched import run_switched
 
 log = logging.getLogger("gaitplan.worker")
-MAX_ATTEMPTS = 3
-"""A job whose worker dies this often (say, killed for memory each time) fails instead of looping."""
-_OCPS: dict[str, GaitOCP] = {}
-"""One OCP per patient model in this process (built from the compiled cache on disk)."""
-
-
-class JobCancelled(Exception):
-    pass
-
-
-def ocp_for(model: PatientModel, threads: int = 2) -> GaitOCP:
-    key = json.dumps([model.to_dict(), threads], sort_keys=True)
-    if key not in _OCPS:
-        if len(_OCPS) >= 8:
-            _OCPS.pop(next(iter(_OCPS)))
-        _OCPS[key] = GaitOCP(model, OCPOptions(threads=threads))
-    return _OCPS[key]
-
-
-class JobContext:
-    """Progress writes (throttled), cancellation checks and the solution cache of one job."""
-
-    def __init__(self, settings: Settings, job: Job) -> None:
-        self.settings, self.url = settings, settings.db_url()
-        self.job_id, self.tenant = job.id, job.tenant_id
-        self.last_write = 0.0
-        self.t0 = time.perf_counter()
-        self.enqueue_part: EnqueuePart | None = None
-
-    def is_cancelled(self) -> bool:
-        with session_scope(self.url) as s:
-            j = s.get(Job, self.job_id)
-            return bool(j is None or j.cancel_requested)
-
-    def progress(self, event: dict[str, Any]) -> None:
-        t = time.perf_counter()
-        if t - self.last_write >= self.settings.progress_interval_s or event.get("stage") in ("preop", "classical"):
-            self.last_write = t
-            set_state(self.url, self.job_id, progress={**event, "elapsed_s": round(t - self.t0, 2)})
-        if event.get("stage") != "bobyqa" and self.is_cancelled():
-            raise JobCancelled
-
-    def keep(self, sol: GaitSolution, role: str = "solve") -> None:
-        if not sol.success:
-            return
-        with session_scope(self.url) as s:
-            link(s, self.job_id, store_solution(s, self.tenant, sol), role)
 
 
 def run_job(job_id: str, settings: Settings | None = None, enqueue_part: EnqueuePart | None = None) -> None:
-    """Run the job; a sweep with ``options.parts`` > 1 fans out through ``enqueue_part``."""
+    """Run the job under its lease (service/lifecycle.py); a sweep with ``options.parts`` > 1 or
+    a multi-start analysis fans out through ``enqueue_part``."""
     settings = settings or get_settings()
-    url = settings.db_url()
-    with session_scope(url) as s:
-        job = s.get(Job, job_id)
-        if job is None:
-            log.warning("job %s does not exist", job_id)
+    url, unit = settings.db_url(), Unit(job_id)
+    got = lifecycle.start(url, unit, settings.lease_s)
+    if not isinstance(got, lifecycle.Started):
+        return  # finished, cancelled, held by a live worker, or over its cap: nothing to do
+    ctx = JobContext(settings, got.job, enqueue_part)
+    with Lease(url, unit, settings.lease_s):
+        try:
+            result = _run(got.job, ctx)
+        except JobCancelled:
+            lifecycle.finish(url, unit, JobState.cancelled, message={"message": "cancelled"})
             return
-        if job.state in ("succeeded", "failed", "cancelled"):
-            return  # a redelivered message for a finished job: nothing to do, nothing stored twice
-        if job.cancel_requested:
-            job.state, job.finished_at = "cancelled", now()
+        except ValueError as e:
+            lifecycle.finish(url, unit, JobState.failed, error=str(e), message={"message": f"failed: {e}"})
             return
-        if job.attempts >= MAX_ATTEMPTS:
-            job.state, job.finished_at = "failed", now()
-            job.error = f"the worker running this job was lost {job.attempts} times; not retried again"
+        except SoftTimeLimitExceeded:
+            lifecycle.finish(url, unit, JobState.failed, error=f"time limit: the job ran longer than "
+                             f"{settings.max_job_s} s (GAITPLAN_MAX_JOB_S)")
             return
-        job.state, job.attempts = "running", job.attempts + 1
-        job.started_at = job.started_at or now()
-        resumed = job.attempts > 1
-        job.progress = {"message": "resumed after a worker was lost" if resumed else "starting"}
-        s.flush()
-        s.expunge(job)
-    ctx = JobContext(settings, job)
-    ctx.enqueue_part = enqueue_part
-    try:
-        result = _run(job, ctx)
-    except JobCancelled:
-        set_state(url, job_id, state="cancelled", progress={"message": "cancelled"})
-        return
-    except ValueError as e:
-        set_state(url, job_id, state="failed", error=str(e))
-        return
-    except SoftTimeLimitExceeded:
-        set_state(url, job_id, state="failed", error=f"time limit: the job ran longer than {settings.max_job_s} s "
-                                                     "(GAITPLAN_MAX_JOB_S)")
-        return
-    except Exception as e:  # never a lost job: the reason goes into the row
-        log.exception("job %s crashed", job_id)
-        set_state(url, job_id, state="failed", error=f"internal error: {e!r}; {traceback.format_exc(limit=3)}")
-        return
-    if result.get("_fanned_out"):
-        set_state(url, job_id, progress={"message": f"sweep split into {result['_fanned_out']} parts over the workers"})
-        return
-    result["attempts"] = job.attempts
-    ok = result.get("status") == "success"
-    set_state(url, job_id, state="succeeded" if ok else "failed", result=json_safe(result),
-              error=None if ok else (result.get("reason") or "failed"),
-              progress={"message": "done" if ok else f"failed: {result.get('reason')}",
-                        "elapsed_s": round(time.perf_counter() - ctx.t0, 2)})
+        except Exception as e:  # never a lost job: the reason goes into the row
+            log.exception("job %s crashed", job_id)
+            lifecycle.finish(url, unit, JobState.failed,
+                             error=f"internal error: {e!r}; {traceback.format_exc(limit=3)}")
+            return
+        if result.get("_fanned_out"):
+            lifecycle.fan_out(url, job_id, f"split into {result['_fanned_out']} parts over the workers")
+            return
+        result["attempts"] = got.attempts
+        ok = result.get("status") == "success"
+        lifecycle.finish(url, unit, JobState.succeeded if ok else JobState.failed, result=result,
+                         error=None if ok else (result.get("reason") or "failed"),
+                         message={"message": "done" if ok else f"failed: {result.get('reason')}",
+                                  "elapsed_s": round(time.perf_counter() - ctx.t0, 2)})
+
+
+@dataclass(frozen=True)
+class Work:
+    """What a gait job's runner is handed: the job's OCP, the pre-operative solution, the stored
+    solutions, its options (its type's model) and intervention, and the context."""
+
+    ocp: GaitOCP
+    preop: GaitSolution
+    stored: list[GaitSolution]
+    options: Any
+    spec: dict[str, Any]
+    ctx: JobContext
+    hits: dict[str, int]
+
+    @property
+    def p_nom(self) -> tuple[float, ...]:
+        return Intervention.from_spec(self.spec).nominal_internal()
+
+    @property
+    def box(self) -> Box:
+        return Intervention.from_spec(self.spec).box_internal()
+
+    @property
+    def assessment(self) -> str:
+        return str(self.spec.get("assessment", "objective"))
+
+    def fan_out(self) -> bool:
+        return self.ctx.enqueue_part is not None
 
 
 def _run(job: Job, ctx: JobContext) -> dict[str, Any]:
     req = job.request
-    if job.type == "switched_gait":
-        return run_switched(req.get("options") or {}, ctx.progress)
+    options = options_of(job.type, req.get("options"))
+    if job.type == JobType.switched_gait:
+        return run_switched(options, ctx.progress)
     model = PatientModel.from_dict(req["model"])
     ctx.progress({"stage": "build", "message": "loading the compiled gait OCP"})
     ocp = ocp_for(model, ctx.settings.solver_threads)
@@ -171,7 +137,7 @@ def _run(job: Job, ctx: JobContext) -> dict[str, Any]:
             preop = solve_preop(ocp, progress=ctx.progress, neighbour=nearest_patient(ocp, others))
             start = preop.start
         ctx.keep(preop, "preop")
-        out = _dispatch(job.type, req, ocp, preop, stored, ctx, hits)
+        out = RUNNERS[JobType(job.type)](Work(ocp, preop, stored, options, req.get("intervention") or {}, ctx, hits))
         out["preop_start"] = start
     finally:
         ocp.on_solution = None
@@ -181,72 +147,87 @@ def _run(job: Job, ctx: JobContext) -> dict[str, Any]:
     return out
 
 
-def focus(req: dict[str, Any], model: PatientModel) -> list[float]:
-    """Where a job works: p_nom if it has an intervention, else p_pre (the cache's nearest first)."""
-    spec = req.get("intervention")
-    if spec:
-        return list(Intervention.from_spec(spec).nominal_internal())
-    return list(model.p())
+def run_preop(w: Work) -> dict[str, Any]:
+    return w.preop.summary()
 
 
-def _box(spec: dict[str, Any]) -> Box:
-    return Intervention.from_spec(spec).box_internal()
+def run_predict(w: Work) -> dict[str, Any]:
+    pred = reach_nominal(w.ocp, w.p_nom, w.preop, w.stored, w.ctx.progress)
+    if pred.homotopy is None:
+        w.hits["n"] += 1
+    w.ctx.keep(pred.nominal, "nominal")
+    return pred.summary()
 
 
-def _dispatch(kind: str, req: dict[str, Any], ocp: GaitOCP, preop: GaitSolution, stored: list[GaitSolution],
-              ctx: JobContext, hits: dict[str, int]) -> dict[str, Any]:
-    spec, opts = req.get("intervention") or {}, req.get("options") or {}
-    if kind == "preop":
-        return preop.summary()
-    p_nom = Intervention.from_spec(spec).nominal_internal()
-    if kind == "predict":
-        pred = reach_nominal(ocp, p_nom, preop, stored, ctx.progress)
-        if pred.homotopy is None:
-            hits["n"] += 1
-        ctx.keep(pred.nominal, "nominal")
-        return pred.summary()
-    if kind in ("worst_case", "best_treatment") and ctx.enqueue_part is not None and opts.get("parallel", True):
-        box = _box(spec)
-        start = box.centre() if kind == "best_treatment" else p_nom
-        pts = start_points(box, start, opts.get("starts", 1))
-        if len(pts) > 1:
-            pred = reach_nominal(ocp, start, preop, stored, ctx.progress)
-            if pred.status != "success":
-                return {"status": "failed", "reason": f"homotopy to the start failed: {pred.reason}"}
-            ctx.keep(pred.nominal, "nominal")
-            return start_parts(ctx.job_id, len(pts), ctx.url, ctx.enqueue_part, [{"start": list(p)} for p in pts])
-    if kind in ("worst_case", "best_treatment", "classical"):
-        res = analyse(ocp, _box(spec), "best_treatment" if kind == "best_treatment" else "worst_case",
-                      None if kind == "best_treatment" else p_nom, spec.get("assessment", "objective"),
-                      opts.get("starts", 1), preop=preop, progress=ctx.progress, cancelled=ctx.is_cancelled,
-                      known=stored)
-        if res.search and res.search.starts and res.search.starts[-1].reason == "cancelled":
-            raise JobCancelled
-        for role, sol in (("nominal", res.nominal), ("worst" if kind != "best_treatment" else "best", res.result)):
-            if sol is not None:
-                ctx.keep(sol, role)
-        if kind == "classical":
-            out = classical(ocp, _box(spec), p_nom, opts.get("samples", 0), preop=preop, training=res,
-                            progress=ctx.progress)
-            return out
-        out = res.summary()
+def _bilevel(w: Work, kind: JobType) -> Any:
+    res = analyse(w.ocp, w.box, "best_treatment" if kind == JobType.best_treatment else "worst_case",
+                  None if kind == JobType.best_treatment else w.p_nom, w.assessment, w.options.starts,
+                  preop=w.preop, progress=w.ctx.progress, cancelled=w.ctx.is_cancelled, known=w.stored)
+    if res.search and res.search.starts and res.search.starts[-1].reason == "cancelled":
+        raise JobCancelled
+    for role, sol in (("nominal", res.nominal), ("best" if kind == JobType.best_treatment else "worst", res.result)):
+        if sol is not None:
+            w.ctx.keep(sol, role)
+    return res
+
+
+def _analysis(kind: JobType) -> Runner:
+    def run(w: Work) -> dict[str, Any]:
+        """One BOBYQA start per part when there are several (worker/fanout.py), else here."""
+        if w.fan_out() and w.options.parallel:
+            box = w.box
+            start = box.centre() if kind == JobType.best_treatment else w.p_nom
+            pts = start_points(box, start, w.options.starts)
+            if len(pts) > 1:
+                pred = reach_nominal(w.ocp, start, w.preop, w.stored, w.ctx.progress)
+                if pred.status != "success":
+                    return {"status": "failed", "reason": f"homotopy to the start failed: {pred.reason}"}
+                w.ctx.keep(pred.nominal, "nominal")
+                assert w.ctx.enqueue_part is not None
+                return start_parts(w.ctx.job_id, len(pts), w.ctx.url, w.ctx.enqueue_part,
+                                   [{"start": list(p)} for p in pts])
+        out = _bilevel(w, kind).summary()
         out["cache_hits"] = sum(1 for e in out["evaluations"] if e["route"] == "memory")
         return out
-    if kind == "sweep" and opts.get("parts", 1) > 1 and ctx.enqueue_part is not None:
-        pred = reach_nominal(ocp, p_nom, preop, stored, ctx.progress)
+
+    return run
+
+
+def run_classical(w: Work) -> dict[str, Any]:
+    res = _bilevel(w, JobType.worst_case)
+    return classical(w.ocp, w.box, w.p_nom, w.options.samples, preop=w.preop, training=res, progress=w.ctx.progress)
+
+
+def run_sweep(w: Work) -> dict[str, Any]:
+    """In ``options.parts`` parts that share the grid (worker/fanout.py), or here in one."""
+    if w.options.parts > 1 and w.fan_out():
+        pred = reach_nominal(w.ocp, w.p_nom, w.preop, w.stored, w.ctx.progress)
         if pred.status != "success":
             return {"status": "failed", "reason": f"homotopy to p_nom failed: {pred.reason}"}
-        ctx.keep(pred.nominal, "nominal")
-        grid = opts.get("points_per_axis", 5) ** len(spec["parameters"])
-        return start_parts(ctx.job_id, opts["parts"], ctx.url, ctx.enqueue_part, grid_points=grid)
-    if kind == "sweep":
-        sw = gait_sweep(ocp, _box(spec), opts.get("points_per_axis", 5), p_nom, spec.get("assessment", "objective"),
-                        preop=preop, progress=ctx.progress, cancelled=ctx.is_cancelled, known=stored)
-        if sw.status == "cancelled":
-            raise JobCancelled
-        for sol in sw.solutions:  # cache hits too: the job lists every grid point's solution
-            ctx.keep(sol, "solve")
-        out = sw.summary(lambda p: to_units(ocp.model.parameters, p))
-        out["cache_hits"] = sum(1 for q in sw.points if q.route == "memory")
-        return out
-    raise ValueError(f"type: unknown job type {kind!r}")
+        w.ctx.keep(pred.nominal, "nominal")
+        assert w.ctx.enqueue_part is not None
+        grid = w.options.points_per_axis ** len(w.spec["parameters"])
+        return start_parts(w.ctx.job_id, w.options.parts, w.ctx.url, w.ctx.enqueue_part, grid_points=grid)
+    sw = gait_sweep(w.ocp, w.box, w.options.points_per_axis, w.p_nom, w.assessment, preop=w.preop,
+                    progress=w.ctx.progress, cancelled=w.ctx.is_cancelled, known=w.stored)
+    if sw.status == "cancelled":
+        raise JobCancelled
+    for sol in sw.solutions:  # cache hits too: the job lists every grid point's solution
+        w.ctx.keep(sol, "solve")
+    out = sw.summary(lambda p: to_units(w.ocp.model.parameters, p))
+    out["cache_hits"] = sum(1 for q in sw.points if q.route == "memory")
+    return out
+
+
+Runner = Callable[[Work], dict[str, Any]]
+RUNNERS: dict[JobType, Runner] = {
+    JobType.preop: run_preop,
+    JobType.predict: run_predict,
+    JobType.worst_case: _analysis(JobType.worst_case),
+    JobType.best_treatment: _analysis(JobType.best_treatment),
+    JobType.classical: run_classical,
+    JobType.sweep: run_sweep,
+}
+"""The gait job types' runners; switched_gait runs the walker instead (worker/switched.py)."""
+_missing = set(JOB_TYPES) - set(RUNNERS) - {JobType.switched_gait}
+assert not _missing, f"job types without a runner: {_missing}"

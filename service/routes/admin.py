@@ -6,7 +6,7 @@ import datetime as dt
 from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Path, Query, Request
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 
 from ..auth import DB, Admin
@@ -20,8 +20,8 @@ router = APIRouter(tags=["admin"])
 
 
 class KeyCreate(BaseModel):
-    model_config = {"extra": "forbid"}
-    admin: bool = Field(default=False, description="may read the audit log and manage keys")
+    model_config = ConfigDict(extra="forbid", strict=True)
+    admin: bool = Field(default=False, description="may read the audit log and manage keys (true or false)")
 
 
 @router.get("/audit")
@@ -31,7 +31,7 @@ def audit_log(key: Admin, s: DB, request: Request, limit: Limit = 100,
     """Who (key id; 0 is a signed report link) did what (action, route, ids, status) and when,
     newest first: every authenticated request of this tenant."""
     flush_audit(request.app.state.settings.db_url())
-    q = select(AuditEvent).where(AuditEvent.tenant_id == key.tenant_id)
+    q = select(AuditEvent).where(AuditEvent.tenant_id == key.tenant)
     if since is not None:
         q = q.where(AuditEvent.at >= since)
     return [{"id": e.id, "key_id": e.key_id, "action": e.action, "route": e.route, "resource_ids": e.resource_ids,
@@ -43,20 +43,20 @@ def audit_log(key: Admin, s: DB, request: Request, limit: Limit = 100,
 def list_keys(key: Admin, s: DB) -> list[dict[str, Any]]:
     """This tenant's keys: id, first characters, admin, revoked, created (never the key itself)."""
     return [{"id": k.id, "prefix": k.prefix, "admin": k.admin, "revoked": k.revoked, "created_at": k.created_at}
-            for k in s.scalars(select(ApiKey).where(ApiKey.tenant_id == key.tenant_id).order_by(ApiKey.id))]
+            for k in s.scalars(select(ApiKey).where(ApiKey.tenant_id == key.tenant).order_by(ApiKey.id))]
 
 
 @router.post("/keys", status_code=201)
 def new_key(body: KeyCreate, key: Admin, request: Request) -> dict[str, Any]:
     """A new key of this tenant; shown once, stored only as its hash."""
-    return {"key": create_key(request.app.state.settings.db_url(), key.tenant_id, admin=body.admin)}
+    return {"key": create_key(request.app.state.settings.db_url(), key.tenant, admin=body.admin)}
 
 
 @router.delete("/keys/{key_id}")
 def revoke_key(key_id: Annotated[int, Path(ge=1, le=2**31 - 1)], key: Admin, s: DB) -> dict[str, Any]:
     """Revoke a key of this tenant: refused from the next request on."""
     k = s.get(ApiKey, key_id)
-    if k is None or k.tenant_id != key.tenant_id:
+    if k is None or k.tenant_id != key.tenant:
         raise HTTPException(404, f"key {key_id} not found")
     k.revoked = True
     s.commit()
@@ -66,5 +66,5 @@ def revoke_key(key_id: Annotated[int, Path(ge=1, le=2**31 - 1)], key: Admin, s: 
 @router.get("/limits")
 def limits(key: Admin, s: DB, request: Request) -> dict[str, int]:
     """The limits that apply to this tenant (service defaults with its overrides)."""
-    row = s.get(TenantRow, key.tenant_id)
+    row = s.get(TenantRow, key.tenant)
     return request.app.state.settings.limits(row.limits if row else None)

@@ -9,21 +9,24 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Header, HTTPException, Request
 from fastapi.responses import JSONResponse
 from sqlalchemy import func, select
+from sqlalchemy.exc import IntegrityError
 
 from solver.bilevel.training import n_starts
 from solver.model.parameters import to_units
 
+from .. import lifecycle
 from ..auth import DB, Tenant
-from ..models import Job, JobSolution, Solution, now
+from ..job_types import JOB_TYPES, AnalysisOptions, ClassicalOptions, JobCreate, SweepOptions
+from ..lifecycle import ACTIVE, FINAL, JobState
+from ..models import Job, JobSolution, Solution
 from ..models import Tenant as TenantRow
-from ..params import JobState, Limit, Uuid
-from ..schemas import JobCreate, JobOut, JobType, SolutionLink
+from ..params import Limit, StateFilter, Uuid
+from ..schemas import JobOut, SolutionLink
 from ..storage import request_hash
 from ..validation import unprocessable
 from .patients import get_intervention, get_patient
 
 router = APIRouter(tags=["jobs"])
-FINAL = ("succeeded", "failed", "cancelled")
 
 
 def job_out(j: Job) -> JobOut:
@@ -34,13 +37,13 @@ def job_out(j: Job) -> JobOut:
         a, b = utc(a), utc(b)
         return (b - a).total_seconds() if a and b else None
 
-    end = j.finished_at or (now() if j.started_at else None)
+    end = j.finished_at or (dt.datetime.now(dt.UTC) if j.started_at else None)
     links = {"self": f"/jobs/{j.id}", "report": f"/jobs/{j.id}/report"}
-    if j.state == "succeeded":
+    if j.state == JobState.succeeded:
         links |= {"result": f"/jobs/{j.id}/result", "solutions": f"/jobs/{j.id}/solutions",
                   "export_zip": f"/jobs/{j.id}/export.zip"}
     return JobOut(
-        id=j.id, type=j.type, state=j.state, patient_id=j.patient_id, intervention_id=j.intervention_id,
+        id=j.id, type=j.type, state=JobState(j.state), patient_id=j.patient_id, intervention_id=j.intervention_id,
         progress=j.progress or {}, error=j.error, attempts=j.attempts, created_at=j.created_at,
         started_at=j.started_at, finished_at=j.finished_at,
         timings={"queued_s": span(j.created_at, j.started_at), "running_s": span(j.started_at, end),
@@ -52,69 +55,81 @@ def job_out(j: Job) -> JobOut:
 def get_job(s: DB, tenant: str, job_id: str) -> Job:
     j = s.get(Job, job_id)
     if j is None or j.tenant_id != tenant:
-        raise HTTPException(404, f"job {job_id!r} not found")
+        raise HTTPException(404, f"job {job_id!r} not found")  # the id's pattern bounds what is echoed
     return j
 
 
-def check_limits(s: DB, tenant: str, settings: Any, body: JobCreate, spec: dict[str, Any] | None) -> None:
+def check_limits(s: DB, tenant: str, settings: Any, body: Any, spec: dict[str, Any] | None) -> None:
     """The tenant's limits: grid points per sweep and BOBYQA starts (422), active jobs (429)."""
     lim = settings.limits((s.get(TenantRow, tenant) or TenantRow(limits=None)).limits)
     dim = len(spec["parameters"]) if spec else 0
-    if body.type == JobType.sweep and body.options.points_per_axis ** dim > lim["max_sweep_points"]:
+    opts = body.options
+    if isinstance(opts, SweepOptions) and opts.points_per_axis ** dim > lim["max_sweep_points"]:
         unprocessable((),
-                      f"options.points_per_axis: {body.options.points_per_axis}^{dim} grid points exceed this "
+                      f"options.points_per_axis: {opts.points_per_axis}^{dim} grid points exceed this "
                       f"clinic's limit max_sweep_points = {lim['max_sweep_points']}")
-    if body.type in (JobType.worst_case, JobType.best_treatment):
+    if isinstance(opts, (AnalysisOptions, ClassicalOptions)):
         try:
-            k = n_starts(dim, body.options.starts)
+            k = n_starts(dim, opts.starts)
         except ValueError as e:
-            unprocessable((), f"options.{e}")
+            unprocessable(("options",), f"options.{e}")
         if k > lim["max_starts"]:
             unprocessable((), f"options.starts: {k} starts exceed this clinic's limit "
                                                  f"max_starts = {lim['max_starts']}")
-    active = s.scalar(select(func.count()).select_from(Job).where(
-        Job.tenant_id == tenant, Job.state.in_(("queued", "running"))))
+    active = s.scalar(select(func.count()).select_from(Job).where(Job.tenant_id == tenant, Job.state.in_(ACTIVE)))
     if active >= lim["max_active_jobs"]:
         raise HTTPException(429, f"{active} jobs are queued or running; this clinic's limit is max_active_jobs = "
                                  f"{lim['max_active_jobs']}: retry when one has finished", {"Retry-After": "30"})
+
+
+def _same_key(s: DB, tenant: str, key: str, digest: str) -> JSONResponse | None:
+    """The job already submitted with this Idempotency-Key (a 422 if for another body)."""
+    old = s.scalar(select(Job).where(Job.tenant_id == tenant, Job.idempotency_key == key))
+    if old is None:
+        return None
+    if old.request_hash != digest:
+        unprocessable(("Idempotency-Key",), "Idempotency-Key: already used for a different request body")
+    return JSONResponse(job_out(old).model_dump(mode="json"), 202, {"Location": f"/jobs/{old.id}"})
 
 
 @router.post("/jobs", status_code=202, response_model=JobOut)
 def submit(body: JobCreate, request: Request, tenant: Tenant, s: DB,
            idempotency_key: Annotated[str | None, Header(max_length=200)] = None) -> JSONResponse:
     digest = request_hash(body.model_dump(mode="json"))
-    if idempotency_key:
-        old = s.scalar(select(Job).where(Job.tenant_id == tenant, Job.idempotency_key == idempotency_key))
-        if old is not None:
-            if old.request_hash != digest:
-                unprocessable(("Idempotency-Key",),
-                              "Idempotency-Key: already used for a different request body")
-            return JSONResponse(job_out(old).model_dump(mode="json"), 202, {"Location": f"/jobs/{old.id}"})
+    if idempotency_key and (seen := _same_key(s, tenant, idempotency_key, digest)) is not None:
+        return seen
+    kind = JOB_TYPES[body.type]
     p = get_patient(s, tenant, body.patient_id)
     model, spec = dict(p.model), None
-    if body.type not in (JobType.preop, JobType.switched_gait):
+    if kind.needs_intervention:
         if body.intervention_id is None:
-            unprocessable(("intervention_id",), f"intervention_id: a {body.type.value} job needs an intervention")
+            unprocessable(("intervention_id",), f"intervention_id: a {body.type} job needs an intervention")
         spec = get_intervention(s, tenant, body.patient_id, body.intervention_id).spec
         model["parameters"] = spec["parameters"]
     check_limits(s, tenant, request.app.state.settings, body, spec)
-    j = Job(id=str(uuid.uuid4()), tenant_id=tenant, type=body.type.value, patient_id=body.patient_id,
-            intervention_id=body.intervention_id, state="queued",
-            request={"model": model, "intervention": spec, "options": body.options.model_dump(mode="json")},
-            progress={"message": "queued"}, idempotency_key=idempotency_key, request_hash=digest)
+    j = lifecycle.submit(Job(
+        id=str(uuid.uuid4()), tenant_id=tenant, type=body.type, patient_id=body.patient_id,
+        intervention_id=body.intervention_id,
+        request={"model": model, "intervention": spec, "options": body.options.model_dump(mode="json")},
+        idempotency_key=idempotency_key, request_hash=digest))
     s.add(j)
-    s.commit()
+    try:
+        s.commit()
+    except IntegrityError:  # the same key submitted at the same moment: the first one's job
+        s.rollback()
+        if idempotency_key and (seen := _same_key(s, tenant, idempotency_key, digest)) is not None:
+            return seen
+        raise
     try:
         request.app.state.enqueue(j.id)
     except Exception as e:  # the broker is down: the job is not silently left queued
-        j.state, j.error, j.finished_at = "failed", f"could not reach the job queue: {e}", now()
-        s.commit()
+        lifecycle.could_not_enqueue(s, j, str(e))
         raise HTTPException(503, f"job queue unavailable: {e}") from None
     return JSONResponse(job_out(j).model_dump(mode="json"), 202, {"Location": f"/jobs/{j.id}"})
 
 
 @router.get("/jobs", response_model=list[JobOut])
-def list_jobs(tenant: Tenant, s: DB, state: JobState = None, limit: Limit = 100) -> list[JobOut]:
+def list_jobs(tenant: Tenant, s: DB, state: StateFilter = None, limit: Limit = 100) -> list[JobOut]:
     q = select(Job).where(Job.tenant_id == tenant)
     if state:
         q = q.where(Job.state == state)
@@ -137,20 +152,13 @@ def read_job(job_id: Uuid, tenant: Tenant, s: DB) -> JobOut:
 def cancel_job(job_id: Uuid, tenant: Tenant, s: DB) -> JobOut:
     """Queued: cancelled at once. Running: stops at its next iteration step (homotopy step,
     BOBYQA evaluation or sweep point). Finished: unchanged."""
-    j = get_job(s, tenant, job_id)
-    if j.state not in FINAL:
-        j.cancel_requested = True
-        if j.state == "queued":
-            j.state, j.finished_at = "cancelled", now()
-            j.progress = {**(j.progress or {}), "message": "cancelled before it started"}
-        s.commit()
-    return job_out(j)
+    return job_out(lifecycle.cancel(s, get_job(s, tenant, job_id)))
 
 
 @router.get("/jobs/{job_id}/result")
 def job_result(job_id: Uuid, tenant: Tenant, s: DB) -> dict[str, Any]:
     j = get_job(s, tenant, job_id)
-    if j.state != "succeeded" or j.result is None:
+    if j.state != JobState.succeeded or j.result is None:
         raise HTTPException(409, f"job {job_id} is {j.state}; no result" + (f": {j.error}" if j.error else ""))
     return j.result
 

@@ -13,7 +13,8 @@ from solver.model.intervention import Intervention as SolverIntervention
 from solver.model.parameters import to_units
 
 from ..auth import DB, Tenant
-from ..models import Intervention, Job, Patient
+from ..erasure import erase_patient
+from ..models import Intervention, Patient
 from ..params import PSEUDONYM, Limit, PatientId, Uuid
 from ..schemas import InterventionCreate, InterventionOut, PatientCreate, PatientOut, PatientSummary, PatientUpdate
 from ..validation import patient_model, unprocessable
@@ -77,16 +78,11 @@ def update_patient(patient_id: PatientId, body: PatientUpdate, tenant: Tenant, s
 
 @router.delete("/patients/{patient_id}", status_code=204)
 def delete_patient(patient_id: PatientId, tenant: Tenant, s: DB) -> Response:
-    p = get_patient(s, tenant, patient_id)
-    active = s.scalar(select(Job.id).where(Job.tenant_id == tenant, Job.patient_id == patient_id,
-                                           Job.state.in_(("queued", "running"))))
-    if active:
-        raise HTTPException(409, f"patient {patient_id!r} has an active job {active}; cancel it first")
-    for i in s.scalars(select(Intervention).where(Intervention.tenant_id == tenant,
-                                                  Intervention.patient_id == patient_id)):
-        s.delete(i)
-    s.delete(p)
-    s.commit()
+    """Erase the patient (GDPR Art. 17): the model, its interventions, its jobs with their results,
+    parts and links, and every solution solved for it (the clinic's warm starts included). Its
+    report links then find nothing. 409 while one of its jobs is queued or running."""
+    get_patient(s, tenant, patient_id)
+    erase_patient(s, tenant, patient_id)
     return Response(status_code=204)
 
 

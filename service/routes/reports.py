@@ -10,6 +10,7 @@ from fastapi.responses import HTMLResponse
 from fastapi.security import HTTPAuthorizationCredentials
 
 from ..auth import DB, Tenant, bearer, principal
+from ..authenticate import client_of
 from ..models import Job
 from ..params import Token, Uuid
 from ..reports.bundle import job_zip
@@ -22,15 +23,18 @@ router = APIRouter(tags=["reports"])
 
 def job_for_viewer(job_id: str, request: Request, s: DB, token: str | None,
                    creds: HTTPAuthorizationCredentials | None) -> Job:
-    """The job, for its tenant's API key or for a valid signed link (else 401/404, never a leak)."""
+    """The job, for its tenant's API key or for a valid signed link. A bad link is a 404 whether
+    the job exists or not (no oracle), and counts as a failed authentication."""
     j = s.get(Job, job_id)
-    if token is not None:
+    if getattr(request.state, "principal", None) is None and token is not None:
         secret = request.app.state.settings.report_link_secret
         if j is None or not verify(secret, token, job_id, j.tenant_id):
-            raise HTTPException(404, f"job {job_id!r} not found (or the link expired)")
+            request.app.state.auth_attempts.record(client_of(request.scope), request.method, request.url.path,
+                                                   "bad or expired link", j.tenant_id if j else None)
+            raise HTTPException(404, "job not found (or the link expired)")
         request.state.audit = (j.tenant_id, 0)  # key 0 in the audit log: a signed link
         return j
-    who = principal(request, creds, s).tenant_id
+    who = principal(request, creds).tenant
     if j is None or j.tenant_id != who:
         raise HTTPException(404, f"job {job_id!r} not found")
     return j

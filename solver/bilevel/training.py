@@ -102,12 +102,17 @@ class _Stop(Exception):
 Starts = int | str | list[tuple[float, ...]]
 
 
+def _is_count(text: str) -> bool:
+    """ASCII digits (``str.isdigit`` also takes '²', which ``int`` refuses)."""
+    return text.isascii() and text.isdecimal()
+
+
 def n_starts(dim: int, starts: Starts) -> int:
     """How many starts ``starts`` asks for in a ``dim``-dimensional box, at most (before
     duplicates are dropped), without building them; ValueError naming 'starts' if malformed."""
     if isinstance(starts, list):
         return len(starts)
-    if isinstance(starts, int) or (isinstance(starts, str) and starts.isdigit()):
+    if isinstance(starts, int) or (isinstance(starts, str) and _is_count(starts)):
         if int(starts) < 1:
             raise ValueError(f"starts: must be at least 1, got {starts}")
         return min(int(starts), 2 + 2**dim)
@@ -115,7 +120,7 @@ def n_starts(dim: int, starts: Starts) -> int:
         return 1 + 2**dim
     if starts == "centre":
         return 2
-    if isinstance(starts, str) and starts.startswith("grid:") and starts[5:].isdigit() and int(starts[5:]) >= 1:
+    if isinstance(starts, str) and starts.startswith("grid:") and _is_count(starts[5:]) and int(starts[5:]) >= 1:
         return 1 + int(starts[5:]) ** dim
     raise ValueError(f"starts: expected a count, 'corners', 'centre' or 'grid:K' (K ≥ 1), got {starts!r}")
 
@@ -129,7 +134,7 @@ def start_points(box: Box, nominal: tuple[float, ...], starts: Starts) -> list[t
         if not pts or not all(box.contains(p) for p in pts):
             raise ValueError("starts: explicit start points must be non-empty and lie in the box")
         return pts
-    if isinstance(starts, int) or (isinstance(starts, str) and starts.isdigit()):
+    if isinstance(starts, int) or (isinstance(starts, str) and _is_count(starts)):
         k = int(starts)
         if k < 1:
             raise ValueError(f"starts: must be at least 1, got {k}")

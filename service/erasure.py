@@ -1,0 +1,42 @@
+"""Erasing a patient: everything derived from it, in one transaction.
+
+SQLite runs with ``secure_delete`` (service/storage.py), so erased rows are overwritten in the
+file, not only unlinked; on Postgres the rows are gone at once and their space is reclaimed by
+autovacuum. The audit log keeps its rows (who did what, when, to which pseudonym): it is the
+record of the erasure itself and holds no clinical data."""
+
+from __future__ import annotations
+
+from fastapi import HTTPException
+from sqlalchemy import delete, or_, select
+from sqlalchemy.orm import Session
+
+from .lifecycle import ACTIVE
+from .models import GridPoint, Intervention, Job, JobPart, JobSolution, Patient, Solution
+
+
+def erase_patient(s: Session, tenant: str, patient_id: str) -> dict[str, int]:
+    """Delete the patient and all it owns; the number of rows of each kind. 409 if one of its
+    jobs is queued or running (cancel it first)."""
+    active = s.scalar(select(Job.id).where(Job.tenant_id == tenant, Job.patient_id == patient_id,
+                                           Job.state.in_(ACTIVE)).limit(1))
+    if active:
+        raise HTTPException(409, f"patient {patient_id!r} has an active job {active}; cancel it first "
+                                 f"(DELETE /jobs/{active})")
+    jobs = select(Job.id).where(Job.tenant_id == tenant, Job.patient_id == patient_id).scalar_subquery()
+    solutions = select(Solution.id).where(Solution.tenant_id == tenant,
+                                          Solution.patient_id == patient_id).scalar_subquery()
+    counts = {}
+    for name, stmt in (
+        ("links", delete(JobSolution).where(or_(JobSolution.job_id.in_(jobs), JobSolution.solution_id.in_(solutions)))),
+        ("grid points", delete(GridPoint).where(GridPoint.job_id.in_(jobs))),
+        ("parts", delete(JobPart).where(JobPart.job_id.in_(jobs))),
+        ("solutions", delete(Solution).where(Solution.tenant_id == tenant, Solution.patient_id == patient_id)),
+        ("jobs", delete(Job).where(Job.tenant_id == tenant, Job.patient_id == patient_id)),
+        ("interventions", delete(Intervention).where(Intervention.tenant_id == tenant,
+                                                     Intervention.patient_id == patient_id)),
+        ("patients", delete(Patient).where(Patient.tenant_id == tenant, Patient.id == patient_id)),
+    ):
+        counts[name] = s.execute(stmt.execution_options(synchronize_session=False)).rowcount
+    s.commit()
+    return counts

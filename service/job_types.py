@@ -1,0 +1,130 @@
+"""The job types, declared once: each type's options (a pydantic model; the request body is a union
+on ``type``, so options that do not apply to a type are a 422), whether it needs an
+intervention, how it fans out over the workers, and its words. The API schema, the limits, the
+worker's dispatch (worker/runner.py ``RUNNERS``, checked complete at import) and the report's
+title derive from it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import Annotated, Any, Literal
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, create_model
+
+from solver.bilevel.training import n_starts
+
+from .params import PSEUDONYM, UUID
+
+
+class JobType(StrEnum):
+    preop = "preop"
+    predict = "predict"
+    worst_case = "worst_case"
+    classical = "classical"
+    best_treatment = "best_treatment"
+    sweep = "sweep"
+    switched_gait = "switched_gait"
+
+
+class Options(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+def _starts(v: int | str) -> int | str:
+    """K ≥ 1, 'corners', 'centre' or 'grid:K', as the solver reads them (training.n_starts)."""
+    if isinstance(v, str) and len(v) > 16:
+        raise ValueError("expected a count, 'corners', 'centre' or 'grid:K' (K ≥ 1)")
+    n_starts(1, v)
+    return v
+
+
+Starts = Annotated[int | str, AfterValidator(_starts)]
+
+
+class NoOptions(Options):
+    """This type has no options."""
+
+
+class AnalysisOptions(Options):
+    starts: Starts = Field(default=1, description="BOBYQA starts: K, 'corners', 'centre' or 'grid:K'")
+    parallel: bool = Field(default=True, description="one BOBYQA start per worker task")
+
+
+class ClassicalOptions(Options):
+    starts: Starts = Field(default=1, description="BOBYQA starts of the Training Approach it is compared with")
+    samples: int = Field(default=0, ge=0, le=20, description="interior scenarios")
+
+
+class SweepOptions(Options):
+    points_per_axis: int = Field(default=5, ge=2, le=21, description="grid points per parameter")
+    parts: int = Field(default=2, ge=1, le=16, description="worker tasks that share the grid, claiming one "
+                       "point at a time (one per worker process)")
+
+
+class SwitchedOptions(Options):
+    indicators: Literal["omniscient", "subsequent"] = Field(
+        default="omniscient", description="switching indicators (5.10) or (5.14); 'involved' (5.12) needs "
+        "symmetric jumps, which the walker's impacts are not")
+    guess_steps: int = Field(default=4, ge=1, le=20, description="stance phases of the initial guess")
+    homotopy_iterations: int | None = Field(
+        default=None, ge=1, le=20, description="stop after this many NLPs of γ ← ργ (default: until "
+        "γ ≤ 1e-5, 10 NLPs as in Section 7.1.6)")
+
+
+@dataclass(frozen=True)
+class JobTypeSpec:
+    type: JobType
+    words: str
+    """What the report calls it: 'The {words} finished.'"""
+    description: str
+    options: type[Options]
+    needs_intervention: bool
+    fans_out: Literal["starts", "grid"] | None = None
+    """Parts over the workers: one per BOBYQA start, or a share of the sweep's grid."""
+
+
+JOB_TYPE_NAMES = frozenset(t.value for t in JobType)
+JOB_TYPES: dict[JobType, JobTypeSpec] = {s.type: s for s in (
+    JobTypeSpec(JobType.preop, "pre-operative gait", "the pre-operative gait g(p_pre) (7.32)", NoOptions, False),
+    JobTypeSpec(JobType.predict, "prediction", "the post-operative gait at p_nom, by homotopy from p_pre",
+                NoOptions, True),
+    JobTypeSpec(JobType.worst_case, "worst case", "the worst gait over the box (Training Approach, BOBYQA)",
+                AnalysisOptions, True, "starts"),
+    JobTypeSpec(JobType.classical, "classical comparison", "the classical worst case over scenarios, beside "
+                "the Training Approach", ClassicalOptions, True),
+    JobTypeSpec(JobType.best_treatment, "best treatment", "the best p over the box (the same bilevel "
+                "problem, minimised)", AnalysisOptions, True, "starts"),
+    JobTypeSpec(JobType.sweep, "sweep", "the assessment on a grid over the box", SweepOptions, True, "grid"),
+    JobTypeSpec(JobType.switched_gait, "switched gait", "the switched OCP of the walker (Chapter 5, Section "
+                "7.1.6)", SwitchedOptions, False),
+)}
+
+InterventionId = Annotated[str, Field(pattern=UUID, description="an intervention of this patient")]
+Pseudonym = Annotated[str, Field(pattern=PSEUDONYM, description="the clinic's pseudonymous id (no names)")]
+
+
+def _request(spec: JobTypeSpec) -> type[BaseModel]:
+    return create_model(
+        f"{''.join(w.title() for w in spec.type.value.split('_'))}Job",
+        __config__=ConfigDict(extra="forbid"),
+        __doc__=spec.description + (" (needs an intervention)" if spec.needs_intervention else ""),
+        type=(Literal[spec.type.value], ...),  # type: ignore[valid-type]
+        patient_id=(Pseudonym, ...),
+        intervention_id=(InterventionId | None, Field(default=None, description=(
+            "needed" if spec.needs_intervention else "not used"))),
+        options=(spec.options, Field(default_factory=spec.options)),
+    )
+
+
+JOB_REQUESTS = tuple(_request(s) for s in JOB_TYPES.values())
+JobCreate = Annotated[JOB_REQUESTS[0] | JOB_REQUESTS[1] | JOB_REQUESTS[2] | JOB_REQUESTS[3]  # type: ignore[valid-type]
+                      | JOB_REQUESTS[4] | JOB_REQUESTS[5] | JOB_REQUESTS[6], Field(discriminator="type")]
+assert len(JOB_REQUESTS) == 7, "JobCreate names every job type"
+
+
+def options_of(job_type: str, stored: dict[str, Any] | None) -> Any:
+    """A stored job's options as its type's model (keys of older rows that no longer apply are
+    dropped; the defaults are the API's)."""
+    model = JOB_TYPES[JobType(job_type)].options
+    return model.model_validate({k: v for k, v in (stored or {}).items() if k in model.model_fields}, strict=False)

@@ -1,0 +1,73 @@
+"""What a running job or part carries: its progress writes (throttled), cancellation checks and
+the solution cache; and the OCP of a patient model, built once per process."""
+
+from __future__ import annotations
+
+import json
+import time
+from typing import Any
+
+from service import lifecycle
+from service.models import Job
+from service.settings import Settings
+from service.storage import link, session_scope, store_solution
+from solver.model.intervention import Intervention
+from solver.model.patient import PatientModel
+from solver.ocp.gait_ocp import GaitOCP, OCPOptions
+from solver.ocp.solution import GaitSolution
+
+from .fanout_types import EnqueuePart
+
+_OCPS: dict[str, GaitOCP] = {}
+"""One OCP per patient model in this process (built from the compiled cache on disk)."""
+
+
+class JobCancelled(Exception):
+    pass
+
+
+def ocp_for(model: PatientModel, threads: int = 2) -> GaitOCP:
+    key = json.dumps([model.to_dict(), threads], sort_keys=True)
+    if key not in _OCPS:
+        if len(_OCPS) >= 8:
+            _OCPS.pop(next(iter(_OCPS)))
+        _OCPS[key] = GaitOCP(model, OCPOptions(threads=threads))
+    return _OCPS[key]
+
+
+class JobContext:
+    """Progress writes (throttled), cancellation checks and the solution cache of one job."""
+
+    def __init__(self, settings: Settings, job: Job, enqueue_part: EnqueuePart | None = None) -> None:
+        self.settings, self.url = settings, settings.db_url()
+        self.job_id, self.tenant, self.patient_id = job.id, job.tenant_id, job.patient_id
+        self.last_write = 0.0
+        self.t0 = time.perf_counter()
+        self.enqueue_part = enqueue_part
+
+    def is_cancelled(self) -> bool:
+        with session_scope(self.url) as s:
+            j = s.get(Job, self.job_id)
+            return bool(j is None or j.cancel_requested)
+
+    def progress(self, event: dict[str, Any]) -> None:
+        t = time.perf_counter()
+        if t - self.last_write >= self.settings.progress_interval_s or event.get("stage") in ("preop", "classical"):
+            self.last_write = t
+            lifecycle.progress(self.url, self.job_id, {**event, "elapsed_s": round(t - self.t0, 2)})
+        if event.get("stage") != "bobyqa" and self.is_cancelled():
+            raise JobCancelled
+
+    def keep(self, sol: GaitSolution, role: str = "solve") -> None:
+        if not sol.success:
+            return
+        with session_scope(self.url) as s:
+            link(s, self.job_id, store_solution(s, self.tenant, self.patient_id, sol), role)
+
+
+def focus(req: dict[str, Any], model: PatientModel) -> list[float]:
+    """Where a job works: p_nom if it has an intervention, else p_pre (the cache's nearest first)."""
+    spec = req.get("intervention")
+    if spec:
+        return list(Intervention.from_spec(spec).nominal_internal())
+    return list(model.p())
