@@ -112,6 +112,7 @@ class Authenticate:
         client, method = client_of(scope), scope["method"]
         wait = self.attempts.retry_after(client)
         if wait is not None:
+            await run_in_threadpool(self.attempts.record, client, method, path, "rate limited", None, False)
             return await refuse(send, 429, f"too many failed authentications from {client}; retry in {wait} s",
                                 {"Retry-After": str(wait)})
         auth = dict(scope["headers"]).get(b"authorization")

@@ -8,7 +8,7 @@ record of the erasure itself and holds no clinical data."""
 from __future__ import annotations
 
 from fastapi import HTTPException
-from sqlalchemy import delete, or_, select
+from sqlalchemy import delete, or_, select, text
 from sqlalchemy.orm import Session
 
 from .lifecycle import ACTIVE
@@ -39,4 +39,6 @@ def erase_patient(s: Session, tenant: str, patient_id: str) -> dict[str, int]:
     ):
         counts[name] = s.execute(stmt.execution_options(synchronize_session=False)).rowcount
     s.commit()
+    if s.get_bind().dialect.name == "sqlite":  # the old page images in the WAL go too
+        s.execute(text("PRAGMA wal_checkpoint(TRUNCATE)"))
     return counts

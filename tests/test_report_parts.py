@@ -75,7 +75,8 @@ def test_mot_reader_names_what_is_wrong():
 def test_a_report_names_each_parameter_in_words_and_its_unit():
     """An intervention on strength and a segment length reads in N·m and m, with the registry's
     words, and the angle-only form keeps its degrees."""
-    from service.reports.content import ReportInput, box_words, intervention_rows, verdict
+    from service.reports.content import ReportInput, box_words, intervention_rows
+    from service.reports.verdicts import verdict
     from solver.problems.gait7 import thesis_patient
 
     model = thesis_patient().with_parameters(("knee_left_tau_max", "thigh_left_length")).to_dict()

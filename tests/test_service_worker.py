@@ -17,11 +17,13 @@ import numpy as np
 import pytest
 import redis
 from fastapi.testclient import TestClient
+from sqlalchemy import func, select
 
 from service.app import create_app
+from service.models import GridPoint, JobPart
 from service.reaper import Reaper
 from service.settings import Settings
-from service.storage import create_key, migrate
+from service.storage import create_key, migrate, session_scope
 
 from .service_helpers import intervention, thesis_model
 
@@ -293,6 +295,83 @@ def test_a_worker_killed_as_a_whole_mid_worst_case_loses_nothing(live):
     roles = [s["role"] for s in client.get(f"/jobs/{jid}/solutions").json()]
     assert roles.count("worst") == 1 and roles.count("nominal") == 1
     assert client.get("/jobs", params={"state": "running"}).json() == []
+
+
+def _parts(url: str, job_id: str) -> list[JobPart]:
+    with session_scope(url) as s:
+        return list(s.scalars(select(JobPart).where(JobPart.job_id == job_id).order_by(JobPart.part)))
+
+
+def _until(what, timeout: float, every: float = 0.1):
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if v := what():
+            return v
+        time.sleep(every)
+    raise AssertionError(f"timed out after {timeout} s")
+
+
+def test_a_fanned_out_sweep_whose_worker_dies_as_a_whole_finishes(live):
+    """SIGKILL to the worker and its pool while a part of a sweep runs: the part's lease goes
+    stale, the reaper queues it again within a few of its intervals, and the next worker
+    finishes the sweep from the points already solved."""
+    client, workers, env = live
+    url = env["DATABASE_URL"]
+    iid = setup_patient(client, "w-fan-kill", iv=intervention(p=(16.5, 16.5), box=((16.0, 17.0), (16.0, 17.0))))
+    body = {"type": "sweep", "patient_id": "w-fan-kill", "intervention_id": iid,
+            "options": {"points_per_axis": 4, "parts": 2}}
+    jid = client.post("/jobs", json=body).json()["id"]
+
+    def some_point_done() -> bool:
+        with session_scope(url) as s:
+            return s.scalar(select(func.count()).select_from(GridPoint).where(
+                GridPoint.job_id == jid, GridPoint.state == "done")) >= 2
+
+    _until(some_point_done, timeout=300)
+    assert any(p.state == "running" for p in _parts(url, jid))
+    w = workers["w"]
+    for pid in [*subprocess.run(["pgrep", "-P", str(w.pid)], capture_output=True, text=True).stdout.split(), w.pid]:
+        os.kill(int(pid), signal.SIGKILL)
+    w.wait()
+    killed = time.time()
+    # No worker at all: the reaper (every 1 s) finds the stale lease (4 s) and queues the part again.
+    _until(lambda: all(p.state in ("queued", "succeeded") for p in _parts(url, jid)), timeout=LEASE_S + 5)
+    requeued_after = time.time() - killed
+    assert "queued again" in client.get(f"/jobs/{jid}").json()["progress"]["message"]
+    workers["w"] = start_worker(env)
+    job, _ = wait(client, jid, timeout=600)
+    assert job["state"] == "succeeded", job
+    res = client.get(f"/jobs/{jid}/result").json()
+    assert len(res["points"]) == 16 and [q["index"] for q in res["points"]] == list(range(16))
+    assert max(p.attempts for p in _parts(url, jid)) == 2
+    assert requeued_after <= LEASE_S + 5, requeued_after
+
+
+def test_a_part_that_always_kills_its_worker_fails_after_its_cap(live):
+    """Each time a part runs, its process is SIGKILLed (as by the OOM killer): Celery redelivers
+    it, the next process takes the dead owner's lease over, and after MAX_ATTEMPTS the part
+    fails with the reason, and so does the job — it is not redelivered for ever."""
+    client, workers, env = live
+    url = env["DATABASE_URL"]
+    iid = setup_patient(client, "w-fan-die", iv=intervention(p=(15.5, 15.5), box=((15.0, 16.0), (15.0, 16.0))))
+    body = {"type": "sweep", "patient_id": "w-fan-die", "intervention_id": iid,
+            "options": {"points_per_axis": 3, "parts": 2}}
+    jid = client.post("/jobs", json=body).json()["id"]
+    killed: set[int] = set()
+    t0 = time.time()
+    while client.get(f"/jobs/{jid}").json()["state"] in ("queued", "running"):
+        assert time.time() - t0 < 600
+        for p in _parts(url, jid):
+            if p.state == "running" and p.lease_owner and (pid := int(p.lease_owner.rsplit(":", 1)[1])) not in killed:
+                killed.add(pid)
+                os.kill(pid, signal.SIGKILL)
+        time.sleep(0.05)
+    job = client.get(f"/jobs/{jid}").json()
+    assert job["state"] == "failed", job
+    assert "lost 3 times; not retried again" in job["error"], job["error"]
+    assert [p.state for p in _parts(url, jid)] == ["failed", "failed"]
+    assert [p.attempts for p in _parts(url, jid)] == [3, 3]
+    assert len(killed) == 6 and workers["w"].poll() is None  # the pool replaced each child
 
 
 def test_a_job_over_its_time_limit_fails_with_time_limit(live):

@@ -26,6 +26,12 @@ class JobCancelled(Exception):
     pass
 
 
+class OverTimeLimit(Exception):
+    """The job ran past ``max_job_s``. Celery's soft limit raises in the solving thread; one that
+    lands inside IPOPT is swallowed there (CasADi reports a KeyboardInterrupt and goes on), so
+    the job's own clock is checked too."""
+
+
 def ocp_for(model: PatientModel, threads: int = 2) -> GaitOCP:
     key = json.dumps([model.to_dict(), threads], sort_keys=True)
     if key not in _OCPS:
@@ -50,8 +56,13 @@ class JobContext:
             j = s.get(Job, self.job_id)
             return bool(j is None or j.cancel_requested)
 
+    def over_time(self) -> bool:
+        return time.perf_counter() - self.t0 > self.settings.max_job_s
+
     def progress(self, event: dict[str, Any]) -> None:
         t = time.perf_counter()
+        if self.over_time():
+            raise OverTimeLimit
         if t - self.last_write >= self.settings.progress_interval_s or event.get("stage") in ("preop", "classical"):
             self.last_write = t
             lifecycle.progress(self.url, self.job_id, {**event, "elapsed_s": round(t - self.t0, 2)})

@@ -17,6 +17,7 @@ import functools
 from collections.abc import Callable
 from typing import Any
 
+from celery.exceptions import SoftTimeLimitExceeded
 from sqlalchemy import select, update
 
 from service import lifecycle
@@ -34,7 +35,7 @@ from solver.model.parameters import to_units
 from solver.model.patient import PatientModel
 from solver.ocp.solution import json_safe
 
-from .context import JobCancelled, JobContext, focus, ocp_for
+from .context import JobCancelled, JobContext, OverTimeLimit, focus, ocp_for
 from .fanout_types import EnqueuePart
 
 
@@ -102,6 +103,9 @@ def _part(got: lifecycle.Started, k: int, settings: Settings) -> tuple[JobState,
         return state, res.summary(_units(model.parameters))
     except JobCancelled:
         return JobState.cancelled, {}
+    except (OverTimeLimit, SoftTimeLimitExceeded):
+        return JobState.failed, {"status": "failed", "reason": f"part {k + 1}/{parts}: "
+                                 f"time limit of {settings.max_job_s} s (GAITPLAN_MAX_JOB_S)"}
     except Exception as e:  # the part's failure fails the job, with the reason
         return JobState.failed, {"status": "failed", "reason": f"part {k + 1}/{parts}: {e!r}"}
 

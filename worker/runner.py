@@ -34,7 +34,7 @@ from solver.model.patient import PatientModel
 from solver.ocp.gait_ocp import GaitOCP
 from solver.ocp.solution import GaitSolution
 
-from .context import JobCancelled, JobContext, focus, ocp_for
+from .context import JobCancelled, JobContext, OverTimeLimit, focus, ocp_for
 from .fanout import start_parts
 from .fanout_types import EnqueuePart
 from .switched import run_switched
@@ -60,14 +60,16 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
         except ValueError as e:
             lifecycle.finish(url, unit, JobState.failed, error=str(e), message={"message": f"failed: {e}"})
             return
-        except SoftTimeLimitExceeded:
-            lifecycle.finish(url, unit, JobState.failed, error=f"time limit: the job ran longer than "
-                             f"{settings.max_job_s} s (GAITPLAN_MAX_JOB_S)")
+        except (SoftTimeLimitExceeded, OverTimeLimit):
+            lifecycle.finish(url, unit, JobState.failed, error=time_limit(settings))
             return
         except Exception as e:  # never a lost job: the reason goes into the row
             log.exception("job %s crashed", job_id)
             lifecycle.finish(url, unit, JobState.failed,
                              error=f"internal error: {e!r}; {traceback.format_exc(limit=3)}")
+            return
+        if ctx.over_time():  # the soft limit was swallowed inside a solve: still over the limit
+            lifecycle.finish(url, unit, JobState.failed, error=time_limit(settings))
             return
         if result.get("_fanned_out"):
             lifecycle.fan_out(url, job_id, f"split into {result['_fanned_out']} parts over the workers")
@@ -78,6 +80,10 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
                          error=None if ok else (result.get("reason") or "failed"),
                          message={"message": "done" if ok else f"failed: {result.get('reason')}",
                                   "elapsed_s": round(time.perf_counter() - ctx.t0, 2)})
+
+
+def time_limit(settings: Settings) -> str:
+    return f"time limit: the job ran longer than {settings.max_job_s} s (GAITPLAN_MAX_JOB_S)"
 
 
 @dataclass(frozen=True)

@@ -89,59 +89,6 @@ def intervention_rows(r: ReportInput) -> list[dict[str, str]]:
             for n, v, (lo, hi) in zip(iv.parameters, iv.p_nominal, iv.box, strict=True)]
 
 
-def verdict(r: ReportInput) -> str:
-    """The one sentence that comes first, with its numbers."""
-    res, spec = r.result or {}, r.intervention or {}
-    names = r.model.get("parameters")
-    if r.state == "failed":
-        return f"The analysis failed: {r.error or 'no reason recorded'}."
-    if r.state != "succeeded":
-        return f"The analysis is {r.state}: {(res or {}).get('message', 'the report appears when it finishes')}."
-    what = spec.get("assessment", "objective")
-    phi = "φ" if what == "objective" else what.replace("_", " ")
-    if r.type == "worst_case":
-        v, pre = res.get("phi_worst"), res.get("phi_preop")
-        where = f"within {box_words(spec)} (at {deg(res.get('p_worst_deg'), names)}, {phi} = {num(v)})"
-        if res.get("verdict") == "recommended":
-            return (f"Recommended despite uncertainty: the worst outcome {where} is still better than today's "
-                    f"gait ({phi} = {num(pre)}).")
-        if res.get("verdict") == "not recommended":
-            return f"Not recommended: the worst outcome {where} is not better than today's gait ({phi} = {num(pre)})."
-        return f"Undetermined: the worst outcome {where} could not be compared with today's gait."
-    if r.type == "best_treatment":
-        return (f"The best intervention within {box_words(spec)} is {deg(res.get('p_best_deg'), names)}: "
-                f"{phi} = {num(res.get('phi_best'))}, against today's {num(res.get('phi_preop'))}.")
-    if r.type == "predict":
-        nom, pre = r.outcomes.get("nominal"), r.outcomes.get("preop")
-        if nom is not None and pre is not None:
-            change = (nom.objective - pre.objective) / pre.objective * 100
-            return (f"As planned ({deg(nom.p_deg, names)}), the predicted gait has φ = {num(nom.objective)} "
-                    f"against today's {num(pre.objective)}: {'better' if change < 0 else 'worse'} by "
-                    f"{abs(change):.0f} %.")
-    if r.type == "preop":
-        pre = r.outcomes.get("preop")
-        if pre is not None:
-            return (f"Today's gait (pre-operative {deg(pre.p_deg, names)}): φ = {num(pre.objective)}, "
-                    f"one gait cycle takes {pre.T2:.2f} s.")
-    if r.type == "sweep":
-        pts = [q for q in res.get("points", []) if q.get("status") == "success"]
-        if pts:
-            lo, hi = min(pts, key=lambda q: q["value"]), max(pts, key=lambda q: q["value"])
-            failed = len(res.get("points", [])) - len(pts)
-            return (f"Over {len(pts)} operations within {box_words(spec)}, {phi} ranges from {num(lo['value'])} "
-                    f"(at {deg(lo['p'], names)}) to {num(hi['value'])} (at {deg(hi['p'], names)}); today's gait: "
-                    f"{num(res.get('phi_preop'))}" + (f"; {failed} points could not be solved." if failed else "."))
-    if r.type == "classical":
-        if res.get("feasible") is False:
-            training = num(res.get("phi_training_worst"))
-            return ("Without adapting to the result (classical robust approach) no single gait is feasible over "
-                    f"{box_words(spec)}; the Training Approach's worst case is φ = {training}.")
-        return (f"If the patient could not adapt (classical robust approach) the worst case over {box_words(spec)} "
-                f"would be φ = {num(res.get('phi_classical'))}; adapting (Training Approach) it is "
-                f"φ = {num(res.get('phi_training_worst'))}: a gap of {num(res.get('gap_to_training'))}.")
-    return f"The {r.type.replace('_', ' ')} analysis finished."
-
-
 def table_rows(r: ReportInput) -> list[dict[str, Any]]:
     """One row per outcome like Table 7.6: p, T1, T2 − T1 and every assessment (speed among them)."""
     model = PatientModel.from_dict(r.model)

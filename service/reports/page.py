@@ -21,9 +21,9 @@ from .content import (
     table_rows,
     trajectory_charts,
     unit_symbol,
-    verdict,
 )
 from .switched import mode_table, switched_charts, switched_verdict
+from .verdicts import verdict
 
 _ENV = Environment(loader=FileSystemLoader(Path(__file__).parent / "templates"),
                    autoescape=select_autoescape(("html", "j2")), trim_blocks=True, lstrip_blocks=True)
