@@ -16,11 +16,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from service import lifecycle  # noqa: E402
 from service.models import Job  # noqa: E402
 from service.settings import Settings  # noqa: E402
 from service.storage import create_key, migrate, request_hash, session_scope  # noqa: E402
 from solver.problems.gait7 import OMEGA_DEG, P_NOM_DEG, thesis_patient  # noqa: E402
-from worker.runner import ocp_for, run_job  # noqa: E402
+from worker.context import ocp_for  # noqa: E402
+from worker.runner import run_job  # noqa: E402
 
 
 def main() -> None:
@@ -38,8 +40,8 @@ def main() -> None:
         for _ in range(2):
             jid = str(uuid.uuid4())
             with session_scope(url) as s:
-                s.add(Job(id=jid, tenant_id="bench", type="worst_case", patient_id="p", request=request,
-                          request_hash=request_hash(request), progress={}))
+                s.add(lifecycle.submit(Job(id=jid, tenant_id="bench", type="worst_case", patient_id="p",
+                                           request=request, request_hash=request_hash(request))))
             t = time.perf_counter()
             run_job(jid, settings)
             walls.append(time.perf_counter() - t)

@@ -47,9 +47,15 @@ class FailedAttempts:
     """Failed authentications per client in a sliding window, in this API process (each process
     of a multi-process service counts its own), and their rows in ``auth_failures``."""
 
+    MAX_CLIENTS = 10_000
+    """Clients tracked at once; beyond it those with no recent failure are forgotten."""
+
     def __init__(self, db_url: str, limit: int, window_s: float) -> None:
         self.db_url, self.limit, self.window_s = db_url, limit, window_s
         self.seen: dict[str, deque[float]] = {}
+        self.quiet: dict[tuple[str, str], float] = {}
+        """(client, reason) → when its last row was written, for the failures that are not
+        guesses (a missing key, a 429): at most one row per window each, so no flood of rows."""
         self.lock = threading.Lock()
 
     def _recent(self, client: str, t: float) -> deque[float]:
@@ -57,6 +63,12 @@ class FailedAttempts:
         while q and q[0] <= t - self.window_s:
             q.popleft()
         return q
+
+    def _forget(self, t: float) -> None:
+        for c in [c for c, q in self.seen.items() if not q or q[-1] <= t - self.window_s]:
+            del self.seen[c]
+        for k in [k for k, v in self.quiet.items() if v <= t - self.window_s]:
+            del self.quiet[k]
 
     def retry_after(self, client: str) -> int | None:
         """Seconds until ``client`` may try again, or None if it is not blocked."""
@@ -73,9 +85,16 @@ class FailedAttempts:
                guess: bool = True) -> None:
         """Write the failure's row (a database that is down only loses the row) and, if it was a
         guess (a wrong key or link, not a missing one), count it towards the limit."""
-        if guess:
-            with self.lock:
-                self._recent(client, time.monotonic()).append(time.monotonic())
+        t = time.monotonic()
+        with self.lock:
+            if len(self.seen) > self.MAX_CLIENTS or len(self.quiet) > self.MAX_CLIENTS:
+                self._forget(t)
+            if guess:
+                self._recent(client, t).append(t)
+            elif t - self.quiet.get((client, reason), -1e18) < self.window_s:
+                return
+            else:
+                self.quiet[(client, reason)] = t
         log.warning("authentication failed: %s %s from %s: %s", method, path[:200], client, reason)
         try:
             with engine_for(self.db_url).begin() as c:
@@ -88,6 +107,12 @@ class FailedAttempts:
 def client_of(scope: Scope) -> str:
     c = scope.get("client")
     return str(c[0]) if c else "unknown"
+
+
+def _preflight(scope: Scope) -> bool:
+    """A CORS preflight (browsers send it without credentials; CORSMiddleware answers it)."""
+    headers = dict(scope["headers"])
+    return scope["method"] == "OPTIONS" and b"origin" in headers and b"access-control-request-method" in headers
 
 
 async def refuse(send: Send, status: int, detail: str, headers: dict[str, str]) -> None:
@@ -107,7 +132,7 @@ class Authenticate:
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         path = scope.get("path", "")
-        if scope["type"] != "http" or path in OPEN or path.startswith(OPEN_PREFIX) or scope["method"] == "OPTIONS":
+        if scope["type"] != "http" or path in OPEN or path.startswith(OPEN_PREFIX) or _preflight(scope):
             return await self.app(scope, receive, send)
         client, method = client_of(scope), scope["method"]
         wait = self.attempts.retry_after(client)

@@ -7,6 +7,9 @@ record of the erasure itself and holds no clinical data."""
 
 from __future__ import annotations
 
+import logging
+import time
+
 from fastapi import HTTPException
 from sqlalchemy import delete, or_, select, text
 from sqlalchemy.orm import Session
@@ -14,10 +17,14 @@ from sqlalchemy.orm import Session
 from .lifecycle import ACTIVE
 from .models import GridPoint, Intervention, Job, JobPart, JobSolution, Patient, Solution
 
+log = logging.getLogger("gaitplan.erasure")
+
 
 def erase_patient(s: Session, tenant: str, patient_id: str) -> dict[str, int]:
     """Delete the patient and all it owns; the number of rows of each kind. 409 if one of its
-    jobs is queued or running (cancel it first)."""
+    jobs is queued or running (cancel it first). The patient's row is locked first (Postgres), so
+    a job submitted meanwhile either waits and is erased with it or finds no patient."""
+    s.execute(select(Patient.id).where(Patient.tenant_id == tenant, Patient.id == patient_id).with_for_update())
     active = s.scalar(select(Job.id).where(Job.tenant_id == tenant, Job.patient_id == patient_id,
                                            Job.state.in_(ACTIVE)).limit(1))
     if active:
@@ -40,5 +47,12 @@ def erase_patient(s: Session, tenant: str, patient_id: str) -> dict[str, int]:
         counts[name] = s.execute(stmt.execution_options(synchronize_session=False)).rowcount
     s.commit()
     if s.get_bind().dialect.name == "sqlite":  # the old page images in the WAL go too
-        s.execute(text("PRAGMA wal_checkpoint(TRUNCATE)"))
+        for _ in range(20):
+            busy = s.execute(text("PRAGMA wal_checkpoint(TRUNCATE)")).first()
+            if busy is None or busy[0] == 0:
+                break
+            time.sleep(0.05)  # a reader holds an old snapshot: its pages go once it lets go
+        else:
+            log.warning("erasure of %s/%s: the WAL could not be truncated yet; its pages are overwritten "
+                        "at the next checkpoint", tenant, patient_id)
     return counts

@@ -5,7 +5,11 @@ assets (served by this app, service/docs.py)."""
 
 from __future__ import annotations
 
+import logging
+
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+log = logging.getLogger("gaitplan.api")
 
 REPORT_CSP = ("default-src 'none'; style-src 'unsafe-inline'; img-src data:; frame-ancestors 'none'; "
               "base-uri 'none'; form-action 'none'")
@@ -38,12 +42,25 @@ class SecurityHeaders:
         csp = DOCS_CSP if path in DOCS or static else REPORT_CSP
         cache = b"public, max-age=86400" if static else b"no-store"
 
+        started = False
+
         async def with_headers(msg: Message) -> None:
+            nonlocal started
             if msg["type"] == "http.response.start":
+                started = True
                 have = {k.lower() for k, _ in msg.get("headers", [])}
                 extra = [(k, v) for k, v in [*COMMON, (b"content-security-policy", csp.encode()),
                                              (b"cache-control", cache)] if k not in have]
                 msg = {**msg, "headers": [*msg.get("headers", []), *extra]}
             await send(msg)
 
-        await self.app(scope, receive, with_headers)
+        try:
+            await self.app(scope, receive, with_headers)
+        except Exception:  # answered here, with the headers (Starlette's own 500 sits outside)
+            log.exception("unhandled error on %s %s", scope.get("method"), path)
+            if started:
+                raise
+            body = b'{"detail": "internal error (logged by the service)"}'
+            await with_headers({"type": "http.response.start", "status": 500, "headers": [
+                (b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]})
+            await send({"type": "http.response.body", "body": body})

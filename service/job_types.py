@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, create_model
+from pydantic import BaseModel, ConfigDict, Field, PlainValidator, create_model
 
 from solver.bilevel.training import n_starts
 
@@ -31,15 +31,17 @@ class Options(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
 
 
-def _starts(v: int | str) -> int | str:
-    """K ≥ 1, 'corners', 'centre' or 'grid:K', as the solver reads them (training.n_starts)."""
-    if isinstance(v, str) and len(v) > 16:
-        raise ValueError("expected a count, 'corners', 'centre' or 'grid:K' (K ≥ 1)")
+def _starts(v: object) -> int | str:
+    """K ≥ 1 (a JSON number), 'corners', 'centre' or 'grid:K', as the solver reads them
+    (training.n_starts)."""
+    words = "expected a count (a number), 'corners', 'centre' or 'grid:K' (K ≥ 1)"
+    if isinstance(v, bool) or not isinstance(v, (int, str)) or (isinstance(v, str) and (len(v) > 16 or v.isdecimal())):
+        raise ValueError(words)
     n_starts(1, v)
     return v
 
 
-Starts = Annotated[int | str, AfterValidator(_starts)]
+Starts = Annotated[Any, PlainValidator(_starts, json_schema_input_type=int | str)]
 
 
 class NoOptions(Options):
@@ -105,14 +107,15 @@ Pseudonym = Annotated[str, Field(pattern=PSEUDONYM, description="the clinic's ps
 
 
 def _request(spec: JobTypeSpec) -> type[BaseModel]:
+    intervention: Any = (InterventionId | None, Field(default=None, description="needed")) \
+        if spec.needs_intervention else (None, Field(default=None, description="this type takes none"))
     return create_model(
         f"{''.join(w.title() for w in spec.type.value.split('_'))}Job",
-        __config__=ConfigDict(extra="forbid"),
+        __config__=ConfigDict(extra="forbid", strict=True),
         __doc__=spec.description + (" (needs an intervention)" if spec.needs_intervention else ""),
         type=(Literal[spec.type.value], ...),  # type: ignore[valid-type]
         patient_id=(Pseudonym, ...),
-        intervention_id=(InterventionId | None, Field(default=None, description=(
-            "needed" if spec.needs_intervention else "not used"))),
+        intervention_id=intervention,
         options=(spec.options, Field(default_factory=spec.options)),
     )
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import datetime as dt
 import os
+import secrets
 import socket
 import threading
 from dataclasses import dataclass
@@ -54,20 +55,39 @@ PARTS = "parts"
 """The lease owner of a job that has fanned out: its parts hold the leases."""
 
 
+def _pid_namespace() -> str:
+    try:
+        return str(os.stat("/proc/self/ns/pid").st_ino)
+    except OSError:
+        return "-"
+
+
+_NONCE = [secrets.token_hex(4)]
+os.register_at_fork(after_in_child=lambda: _NONCE.__setitem__(0, secrets.token_hex(4)))
+
+
 def me() -> str:
-    return f"{socket.gethostname()}:{os.getpid()}"
+    """This process as a lease owner: host and PID namespace (containers may share a hostname),
+    pid, and a nonce drawn at its start (a reused pid is another owner)."""
+    return f"{socket.gethostname()}/{_pid_namespace()}:{os.getpid()}:{_NONCE[0]}"
+
+
+def owner_pid(owner: str) -> int:
+    return int(owner.split(":")[-2])
 
 
 def owner_gone(owner: str | None) -> bool:
-    """Is the lease's owner a process of this host that no longer runs (or this very process,
-    which holds no lease it has not finished)?"""
-    if not owner or owner == PARTS:
+    """Is the lease's owner a process of this host and PID namespace that no longer runs, or this
+    very process, which runs one unit at a time (Celery's prefork pool) and so holds no lease of a
+    unit it is asked to start again? Anywhere else: not known, the lease must go stale."""
+    if not owner or owner == PARTS or owner.count(":") != 2:
         return False
-    host, _, pid = owner.rpartition(":")
-    if host != socket.gethostname() or not pid.isdecimal():
+    where, pid, nonce = owner.split(":")
+    mine = me().split(":")
+    if where != mine[0] or not pid.isdecimal():
         return False
     if int(pid) == os.getpid():
-        return True
+        return True  # this process (same nonce), or an earlier one whose pid it reuses
     try:
         os.kill(int(pid), 0)
     except ProcessLookupError:
@@ -153,29 +173,43 @@ class NotStarted:
     join: bool = False
 
 
-def start(url: str, unit: Unit, lease_s: float) -> Started | NotStarted:
+def start(url: str, unit: Unit, lease_s: float, max_job_s: float | None = None) -> Started | NotStarted:
     """Take the lease of ``unit`` if nobody live holds it: queued, or running with a stale lease
-    or a dead owner. Not if it is finished, held by a live worker, cancelled, or over the
-    attempt cap (which fails it with the reason)."""
+    or a dead owner. Not if it is finished, held by a live worker, a job whose parts hold its
+    lease, cancelled, over the attempt cap or past ``max_job_s`` since it first started (both
+    fail it with the reason)."""
     with session_scope(url) as s:
         job = s.get(Job, unit.job_id)
         part = s.get(JobPart, (unit.job_id, unit.part)) if unit.part is not None else None
         row: Job | JobPart | None = job if unit.part is None else part
         if job is None or row is None or row.state in FINAL or job.state in FINAL:
             return NotStarted()
-        guard = and_(unit.where(), unit.table.state == row.state, unit.table.attempts == row.attempts)
-        ended: dict[str, Any] = {"finished_at": now(), "lease_owner": None}
-        if job.cancel_requested:
-            s.execute(update(unit.table).where(guard).values(state=JobState.cancelled, **ended))
-            return NotStarted(join=part is not None)
+        if part is None and job.lease_owner == PARTS:
+            return NotStarted()  # its parts run it; a redelivered parent message must not start them again
         if row.state == JobState.running and fresh(row.heartbeat_at, lease_s) and not owner_gone(row.lease_owner):
             return NotStarted()
+        # The row as read: a heartbeat or another start in between makes the UPDATE match nothing.
+        guard = and_(unit.where(), unit.table.state == row.state, unit.table.attempts == row.attempts,
+                     unit.table.heartbeat_at.is_(None) if row.heartbeat_at is None
+                     else unit.table.heartbeat_at == row.heartbeat_at,
+                     unit.table.lease_owner.is_(None) if row.lease_owner is None
+                     else unit.table.lease_owner == row.lease_owner)
+        ended: dict[str, Any] = {"finished_at": now(), "lease_owner": None}
+        what = "job" if part is None else f"part {part.part + 1}/{part.parts}"
+        error = None
         if row.attempts >= MAX_ATTEMPTS:
-            what = "job" if part is None else f"part {part.part + 1}/{part.parts}"
             error = f"the worker running this {what} was lost {row.attempts} times; not retried again"
+        started = _aware(job.started_at)
+        if part is None and max_job_s is not None and started is not None and \
+                (now() - started).total_seconds() > max_job_s:
+            error = f"time limit: the job ran longer than {max_job_s:.0f} s over its attempts (GAITPLAN_MAX_JOB_S)"
+        if job.cancel_requested:
+            got = s.execute(update(unit.table).where(guard).values(state=JobState.cancelled, **ended)).rowcount
+            return NotStarted(join=part is not None and got == 1)
+        if error is not None:
             reason = {"error": error} if part is None else {"result": {"status": "failed", "reason": error}}
-            s.execute(update(unit.table).where(guard).values(state=JobState.failed, **ended, **reason))
-            return NotStarted(join=part is not None)
+            got = s.execute(update(unit.table).where(guard).values(state=JobState.failed, **ended, **reason)).rowcount
+            return NotStarted(join=part is not None and got == 1)
         attempts = row.attempts + 1
         if s.execute(update(unit.table).where(guard).values(
                 state=JobState.running, attempts=attempts, lease_owner=me(), heartbeat_at=now())).rowcount != 1:
@@ -187,6 +221,11 @@ def start(url: str, unit: Unit, lease_s: float) -> Started | NotStarted:
         s.refresh(job)
         s.expunge(job)
         return Started(job, attempts, part.parts if part else 1, (part.result or {}).get("input") if part else None)
+
+
+class LeaseLost(Exception):
+    """The lease went stale and was taken over (or the unit was cancelled meanwhile): this
+    worker stops, writing nothing more; the holder carries on from the stored solutions."""
 
 
 def heartbeat(url: str, unit: Unit) -> bool:
@@ -203,12 +242,16 @@ class Lease:
     def __init__(self, url: str, unit: Unit, lease_s: float) -> None:
         self.url, self.unit, self.every = url, unit, max(lease_s / 4, 0.05)
         self.stop = threading.Event()
+        self.lost = threading.Event()
+        """Set when a heartbeat finds the lease no longer this process's (JobContext checks it)."""
         self.thread = threading.Thread(target=self._run, daemon=True, name=f"gaitplan-lease-{unit}")
 
     def _run(self) -> None:
         while not self.stop.wait(self.every):
             try:
-                heartbeat(self.url, self.unit)
+                if not heartbeat(self.url, self.unit):
+                    self.lost.set()
+                    return
             except Exception:  # the database is away for a moment: the next beat may reach it
                 continue
 
@@ -222,8 +265,10 @@ class Lease:
 
 
 def progress(url: str, job_id: str, event: dict[str, Any]) -> None:
+    """The running job's progress (a finished job's last words stay)."""
     with session_scope(url) as s:
-        s.execute(update(Job).where(Job.id == job_id).values(progress=json_safe(event)))
+        s.execute(update(Job).where(Job.id == job_id, Job.state == JobState.running)
+                  .values(progress=json_safe(event)))
 
 
 def finish(url: str, unit: Unit, state: JobState, result: dict[str, Any] | None = None,

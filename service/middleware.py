@@ -112,7 +112,8 @@ class AuditLog:
                     self.pending.append({
                         "tenant_id": who[0], "key_id": who[1], "action": ACTIONS.get(scope["method"], "other"),
                         "route": getattr(route, "path", scope["path"])[:200],
-                        "resource_ids": dict(scope.get("path_params", {})), "status": status["code"], "at": now()})
+                        "resource_ids": {str(k)[:64]: str(v)[:200] for k, v in scope.get("path_params", {}).items()},
+                        "status": status["code"], "at": now()})
 
     def flush(self) -> None:
         with self.lock:

@@ -249,13 +249,18 @@ def test_refused_bodies_and_failed_authentications_are_recorded(svc):
     statuses = [e["status"] for e in events if e["route"] == "/patients" and e["action"] == "create"]
     assert {400, 413, 422} <= set(statuses), statuses
     wrong = "gp_" + "x" * 43
+    with session_scope(url) as s:
+        before = s.scalar(select(func.max(AuthFailure.id))) or 0
     for path in ("/patients", "/jobs", "/audit"):
         assert client.get(path, headers=h(wrong)).status_code == 401
     assert client.get("/patients").status_code == 401
     with session_scope(url) as s:
-        rows = s.scalars(select(AuthFailure).order_by(AuthFailure.id.desc()).limit(4)).all()
-    assert [r.reason for r in rows] == ["missing API key"] + ["invalid or revoked key"] * 3
-    assert all(r.client and r.at for r in rows) and all(wrong[:10] not in r.path for r in rows)
+        rows = s.scalars(select(AuthFailure).where(AuthFailure.id > before).order_by(AuthFailure.id)).all()
+        missing = s.scalar(select(func.count()).select_from(AuthFailure).where(AuthFailure.reason == "missing API key"))
+    # Every guess is a row; a missing key is one row per client and window (no flood of rows).
+    assert [r.reason for r in rows if r.reason != "missing API key"] == ["invalid or revoked key"] * 3
+    assert missing >= 1 and all(r.client and r.at for r in rows)
+    assert [r.path for r in rows][:3] == ["/patients", "/jobs", "/audit"]
     with session_scope(url) as s:  # the key itself is nowhere in the database
         dump = json.dumps([[getattr(r, c) for c in ("client", "method", "path", "reason")]
                            for r in s.scalars(select(AuthFailure))])
@@ -305,10 +310,13 @@ def test_strict_types_in_every_request_body(svc):
     # Options that do not apply to the type are refused, naming them.
     for kind, opts in (("preop", {"starts": 2}), ("predict", {"steps": 3}), ("sweep", {"starts": 2}),
                        ("worst_case", {"points_per_axis": 3})):
-        r = client.post("/jobs", json={"type": kind, "patient_id": "st-1", "intervention_id": iid,
-                                       "options": opts}, headers=a)
+        body = {"type": kind, "patient_id": "st-1", "options": opts}
+        body |= {} if kind == "preop" else {"intervention_id": iid}
+        r = client.post("/jobs", json=body, headers=a)
         assert r.status_code == 422 and r.json()["detail"][0]["loc"][:2] == ["body", "options"], (kind, r.text)
         assert r.json()["detail"][0]["type"] == "extra_forbidden"
+    r = client.post("/jobs", json={"type": "preop", "patient_id": "st-1", "intervention_id": iid}, headers=a)
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "intervention_id"]  # takes none
 
 
 def test_ids_are_bounded_and_not_echoed_at_length(svc):

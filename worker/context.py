@@ -50,8 +50,14 @@ class JobContext:
         self.last_write = 0.0
         self.t0 = time.perf_counter()
         self.enqueue_part = enqueue_part
+        self.lease: lifecycle.Lease | None = None
+
+    def lease_lost(self) -> bool:
+        return self.lease is not None and self.lease.lost.is_set()
 
     def is_cancelled(self) -> bool:
+        if self.lease_lost():
+            return True
         with session_scope(self.url) as s:
             j = s.get(Job, self.job_id)
             return bool(j is None or j.cancel_requested)
@@ -61,6 +67,8 @@ class JobContext:
 
     def progress(self, event: dict[str, Any]) -> None:
         t = time.perf_counter()
+        if self.lease_lost():
+            raise lifecycle.LeaseLost
         if self.over_time():
             raise OverTimeLimit
         if t - self.last_write >= self.settings.progress_interval_s or event.get("stage") in ("preop", "classical"):

@@ -21,7 +21,7 @@ from celery.exceptions import SoftTimeLimitExceeded
 from sqlalchemy import select, update
 
 from service import lifecycle
-from service.job_types import options_of
+from service.job_types import JOB_TYPES, JobType, options_of
 from service.lifecycle import JobState, Lease, Unit
 from service.models import GridPoint, Job, JobPart
 from service.settings import Settings, get_settings
@@ -68,20 +68,26 @@ def run_part(job_id: str, k: int, settings: Settings | None = None) -> None:
         if got.join:
             join(job_id, url)
         return
-    with Lease(url, unit, settings.lease_s):
-        state, result = _part(got, k, settings)
-        lifecycle.finish(url, unit, state, result=result)
+    with Lease(url, unit, settings.lease_s) as lease:
+        try:
+            state, result = _part(got, k, settings, lease)
+        except lifecycle.LeaseLost:
+            return  # the part was queued again and taken over: its new holder finishes it
+        if not lifecycle.finish(url, unit, state, result=result):
+            return
     join(job_id, url)
 
 
-def _part(got: lifecycle.Started, k: int, settings: Settings) -> tuple[JobState, dict[str, Any]]:
+def _part(got: lifecycle.Started, k: int, settings: Settings,
+          lease: lifecycle.Lease) -> tuple[JobState, dict[str, Any]]:
     job, parts, url = got.job, got.parts, settings.db_url()
     ctx = JobContext(settings, job)
+    ctx.lease = lease
     spec, opts = job.request["intervention"], options_of(job.type, job.request.get("options"))
     model = PatientModel.from_dict(job.request["model"])
     try:
         ocp = ocp_for(model, settings.solver_threads)
-        if job.type in ("worst_case", "best_treatment"):
+        if JOB_TYPES[JobType(job.type)].fans_out == "starts":
             return _start_part(job, ctx, ocp, model, spec, got.given or {}, k, parts)
         with session_scope(url) as s:
             known = usable(ocp, cached_solutions(s, ctx.tenant, ocp.solution_family,
@@ -102,7 +108,11 @@ def _part(got: lifecycle.Started, k: int, settings: Settings) -> tuple[JobState,
         state = {"success": JobState.succeeded, "cancelled": JobState.cancelled}.get(res.status, JobState.failed)
         return state, res.summary(_units(model.parameters))
     except JobCancelled:
+        if lease.lost.is_set():
+            raise lifecycle.LeaseLost from None
         return JobState.cancelled, {}
+    except lifecycle.LeaseLost:
+        raise
     except (OverTimeLimit, SoftTimeLimitExceeded):
         return JobState.failed, {"status": "failed", "reason": f"part {k + 1}/{parts}: "
                                  f"time limit of {settings.max_job_s} s (GAITPLAN_MAX_JOB_S)"}
@@ -215,7 +225,7 @@ def join(job_id: str, url: str) -> None:
         if not parts or any(p.state in lifecycle.ACTIVE for p in parts):
             return
         job = s.get(Job, job_id)
-        analysis = job is not None and job.type in ("worst_case", "best_treatment")
+        analysis = job is not None and JOB_TYPES[JobType(job.type)].fans_out == "starts"
         if analysis:
             result = _join_analysis(job.type, parts)
         else:

@@ -47,13 +47,16 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
     a multi-start analysis fans out through ``enqueue_part``."""
     settings = settings or get_settings()
     url, unit = settings.db_url(), Unit(job_id)
-    got = lifecycle.start(url, unit, settings.lease_s)
+    got = lifecycle.start(url, unit, settings.lease_s, settings.max_job_s)
     if not isinstance(got, lifecycle.Started):
         return  # finished, cancelled, held by a live worker, or over its cap: nothing to do
     ctx = JobContext(settings, got.job, enqueue_part)
-    with Lease(url, unit, settings.lease_s):
+    with Lease(url, unit, settings.lease_s) as ctx.lease:
         try:
             result = _run(got.job, ctx)
+        except lifecycle.LeaseLost:
+            log.warning("job %s: its lease was taken over; this worker stops", job_id)
+            return
         except JobCancelled:
             lifecycle.finish(url, unit, JobState.cancelled, message={"message": "cancelled"})
             return

@@ -18,7 +18,7 @@ from .. import lifecycle
 from ..auth import DB, Tenant
 from ..job_types import JOB_TYPES, AnalysisOptions, ClassicalOptions, JobCreate, SweepOptions
 from ..lifecycle import ACTIVE, FINAL, JobState
-from ..models import Job, JobSolution, Solution
+from ..models import Job, JobSolution, Patient, Solution
 from ..models import Tenant as TenantRow
 from ..params import Limit, StateFilter, Uuid
 from ..schemas import JobOut, SolutionLink
@@ -114,6 +114,11 @@ def submit(body: JobCreate, request: Request, tenant: Tenant, s: DB,
         idempotency_key=idempotency_key, request_hash=digest))
     s.add(j)
     try:
+        s.flush()  # holds the write lock (SQLite) or the patient's row lock (Postgres) from here
+        if s.scalar(select(Patient.id).where(Patient.tenant_id == tenant, Patient.id == body.patient_id)
+                    .with_for_update()) is None:  # erased meanwhile
+            s.rollback()
+            raise HTTPException(404, f"patient {body.patient_id!r} not found")
         s.commit()
     except IntegrityError:  # the same key submitted at the same moment: the first one's job
         s.rollback()
