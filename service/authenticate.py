@@ -141,7 +141,7 @@ class Authenticate:
             return await refuse(send, 429, f"too many failed authentications from {client}; retry in {wait} s",
                                 {"Retry-After": str(wait)})
         auth = dict(scope["headers"]).get(b"authorization")
-        if auth is None:
+        if auth is None or not auth.strip():  # an empty header is no header (a browser's link)
             if LINKED.match(path) and "token" in parse_qs(scope.get("query_string", b"").decode("latin-1")):
                 return await self.app(scope, receive, send)
             return await self._fail(send, client, method, path, "missing API key",

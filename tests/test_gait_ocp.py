@@ -1,11 +1,12 @@
 """The gait OCP (7.32) against Table 7.6 and against physics."""
 
-import faulthandler
+import json
 import math
-import multiprocessing
+import subprocess
+import sys
 import warnings
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -120,22 +121,33 @@ def _cold_start(mass: float, length: float, p_pre_deg: float) -> tuple[dict, flo
     return GaitOCP(model).solve_from_guess(model.p()).to_dict(), model.gait.x_end
 
 
+def _cold_start_in_a_process(label: str) -> tuple[dict, float] | str:
+    """``_cold_start`` in a fresh interpreter: its answer, or why the process ended without one
+    (its exit code and the end of its stderr, where faulthandler writes a crash's trace)."""
+    run = subprocess.run([sys.executable, "-X", "faulthandler", "-c",
+                          "import json, sys; from tests.test_gait_ocp import VARIATIONS, _cold_start; "
+                          "print('\\n' + json.dumps(_cold_start(*VARIATIONS[sys.argv[1]])))", label],
+                         capture_output=True, text=True, cwd=Path(__file__).resolve().parent.parent, timeout=1200)
+    if run.returncode == 0:
+        d, x_end = json.loads(run.stdout.strip().splitlines()[-1])
+        return d, x_end
+    return f"exit code {run.returncode}: {run.stderr[-2000:]}"
+
+
 @pytest.fixture(scope="module")
 def cold_starts(ocp) -> dict[str, tuple[GaitSolution, float]]:
-    """Every variation, two at a time in worker processes. All are one topology: ``ocp`` has
-    compiled its solvers, and each variation is only another θ (nothing is compiled here)."""
+    """Every variation, two at a time in their own processes. All are one topology: ``ocp`` has
+    compiled its solvers, and each variation is only another θ (nothing is compiled here). A
+    process that dies is reported (exit code, trace) and its variation solved here instead."""
     ocp.load_solvers("cold", "cold_monotone")
     out: dict[str, tuple[dict, float]] = {}
-    spawn = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(2, mp_context=spawn, initializer=faulthandler.enable) as pool:
-        futures = {k: pool.submit(_cold_start, *v) for k, v in VARIATIONS.items()}
-        for k, f in futures.items():
-            try:
-                out[k] = f.result()
-            except BrokenProcessPool:  # a worker process died (its trace is on stderr): solve here
-                warnings.warn(f"{k}: the worker process died; solved in the test process", RuntimeWarning,
-                              stacklevel=1)
-                out[k] = _cold_start(*VARIATIONS[k])
+    with ThreadPoolExecutor(2) as pool:
+        for label, got in zip(VARIATIONS, pool.map(_cold_start_in_a_process, VARIATIONS), strict=True):
+            if isinstance(got, str):
+                warnings.warn(f"{label}: the solving process died ({got}); solved in the test process",
+                              RuntimeWarning, stacklevel=1)
+                got = _cold_start(*VARIATIONS[label])
+            out[label] = got
     return {k: (GaitSolution.from_dict(d), x_end) for k, (d, x_end) in out.items()}
 
 

@@ -20,6 +20,7 @@ from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
 from service.app import create_app
+from service.lifecycle import owner_pid
 from service.models import GridPoint, JobPart
 from service.reaper import Reaper
 from service.settings import Settings
@@ -362,7 +363,7 @@ def test_a_part_that_always_kills_its_worker_fails_after_its_cap(live):
     while client.get(f"/jobs/{jid}").json()["state"] in ("queued", "running"):
         assert time.time() - t0 < 600
         for p in _parts(url, jid):
-            if p.state == "running" and p.lease_owner and (pid := int(p.lease_owner.rsplit(":", 1)[1])) not in killed:
+            if p.state == "running" and p.lease_owner and (pid := owner_pid(p.lease_owner)) not in killed:
                 killed.add(pid)
                 os.kill(pid, signal.SIGKILL)
         time.sleep(0.05)
