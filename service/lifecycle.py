@@ -41,10 +41,6 @@ class JobState(StrEnum):
     failed = "failed"
     cancelled = "cancelled"
 
-    @property
-    def final(self) -> bool:
-        return self in FINAL
-
 
 ACTIVE = (JobState.queued, JobState.running)
 FINAL = (JobState.succeeded, JobState.failed, JobState.cancelled)

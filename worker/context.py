@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from typing import Any
 
 from service import lifecycle
@@ -16,8 +17,8 @@ from solver.model.patient import PatientModel
 from solver.ocp.gait_ocp import GaitOCP, OCPOptions
 from solver.ocp.solution import GaitSolution
 
-from .fanout_types import EnqueuePart
-
+EnqueuePart = Callable[[str, int], None]
+"""(job id, part) → the part's task is on the queue."""
 _OCPS: dict[str, GaitOCP] = {}
 """One OCP per patient model in this process (built from the compiled cache on disk)."""
 

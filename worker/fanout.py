@@ -35,8 +35,7 @@ from solver.model.parameters import to_units
 from solver.model.patient import PatientModel
 from solver.ocp.solution import json_safe
 
-from .context import JobCancelled, JobContext, OverTimeLimit, focus, ocp_for
-from .fanout_types import EnqueuePart
+from .context import EnqueuePart, JobCancelled, JobContext, OverTimeLimit, focus, ocp_for
 
 
 def start_parts(job_id: str, parts: int, url: str, enqueue_part: EnqueuePart,

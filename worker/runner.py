@@ -34,9 +34,8 @@ from solver.model.patient import PatientModel
 from solver.ocp.gait_ocp import GaitOCP
 from solver.ocp.solution import GaitSolution
 
-from .context import JobCancelled, JobContext, OverTimeLimit, focus, ocp_for
+from .context import EnqueuePart, JobCancelled, JobContext, OverTimeLimit, focus, ocp_for
 from .fanout import start_parts
-from .fanout_types import EnqueuePart
 from .switched import run_switched
 
 log = logging.getLogger("gaitplan.worker")
