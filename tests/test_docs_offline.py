@@ -4,18 +4,15 @@ every request that leaves 127.0.0.1 is refused, and the pages list the operation
 from __future__ import annotations
 
 import shutil
-import threading
-import time
 from urllib.parse import urlparse
 
 import pytest
-import uvicorn
 
 from service.app import create_app
 from service.settings import Settings
 from service.storage import migrate
 
-from .service_helpers import free_port
+from .service_helpers import served
 
 
 @pytest.fixture(scope="module")
@@ -23,15 +20,8 @@ def server(tmp_path_factory):
     url = f"sqlite:///{tmp_path_factory.mktemp('db') / 'gaitplan.db'}"
     migrate(url)
     app = create_app(Settings(DATABASE_URL=url), enqueue=lambda _: None)
-    port = free_port()
-    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=srv.run, daemon=True)
-    thread.start()
-    while not srv.started:
-        time.sleep(0.05)
-    yield f"http://127.0.0.1:{port}", app
-    srv.should_exit = True
-    thread.join(10)
+    with served(app) as base:
+        yield base, app
 
 
 def _browse(base: str, path: str, ready: str) -> tuple[list[str], list[str], object]:

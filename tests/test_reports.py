@@ -8,13 +8,10 @@ import json
 import math
 import re
 import shutil
-import threading
-import time
 import zipfile
 
 import numpy as np
 import pytest
-import uvicorn
 from fastapi.testclient import TestClient
 
 from service.app import create_app
@@ -25,7 +22,7 @@ from solver.export.opensim_mot import COLUMNS, read_mot
 from solver.ocp.solution import GaitSolution
 from worker.runner import run_job
 
-from .service_helpers import free_port, intervention, thesis_model
+from .service_helpers import intervention, served, thesis_model
 
 pytestmark = pytest.mark.slow
 # p_nom is the centre of Ω_p here, so the best treatment's search starts from the plan too.
@@ -220,45 +217,35 @@ def test_a_browser_shows_the_report(finished, tmp_path):
     jid = jobs["worst_case"]
     link = client.post(f"/jobs/{jid}/report-link").json()["url"]
     expected = re.sub(r"<[^>]+>", "", verdict_of(client.get(f"/jobs/{jid}/report").text)).replace("&#39;", "'")
-    port = free_port()
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    while not server.started:
-        time.sleep(0.05)
-    try:
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
-            page = browser.new_page(viewport={"width": 1280, "height": 1000})
-            assert page.goto(f"http://127.0.0.1:{port}{link}").status == 200
-            shot = tmp_path / "report.png"
-            page.screenshot(path=str(shot))
-            assert page.inner_text("#verdict").strip() == expected.strip()
-            box = page.locator("#verdict").bounding_box()
-            assert box and 0 <= box["y"] and box["y"] + box["height"] <= 1000
-            # The animation runs: the left leg is elsewhere 0.3 s later.
-            leg = "document.querySelector('svg.walkers .limb-left')"
-            page.evaluate(f"{leg}.ownerSVGElement.pauseAnimations(); {leg}.ownerSVGElement.setCurrentTime(0.05)")
-            a = page.evaluate(f"Array.from({leg}.animatedPoints).map(p => [p.x, p.y])")
-            page.evaluate(f"{leg}.ownerSVGElement.setCurrentTime(0.35)")
-            b = page.evaluate(f"Array.from({leg}.animatedPoints).map(p => [p.x, p.y])")
-            assert len(a) == 3 and np.abs(np.subtract(a, b)).max() > 1.0
-            sizes = page.evaluate("Array.from(document.querySelectorAll('svg'))"
-                                  ".map(s => s.getBoundingClientRect().width)")
-            assert len(sizes) >= 20 and min(sizes) > 100
-            # On a tablet in portrait the page fits its width (the wide table scrolls in its own box).
-            page.set_viewport_size({"width": 768, "height": 1024})
-            assert page.evaluate("document.documentElement.scrollWidth") <= 768
-            # Printed on A4: the download links are left out, the verdict stays.
-            page.emulate_media(media="print")
-            assert page.evaluate("getComputedStyle(document.querySelector('#downloads')).display") == "none"
-            assert page.locator("#verdict").is_visible()
-            pdf = page.pdf(format="A4")
-            assert pdf.startswith(b"%PDF") and pdf.count(b"/Type /Page") - pdf.count(b"/Type /Pages") >= 2
-            browser.close()
-    finally:
-        server.should_exit = True
-        thread.join(10)
+    with served(app) as base, sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1280, "height": 1000})
+        assert page.goto(f"{base}{link}").status == 200
+        shot = tmp_path / "report.png"
+        page.screenshot(path=str(shot))
+        assert page.inner_text("#verdict").strip() == expected.strip()
+        box = page.locator("#verdict").bounding_box()
+        assert box and 0 <= box["y"] and box["y"] + box["height"] <= 1000
+        # The animation runs: the left leg is elsewhere 0.3 s later.
+        leg = "document.querySelector('svg.walkers .limb-left')"
+        page.evaluate(f"{leg}.ownerSVGElement.pauseAnimations(); {leg}.ownerSVGElement.setCurrentTime(0.05)")
+        a = page.evaluate(f"Array.from({leg}.animatedPoints).map(p => [p.x, p.y])")
+        page.evaluate(f"{leg}.ownerSVGElement.setCurrentTime(0.35)")
+        b = page.evaluate(f"Array.from({leg}.animatedPoints).map(p => [p.x, p.y])")
+        assert len(a) == 3 and np.abs(np.subtract(a, b)).max() > 1.0
+        sizes = page.evaluate("Array.from(document.querySelectorAll('svg'))"
+                              ".map(s => s.getBoundingClientRect().width)")
+        assert len(sizes) >= 20 and min(sizes) > 100
+        # On a tablet in portrait the page fits its width (the wide table scrolls in its own box).
+        page.set_viewport_size({"width": 768, "height": 1024})
+        assert page.evaluate("document.documentElement.scrollWidth") <= 768
+        # Printed on A4: the download links are left out, the verdict stays.
+        page.emulate_media(media="print")
+        assert page.evaluate("getComputedStyle(document.querySelector('#downloads')).display") == "none"
+        assert page.locator("#verdict").is_visible()
+        pdf = page.pdf(format="A4")
+        assert pdf.startswith(b"%PDF") and pdf.count(b"/Type /Page") - pdf.count(b"/Type /Pages") >= 2
+        browser.close()
     img = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
     assert img.shape[:2] == (1000, 1280) and img.std() > 20  # not blank
     top, left = int(box["y"]) + 3, int(box["x"]) + 2

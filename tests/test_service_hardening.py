@@ -7,14 +7,12 @@ from __future__ import annotations
 
 import json
 import stat
-import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import httpx
 import pytest
-import uvicorn
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
@@ -35,7 +33,7 @@ from service.settings import Settings
 from service.storage import create_key, link, session_scope, store_solution
 from solver.ocp.solution import GaitSolution, PhaseTrajectory
 
-from .service_helpers import free_port, fresh_database, intervention, reset_postgres, thesis_model
+from .service_helpers import fresh_database, intervention, reset_postgres, served, thesis_model
 
 MARK = 31.4159265
 """An upper-body mass no other patient has: its digits in the database file are this patient's data."""
@@ -169,13 +167,7 @@ def test_a_bad_link_token_is_a_404_whether_the_job_exists_or_not(svc):
 def test_concurrent_posts_with_one_idempotency_key_get_one_job(svc):
     _, keys, url, app, queued = svc
     a = keys["a"]
-    port = free_port()
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    threading.Thread(target=server.run, daemon=True).start()
-    while not server.started:
-        time.sleep(0.02)
-    try:
-        base = f"http://127.0.0.1:{port}"
+    with served(app) as base:
         assert httpx.post(f"{base}/patients", json={"id": "idem-c", "model": thesis_model()},
                           headers=h(a)).status_code == 201
         for attempt in range(3):
@@ -190,8 +182,6 @@ def test_concurrent_posts_with_one_idempotency_key_get_one_job(svc):
             assert [r.status_code for r in answers] == [202] * 6, [r.text for r in answers]
             ids = {r.json()["id"] for r in answers}
             assert len(ids) == 1 and queued.count(ids.pop()) == 1
-    finally:
-        server.should_exit = True
 
 
 def test_the_sqlite_files_are_the_owners_only(tmp_path):
