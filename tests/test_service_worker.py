@@ -312,16 +312,22 @@ def _until(what, timeout: float, every: float = 0.1):
     raise AssertionError(f"timed out after {timeout} s")
 
 
+def _sweep_in_two_parts(client, pid: str, lo_deg: float, points_per_axis: int) -> str:
+    """A new patient's sweep over [lo, lo + 1]° on both knees, in two parts; the job's id."""
+    box = ((lo_deg, lo_deg + 1.0), (lo_deg, lo_deg + 1.0))
+    iid = setup_patient(client, pid, iv=intervention(p=(lo_deg + 0.5, lo_deg + 0.5), box=box))
+    body = {"type": "sweep", "patient_id": pid, "intervention_id": iid,
+            "options": {"points_per_axis": points_per_axis, "parts": 2}}
+    return client.post("/jobs", json=body).json()["id"]
+
+
 def test_a_fanned_out_sweep_whose_worker_dies_as_a_whole_finishes(live):
     """SIGKILL to the worker and its pool while a part of a sweep runs: the part's lease goes
     stale, the reaper queues it again within a few of its intervals, and the next worker
     finishes the sweep from the points already solved."""
     client, workers, env = live
     url = env["DATABASE_URL"]
-    iid = setup_patient(client, "w-fan-kill", iv=intervention(p=(16.5, 16.5), box=((16.0, 17.0), (16.0, 17.0))))
-    body = {"type": "sweep", "patient_id": "w-fan-kill", "intervention_id": iid,
-            "options": {"points_per_axis": 4, "parts": 2}}
-    jid = client.post("/jobs", json=body).json()["id"]
+    jid = _sweep_in_two_parts(client, "w-fan-kill", 16.0, points_per_axis=4)
 
     def some_point_done() -> bool:
         with session_scope(url) as s:
@@ -354,10 +360,7 @@ def test_a_part_that_always_kills_its_worker_fails_after_its_cap(live):
     fails with the reason, and so does the job — it is not redelivered for ever."""
     client, workers, env = live
     url = env["DATABASE_URL"]
-    iid = setup_patient(client, "w-fan-die", iv=intervention(p=(15.5, 15.5), box=((15.0, 16.0), (15.0, 16.0))))
-    body = {"type": "sweep", "patient_id": "w-fan-die", "intervention_id": iid,
-            "options": {"points_per_axis": 3, "parts": 2}}
-    jid = client.post("/jobs", json=body).json()["id"]
+    jid = _sweep_in_two_parts(client, "w-fan-die", 15.0, points_per_axis=3)
     killed: set[int] = set()
     t0 = time.time()
     while client.get(f"/jobs/{jid}").json()["state"] in ("queued", "running"):
