@@ -11,11 +11,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from solver.clinical.assess import ClinicalPicture, of_measured, of_solution, speed_group
-from solver.clinical.cycle import PERCENT, SIDES, SideCycle
+from solver.clinical.cycle import PERCENT, SideCycle
 from solver.clinical.measures import MEASURES, Change, knee_peak_swing
 from solver.clinical.normative import Normal, SpeedGroup, schwartz2008
 from solver.clinical.spatiotemporal import G, Spatiotemporal
 from solver.measured.gait import MeasuredGait
+from solver.model.parameters import SIDES
 from solver.model.patient import PatientModel
 
 from .content import OUTCOME_LABELS, ReportInput

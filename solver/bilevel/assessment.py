@@ -29,14 +29,6 @@ class Assessment:
     description: str
     value: Callable[[Any], float]
 
-    def worseness(self, value: float) -> float:
-        """The quantity the worst case maximises: φ, or −φ when lower is worse."""
-        return value if self.higher_is_worse else -value
-
-    def better(self, a: float, b: float) -> bool:
-        """Is the value a better than b?"""
-        return a < b if self.higher_is_worse else a > b
-
     def describe(self) -> dict[str, Any]:
         return {
             "name": self.name, "unit": self.unit, "description": self.description,

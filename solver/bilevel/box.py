@@ -34,9 +34,6 @@ class Box:
     def width(self) -> tuple[float, ...]:
         return tuple(hi - lo for lo, hi in zip(self.lower, self.upper, strict=True))
 
-    def is_degenerate(self) -> bool:
-        return any(w == 0.0 for w in self.width)
-
     def contains(self, p: tuple[float, ...] | list[float], tol: float = 1e-12) -> bool:
         return len(p) == self.dim and all(
             lo - tol <= v <= hi + tol for v, lo, hi in zip(p, self.lower, self.upper, strict=True)

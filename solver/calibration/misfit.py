@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..measured.gait import FITTED_CURVES, SIDES, GaitCycles, MeasuredGait, model_cycles
+from ..measured.gait import FITTED_CURVES, GaitCycles, MeasuredGait, model_cycles
+from ..model.parameters import SIDES
 from ..ocp.solution import GaitSolution
 
 POINTS = 51

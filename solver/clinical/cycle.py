@@ -15,7 +15,6 @@ import numpy as np
 from ..measured.gait import PELVIS_FORWARD_OF_TRUNK_DEG, Channel, MeasuredGait, solution_angles
 from ..ocp.solution import GaitSolution
 
-SIDES = ("left", "right")
 POINTS = 51
 """Samples per cycle: every 2 % as the normative set (and the GVS of Baker et al. 2009)."""
 PHASE = np.linspace(0.0, 1.0, POINTS)

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..clinical.normative import SpeedGroup, schwartz2008
 from ..model.kinematics import positions_at
+from ..model.parameters import SIDES
 from ..ocp.solution import GaitSolution
 
 
@@ -41,7 +42,6 @@ CHANNEL_WORDS = {
 }
 REQUIRED = (Channel.hip_flexion_left, Channel.knee_flexion_left, Channel.hip_flexion_right, Channel.knee_flexion_right)
 """What a calibration compares: hip and knee of both sides (the pelvis is the model's trunk)."""
-SIDES = ("left", "right")
 FITTED_CURVES = {"hip_left": Channel.hip_flexion_left, "knee_left": Channel.knee_flexion_left,
                  "hip_right": Channel.hip_flexion_right, "knee_right": Channel.knee_flexion_right}
 """Joint and side → channel: the curves compared on that side's own cycle."""

@@ -11,8 +11,6 @@ import math
 
 from .patient import PatientModel, Segment
 
-FOOT_MARKERS = ("LeftFoot", "RightFoot")
-
 
 def _segment(
     name: str, s: Segment, parent: str | None, rt: str, dofs: str, flip_x: bool = False
