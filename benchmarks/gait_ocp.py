@@ -26,7 +26,7 @@ from solver.problems.gait7 import thesis_patient  # noqa: E402
 
 
 def _hess_share(ocp: GaitOCP) -> float:
-    st = ocp._solver("warm_near").stats()
+    st = ocp.nlp_solver("warm_near").stats()
     total = sum(v for k, v in st.items() if k.startswith("t_wall_nlp"))
     return st.get("t_wall_nlp_hess_l", 0.0) / total if total else 0.0
 

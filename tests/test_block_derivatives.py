@@ -6,7 +6,7 @@ from solver.ocp.gait_ocp import GaitOCP, OCPOptions
 
 
 def _derivatives(ocp: GaitOCP, w: np.ndarray, b: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, ...]:
-    s = ocp._solver("cold")
+    s = ocp.nlp_solver("cold")
     g, jac = s.get_function("nlp_jac_g")(w, b)
     hess = s.get_function("nlp_hess_l")(w, b, 0.7, lam)
     return np.asarray(g), jac.full(), hess.full(), np.asarray(s.get_function("nlp_g")(w, b))
@@ -17,7 +17,7 @@ def test_block_derivatives_equal_casadis_whole_nlp_ones(patient):
     own = GaitOCP(patient, OCPOptions(compile=False, block_derivatives=False))
     block = GaitOCP(patient, OCPOptions(compile=False, block_derivatives=True))
     for name in ("nlp_hess_l", "nlp_jac_g"):
-        sp = [o._solver("cold").get_function(name).sparsity_out(name == "nlp_jac_g") for o in (own, block)]
+        sp = [o.nlp_solver("cold").get_function(name).sparsity_out(name == "nlp_jac_g") for o in (own, block)]
         # The blocks hold every structural nonzero of CasADi's (the projection onto the contact
         # leaves a few entries CasADi proves zero structurally nonzero in the blocks).
         assert sp[0].is_subset(sp[1]), name

@@ -20,7 +20,7 @@ def test_threaded_hessian_and_jacobian_equal_the_serial_ones(patient):
     lam = np.random.default_rng(0).normal(size=len(built[1].lbg))
     out = {}
     for n, ocp in built.items():
-        s = ocp._solver("cold")
+        s = ocp.nlp_solver("cold")
         out[n] = [
             np.asarray(s.get_function("nlp_g")(w, b)),
             s.get_function("nlp_jac_g")(w, b)[1].full(),

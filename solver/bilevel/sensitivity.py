@@ -46,7 +46,7 @@ class _Functions:
 
     def __init__(self, ocp: GaitOCP) -> None:
         gr = ocp.graph(False)
-        w, b = ocp._w, ocp._b
+        w, b = ocp.w_sym, ocp.theta_sym
         g = ca.vertcat(*gr.c.g)
         lam = ca.MX.sym("lam_g", g.numel())
         v = ca.MX.sym("v", b.numel())

@@ -20,11 +20,12 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..dynamics.multibody import NTHETA, NU, NX
+from ..dynamics.multibody import NTHETA
 from ..model.parameters import to_units
 from .compiled_cache import jit_scratch, load_or_build, structure_key
-from .gait_constraints import XP, Constraints, add_gait_constraints, state_bounds
+from .gait_constraints import XP, Constraints, add_gait_constraints, state_bounds, worst_violation
 from .gait_ocp import GaitOCP, OCPGraph
+from .layout import ScenarioLayout
 from .solution import GaitSolution
 
 INFEASIBLE = ("Infeasible_Problem_Detected",)
@@ -69,20 +70,19 @@ class ClassicalGaitOCP:
             raise ValueError(f"scenarios: must be a positive integer, got {n_scenarios!r}")
         self.ocp, self.S = ocp, n_scenarios
         m, o, N, S = ocp.model, ocp.options, ocp.options.n_intervals, n_scenarios
-        nu, nx = NU * (N + 1), NX * (N + 1)
-        self.size = 2 + 2 * nu + S * 2 * nx
+        self.layout = L = ScenarioLayout(N, S)
+        self.size = L.size
         w = ca.MX.sym("w", self.size)
         B = ca.MX.sym("B", NTHETA, S)
-        H = w[0:2]
-        U = [ca.reshape(w[2 + j * nu: 2 + (j + 1) * nu], NU, N + 1) for j in range(2)]
+        H = w[L.h]
+        U = [L.U(w, j) for j in range(2)]
 
         def transcribe(gr: OCPGraph) -> tuple[Constraints, ca.MX]:
             """(6.1b): every constraint of (7.32) for each scenario's θ, on ``gr``'s dynamics."""
             c = Constraints()
             J, x0_first = None, None
             for s in range(S):
-                off = 2 + 2 * nu + s * 2 * nx
-                X = [ca.reshape(w[off + j * nx: off + (j + 1) * nx], NX, N + 1) for j in range(2)]
+                X = [L.X(w, s, j) for j in range(2)]
                 Js, _, _ = add_gait_constraints(c, m, gr.node_dyn, gr.F, gr.grf, X, U, H, B[:, s], N)
                 if s == 0:
                     J, x0_first = Js, X[0][:, 0]
@@ -92,17 +92,18 @@ class ClassicalGaitOCP:
 
         c, _ = transcribe(ocp.graph(False))
         lbw, ubw = np.full(self.size, -np.inf), np.full(self.size, np.inf)
-        lbw[0:2], ubw[0:2] = o.min_phase_duration, o.max_phase_duration
-        lbw[2:2 + 2 * nu], ubw[2:2 + 2 * nu] = -1.0, 1.0
+        lbw[L.h], ubw[L.h] = o.min_phase_duration, o.max_phase_duration
+        for j in range(2):
+            lbw[L.u[j]], ubw[L.u[j]] = -1.0, 1.0
         xlb, xub = state_bounds(m)
         for s in range(S):
-            off = 2 + 2 * nu + s * 2 * nx
-            lbw[off:off + 2 * nx] = np.tile(xlb, 2 * (N + 1))
-            ubw[off:off + 2 * nx] = np.tile(xub, 2 * (N + 1))
-            lbw[off + XP] = ubw[off + XP] = 0.0
+            lbw[L.states[s]] = np.tile(xlb, 2 * (N + 1))
+            ubw[L.states[s]] = np.tile(xub, 2 * (N + 1))
+            lbw[L.x[s][0].start + XP] = ubw[L.x[s][0].start + XP] = 0.0
         self.lbw, self.ubw = lbw, ubw
         self.lbg, self.ubg = np.concatenate(c.lb), np.concatenate(c.ub)
-        opts = {**ocp._solver_options["cold"], "ipopt.max_wall_time": min(o.max_wall_s, 900.0)}
+        self.g_labels = c.labels
+        opts = {**ocp.solver_options["cold"], "ipopt.max_wall_time": min(o.max_wall_s, 900.0)}
         self.shared_initial_state = shared_initial_state
         family = structure_key({"gait": ocp.family, "scenarios": S, "shared_x0": shared_initial_state,
                                 "ipopt": opts})
@@ -116,10 +117,14 @@ class ClassicalGaitOCP:
 
     def guess_from(self, sol: GaitSolution) -> np.ndarray:
         """Shared durations and controls from ``sol``, its states for every scenario."""
-        L = self.ocp.layout
-        w = np.asarray(sol.w)
-        x = np.concatenate([w[L.x[0]], w[L.x[1]]])
-        return np.concatenate([w[L.h], w[L.u[0]], w[L.u[1]], np.tile(x, self.S)])
+        one, L = self.ocp.layout, self.layout
+        w, out = np.asarray(sol.w), np.zeros(self.layout.size)
+        out[L.h] = w[one.h]
+        for j in range(2):
+            out[L.u[j]] = w[one.u[j]]
+            for s in range(self.S):
+                out[L.x[s][j]] = w[one.x[j]]
+        return out
 
     def solve(self, scenarios: list[tuple[float, ...]], guess: GaitSolution) -> ClassicalResult:
         """(6.7) over ``scenarios`` (rad) from the gait ``guess`` (e.g. g at the worst vertex)."""
@@ -138,9 +143,9 @@ class ClassicalGaitOCP:
                                    [to_units(self.ocp.model.parameters, p) for p in scenarios], math.nan, math.nan,
                                    math.nan, 0, time.perf_counter() - t0, math.inf)
         wall = time.perf_counter() - t0
+        L = self.layout
         w, g = np.asarray(res["x"]).ravel(), np.asarray(res["g"]).ravel()
-        viol = float(max(np.max(np.maximum(self.lbg - g, 0)), np.max(np.maximum(g - self.ubg, 0)),
-                         np.max(np.maximum(self.lbw - w, 0)), np.max(np.maximum(w - self.ubw, 0))))
+        where, viol = worst_violation(self.g_labels, g, self.lbg, self.ubg, w, self.lbw, self.ubw)
         ipopt = str(st.get("return_status"))
         if st.get("success") and ipopt == "Solve_Succeeded" and viol <= self.ocp.options.tol:
             status, reason = "success", ipopt
@@ -149,9 +154,11 @@ class ClassicalGaitOCP:
             reason = (f"{ipopt}: IPOPT converged to a point of locally minimal constraint violation "
                       f"({viol:.3g}); no single control found that walks for every scenario")
         else:
-            status, reason = "failed", ipopt if viol <= self.ocp.options.tol else f"{ipopt} (violation {viol:.3g})"
+            status = "failed"
+            reason = ipopt if viol <= self.ocp.options.tol else f"{ipopt} (violation {viol:.3g}, in {where})"
         return ClassicalResult(
             status=status, reason=reason, scenarios_deg=[to_units(self.ocp.model.parameters, p) for p in scenarios],
-            objective=float(res["f"]), T1=float(w[0]), T2=float(w[0] + w[1]), iterations=int(st.get("iter_count", 0)),
+            objective=float(res["f"]), T1=float(w[L.h][0]), T2=float(w[L.h].sum()),
+            iterations=int(st.get("iter_count", 0)),
             wall_s=wall, max_constraint_violation=viol, w=w.tolist(),
         )

@@ -45,6 +45,23 @@ class Constraints:
         self.add(label, expr, 0.0, np.inf)
 
 
+SIMPLE_BOUNDS = "(7.29), (7.30), (7.32b–c) bounds on states, controls and durations"
+
+
+def violation(value: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
+    """How far each entry of ``value`` lies outside [lb, ub] (0 inside)."""
+    return np.maximum(np.maximum(lb - value, 0.0), np.maximum(value - ub, 0.0))
+
+
+def worst_violation(labels: list[str], g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray,
+                    w: np.ndarray, lbw: np.ndarray, ubw: np.ndarray) -> tuple[str, float]:
+    """The equation whose constraint (or a simple bound) is violated most at (w, g), and by how much."""
+    vg, vw = violation(g, lbg, ubg), violation(w, lbw, ubw)
+    ig, iw = int(np.argmax(vg)) if vg.size else 0, int(np.argmax(vw)) if vw.size else 0
+    best_g = float(vg[ig]) if vg.size else 0.0
+    best_w = float(vw[iw]) if vw.size else 0.0
+    return (labels[ig], best_g) if best_g >= best_w else (SIMPLE_BOUNDS, best_w)
+
 
 def add_gait_constraints(
     c: Constraints,

@@ -23,7 +23,7 @@ from ..model.patient import PatientModel, check_p
 from ..transcription.multiple_shooting import JIT_FLAGS, compiled, rk4_interval
 from .block_derivatives import BlockDerivatives
 from .compiled_cache import jit_scratch, load_or_build, structure_key
-from .gait_constraints import SWING_Y, XP, Constraints, add_gait_constraints, state_bounds
+from .gait_constraints import SWING_Y, XP, Constraints, add_gait_constraints, state_bounds, worst_violation
 from .initial_guess import VARIANTS, kinematic_guess
 from .layout import Layout
 from .physics_checks import CheckTolerances, check_solution, dense_integrators
@@ -130,12 +130,12 @@ class GaitOCP:
     # -- transcription ------------------------------------------------------------------------
 
     def graph(self, compile: bool) -> OCPGraph:
-        """The transcription of (7.32) on the symbols ``self._w``, ``self._b``; ``compile`` wraps every
+        """The transcription of (7.32) on the symbols ``self.w_sym``, ``self.theta_sym``; ``compile`` wraps every
         SX function in gcc's JIT (needed only to build a solver: the cached one embeds its binaries)."""
         if compile in self._graphs:
             return self._graphs[compile]
         m, o = self.model, self.options
-        N, X, U, H, b = o.n_intervals, self._X, self._U, self._H, self._b
+        N, X, U, H, b = o.n_intervals, self._X, self._U, self._H, self.theta_sym
 
         def c_(f: ca.Function) -> ca.Function:
             return compiled(f) if compile else f
@@ -167,22 +167,22 @@ class GaitOCP:
         if self._derivs is not None:
             return self._derivs
         gr = self.graph(self.options.compile)
-        m, N, X, U, H, b = self.model, self.options.n_intervals, self._X, self._U, self._H, self._b
+        m, N, X, U, H, b = self.model, self.options.n_intervals, self._X, self._U, self._H, self.theta_sym
 
         def around(Fs: list, gs: list) -> tuple[ca.MX, ca.MX]:
             c2 = Constraints()
             J2, _, _ = add_gait_constraints(c2, m, gr.node_dyn, Fs, gs, X, U, H, b, N)
             return J2, ca.vertcat(*c2.g)
 
-        d = BlockDerivatives(self.layout, gr.intervals, gr.grfs, self._par, self._w, b, X, U, H, around)
+        d = BlockDerivatives(self.layout, gr.intervals, gr.grfs, self._par, self.w_sym, b, X, U, H, around)
         self._derivs = {"hess_lag": d.hessian(), "jac_g": d.jacobian()}
         return self._derivs
 
     def _build_nlp(self) -> None:
         m, o, L = self.model, self.options, self.layout
         N = o.n_intervals
-        self._w = w = ca.MX.sym("w", L.size)
-        self._b = b = ca.MX.sym("theta", NTHETA)
+        self.w_sym = w = ca.MX.sym("w", L.size)
+        self.theta_sym = b = ca.MX.sym("theta", NTHETA)
         self._X = X = [L.X(w, j) for j in range(2)]
         self._U = U = [L.U(w, j) for j in range(2)]
         self._H = w[L.h]
@@ -229,7 +229,7 @@ class GaitOCP:
         }
         # From the kinematic guess the adaptive barrier update converges more often (it solved
         # the +20 % mass patient where the monotone one did not); monotone is the fallback.
-        self._solver_options = {
+        self.solver_options = {
             "cold": {**base, "ipopt.mu_strategy": "adaptive"},
             "cold_monotone": base,
             # A warm start from a solution more than NEAR_STEP away: monotone barrier from
@@ -282,21 +282,21 @@ class GaitOCP:
     def load_solvers(self, *kinds: str) -> None:
         """Load (or build and cache) the IPOPT solvers ``kinds`` now instead of at first use (all
         four by default): before processes that share the cache start solving."""
-        for kind in kinds or tuple(self._solver_options):
-            self._solver(kind)
+        for kind in kinds or tuple(self.solver_options):
+            self.nlp_solver(kind)
 
     def _solver_name(self, kind: str) -> str:
         """File name of a solver: its kind and a hash of its IPOPT options."""
-        return f"gait_{kind}_{structure_key({'ipopt': self._solver_options[kind]})[:8]}"
+        return f"gait_{kind}_{structure_key({'ipopt': self.solver_options[kind]})[:8]}"
 
-    def _solver(self, kind: str) -> ca.Function:
+    def nlp_solver(self, kind: str) -> ca.Function:
         """The IPOPT solver with option set ``kind``, built (and compiled, cached) on first use."""
         if kind not in self._solvers:
-            name, opts = self._solver_name(kind), self._solver_options[kind]
+            name, opts = self._solver_name(kind), self.solver_options[kind]
 
             def build() -> ca.Function:
                 gr = self.graph(self.options.compile)
-                nlp = {"x": self._w, "p": self._b, "f": gr.J, "g": ca.vertcat(*gr.c.g)}
+                nlp = {"x": self.w_sym, "p": self.theta_sym, "f": gr.J, "g": ca.vertcat(*gr.c.g)}
                 return ca.nlpsol(name, "ipopt", nlp, {**opts, **self._derivatives()})
 
             self._solvers[kind] = load_or_build(self.family, name, build)[0] if self.options.compile else build()
@@ -357,7 +357,7 @@ class GaitOCP:
             near = use_warm and isinstance(guess, GaitSolution) and len(guess.p) == len(p) and max(
                 abs(a - c) / s for a, c, s in zip(p, guess.p, self.p_step, strict=True)) <= NEAR_STEP + 1e-12
             kind = ("warm_near" if near else "warm") if use_warm else "cold"
-        solver = self._solver(kind)
+        solver = self.nlp_solver(kind)
         t0 = time.perf_counter()
         try:
             res = solver(**args)
@@ -423,14 +423,9 @@ class GaitOCP:
         odes = (self.dyn.phases[0].ode, self.dyn.phases[1].ode)
         return kinematic_guess(self.model.with_p(p), self.layout, odes, duration_scale, lift_scale)
 
-    def max_violation(self, w: np.ndarray, b: np.ndarray, g: np.ndarray) -> float:
-        viol = max(
-            float(np.max(np.maximum(self.lbg - g, 0), initial=0)),
-            float(np.max(np.maximum(g - self.ubg, 0), initial=0)),
-            float(np.max(np.maximum(self.lbw - w, 0), initial=0)),
-            float(np.max(np.maximum(w - self.ubw, 0), initial=0)),
-        )
-        return viol
+    def worst_violation(self, w: np.ndarray, g: np.ndarray) -> tuple[str, float]:
+        """The equation (its label) whose constraint or bound is violated most at (w, g), and by how much."""
+        return worst_violation(self.g_labels, g, self.lbg, self.ubg, w, self.lbw, self.ubw)
 
     def solution_from(self, p: tuple[float, ...], theta: np.ndarray, res: dict[str, Any]) -> GaitSolution:
         """The GaitSolution of a point IPOPT did not return (``res``: x, g, lam_g, lam_x), e.g. the
@@ -444,13 +439,15 @@ class GaitOCP:
         J, effort, xend, lam, pas = (np.array(v) for v in self._outputs(w, b))
         h = w[L.h]
         T1, T2 = float(h[0]), float(h[0] + h[1])
-        viol = self.max_violation(w, b, g) if np.all(np.isfinite(g)) else math.inf
+        where, viol = self.worst_violation(w, g) if np.all(np.isfinite(g)) else ("", math.inf)
         ipopt_status = str(stats.get("return_status", "unknown"))
         ok = bool(stats.get("success")) and ipopt_status == "Solve_Succeeded"
         reason = ipopt_status
+        if not ok and math.isfinite(viol) and viol > self.options.tol:
+            reason = f"{ipopt_status} (largest constraint violation {viol:.3g}, in {where})"
         if ok and viol > self.options.tol:
             ok = False
-            reason = f"{ipopt_status}, but constraint violation {viol:.3g} > tol {self.options.tol:g}"
+            reason = f"{ipopt_status}, but constraint violation {viol:.3g} > tol {self.options.tol:g} in {where}"
         if not np.all(np.isfinite(w)):
             ok = False
             reason = f"{ipopt_status}; non-finite iterate"

@@ -36,3 +36,26 @@ class Layout:
             w[self.u[j]] = np.asarray(U[j]).T.ravel()
         w[self.h] = h
         return w
+
+
+class ScenarioLayout:
+    """Where the shared durations and controls, and each scenario's states, sit in w of the
+    multi-scenario OCP (6.7)."""
+
+    def __init__(self, n: int, scenarios: int) -> None:
+        self.n, self.scenarios = n, scenarios
+        nx_ph, nu_ph = NX * (n + 1), NU * (n + 1)
+        self.h = slice(0, 2)
+        self.u = [slice(2 + j * nu_ph, 2 + (j + 1) * nu_ph) for j in range(2)]
+        first = self.u[1].stop
+        self.x = [[slice(first + (2 * s + j) * nx_ph, first + (2 * s + j + 1) * nx_ph) for j in range(2)]
+                  for s in range(scenarios)]
+        self.states = [slice(xs[0].start, xs[1].stop) for xs in self.x]
+        """Scenario s's states of both phases, one block."""
+        self.size = first + scenarios * 2 * nx_ph
+
+    def X(self, w: ca.MX, s: int, j: int) -> ca.MX:
+        return ca.reshape(w[self.x[s][j]], NX, self.n + 1)
+
+    def U(self, w: ca.MX, j: int) -> ca.MX:
+        return ca.reshape(w[self.u[j]], NU, self.n + 1)
