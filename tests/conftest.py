@@ -1,9 +1,63 @@
+"""Shared fixtures, and the markers for what a test needs beyond Python.
+
+``postgres``, ``redis`` and ``browser`` tests are skipped, with the reason, where the machine lacks
+that service; ``GAITPLAN_TEST_REQUIRE=postgres,redis,browser`` (set by ``.ci/run``) turns a missing
+one into a failure instead. ``processes`` marks tests that start worker or service processes.
+"""
+
+from __future__ import annotations
+
+import functools
 import math
+import os
+import shutil
+import socket
+import subprocess
+import time
+from collections.abc import Iterator
+from urllib.parse import urlsplit
 
 import pytest
 
 from solver.ocp.gait_ocp import GaitOCP
 from solver.problems.gait7 import thesis_patient
+
+from .service_helpers import POSTGRES_URL, free_port
+
+NEEDS = ("postgres", "redis", "browser")
+
+
+def _listening(host: str, port: int) -> bool:
+    try:
+        socket.create_connection((host, port), timeout=1.0).close()
+        return True
+    except OSError:
+        return False
+
+
+@functools.cache
+def missing(need: str) -> str | None:
+    """Why ``need`` is not available on this machine, or None."""
+    if need == "postgres":
+        u = urlsplit(POSTGRES_URL.replace("+psycopg", ""))
+        ok = _listening(u.hostname or "127.0.0.1", u.port or 5432)
+        return None if ok else f"no Postgres listening at {u.hostname}:{u.port} (GAITPLAN_TEST_POSTGRES)"
+    if need == "redis":
+        if not shutil.which("redis-server"):
+            return "redis-server is not installed"
+        return None if _listening("127.0.0.1", 6379) else "no Redis listening at 127.0.0.1:6379"
+    if need == "browser":
+        return None if shutil.which("chromium") else "Debian's chromium is not installed"
+    raise ValueError(f"need: unknown {need!r}")
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    required = {s.strip() for s in os.environ.get("GAITPLAN_TEST_REQUIRE", "").split(",") if s.strip()}
+    for need in NEEDS:
+        if item.get_closest_marker(need) and (why := missing(need)):
+            if need in required:
+                pytest.fail(f"{need} is required here (GAITPLAN_TEST_REQUIRE): {why}", pytrace=False)
+            pytest.skip(f"needs {need}: {why}")
 
 
 @pytest.fixture(scope="session")
@@ -23,6 +77,33 @@ def preop(ocp):
     sol = solve_preop(ocp)
     assert sol.success, sol.reason
     return sol
+
+
+@pytest.fixture
+def own_redis() -> Iterator[tuple[int, list[subprocess.Popen], object]]:
+    """A redis-server of the test's own on a free port, without persistence: (port, its processes,
+    start()) so that a test can kill it and start it again."""
+    server = shutil.which("redis-server")
+    assert server, "redis-server is not installed"
+    port = free_port()
+
+    def start() -> subprocess.Popen:
+        p = subprocess.Popen([server, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no"],
+                             stdout=subprocess.DEVNULL)
+        t0 = time.time()
+        while time.time() - t0 < 10:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+                return p
+            except OSError:
+                time.sleep(0.05)
+        raise AssertionError("redis-server did not start")
+
+    procs = [start()]
+    yield port, procs, start
+    for p in procs:
+        p.kill()
+        p.wait()
 
 
 def rad(*deg):

@@ -1,10 +1,16 @@
-"""Databases for the service tests: a fresh SQLite file and the machine's Postgres (database test)."""
+"""Shared by the service tests: databases (a fresh SQLite file, the machine's Postgres, database
+`test`), a served app, a TCP relay that can be cut, Celery workers and polling a job."""
 
 from __future__ import annotations
 
 import contextlib
 import copy
 import os
+import socket
+import subprocess
+import sys
+import threading
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -74,3 +80,82 @@ def thesis_model() -> dict[str, Any]:
 
 def intervention(p=(5.0, 5.0), box=((0.0, 10.0), (0.0, 10.0)), assessment="objective") -> dict[str, Any]:
     return {"p_nominal_deg": list(p), "box_deg": [list(b) for b in box], "assessment": assessment}
+
+
+class Relay:
+    """127.0.0.1:port → target; ``cut()`` closes the listener and every open connection."""
+
+    def __init__(self, target: tuple[str, int]) -> None:
+        self.target, self.port, self.conns, self.server = target, free_port(), [], None
+
+    def start(self) -> None:
+        self.server = socket.create_server(("127.0.0.1", self.port), reuse_port=True)
+        threading.Thread(target=self._accept, args=(self.server,), daemon=True).start()
+
+    def _accept(self, server: socket.socket) -> None:
+        while True:
+            try:
+                a, _ = server.accept()
+            except OSError:
+                return
+            b = socket.create_connection(self.target)
+            self.conns += [a, b]
+            for x, y in ((a, b), (b, a)):
+                threading.Thread(target=self._pipe, args=(x, y), daemon=True).start()
+
+    @staticmethod
+    def _pipe(x: socket.socket, y: socket.socket) -> None:
+        try:
+            while data := x.recv(65536):
+                y.sendall(data)
+        except OSError:
+            pass
+        finally:
+            for s in (x, y):
+                try:
+                    s.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass
+
+    def cut(self) -> None:
+        try:
+            self.server.shutdown(socket.SHUT_RDWR)  # wakes the blocked accept() (close alone does not)
+        except OSError:
+            pass
+        self.server.close()
+        for c in self.conns:
+            try:
+                c.shutdown(socket.SHUT_RDWR)
+                c.close()
+            except OSError:
+                pass
+        self.conns = []
+
+
+def start_worker(env: dict[str, str]) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker", "--pool=prefork", "--concurrency=1",
+         "-Q", "gaitplan", "--loglevel=WARNING", "-n", f"test-{os.getpid()}-{time.time_ns()}@%h"],
+        env=env,
+    )
+
+
+def stop_worker(w: subprocess.Popen) -> None:
+    w.terminate()
+    try:
+        w.wait(30)
+    except subprocess.TimeoutExpired:
+        w.kill()
+        w.wait()
+
+
+def wait(client, job_id, timeout=900.0, until=("succeeded", "failed", "cancelled")):
+    t0 = time.time()
+    seen = []
+    while time.time() - t0 < timeout:
+        j = client.get(f"/jobs/{job_id}").json()
+        seen.append(j["progress"].get("message"))
+        if j["state"] in until:
+            return j, seen
+        time.sleep(0.3)
+    raise AssertionError(f"job {job_id} still {j['state']} after {timeout} s: {j}")

@@ -9,9 +9,13 @@ import socket
 import subprocess
 import sys
 
+import pytest
+
 from service.api_process import inherited_socket, listening_socket
 
 from .service_helpers import free_port
+
+pytestmark = [pytest.mark.processes]
 
 
 def test_connections_have_tcp_nodelay_and_the_port_is_shared_by_reuseport():

@@ -4,12 +4,6 @@ TCP relay that the test cuts; the queue is a redis-server of the test's own that
 
 from __future__ import annotations
 
-import shutil
-import socket
-import subprocess
-import threading
-import time
-
 import pytest
 from fastapi.testclient import TestClient
 
@@ -17,59 +11,10 @@ from service.app import create_app
 from service.settings import Settings
 from service.storage import create_key
 
-from .service_helpers import free_port, fresh_database, thesis_model
+from .service_helpers import Relay, fresh_database, thesis_model
 
 
-class Relay:
-    """127.0.0.1:port → target; ``cut()`` closes the listener and every open connection."""
-
-    def __init__(self, target: tuple[str, int]) -> None:
-        self.target, self.port, self.conns, self.server = target, free_port(), [], None
-
-    def start(self) -> None:
-        self.server = socket.create_server(("127.0.0.1", self.port), reuse_port=True)
-        threading.Thread(target=self._accept, args=(self.server,), daemon=True).start()
-
-    def _accept(self, server: socket.socket) -> None:
-        while True:
-            try:
-                a, _ = server.accept()
-            except OSError:
-                return
-            b = socket.create_connection(self.target)
-            self.conns += [a, b]
-            for x, y in ((a, b), (b, a)):
-                threading.Thread(target=self._pipe, args=(x, y), daemon=True).start()
-
-    @staticmethod
-    def _pipe(x: socket.socket, y: socket.socket) -> None:
-        try:
-            while data := x.recv(65536):
-                y.sendall(data)
-        except OSError:
-            pass
-        finally:
-            for s in (x, y):
-                try:
-                    s.shutdown(socket.SHUT_RDWR)
-                except OSError:
-                    pass
-
-    def cut(self) -> None:
-        try:
-            self.server.shutdown(socket.SHUT_RDWR)  # wakes the blocked accept() (close alone does not)
-        except OSError:
-            pass
-        self.server.close()
-        for c in self.conns:
-            try:
-                c.shutdown(socket.SHUT_RDWR)
-                c.close()
-            except OSError:
-                pass
-        self.conns = []
-
-
+@pytest.mark.postgres
 def test_the_database_goes_down_and_comes_back(tmp_path_factory):
     url = fresh_database("postgres", tmp_path_factory)
     relay = Relay(("127.0.0.1", 5432))
@@ -90,31 +35,8 @@ def test_the_database_goes_down_and_comes_back(tmp_path_factory):
     relay.cut()
 
 
-@pytest.fixture
-def own_redis():
-    server = shutil.which("redis-server")
-    assert server, "redis-server is not installed"
-    port = free_port()
-
-    def start() -> subprocess.Popen:
-        p = subprocess.Popen([server, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no"],
-                             stdout=subprocess.DEVNULL)
-        t0 = time.time()
-        while time.time() - t0 < 10:
-            try:
-                socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
-                return p
-            except OSError:
-                time.sleep(0.05)
-        raise AssertionError("redis-server did not start")
-
-    procs = [start()]
-    yield port, procs, start
-    for p in procs:
-        p.kill()
-        p.wait()
-
-
+@pytest.mark.redis
+@pytest.mark.processes
 def test_the_job_queue_goes_down_and_comes_back(tmp_path_factory, own_redis):
     port, procs, start = own_redis
     url = fresh_database("sqlite", tmp_path_factory)

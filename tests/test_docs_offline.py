@@ -14,6 +14,8 @@ from service.storage import migrate
 
 from .service_helpers import served
 
+pytestmark = [pytest.mark.browser]
+
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):

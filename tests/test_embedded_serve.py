@@ -16,7 +16,7 @@ import pytest
 
 from .service_helpers import free_port, thesis_model
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.processes]
 
 
 def _children(pid: int) -> list[int]:

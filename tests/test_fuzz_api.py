@@ -53,6 +53,7 @@ def test_sqlite(tmp_path):
     assert len(seen) >= 20 and sum(seen.values()) >= 1000, seen
 
 
+@pytest.mark.postgres
 def test_postgres():
     reset_postgres(POSTGRES_URL)
     try:

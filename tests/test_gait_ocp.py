@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 import subprocess
 import sys
 import warnings
@@ -93,6 +94,7 @@ def test_failed_solve_is_a_result_with_ipopt_reason(patient):
     sol = ocp.solve(p, ocp.initial_guess(p))
     assert sol.status == "failed"
     assert "Maximum_Iterations_Exceeded" in sol.reason
+    assert re.search(r"largest constraint violation \S+, in \(7\.\d+[a-z]?\)", sol.reason), sol.reason
     assert not sol.success
     GaitSolution.from_json(sol.to_json())
 

@@ -268,6 +268,7 @@ def test_an_unfinished_job_reports_its_state_and_refreshes(finished):
     assert client.get(f"/jobs/{jid}/export.zip").status_code == 409
 
 
+@pytest.mark.browser
 def test_a_browser_shows_the_report(finished, tmp_path):
     """Headless Chromium opens a signed report link served over HTTP by uvicorn."""
     from PIL import Image

@@ -15,14 +15,12 @@ from service.app import create_app
 from service.settings import Settings
 from service.storage import create_key
 
-from .service_helpers import fresh_database, thesis_model
-from .test_dependencies_down import Relay, own_redis  # noqa: F401  (the fixture)
-from .test_service_worker import start_worker, stop_worker, wait
+from .service_helpers import Relay, fresh_database, start_worker, stop_worker, thesis_model, wait
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.redis, pytest.mark.processes]
 
 
-def test_jobs_survive_a_broker_restart(tmp_path_factory, own_redis, caplog):  # noqa: F811
+def test_jobs_survive_a_broker_restart(tmp_path_factory, own_redis, caplog):
     port, procs, start = own_redis
     url = fresh_database("sqlite", tmp_path_factory)
     broker = f"redis://127.0.0.1:{port}/0"
@@ -62,7 +60,8 @@ def test_jobs_survive_a_broker_restart(tmp_path_factory, own_redis, caplog):  # 
         stop_worker(worker)
 
 
-def test_a_job_survives_the_database_going_away_while_its_worker_writes(tmp_path_factory, own_redis):  # noqa: F811
+@pytest.mark.postgres
+def test_a_job_survives_the_database_going_away_while_its_worker_writes(tmp_path_factory, own_redis):
     port, _, _ = own_redis
     url = fresh_database("postgres", tmp_path_factory)
     relay = Relay(("127.0.0.1", 5432))

@@ -32,7 +32,7 @@ def tiny_solution(p: list[float], family: str = "fam-1") -> GaitSolution:
                         family=family)
 
 
-@pytest.fixture(params=["sqlite", "postgres"], scope="module")
+@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)], scope="module")
 def svc(request, tmp_path_factory):
     url = fresh_database(request.param, tmp_path_factory)
     queued: list[str] = []
@@ -94,6 +94,9 @@ def test_another_tenants_data_is_404_everywhere(svc):
         assert r.status_code == 404, (method, path, r.status_code, r.text)
         assert "clinic-a" not in r.text
     assert client.get(f"/solutions/{sid}", headers=a).status_code == 200
+    assert client.get(f"/jobs/{jid}", headers=a).status_code == 200
+    assert "iso-1" not in [p["id"] for p in client.get("/patients", headers=b).json()]
+    assert jid not in [j["id"] for j in client.get("/jobs", headers=b).json()]
     # The job of clinic b at the same patient id cannot reach clinic a's patient either.
     r = client.post("/jobs", json={"type": "predict", "patient_id": "iso-1", "intervention_id": iid}, headers=b)
     assert r.status_code == 404

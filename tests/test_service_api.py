@@ -20,7 +20,7 @@ from service.storage import create_key
 from .service_helpers import fresh_database, intervention, thesis_model
 
 
-@pytest.fixture(params=["sqlite", "postgres"], scope="module")
+@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)], scope="module")
 def service(request, tmp_path_factory):
     url = fresh_database(request.param, tmp_path_factory)
     queued: list[str] = []
@@ -44,12 +44,6 @@ def test_health_and_docs(service):
     assert client.get("/docs").status_code == 200
     paths = client.get("/openapi.json").json()["paths"]
     assert {"/patients", "/jobs", "/jobs/{job_id}", "/jobs/{job_id}/result"} <= set(paths)
-
-
-def test_keys_are_required_and_checked(service):
-    client, _, _ = service
-    assert client.get("/patients").status_code == 401
-    assert client.get("/patients", headers=h("gp_not-a-key")).status_code == 401
 
 
 def test_patient_crud(service):
@@ -223,29 +217,6 @@ def test_idempotency_key(service):
     make_patient(client, keys["clinic-b"], "idem")
     d = client.post("/jobs", json=body, headers=h(keys["clinic-b"], **{"Idempotency-Key": "abc-1"}))
     assert d.status_code == 202 and d.json()["id"] != a.json()["id"]
-
-
-def test_another_clinics_data_is_404(service):
-    client, keys, _ = service
-    a, b = keys["clinic-a"], keys["clinic-b"]
-    make_patient(client, a, "secret-1")
-    iid = client.post("/patients/secret-1/interventions", json=intervention(), headers=h(a)).json()["id"]
-    jid = client.post("/jobs", json={"type": "preop", "patient_id": "secret-1"}, headers=h(a)).json()["id"]
-    for method, path in [("get", "/patients/secret-1"), ("put", "/patients/secret-1"),
-                         ("delete", "/patients/secret-1"), ("get", "/patients/secret-1/interventions"),
-                         ("get", f"/patients/secret-1/interventions/{iid}"), ("get", f"/jobs/{jid}"),
-                         ("delete", f"/jobs/{jid}"), ("get", f"/jobs/{jid}/result"),
-                         ("get", f"/jobs/{jid}/solutions"), ("get", f"/jobs/{jid}/report"),
-                         ("post", f"/jobs/{jid}/report-link"), ("get", f"/jobs/{jid}/export.zip")]:
-        kw = {"json": {"model": thesis_model()}} if method == "put" else {}
-        r = getattr(client, method)(path, headers=h(b), **kw)
-        assert r.status_code == 404, (method, path, r.status_code)
-    assert "secret-1" not in [p["id"] for p in client.get("/patients", headers=h(b)).json()]
-    assert jid not in [j["id"] for j in client.get("/jobs", headers=h(b)).json()]
-    r = client.post("/jobs", json={"type": "predict", "patient_id": "secret-1", "intervention_id": iid},
-                    headers=h(b))
-    assert r.status_code == 404
-    assert client.get(f"/jobs/{jid}", headers=h(a)).status_code == 200
 
 
 def test_many_concurrent_requests_never_wait_for_a_connection(tmp_path_factory):

@@ -26,7 +26,7 @@ EXAM = {"age_years": 9, "sex": "female", "body_mass_kg": 28.5, "height_m": 1.32,
         "gmfcs": "II", "topography": "unilateral_left", "notes": "left hemiplegia"}
 
 
-@pytest.fixture(params=["sqlite", "postgres"], scope="module")
+@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)], scope="module")
 def svc(request, tmp_path_factory):
     url = fresh_database(request.param, tmp_path_factory)
     queued: list[str] = []

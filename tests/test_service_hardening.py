@@ -39,7 +39,7 @@ MARK = 31.4159265
 """An upper-body mass no other patient has: its digits in the database file are this patient's data."""
 
 
-@pytest.fixture(params=["sqlite", "postgres"], scope="module")
+@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)], scope="module")
 def svc(request, tmp_path_factory):
     url = fresh_database(request.param, tmp_path_factory)
     queued: list[str] = []

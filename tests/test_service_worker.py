@@ -10,7 +10,6 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import time
 
 import numpy as np
@@ -26,29 +25,12 @@ from service.reaper import Reaper
 from service.settings import Settings
 from service.storage import create_key, migrate, session_scope
 
-from .service_helpers import intervention, thesis_model
+from .service_helpers import intervention, start_worker, stop_worker, thesis_model, wait
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.redis, pytest.mark.processes]
 REDIS_URL = os.environ.get("GAITPLAN_TEST_REDIS", "redis://127.0.0.1:6379/15")
 LEASE_S = 4.0
 """Short leases, so that a lost worker's job is requeued within seconds (the default is a minute)."""
-
-
-def start_worker(env: dict[str, str]) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker", "--pool=prefork", "--concurrency=1",
-         "-Q", "gaitplan", "--loglevel=WARNING", "-n", f"test-{os.getpid()}-{time.time_ns()}@%h"],
-        env=env,
-    )
-
-
-def stop_worker(w: subprocess.Popen) -> None:
-    w.terminate()
-    try:
-        w.wait(30)
-    except subprocess.TimeoutExpired:
-        w.kill()
-        w.wait()
 
 
 @pytest.fixture(scope="module")
@@ -65,18 +47,6 @@ def live(tmp_path_factory):
         client.headers["Authorization"] = f"Bearer {key}"
         yield client, workers, env
     stop_worker(workers["w"])
-
-
-def wait(client, job_id, timeout=900.0, until=("succeeded", "failed", "cancelled")):
-    t0 = time.time()
-    seen = []
-    while time.time() - t0 < timeout:
-        j = client.get(f"/jobs/{job_id}").json()
-        seen.append(j["progress"].get("message"))
-        if j["state"] in until:
-            return j, seen
-        time.sleep(0.3)
-    raise AssertionError(f"job {job_id} still {j['state']} after {timeout} s: {j}")
 
 
 def setup_patient(client, pid, model=None, iv=None):

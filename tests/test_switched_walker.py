@@ -18,7 +18,7 @@ from solver.problems.switched_walker import (
 )
 from solver.switched.homotopy import planned_iterations
 from solver.switched.nlp import SwitchedNLP, initial_indicators
-from solver.switched.problem import HomotopyOptions, SwitchedProblem
+from solver.switched.problem import HomotopyOptions
 
 
 def test_bad_input_names_the_field():
@@ -35,7 +35,8 @@ def test_bad_input_names_the_field():
             HomotopyOptions(**{field: value})
     with pytest.raises(ValueError, match="indicators"):
         walker_problem("clairvoyant")
-    assert isinstance(prob, SwitchedProblem)
+    assert prob.n_modes == len(prob.dynamics) == len(prob.mode_constraints) == 2
+    assert set(prob.jumps) == {(0, 1), (1, 0)}
 
 
 def test_the_thesis_homotopy_has_ten_iterations():
