@@ -1,5 +1,5 @@
 """Jobs fanned out over workers: a sweep's grid over K parts, a multi-start worst case (or best
-treatment) one BOBYQA start per part.
+treatment) one start of the upper level per part.
 
 The parent task solves g(p_pre) and g(p_nom) (stored in the cache), writes the job_parts rows
 (and for a sweep one sweep_points row per grid point) and enqueues one task per part. A sweep's

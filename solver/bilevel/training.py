@@ -28,8 +28,8 @@ DEFAULT_ABS_TOL = 1e-7
 """Stops BOBYQA near p = 0, where a relative tolerance alone never does."""
 DEFAULT_MAX_EVALS = 60
 DEFAULT_INITIAL_STEP = 0.1
-"""BOBYQA's first trust radius as a fraction of the box width: 1° on Ω_p = [0°, 10°]², where warm
-starts are fastest (35.3 s for Section 7.2.5 with 21 evaluations, against 37.1 s and 20 with 0.2)."""
+"""BOBYQA's first trust radius as a fraction of the box width (1° on Ω_p = [0°, 10°]²): small steps
+keep each lower-level solve a warm start near the last (benchmarks/worst_case.py, docs/speed.md)."""
 
 
 @dataclass

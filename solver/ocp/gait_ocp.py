@@ -45,10 +45,9 @@ class OCPOptions:
     tol: float = 1e-6
     max_iter: int = 500
     warm_max_iter: int = 50
-    """Iteration limit of a warm start. Converging warm starts took 4–45 iterations on the 9×9
-    sweep (walked backward a few took 60–82); one that has not converged by then is halved by
-    the homotopy (two 0.625° steps of 4 iterations each where one 1.25° step ran into the
-    limit of 500, 75 s), so a failing warm start costs about 4 s."""
+    """Iteration limit of a warm start: converging warm starts need far fewer (benchmarks/sweep_fanout.py),
+    and one that has not converged by then is halved by the homotopy, which is cheaper than
+    letting it run to ``max_iter``."""
     min_phase_duration: float = 0.05
     max_phase_duration: float = 2.0
     max_wall_s: float = 600.0
@@ -56,7 +55,7 @@ class OCPOptions:
     """Compile the phase dynamics to C (cached on disk); False runs CasADi's SX virtual machine."""
     threads: int = 2
     """Threads that evaluate the shooting intervals and the ground reactions, whose derivatives
-    are most of an IPOPT iteration (with 2, CasADi's own Hessian took 30 ms instead of 54 ms)."""
+    are most of an IPOPT iteration (benchmarks/gait_ocp.py)."""
 
     dynamics: str = "chain"
     """'chain': the planar chain in θ (planar_chain.py), one graph per topology; 'biorbd': RBDL
@@ -69,8 +68,8 @@ class OCPOptions:
 
     block_derivatives: bool = True
     """Assemble IPOPT's Hessian and Jacobian from per-interval blocks (block_derivatives.py)
-    instead of CasADi's whole-NLP colouring: 23 directions per interval instead of 27 and 37;
-    Hessian 27 → 17 ms, Jacobian 8 → 4 ms per evaluation here."""
+    instead of CasADi's whole-NLP colouring: fewer directions per interval, so cheaper Hessian and
+    Jacobian evaluations (benchmarks/gait_ocp.py, docs/speed.md)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_intervals, int) or self.n_intervals < 2:

@@ -151,8 +151,8 @@ class SwitchedNLP:
         self.derivatives = {"hess_lag": hess_l, "jac_g": jac_g}
         # IPOPT's defaults but tol (Section 7.1.6), and two choices measured on the walker: METIS
         # ordering halved MUMPS's time per iteration (the KKT matrix is banded), and the adaptive
-        # barrier update needed 32–42 iterations per NLP where the monotone one needed 52–182
-        # (whole homotopy 62 s against 201 s, same solution).
+        # barrier update needed far fewer iterations per NLP than the monotone one, to the same
+        # solution (benchmarks/switched_walker.py).
         self._options = {**self.derivatives, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
                          "ipopt.tol": opts.tol, "ipopt.max_iter": opts.max_iter, "ipopt.mumps_pivot_order": 5}
         self.solver = ca.nlpsol("switched", "ipopt", self.nlp, {**self._options, "ipopt.mu_strategy": "adaptive"})

@@ -12,8 +12,8 @@ from __future__ import annotations
 import casadi as ca
 
 JIT_FLAGS = ["-O1", "-march=native", "-ffp-contract=off"]
-"""-O1 -march=native: 0.075 s per IPOPT iteration after 54 s of gcc; -O1 alone 0.098 s after 68 s;
--O2 -march=native 0.074 s after 150 s; -O0 0.26 s. Binaries are cached per CPU (compiled_cache).
+"""-O1 -march=native: about the time per IPOPT iteration of -O2 for half its compile time, and
+faster than -O1 alone or -O0 (docs/speed.md). Binaries are cached per CPU (compiled_cache).
 -ffp-contract=off: no fused multiply-adds, so compiled code rounds exactly as CasADi's SX virtual
 machine does, and a derivative does not change in its last bits with the number of directions
 it is compiled for (with contraction, the block Jacobian of block_derivatives.py did, and the
