@@ -12,6 +12,7 @@ oracle the tests compare these with at random θ.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypeVar
 
 import casadi as ca
 
@@ -22,12 +23,16 @@ Q_INDEX = {"left": (3, 4), "right": (5, 6)}
 """(hip, knee) of each side in q."""
 
 
-def par(theta: ca.SX, name: str) -> ca.SX:
+Sym = TypeVar("Sym", ca.SX, ca.MX)
+"""A CasADi symbolic expression, SX (the dynamics) or MX (the NLP)."""
+
+
+def par(theta: Sym, name: str) -> Sym:
     """The registry parameter ``name`` inside θ."""
     return theta[index(name)]
 
 
-def _rot(angle: ca.SX, v: tuple[ca.SX, ca.SX]) -> ca.SX:
+def _rot(angle: ca.SX, v: tuple[ca.SX | float, ca.SX | float]) -> ca.SX:
     c, s = ca.cos(angle), ca.sin(angle)
     return ca.vertcat(c * v[0] - s * v[1], s * v[0] + c * v[1])
 

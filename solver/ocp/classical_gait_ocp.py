@@ -22,6 +22,7 @@ import numpy as np
 
 from ..dynamics.multibody import NTHETA
 from ..model.parameters import to_units
+from ..transcription.multiple_shooting import Options
 from .compiled_cache import jit_scratch, load_or_build, structure_key
 from .gait_constraints import XP, Constraints, add_gait_constraints, state_bounds, worst_violation
 from .gait_ocp import GaitOCP, OCPGraph
@@ -80,15 +81,16 @@ class ClassicalGaitOCP:
         def transcribe(gr: OCPGraph) -> tuple[Constraints, ca.MX]:
             """(6.1b): every constraint of (7.32) for each scenario's θ, on ``gr``'s dynamics."""
             c = Constraints()
-            J, x0_first = None, None
+            first: tuple[ca.MX, ca.MX] | None = None  # J and x(0) of the first scenario
             for s in range(S):
                 X = [L.X(w, s, j) for j in range(2)]
                 Js, _, _ = add_gait_constraints(c, m, gr.node_dyn, gr.F, gr.grf, X, U, H, B[:, s], N)
-                if s == 0:
-                    J, x0_first = Js, X[0][:, 0]
+                if first is None:
+                    first = Js, X[0][:, 0]
                 elif shared_initial_state:
-                    c.eq("(6.6c) one initial state for every scenario", X[0][:, 0] - x0_first)
-            return c, J
+                    c.eq("(6.6c) one initial state for every scenario", X[0][:, 0] - first[1])
+            assert first is not None  # S ≥ 1
+            return c, first[0]
 
         c, _ = transcribe(ocp.graph(False))
         lbw, ubw = np.full(self.size, -np.inf), np.full(self.size, np.inf)
@@ -103,7 +105,7 @@ class ClassicalGaitOCP:
         self.lbw, self.ubw = lbw, ubw
         self.lbg, self.ubg = np.concatenate(c.lb), np.concatenate(c.ub)
         self.g_labels = c.labels
-        opts = {**ocp.solver_options["cold"], "ipopt.max_wall_time": min(o.max_wall_s, 900.0)}
+        opts: Options = {**ocp.solver_options["cold"], "ipopt.max_wall_time": min(o.max_wall_s, 900.0)}
         self.shared_initial_state = shared_initial_state
         family = structure_key({"gait": ocp.family, "scenarios": S, "shared_x0": shared_initial_state,
                                 "ipopt": opts})

@@ -33,7 +33,8 @@ def cache_dir() -> Path:
 
 
 def structure_key(parts: dict[str, Any]) -> str:
-    blob = json.dumps({"v": FORMAT_VERSION, "casadi": ca.__version__, **parts}, sort_keys=True)
+    version = ca.__version__  # type: ignore[attr-defined]  # set in casadi/__init__.py, missing from its stub
+    blob = json.dumps({"v": FORMAT_VERSION, "casadi": version, **parts}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:24]
 
 

@@ -81,7 +81,7 @@ def add_gait_constraints(
     over the N+1 nodes. ``model`` gives the topology only (which joints are passive)."""
     m = model
     mu = par(b, "friction")
-    effort = 0
+    effort = ca.MX(0)  # what 0 + e would convert 0 to
     for j in range(2):
         h = H[j] / N
         # (7.32e) dynamics: continuity of the multiple-shooting nodes.

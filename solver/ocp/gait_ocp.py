@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,7 +20,7 @@ import numpy as np
 from ..dynamics.multibody import NTHETA, NX, STANCE, Topology, WalkerDynamics, biorbd_dynamics, build_dynamics
 from ..model.parameters import BOUND_NAMES, BY_NAME, SEGMENT_NAMES, THETA, THETA_INDEX
 from ..model.patient import PatientModel, check_p
-from ..transcription.multiple_shooting import JIT_FLAGS, compiled, rk4_interval
+from ..transcription.multiple_shooting import JIT_FLAGS, Options, compiled, rk4_interval
 from .block_derivatives import BlockDerivatives
 from .compiled_cache import jit_scratch, load_or_build, structure_key
 from .gait_constraints import SWING_Y, XP, Constraints, add_gait_constraints, state_bounds, worst_violation
@@ -108,6 +108,11 @@ class OCPGraph:
 class GaitOCP:
     """(7.32) for one patient model; ``solve(p)`` for any p of its intervention parameters."""
 
+    _graphs: dict[bool, OCPGraph]
+    """The transcription on plain SX functions (False) and on compiled ones (True), built on first use."""
+    _derivs: dict[str, ca.Function] | None
+    """IPOPT's block Hessian and Jacobian (``_derivatives``), built on first use."""
+
     def __init__(self, model: PatientModel, options: OCPOptions | None = None) -> None:
         t0 = time.perf_counter()
         self.model = model
@@ -150,9 +155,9 @@ class GaitOCP:
         grf = [g.map(N + 1, *self._par) for g in grfs]
         # The feet and the impact maps (7.32f) too: in the SX virtual machine their Hessians
         # were 15 % of a homotopy's time.
-        node_dyn = dataclasses.replace(
-            self.dyn, feet=c_(self.dyn.feet),
-            phases=tuple(dataclasses.replace(ph, impact=c_(ph.impact)) for ph in self.dyn.phases))
+        feet = c_(self.dyn.feet)
+        ph0, ph1 = (dataclasses.replace(ph, impact=c_(ph.impact)) for ph in self.dyn.phases)
+        node_dyn = dataclasses.replace(self.dyn, feet=feet, phases=(ph0, ph1))
         c = Constraints()
         J, effort, xend = add_gait_constraints(c, m, node_dyn, F, grf, X, U, H, b, N)
         self._graphs[compile] = OCPGraph(intervals, grfs, F, grf, node_dyn, c, J, effort, xend)
@@ -168,7 +173,7 @@ class GaitOCP:
         gr = self.graph(self.options.compile)
         m, N, X, U, H, b = self.model, self.options.n_intervals, self._X, self._U, self._H, self.theta_sym
 
-        def around(Fs: list, gs: list) -> tuple[ca.MX, ca.MX]:
+        def around(Fs: list[ca.Function], gs: list[ca.Function]) -> tuple[ca.MX, ca.MX]:
             c2 = Constraints()
             J2, _, _ = add_gait_constraints(c2, m, gr.node_dyn, Fs, gs, X, U, H, b, N)
             return J2, ca.vertcat(*c2.g)
@@ -186,8 +191,8 @@ class GaitOCP:
         self._U = U = [L.U(w, j) for j in range(2)]
         self._H = w[L.h]
         self._par = ("thread", o.threads) if o.threads > 1 else ("serial", 1)
-        self._graphs: dict[bool, OCPGraph] = {}
-        self._derivs: dict[str, ca.Function] | None = None
+        self._graphs = {}
+        self._derivs = None
         plain = self.graph(False)
         c, J, effort, xend = plain.c, plain.J, plain.effort, plain.xend
         # The physical checks re-integrate in CasADi's SX virtual machine: no gcc for a new process.
@@ -216,7 +221,7 @@ class GaitOCP:
              ca.horzcat(*[self.dyn.phases[j].ground_reaction.map(N + 1)(X[j], U[j], b) for j in range(2)]),
              ca.horzcat(*[self.dyn.passive.map(N + 1)(X[j], b) for j in range(2)])],
         )
-        base = {
+        base: Options = {
             "ipopt.tol": o.tol,
             "ipopt.constr_viol_tol": o.tol,
             "ipopt.max_iter": o.max_iter,
@@ -228,7 +233,7 @@ class GaitOCP:
         }
         # From the kinematic guess the adaptive barrier update converges more often (it solved
         # the +20 % mass patient where the monotone one did not); monotone is the fallback.
-        self.solver_options = {
+        self.solver_options: dict[str, Options] = {
             "cold": {**base, "ipopt.mu_strategy": "adaptive"},
             "cold_monotone": base,
             # A warm start from a solution more than NEAR_STEP away: monotone barrier from
@@ -332,7 +337,7 @@ class GaitOCP:
         b = self.model.theta_for(p) if theta is None else np.asarray(theta, dtype=float)
         if b.shape != (NTHETA,):
             raise ValueError(f"theta: expected {NTHETA} values, got {b.shape}")
-        args: dict[str, object] = {
+        args: dict[str, np.ndarray] = {
             "p": b, "lbx": self.lbw, "ubx": self.ubw, "lbg": self.lbg, "ubg": self.ubg,
         }
         if isinstance(guess, GaitSolution):
@@ -431,7 +436,8 @@ class GaitOCP:
         linearised solution of bilevel/sensitivity.py; marked not solved."""
         return self._solution(p, theta, res, {"return_status": "not solved", "success": False}, 0.0)
 
-    def _solution(self, p, b, res, stats, wall) -> GaitSolution:
+    def _solution(self, p: Sequence[float], b: np.ndarray, res: Mapping[str, Any], stats: Mapping[str, Any],
+                  wall: float) -> GaitSolution:
         L, N = self.layout, self.options.n_intervals
         w = np.array(res["x"]).ravel()
         g = np.array(res["g"]).ravel()

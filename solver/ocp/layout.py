@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import overload
+
 import casadi as ca
 import numpy as np
 
@@ -19,10 +21,20 @@ class Layout:
         self.h = slice(self.u[1].stop, self.u[1].stop + 2)
         self.size = self.h.stop
 
+    @overload
+    def X(self, w: ca.MX, j: int) -> ca.MX: ...
+    @overload
+    def X(self, w: np.ndarray, j: int) -> np.ndarray: ...
+
     def X(self, w: np.ndarray | ca.MX, j: int) -> np.ndarray | ca.MX:
         return ca.reshape(w[self.x[j]], NX, self.n + 1) if isinstance(w, ca.MX) else np.reshape(
             w[self.x[j]], (self.n + 1, NX)
         ).T
+
+    @overload
+    def U(self, w: ca.MX, j: int) -> ca.MX: ...
+    @overload
+    def U(self, w: np.ndarray, j: int) -> np.ndarray: ...
 
     def U(self, w: np.ndarray | ca.MX, j: int) -> np.ndarray | ca.MX:
         return ca.reshape(w[self.u[j]], NU, self.n + 1) if isinstance(w, ca.MX) else np.reshape(

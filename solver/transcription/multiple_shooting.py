@@ -9,7 +9,17 @@ map is ``map``-ped over the intervals, so the compiler only ever sees that one s
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from typing import TypeAlias
+
 import casadi as ca
+
+OptionValue: TypeAlias = (
+    "bool | int | float | str | ca.Function | Sequence[OptionValue] | Mapping[str, OptionValue] | None"
+)
+"""A value of a CasADi or plugin (IPOPT) option, as CasADi's stub types it."""
+Options: TypeAlias = dict[str, OptionValue]
+"""Options of a CasADi Function or solver (``ca.Function``, ``ca.nlpsol``)."""
 
 JIT_FLAGS = ["-O1", "-march=native", "-ffp-contract=off"]
 """-O1 -march=native: about the time per IPOPT iteration of -O2 for half its compile time, and
@@ -23,7 +33,7 @@ thesis patient's cold solve went to another local minimum, φ 0.543 after 203 it
 def compiled(f: ca.Function, name: str | None = None) -> ca.Function:
     """``f`` (SX) just-in-time compiled with gcc; derivatives inherit the option and are compiled
     as CasADi requests them, and serialization embeds the binaries."""
-    opts = {
+    opts: Options = {
         "jit": True,
         "compiler": "shell",
         "jit_options": {"flags": JIT_FLAGS, "verbose": False},
