@@ -7,7 +7,7 @@ import json
 import math
 import sys
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Literal, overload
 
 from .bilevel.box import Box, parse_box
 from .model.parameters import BY_NAME
@@ -58,7 +58,8 @@ def add_intervention_options(p: argparse.ArgumentParser, nominal: bool = True, b
         p.add_argument("--box-deg", metavar="LO:HI,LO:HI", help="Ω_p in degrees (angle parameters)")
 
 
-def _given(args: argparse.Namespace, name: str, required: bool) -> tuple[object, bool] | None:
+def _given(args: argparse.Namespace, name: str, required: bool) -> tuple[Any, bool] | None:
+    """The value of ``--name`` or ``--name-deg`` (as argparse parsed it) and whether it was the latter."""
     plain, deg = getattr(args, name, None), getattr(args, f"{name}_deg", None)
     flag = f"--{name.replace('_', '-')}"
     if plain is not None and deg is not None:
@@ -68,6 +69,14 @@ def _given(args: argparse.Namespace, name: str, required: bool) -> tuple[object,
             raise ValueError(f"{flag}: required (or {flag}-deg for angles)")
         return None
     return (deg, True) if deg is not None else (plain, False)
+
+
+@overload
+def intervention_values(model: PatientModel, args: argparse.Namespace, name: str, required: Literal[True]
+                        ) -> tuple[float, ...]: ...
+@overload
+def intervention_values(model: PatientModel, args: argparse.Namespace, name: str, required: bool
+                        ) -> tuple[float, ...] | None: ...
 
 
 def intervention_values(model: PatientModel, args: argparse.Namespace, name: str, required: bool
@@ -82,7 +91,7 @@ def intervention_values(model: PatientModel, args: argparse.Namespace, name: str
     if deg and not all(p.angle for p in pars):
         raise ValueError(f"{flag}: {', '.join(p.name for p in pars if not p.angle)} "
                          f"not an angle; use --{name.replace('_', '-')}")
-    vals = tuple(values)  # type: ignore[arg-type]
+    vals = tuple(values)
     if len(vals) != len(pars):
         raise ValueError(f"{flag}: expected {len(pars)} values ({', '.join(model.parameters)}), "
                          f"got {len(vals)}")
@@ -92,6 +101,12 @@ def intervention_values(model: PatientModel, args: argparse.Namespace, name: str
     except ValueError as e:
         raise ValueError(f"{flag}: {e}") from None
     return p
+
+
+@overload
+def intervention_box(model: PatientModel, args: argparse.Namespace, required: Literal[True] = ...) -> Box: ...
+@overload
+def intervention_box(model: PatientModel, args: argparse.Namespace, required: bool) -> Box | None: ...
 
 
 def intervention_box(model: PatientModel, args: argparse.Namespace, required: bool = True) -> Box | None:

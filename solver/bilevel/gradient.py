@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
+from ..ocp.gait_ocp import GaitOCP
 from .assessment import Assessment
 from .box import Box
-from .sensitivity import objective_gradient, sensitivity
-from .solved_points import SolvedPoints
+from .sensitivity import objective_gradient, sensitivity, supports
 from .training import SearchResult, SearchStopped, StartEvaluator
 
 
@@ -40,13 +40,13 @@ GRADIENT_TOL = 1e-7
 """L-BFGS-B stops when the projected gradient (per solver unit of p, times the box width) is below this."""
 
 
-def value_gradient(points: SolvedPoints, assessment: Assessment, sol: Any) -> np.ndarray:
+def value_gradient(ocp: GaitOCP, assessment: Assessment, sol: Any) -> np.ndarray:
     """d assessment(g(p))/dp at a solution: the envelope theorem for the objective, the
     linearised solution for any other assessment."""
     if assessment.name == "objective":
-        return objective_gradient(points.ocp, sol)
-    s = sensitivity(points.ocp, sol)
-    return s.of(points.ocp, sol, assessment.value)
+        return objective_gradient(ocp, sol)
+    s = sensitivity(ocp, sol)
+    return s.of(ocp, sol, assessment.value)
 
 
 def consistent(trace: list[tuple[np.ndarray, float, np.ndarray]]) -> tuple[bool, str]:
@@ -71,6 +71,9 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
     width = np.array([box.width[i] for i in free])
     best, failure, evaluations = ev.best, ev.failure, ev.evaluations
     points, assessment = ev.points, ev.assessment
+    ocp = points.ocp
+    if not supports(ocp):  # as _one_start checks before: only the gait OCP has sensitivities
+        raise ValueError("method: this lower level has no exact sensitivities; use 'bobyqa' or 'auto'")
     trace: list[tuple[np.ndarray, float, np.ndarray]] = []
     sign = -1.0 if ev.maximise else 1.0
     seen: dict[tuple[float, ...], tuple[float, np.ndarray]] = {}
@@ -85,7 +88,7 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
         key = tuple(np.round(z, 12))
         if key not in seen:
             p = full(z)
-            v, grad = ev(p, lambda sol: value_gradient(points, assessment, sol))
+            v, grad = ev(p, lambda sol: value_gradient(ocp, assessment, sol))
             assert grad is not None
             trace.append((np.asarray(p, dtype=float), v, grad))
             # In box-normalised coordinates z ∈ [0, 1]: dφ/dz = dφ/dp · width.

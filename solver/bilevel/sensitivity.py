@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeGuard
 
 import casadi as ca
 import numpy as np
@@ -72,13 +72,13 @@ def functions(ocp: GaitOCP) -> _Functions:
 
 def theta_jacobian(ocp: GaitOCP, p: list[float] | tuple[float, ...]) -> np.ndarray:
     """dθ/dp (NTHETA × len(p)), central differences of ``theta_for`` (exact: θ is linear in p)."""
-    p = np.asarray(p, dtype=float)
+    pv = np.asarray(p, dtype=float)
     cols = []
     for i, name in enumerate(ocp.model.parameters):
         h = max(BY_NAME[name].step_internal, 1e-3)
-        e = np.zeros(len(p))
+        e = np.zeros(len(pv))
         e[i] = h
-        cols.append((ocp.model.theta_for(tuple(p + e)) - ocp.model.theta_for(tuple(p - e))) / (2 * h))
+        cols.append((ocp.model.theta_for(tuple(pv + e)) - ocp.model.theta_for(tuple(pv - e))) / (2 * h))
     return np.column_stack(cols) if cols else np.zeros((len(ocp.model.theta()), 0))
 
 
@@ -140,7 +140,7 @@ def linearised(ocp: GaitOCP, sol: GaitSolution, s: Sensitivity, dp: np.ndarray) 
     return ocp.solution_from(tuple(p), b, res)
 
 
-def supports(ocp: Any) -> bool:
+def supports(ocp: Any) -> TypeGuard[GaitOCP]:
     """Whether the lower level offers these sensitivities (the gait OCP; not the rocket car)."""
     return isinstance(ocp, GaitOCP)
 
@@ -197,7 +197,7 @@ def sensitivity(ocp: GaitOCP, sol: GaitSolution) -> Sensitivity:
         z = np.linalg.solve(K, rhs)
     except np.linalg.LinAlgError:
         z = np.linalg.lstsq(K, rhs, rcond=None)[0]
-    residual = float(np.linalg.norm(K @ z - rhs) / max(np.linalg.norm(rhs), 1e-300))
+    residual = float(np.linalg.norm(K @ z - rhs) / max(float(np.linalg.norm(rhs)), 1e-300))
     active_g, active_w = sigma_g > ACTIVE_RATIO, sigma_w > ACTIVE_RATIO
     return Sensitivity(p=list(sol.p), objective=objective, dw=z[:n], active_constraints=int(np.sum(active_g)),
                        active_bounds=int(np.sum(active_w)), degenerate=degenerate, residual=residual)

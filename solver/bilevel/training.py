@@ -338,7 +338,7 @@ def search(
     best = pick(runs, key=lambda r: r.value_best) if runs else None
     failed = next((r for r in runs if r.status != "success"), None)
     scale = max(abs(best.value_best), 1e-12) if best else 1.0
-    agree = bool(ok) and all(abs(r.value_best - best.value_best) <= agree_tol * scale for r in ok)
+    agree = best is not None and bool(ok) and all(abs(r.value_best - best.value_best) <= agree_tol * scale for r in ok)
     return MultiStartResult(
         status="failed" if failed else "success",
         reason=failed.reason if failed else "",

@@ -164,7 +164,7 @@ def calibrate(
                                                                                    strict=True)}
     base = patient or model
     solved_here = preop is None or not preop.success
-    if solved_here:
+    if preop is None or solved_here:
         preop = solve_preop(ocp, preop, progress)
 
     def done(status: str, reason: str, sol: GaitSolution | None, evals: list[Evaluation], solved: int,

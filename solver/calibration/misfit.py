@@ -37,8 +37,9 @@ class Misfit:
     def residuals(self, sol: GaitSolution) -> np.ndarray:
         model = model_cycles(sol, POINTS)
         parts = [model.curves[c] - self.measured.curves[c] for c in FITTED_CURVES.values()]
-        steps = [(model.step_time_s[s] - m) / STEP_TIME_SCALE_S for s in SIDES
-                 if (m := self.measured.step_time_s.get(s)) is not None]
+        # A model gait has both step times (model_cycles); a recording may lack one.
+        steps = [(mt - m) / STEP_TIME_SCALE_S for s in SIDES
+                 if (m := self.measured.step_time_s.get(s)) is not None and (mt := model.step_time_s[s]) is not None]
         return np.concatenate([*parts, np.asarray(steps, dtype=float)])
 
     def value(self, sol: GaitSolution) -> float:

@@ -29,7 +29,8 @@ in older adults: no anchor-based value for children with CP is used here)."""
 
 class Better(StrEnum):
     higher = "higher"
-    lower = "lower"
+    less = "lower"
+    """Not named ``lower``: a member of that name would hide ``str.lower`` of every member."""
     toward_normal = "closer to normal"
 
 
@@ -64,10 +65,10 @@ MEASURES: tuple[Measure, ...] = (
     _ms("walking_speed", "walking speed (cadence × the prescribed stride)", "m/s", Better.higher, SPEED_CHANGE_M_S,
         f"{SPEED_CHANGE_M_S:g} m/s (Perera 2006, adults)", per_side=False),
     _ms("gps", "hip–knee GPS (sagittal; 4 of the 9 GVS of a lab's GPS, not comparable with it)", "°",
-        Better.lower, GPS_MCID_DEG, f"{GPS_MCID_DEG:g}° (full-GPS MCID, Baker 2012)",
+        Better.less, GPS_MCID_DEG, f"{GPS_MCID_DEG:g}° (full-GPS MCID, Baker 2012)",
         per_side=False),
-    _ms("gvs_knee", "knee flexion GVS", "°", Better.lower, KINEMATIC_ERROR_DEG, ANGLE),
-    _ms("gvs_hip", "hip flexion GVS", "°", Better.lower, KINEMATIC_ERROR_DEG, ANGLE),
+    _ms("gvs_knee", "knee flexion GVS", "°", Better.less, KINEMATIC_ERROR_DEG, ANGLE),
+    _ms("gvs_hip", "hip flexion GVS", "°", Better.less, KINEMATIC_ERROR_DEG, ANGLE),
     _ms("knee_flexion_at_initial_contact", "knee flexion at initial contact", "°", Better.toward_normal,
         KINEMATIC_ERROR_DEG, ANGLE, "knee_flexion_at_initial_contact_deg"),
     _ms("knee_flexion_minimum_stance", "minimum knee flexion in stance", "°", Better.toward_normal,

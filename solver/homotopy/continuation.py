@@ -22,7 +22,8 @@ Progress = Callable[[dict[str, Any]], None]
 class ParametricOCP(Protocol):
     """What continuation needs of an OCP: validate a p, and solve at p from a guess."""
 
-    def check_p(self, p: list[float] | tuple[float, ...]) -> None: ...
+    def check_p(self, p: list[float] | tuple[float, ...]) -> object:
+        """ValueError unless p is valid (what it returns is not used)."""
 
     def solve(self, p: list[float] | tuple[float, ...], guess: Any) -> Any: ...
 

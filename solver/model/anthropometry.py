@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from .exam import Exam
+from .exam import Exam, PerSide
 from .patient import GaitSettings, JointActuation, PatientModel, Segment
 
 JENSEN_AGES = (6.0, 12.0, 15.0, 18.0)
@@ -104,4 +104,4 @@ def exam_for(body_mass_kg: float, height_m: float, knee_lower_deg: tuple[float, 
              name: str = "patient") -> Exam:
     """A minimal exam (benchmarks and tests that vary size and contractures)."""
     return Exam(age_years=age_years, body_mass_kg=body_mass_kg, height_m=height_m, name=name,
-                knee_flexion_contracture_deg={"left": knee_lower_deg[0], "right": knee_lower_deg[1]})
+                knee_flexion_contracture_deg=PerSide(left=knee_lower_deg[0], right=knee_lower_deg[1]))

@@ -11,6 +11,7 @@ from enum import StrEnum
 from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
+from pydantic.fields import FieldInfo
 
 from .patient_json import parse_error
 
@@ -40,8 +41,9 @@ class Topography(StrEnum):
     bilateral = "bilateral"
 
 
-def _num(lo: float, hi: float, words: str, unit: str) -> object:
-    return Annotated[float, Strict(), Field(ge=lo, le=hi, allow_inf_nan=False, description=f"{words} [{unit}]")]
+def _num(lo: float, hi: float, words: str, unit: str) -> FieldInfo:
+    """The range and description of a number field: ``Annotated[float, Strict(), _num(...)]``."""
+    return Field(ge=lo, le=hi, allow_inf_nan=False, description=f"{words} [{unit}]")
 
 
 class _Strict(BaseModel):
@@ -49,26 +51,30 @@ class _Strict(BaseModel):
 
 
 class PerSide(_Strict):
-    left: _num(-10.0, 90.0, "left", "deg")  # type: ignore[valid-type]
-    right: _num(-10.0, 90.0, "right", "deg")  # type: ignore[valid-type]
+    left: Annotated[float, Strict(), _num(-10.0, 90.0, "left", "deg")]
+    right: Annotated[float, Strict(), _num(-10.0, 90.0, "right", "deg")]
 
 
 class Exam(_Strict):
     """A physical exam: size, the knees' flexion contractures and the clinical classification."""
 
-    age_years: _num(2.0, 100.0, "age", "years")  # type: ignore[valid-type]
+    age_years: Annotated[float, Strict(), _num(2.0, 100.0, "age", "years")]
     sex: Sex | None = Field(default=None, description="not used by the model (Jensen's table is of boys)")
-    body_mass_kg: _num(8.0, 150.0, "body mass", "kg")  # type: ignore[valid-type]
-    height_m: _num(0.7, 2.1, "standing height", "m")  # type: ignore[valid-type]
-    thigh_length_m: _num(0.1, 0.7, "measured thigh length, greater trochanter to knee joint line", "m") | None = None  # type: ignore[valid-type]
-    shank_length_m: _num(0.1, 0.7, "measured shank length, knee joint line to the floor", "m") | None = None  # type: ignore[valid-type]
+    body_mass_kg: Annotated[float, Strict(), _num(8.0, 150.0, "body mass", "kg")]
+    height_m: Annotated[float, Strict(), _num(0.7, 2.1, "standing height", "m")]
+    thigh_length_m: Annotated[
+        float, Strict(), _num(0.1, 0.7, "measured thigh length, greater trochanter to knee joint line", "m")
+    ] | None = None
+    shank_length_m: Annotated[
+        float, Strict(), _num(0.1, 0.7, "measured shank length, knee joint line to the floor", "m")
+    ] | None = None
     knee_flexion_contracture_deg: PerSide = Field(
         description="fixed knee flexion deformity in degrees (0: extends fully; negative: hyperextends); "
         "the knees' lower virtual bounds b (4.17)")
     popliteal_angle_deg: PerSide | None = Field(
         default=None, description="popliteal angle (hamstring length); recorded and reported, not modelled "
         "(the walker has no muscles)")
-    stride_length_m: _num(0.2, 2.0, "measured stride length", "m") | None = Field(  # type: ignore[valid-type]
+    stride_length_m: Annotated[float, Strict(), _num(0.2, 2.0, "measured stride length", "m")] | None = Field(
         default=None, description="default: from leg length, as the thesis's adult (0.9 m for 0.856 m legs)")
     gmfcs: GMFCS | None = None
     topography: Topography | None = None

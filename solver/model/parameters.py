@@ -13,6 +13,7 @@ an intervention's ``p_nominal``/``box`` (degrees for angles).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 SEGMENT_NAMES = ("upper_body", "thigh_left", "shank_left", "thigh_right", "shank_right")
@@ -178,7 +179,7 @@ def to_units(names: tuple[str, ...] | list[str], values: tuple[float, ...] | lis
     return [round(BY_NAME[n].to_unit(v), 6) for n, v in zip(names, values, strict=True)]
 
 
-def per_unit(names: tuple[str, ...] | list[str], derivative: list[float] | tuple[float, ...]) -> dict[str, float]:
+def per_unit(names: tuple[str, ...] | list[str], derivative: Iterable[float]) -> dict[str, float]:
     """A derivative with respect to the solver's values (per rad, per SI unit) as name → per unit
     of each parameter (per degree for angles)."""
     return {n: float(d) / BY_NAME[n].to_unit(1.0) for n, d in zip(names, derivative, strict=True)}

@@ -309,5 +309,6 @@ def from_dict(data: dict[str, Any]) -> PatientModel:
     gait = GaitSettings(friction=g["friction_coefficient"], x_end=g["x_end_m"], eps_pass=g["eps_pass"],
                         angle_bound=g["angle_bound_rad"], velocity_bound=g["velocity_bound"],
                         duration_weight=g["duration_weight"])
-    return PatientModel(**segs, **joints, hip_offset=d["hip_offset_m"], gait=gait,
+    parts: dict[str, Any] = {**segs, **joints}  # by field name: PatientJSON admits exactly these keys
+    return PatientModel(**parts, hip_offset=d["hip_offset_m"], gait=gait,
                         parameters=tuple(d["parameters"]), name=d["name"])

@@ -7,6 +7,7 @@ are rejected, and an error names the field.
 
 from __future__ import annotations
 
+from types import GenericAlias
 from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, create_model
@@ -45,7 +46,7 @@ def _segment_model(name: str) -> type[BaseModel]:
     if "length_m" not in fields:  # the trunk has no length; models stored before the registry carry 0.0
         fields["length_m"] = (Annotated[float, Strict(), Field(ge=0, allow_inf_nan=False)],
                               Field(default=0.0, description="not used (the upper body has no distal point)"))
-    fields["com_m"] = (tuple[_number(com[0])[0], _number(com[1])[0]],
+    fields["com_m"] = (GenericAlias(tuple, (_number(com[0])[0], _number(com[1])[0])),  # tuple[x, y] of two fields
                        Field(description="centre of mass [x, y] in m from the proximal joint"))
     return create_model(f"Segment_{name}", __base__=_Strict, **fields)
 
@@ -57,8 +58,10 @@ def _joint_model(name: str) -> type[BaseModel]:
     return create_model(f"Joint_{name}", __base__=_Strict, **fields)
 
 
-SegmentsJSON = create_model("Segments", __base__=_Strict, **{n: (_segment_model(n), ...) for n in SEGMENT_NAMES})
-JointsJSON = create_model("Joints", __base__=_Strict, **{j: (_joint_model(j), ...) for j in JOINTS})
+_segments: dict[str, Any] = {n: (_segment_model(n), ...) for n in SEGMENT_NAMES}
+_joints: dict[str, Any] = {j: (_joint_model(j), ...) for j in JOINTS}
+SegmentsJSON = create_model("Segments", __base__=_Strict, **_segments)
+JointsJSON = create_model("Joints", __base__=_Strict, **_joints)
 GaitJSON = create_model("Gait", __base__=_Strict, **{k: _number(p) for k, p in _group("gait").items()})
 
 PatientJSON = create_model(

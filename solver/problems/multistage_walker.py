@@ -77,7 +77,8 @@ def solve_multistage(setup: str = "fixed_order", steps: int = 4, intervals: int 
     distance = 2.0 if setup == "fixed_order" else 1.2
     T_guess = 5.4 if setup == "fixed_order" else 2.0
 
-    def var(name: str, n: int, lo: float | np.ndarray, hi: float | np.ndarray, guess: np.ndarray) -> ca.MX:
+    def var(name: str, n: int, lo: float | np.ndarray, hi: float | np.ndarray, guess: np.ndarray | list[float]
+            ) -> ca.MX:
         v = ca.MX.sym(name, n)
         w.append(v)
         lbw.append(np.broadcast_to(lo, (n,)).astype(float))
@@ -94,7 +95,9 @@ def solve_multistage(setup: str = "fixed_order", steps: int = 4, intervals: int 
         return ca.vertcat(x[4] - L * ca.cos(x[2 + j]) * x[6 + j], x[5] + L * ca.sin(x[2 + j]) * x[6 + j])
 
     weights = _radau_weights(degree)
-    effort, Ts, nodes = 0, [], []
+    effort = ca.MX(0)  # what 0 + e would convert 0 to
+    Ts: list[ca.MX] = []
+    nodes: list[tuple[int, int, ca.MX]] = []
     x_start: ca.MX | None = None
     first: ca.MX | None = None
     for k in range(steps):
@@ -106,7 +109,7 @@ def solve_multistage(setup: str = "fixed_order", steps: int = 4, intervals: int 
                  np.concatenate([kinematic_walk(s_of(i, t), steps, distance, T_guess) for t in (0.0, *tau)]))
              for i in range(intervals)]
         U = [var(f"U{k}_{i}", 4, -50.0, 50.0, np.zeros(4)) for i in range(intervals)]
-        if first is None:
+        if x_start is None:  # the first phase (every phase sets x_start for the next)
             first = X[0][:nx]
             add(foot_velocity(X[0][:nx], j), 0.0, 0.0)  # (A.7) at T₀: the first stance foot at rest
         else:
@@ -133,8 +136,9 @@ def solve_multistage(setup: str = "fixed_order", steps: int = 4, intervals: int 
             x_start = dyn.impact[other](x_end)  # (4.7) into the other mode
         else:
             x_start = x_end
+    assert first is not None and x_start is not None  # steps ≥ 1
     x0 = first
-    t_f = sum(Ts)
+    t_f = sum(Ts, ca.MX(0))  # what sum(Ts) starts from
     if setup == "fixed_order":
         r, lb, ub = sw.boundary(x0, x_start)  # (7.3)–(7.5)
         add(r, lb, ub)
@@ -161,7 +165,7 @@ def solve_multistage(setup: str = "fixed_order", steps: int = 4, intervals: int 
     Tv, eff, xa, xb, Xall = (np.asarray(v) for v in out(sol))
     eff = eff.item()
     Tv, Xall = Tv.ravel(), Xall.T  # rows: nodes
-    feet = np.array([np.asarray(dyn.feet(x)).ravel() for x in Xall])
+    feet_at = np.array([np.asarray(dyn.feet(x)).ravel() for x in Xall])
     cyc = np.concatenate([xa.ravel()[2:4] - xb.ravel()[2:4], xa.ravel()[4:8] - xb.ravel()[4:8]])
     times = [float(sum(Tv[:k]) + Tv[k] * (i + t) / intervals) for k, i, _ in nodes for t in (0.0, *tau)]
     ok = bool(st["success"])
@@ -171,7 +175,7 @@ def solve_multistage(setup: str = "fixed_order", steps: int = 4, intervals: int 
         setup=setup, steps=steps, switches=steps - 1, mode_sequence=seq, phase_durations=Tv.tolist(),
         t_f=float(Tv.sum()), effort=float(eff), objective=float(res["f"]),
         objective_7_9=float(eff) + float(Tv.sum()) + steps - 1, x_h_end_m=float(xb.ravel()[0]),
-        cyclicity_max_abs=float(np.max(np.abs(cyc))), min_foot_height_m=float(np.min(feet[:, [1, 3]])),
+        cyclicity_max_abs=float(np.max(np.abs(cyc))), min_foot_height_m=float(np.min(feet_at[:, [1, 3]])),
         nlp_variables=int(nlp["x"].numel()), iterations=int(st["iter_count"]), wall_s=time.perf_counter() - t0,
         states=Xall.tolist(), times=times,
     )

@@ -62,17 +62,19 @@ def analyse_rocket_car(
         scen += list(np.linspace(p_lower, p_upper, samples + 2)[1:-1])
         car = RocketCar(n_intervals, scenarios=len(scen))
         s = car.solve(scen)
+        closed = t_classical(p_lower, p_upper)
         out |= {
             "feasible": s.success, "T": s.T if s.success else None,
             "p_worst": None, "scenarios": scen, "status": s.status, "reason": s.reason,
-            "T_closed_form": t_classical(p_lower, p_upper), "lower_level_solves": 1,
-            "feasible_closed_form": t_classical(p_lower, p_upper) is not None,
+            "T_closed_form": closed, "lower_level_solves": 1,
+            "feasible_closed_form": closed is not None,
         }
         if s.success:
             # Every p in Ω_p is a worst case of (6.10): T does not depend on p.
             out["p_worst"] = p_upper
             # Prop. 6.2: classical ≥ training; the training value here is (6.9) solved at p_u.
             out["gap_to_training"] = s.T - RocketCar(n_intervals).solve(p_upper).T
-            out["gap_closed_form"] = t_classical(p_lower, p_upper) - t_training(p_lower, p_upper)
+            if closed is not None:  # else the numerical solve found what the closed form rules out
+                out["gap_closed_form"] = closed - t_training(p_lower, p_upper)
     out["wall_s"] = time.perf_counter() - t0
     return out

@@ -36,6 +36,7 @@ def walker_problem(indicators: str = "omniscient", p: WalkerParameters | None = 
     vel = [ca.vertcat(qd[0] - p.leg * ca.cos(q[i]) * qd[i], qd[1] + p.leg * ca.sin(q[i]) * qd[i]) for i in (2, 3)]
     c = [ca.Function(f"c{j + 1}", [xs], [ca.vertcat(feet[2 * j + 1], vel[j])]) for j in range(2)]  # (7.7), (7.8)
     into = {0: dyn.impact[0], 1: dyn.impact[1]}
+    jumps: dict[tuple[int, int] | int, ca.Function]
     if indicators == "omniscient":
         jumps = {(0, 1): into[1], (1, 0): into[0]}
     elif indicators == "subsequent":

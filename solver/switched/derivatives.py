@@ -34,7 +34,7 @@ class Placed:
     block: Block
     z: ca.MX
     """nz × K: the variables of each place."""
-    params: list[ca.MX]
+    params: list[ca.MX | ca.DM]
     rows: np.ndarray
     """K × m: each place's rows of g."""
     cols: np.ndarray

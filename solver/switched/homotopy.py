@@ -117,7 +117,8 @@ def _final(last: tuple[SwitchedNLP, np.ndarray] | None, fallback: Discretisation
 def _solve(nlp: SwitchedNLP, x0: np.ndarray, gamma: float) -> tuple[dict[str, Any], np.ndarray, float]:
     """IPOPT from x0; a failure other than infeasibility is retried once with the monotone barrier."""
     t = time.perf_counter()
-    args = {"x0": x0, "p": gamma, "lbx": nlp.lbw, "ubx": nlp.ubw, "lbg": nlp.lbg, "ubg": nlp.ubg}
+    args: dict[str, np.ndarray | float] = {"x0": x0, "p": gamma, "lbx": nlp.lbw, "ubx": nlp.ubw,
+                                           "lbg": nlp.lbg, "ubg": nlp.ubg}
     res = nlp.solver(**args)
     st = dict(nlp.solver.stats())
     if not st["success"] and st["return_status"] != "Infeasible_Problem_Detected":

@@ -14,44 +14,47 @@ for involved, the after-switch form of Section 5.4.3 for subsequent.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeAlias
 
 import casadi as ca
 import numpy as np
 
 INDICATORS = ("omniscient", "involved", "subsequent")
 
+Jumps: TypeAlias = Mapping[Any, Callable[[Any], Any]]
+"""Jump functions x⁻ → x⁺, keyed as ``aggregated_jump`` expects for the indicators: (j1, j2) or j."""
+
 
 def check_modes(b: Sequence[float], c: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
     """Two points of conv(Sⁿ) of the same dimension n ≥ 2, else ValueError."""
-    b, c = np.asarray(b, dtype=float), np.asarray(c, dtype=float)
-    if b.shape != c.shape or b.ndim != 1 or b.size < 2:
-        raise ValueError(f"modes: need two vectors of the same length n ≥ 2, got {b.shape} and {c.shape}")
-    for name, v in (("b", b), ("c", c)):
+    bv, cv = np.asarray(b, dtype=float), np.asarray(c, dtype=float)
+    if bv.shape != cv.shape or bv.ndim != 1 or bv.size < 2:
+        raise ValueError(f"modes: need two vectors of the same length n ≥ 2, got {bv.shape} and {cv.shape}")
+    for name, v in (("b", bv), ("c", cv)):
         if np.any(v < -1e-12) or abs(v.sum() - 1) > 1e-9:
             raise ValueError(f"{name}: must lie in conv(Sⁿ) (non-negative, summing to 1), got {v.tolist()}")
-    return b, c
+    return bv, cv
 
 
 def phi_omni(b: Sequence[float], c: Sequence[float]) -> float:
     """(5.11): Σ_{j1≠j2} min(b_j1, c_j2)."""
-    b, c = check_modes(b, c)
-    m = np.minimum.outer(b, c)
+    bv, cv = check_modes(b, c)
+    m = np.minimum.outer(bv, cv)
     return float(m.sum() - np.trace(m))
 
 
 def phi_inv(b: Sequence[float], c: Sequence[float]) -> float:
     """(5.13): ½ Σ_j min(b_j + c_j, 2 − b_j − c_j)."""
-    b, c = check_modes(b, c)
-    return float(0.5 * np.sum(np.minimum(b + c, 2 - b - c)))
+    bv, cv = check_modes(b, c)
+    return float(0.5 * np.sum(np.minimum(bv + cv, 2 - bv - cv)))
 
 
 def phi_subs(b: Sequence[float], c: Sequence[float]) -> float:
     """(5.15): Σ_j min(c_j, 1 − b_j)."""
-    b, c = check_modes(b, c)
-    return float(np.sum(np.minimum(c, 1 - b)))
+    bv, cv = check_modes(b, c)
+    return float(np.sum(np.minimum(cv, 1 - bv)))
 
 
 PHI: dict[str, Callable[[Sequence[float], Sequence[float]], float]] = {
@@ -97,7 +100,7 @@ def min_terms(kind: str, n: int, b: Any, c: Any) -> tuple[Any, Any]:
     return ca.vertcat(*[c[j] for j in range(n)]), ca.vertcat(*[1 - b[j] for j in range(n)])
 
 
-def aggregated_jump(kind: str, n: int, jumps: dict[Any, Callable[[Any], Any]], x: Any, z: Any) -> Any:
+def aggregated_jump(kind: str, n: int, jumps: Jumps, x: Any, z: Any) -> Any:
     """x⁺ from x⁻ and the indicators z of one grid point.
 
     omniscient (5.5): Σ_{j1≠j2} z_{j1j2} Δ_{j1j2}(x) + (1 − Σ z) x, ``jumps[(j1, j2)]``;
@@ -119,7 +122,7 @@ def aggregated_jump(kind: str, n: int, jumps: dict[Any, Callable[[Any], Any]], x
     raise ValueError(f"indicators: expected one of {', '.join(INDICATORS)}, got {kind!r}")
 
 
-def _need(jumps: dict[Any, Any], keys: list[Any]) -> None:
+def _need(jumps: Jumps, keys: list[Any]) -> None:
     missing = [k for k in keys if k not in jumps]
     if missing:
         raise ValueError(f"jumps: missing jump functions for {missing}")

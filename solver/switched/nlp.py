@@ -15,6 +15,7 @@ import time
 import casadi as ca
 import numpy as np
 
+from ..transcription.multiple_shooting import Options
 from ..transcription.radau import differentiation_matrix, radau_points
 from .derivatives import Placed, block, hessian, jacobian
 from .indicators import aggregated_jump, min_terms, relaxation
@@ -153,7 +154,7 @@ class SwitchedNLP:
         # ordering halved MUMPS's time per iteration (the KKT matrix is banded), and the adaptive
         # barrier update needed far fewer iterations per NLP than the monotone one, to the same
         # solution (benchmarks/switched_walker.py).
-        self._options = {**self.derivatives, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+        self._options: Options = {**self.derivatives, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
                          "ipopt.tol": opts.tol, "ipopt.max_iter": opts.max_iter, "ipopt.mumps_pivot_order": 5}
         self.solver = ca.nlpsol("switched", "ipopt", self.nlp, {**self._options, "ipopt.mu_strategy": "adaptive"})
         self._monotone: ca.Function | None = None

@@ -14,7 +14,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .indicators import INDICATORS
+from .indicators import INDICATORS, Jumps
 
 
 @dataclass
@@ -26,7 +26,7 @@ class SwitchedProblem:
     nu: int
     dynamics: list[ca.Function]
     """f_j(x, u) in physical time, one per mode."""
-    jumps: dict[Any, Callable[[Any], Any]]
+    jumps: Jumps
     """Keys as ``indicators.aggregated_jump`` expects for ``indicators``."""
     mode_constraints: list[ca.Function]
     """c_j(x) = 0 while in mode j: vanishing constraints at the grid points (5.19)."""
