@@ -134,8 +134,10 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
         redoc_url=None,
     )
     mount_docs(app)
-    app.add_exception_handler(RequestValidationError, validation_error)
-    app.add_exception_handler(StarletteHTTPException, http_error)
+    # FastAPI's decorator registers them as add_exception_handler would; unlike Starlette's
+    # add_exception_handler its type accepts a handler of one exception class.
+    app.exception_handler(RequestValidationError)(validation_error)
+    app.exception_handler(StarletteHTTPException)(http_error)
     app.add_exception_handler(OperationalError, dependency_down)
     app.add_exception_handler(InterfaceError, dependency_down)
     app.add_exception_handler(PoolTimeout, dependency_down)

@@ -91,7 +91,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
               f"{args.api_processes} API processes, {args.workers} worker)", flush=True)
         # Jobs left queued or running when the service last stopped (or died) run again: the
         # runner resumes them from the stored solutions, and a finished job is never rerun.
-        queue = CeleryQueue(Settings(data_dir=data_dir, DATABASE_URL=url, REDIS_URL=redis_url))
+        queue = CeleryQueue(Settings(data_dir=data_dir, database_url=url, redis_url=redis_url))
         for unit in unfinished(url):
             queue.send(unit)
         sup.watch()

@@ -26,6 +26,7 @@ from .models import (
     PatientVersion,
     Solution,
 )
+from .storage import rowcount
 
 log = logging.getLogger("gaitplan.erasure")
 
@@ -59,7 +60,7 @@ def erase_patient(s: Session, tenant: str, patient_id: str) -> dict[str, int]:
                                                         PatientVersion.patient_id == patient_id)),
         ("patients", delete(Patient).where(Patient.tenant_id == tenant, Patient.id == patient_id)),
     ):
-        counts[name] = s.execute(stmt.execution_options(synchronize_session=False)).rowcount
+        counts[name] = rowcount(s.execute(stmt.execution_options(synchronize_session=False)))
     s.commit()
     if s.get_bind().dialect.name == "sqlite":  # the old page images in the WAL go too
         for _ in range(20):

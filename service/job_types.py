@@ -6,9 +6,10 @@ title derive from it."""
 
 from __future__ import annotations
 
+import builtins
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PlainValidator, create_model
 
@@ -94,7 +95,7 @@ class JobTypeSpec:
     words: str
     """What the report calls it: 'The {words} finished.'"""
     description: str
-    options: type[Options]
+    options: builtins.type[Options]
     needs_intervention: bool
     fans_out: Literal["starts", "grid"] | None = None
     """Parts over the workers: one per BOBYQA start, or a share of the sweep's grid."""
@@ -124,27 +125,47 @@ InterventionId = Annotated[str, Field(pattern=UUID, description="an intervention
 Pseudonym = Annotated[str, Field(pattern=PSEUDONYM, description="the clinic's pseudonymous id (no names)")]
 
 
-def _request(spec: JobTypeSpec) -> type[BaseModel]:
+class JobRequest(BaseModel):
+    """What every job type's request body has; ``_request`` narrows each field for its type."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+    type: str
+    """The job type's value (a ``Literal`` in each type's model)."""
+    patient_id: str
+    intervention_id: str | None = None
+    gait_id: str | None = None
+    options: Options
+
+
+def _request(spec: JobTypeSpec) -> type[JobRequest]:
+    # Field definitions built at run time: pydantic's create_model, beyond what a checker sees.
+    tag: Any = Literal[spec.type.value]
     intervention: Any = (InterventionId | None, Field(default=None, description="needed")) \
         if spec.needs_intervention else (None, Field(default=None, description="this type takes none"))
+    gait: Any = (Annotated[str, Field(pattern=UUID, description="a measured gait of this patient "
+                                      "(POST /patients/{id}/gaits)")], ...) if spec.needs_gait \
+        else (None, Field(default=None, description="this type takes none"))
     return create_model(
         f"{''.join(w.title() for w in spec.type.value.split('_'))}Job",
-        __config__=ConfigDict(extra="forbid", strict=True),
+        __base__=JobRequest,
         __doc__=spec.description + (" (needs an intervention)" if spec.needs_intervention else ""),
-        type=(Literal[spec.type.value], ...),  # type: ignore[valid-type]
+        type=(tag, ...),
         patient_id=(Pseudonym, ...),
         intervention_id=intervention,
-        gait_id=(Annotated[str, Field(pattern=UUID, description="a measured gait of this patient "
-                                      "(POST /patients/{id}/gaits)")], ...) if spec.needs_gait
-        else (None, Field(default=None, description="this type takes none")),
+        gait_id=gait,
         options=(spec.options, Field(default_factory=spec.options)),
     )
 
 
 JOB_REQUESTS = tuple(_request(s) for s in JOB_TYPES.values())
-JobCreate = Annotated[JOB_REQUESTS[0] | JOB_REQUESTS[1] | JOB_REQUESTS[2] | JOB_REQUESTS[3]  # type: ignore[valid-type]
-                      | JOB_REQUESTS[4] | JOB_REQUESTS[5] | JOB_REQUESTS[6] | JOB_REQUESTS[7],
-                      Field(discriminator="type")]
+if TYPE_CHECKING:
+    JobCreate = JobRequest
+    """What a checker sees of the union below: the base every member derives from."""
+else:
+    JobCreate = Annotated[JOB_REQUESTS[0] | JOB_REQUESTS[1] | JOB_REQUESTS[2] | JOB_REQUESTS[3]
+                          | JOB_REQUESTS[4] | JOB_REQUESTS[5] | JOB_REQUESTS[6] | JOB_REQUESTS[7],
+                          Field(discriminator="type")]
 assert len(JOB_REQUESTS) == 8, "JobCreate names every job type"
 
 

@@ -31,7 +31,7 @@ from sqlalchemy.orm import Session
 from solver.ocp.solution import json_safe
 
 from .models import Job, JobPart, now
-from .storage import session_scope
+from .storage import rowcount, session_scope
 
 
 class JobState(StrEnum):
@@ -200,15 +200,15 @@ def start(url: str, unit: Unit, lease_s: float, max_job_s: float | None = None) 
                 (now() - started).total_seconds() > max_job_s:
             error = f"time limit: the job ran longer than {max_job_s:.0f} s over its attempts (GAITPLAN_MAX_JOB_S)"
         if job.cancel_requested:
-            got = s.execute(update(unit.table).where(guard).values(state=JobState.cancelled, **ended)).rowcount
+            got = rowcount(s.execute(update(unit.table).where(guard).values(state=JobState.cancelled, **ended)))
             return NotStarted(join=part is not None and got == 1)
         if error is not None:
             reason = {"error": error} if part is None else {"result": {"status": "failed", "reason": error}}
-            got = s.execute(update(unit.table).where(guard).values(state=JobState.failed, **ended, **reason)).rowcount
+            got = rowcount(s.execute(update(unit.table).where(guard).values(state=JobState.failed, **ended, **reason)))
             return NotStarted(join=part is not None and got == 1)
         attempts = row.attempts + 1
-        if s.execute(update(unit.table).where(guard).values(
-                state=JobState.running, attempts=attempts, lease_owner=me(), heartbeat_at=now())).rowcount != 1:
+        if rowcount(s.execute(update(unit.table).where(guard).values(
+                state=JobState.running, attempts=attempts, lease_owner=me(), heartbeat_at=now()))) != 1:
             return NotStarted()
         if part is None:
             job.started_at = job.started_at or now()
@@ -227,9 +227,9 @@ class LeaseLost(Exception):
 def heartbeat(url: str, unit: Unit) -> bool:
     """Renew the lease; False if it is no longer ours (requeued after it went stale)."""
     with session_scope(url) as s:
-        return s.execute(update(unit.table).where(
+        return rowcount(s.execute(update(unit.table).where(
             unit.where(), unit.table.state == JobState.running, unit.table.lease_owner == me()
-        ).values(heartbeat_at=now())).rowcount == 1
+        ).values(heartbeat_at=now()))) == 1
 
 
 class Lease:
@@ -279,9 +279,9 @@ def finish(url: str, unit: Unit, state: JobState, result: dict[str, Any] | None 
         if message is not None:
             values["progress"] = json_safe(message)
     with session_scope(url) as s:
-        return s.execute(update(unit.table).where(
+        return rowcount(s.execute(update(unit.table).where(
             unit.where(), unit.table.state == JobState.running, unit.table.lease_owner == me()
-        ).values(**values)).rowcount == 1
+        ).values(**values))) == 1
 
 
 def fan_out(url: str, job_id: str, message: str) -> None:
@@ -350,7 +350,7 @@ def due(url: str, lease_s: float, queued_resend_s: float) -> Due:
         if state == JobState.running:
             values |= {"state": JobState.queued, "lease_owner": None}
         with session_scope(url) as s:
-            if s.execute(update(unit.table).where(guard).values(**values)).rowcount != 1:
+            if rowcount(s.execute(update(unit.table).where(guard).values(**values))) != 1:
                 continue
             if state == JobState.running:
                 why = "its worker was lost" if unit.part is None else f"the worker of part {unit.part + 1} was lost"

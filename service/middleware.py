@@ -119,10 +119,11 @@ class AuditLog:
             who = scope.get("state", {}).get("audit")
             if who is not None:
                 route = scope.get("route")
+                path: str = scope["path"]
                 with self.lock:
                     self.pending.append({
                         "tenant_id": who[0], "key_id": who[1], "action": ACTIONS.get(scope["method"], "other"),
-                        "route": getattr(route, "path", scope["path"])[:200],
+                        "route": getattr(route, "path", path)[:200],
                         "resource_ids": {str(k)[:64]: str(v)[:200] for k, v in scope.get("path_params", {}).items()},
                         "status": status["code"], "at": now()})
 

@@ -7,7 +7,7 @@ unknown fields are rejected (``extra='forbid'``), so none can be smuggled in eit
 from __future__ import annotations
 
 import datetime as dt
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -28,8 +28,12 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
 
 
-PatientModelIn = PatientJSON
-"""The solver's patient JSON form (solver/model/patient_json.py), generated from the registry."""
+if TYPE_CHECKING:
+    PatientModelIn = BaseModel
+    """What a checker sees of the model below, generated at run time."""
+else:
+    PatientModelIn = PatientJSON
+    """The solver's patient JSON form (solver/model/patient_json.py), generated from the registry."""
 
 
 class PatientBody(Strict):

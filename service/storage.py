@@ -11,9 +11,9 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
-from sqlalchemy import Engine, create_engine, event, select
+from sqlalchemy import CursorResult, Engine, Result, create_engine, event, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -23,6 +23,12 @@ from solver.ocp.solution import GaitSolution
 from .models import ApiKey, JobSolution, Solution, Tenant
 
 MIGRATIONS = Path(__file__).resolve().parent.parent / "migrations"
+
+
+def rowcount(result: Result[Any]) -> int:
+    """The rows an UPDATE or DELETE matched. ``Session.execute`` is typed to return a ``Result``,
+    which has no ``rowcount``; for these statements it is a ``CursorResult`` (SQLAlchemy's docs cast it)."""
+    return cast(CursorResult[Any], result).rowcount
 
 
 @lru_cache(maxsize=8)
@@ -144,8 +150,11 @@ def store_solution(s: Session, tenant: str, patient_id: str, sol: GaitSolution) 
     try:
         with s.begin_nested():
             s.add(row)
-    except IntegrityError:
-        return s.scalar(select(Solution.id).where(*where))
+    except IntegrityError:  # stored by another process meanwhile: its id
+        existing = s.scalar(select(Solution.id).where(*where))
+        if existing is None:  # not that: e.g. the patient was erased meanwhile
+            raise
+        return existing
     return row.id
 
 

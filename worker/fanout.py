@@ -25,7 +25,7 @@ from service.job_types import JOB_TYPES, JobType, options_of
 from service.lifecycle import JobState, Lease, Unit
 from service.models import GridPoint, Job, JobPart
 from service.settings import Settings, get_settings
-from service.storage import cached_solutions, session_scope, solution_at
+from service.storage import cached_solutions, rowcount, session_scope, solution_at
 from solver.bilevel.assessment import assessment_for
 from solver.bilevel.solved_points import SolvedPoints
 from solver.bilevel.sweep import SweepPoint, sweep
@@ -128,9 +128,9 @@ def claim(url: str, job_id: str, point: int, part: int) -> bool:
     """May ``part`` solve grid ``point``? Yes if nobody had claimed it, or this part had (it is
     then a redelivered part, whose solved points come back from the cache)."""
     with session_scope(url) as s:
-        got = s.execute(update(GridPoint).where(
+        got = rowcount(s.execute(update(GridPoint).where(
             GridPoint.job_id == job_id, GridPoint.point == point, GridPoint.part.is_(None),
-        ).values(part=part, state="claimed")).rowcount
+        ).values(part=part, state="claimed")))
         if got == 1:
             return True
         row = s.get(GridPoint, (job_id, point))
@@ -227,7 +227,7 @@ def join(job_id: str, url: str) -> None:
             return
         job = s.get(Job, job_id)
         analysis = job is not None and JOB_TYPES[JobType(job.type)].fans_out == "starts"
-        if analysis:
+        if job is not None and analysis:
             result = _join_analysis(job.type, parts)
         else:
             grid = list(s.scalars(select(GridPoint).where(GridPoint.job_id == job_id).order_by(GridPoint.point)))

@@ -17,7 +17,7 @@ from solver.model.parameters import to_units
 
 from .. import lifecycle
 from ..auth import DB, Tenant
-from ..job_types import JOB_TYPES, AnalysisOptions, ClassicalOptions, JobCreate, SweepOptions
+from ..job_types import JOB_TYPES, AnalysisOptions, CalibrateOptions, ClassicalOptions, JobCreate, JobType, SweepOptions
 from ..lifecycle import ACTIVE, FINAL, JobState
 from ..models import Job, JobSolution, Patient, Solution
 from ..models import Tenant as TenantRow
@@ -53,8 +53,8 @@ def job_out(j: Job) -> JobOut:
         links |= {"result": f"/jobs/{j.id}/result", "solutions": f"/jobs/{j.id}/solutions",
                   "export_zip": f"/jobs/{j.id}/export.zip"}
     return JobOut(
-        id=j.id, type=j.type, state=JobState(j.state), patient_id=j.patient_id, intervention_id=j.intervention_id,
-        gait_id=j.gait_id,
+        id=j.id, type=JobType(j.type), state=JobState(j.state), patient_id=j.patient_id,
+        intervention_id=j.intervention_id, gait_id=j.gait_id,
         progress=j.progress or {}, error=j.error, attempts=j.attempts, created_at=j.created_at,
         started_at=j.started_at, finished_at=j.finished_at,
         timings={"queued_s": span(j.created_at, j.started_at), "running_s": span(j.started_at, end),
@@ -109,7 +109,7 @@ def submit(body: JobCreate, request: Request, tenant: Tenant, s: DB,
     digest = request_hash(body.model_dump(mode="json"))
     if idempotency_key and (seen := _same_key(s, tenant, idempotency_key, digest)) is not None:
         return seen
-    kind = JOB_TYPES[body.type]
+    kind = JOB_TYPES[JobType(body.type)]
     p = get_patient(s, tenant, body.patient_id)
     model, spec = dict(p.model), None
     if kind.needs_intervention:
@@ -119,9 +119,12 @@ def submit(body: JobCreate, request: Request, tenant: Tenant, s: DB,
         model["parameters"] = spec["parameters"]
     extra: dict[str, Any] = {"exam": p.exam} if p.exam else {}
     if kind.needs_gait:
-        extra["gait"] = get_gait(s, tenant, body.patient_id, body.gait_id).data
+        opts, gait_id = body.options, body.gait_id
+        # Only the calibration takes a gait: its model requires gait_id and has CalibrateOptions.
+        assert isinstance(opts, CalibrateOptions) and gait_id is not None
+        extra["gait"] = get_gait(s, tenant, body.patient_id, gait_id).data
         extra["patient_parameters"] = model.get("parameters")
-        model["parameters"] = list(check_calibration(model, body.options.fit))
+        model["parameters"] = list(check_calibration(model, opts.fit))
     elif (calibrated := calibration_of(s, tenant, p)) is not None:
         extra["calibrated_to"] = calibrated
     check_limits(s, tenant, request.app.state.settings, body, spec)
