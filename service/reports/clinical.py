@@ -228,7 +228,7 @@ def outside_corridor(c: Clinical) -> dict[str, dict[str, float]]:
 
 def clinical_summary(c: Clinical) -> list[str]:
     """One sentence per judged outcome: which measures improve and which worsen against today."""
-    out = []
+    out: list[str] = []
     today = c.pictures.get("preop")
     if today is None:
         return out

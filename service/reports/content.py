@@ -273,7 +273,8 @@ def phi_map_svg(r: ReportInput) -> str | None:
     if iv is None or len(iv.box) != 2 or r.state != "succeeded":
         return None
     box = [list(b) for b in iv.box]
-    axes = tuple(f"{PARAMETER_WORDS.get(n, n)} ({unit_symbol(n).strip()})" for n in iv.parameters)
+    words = [f"{PARAMETER_WORDS.get(n, n)} ({unit_symbol(n).strip()})" for n in iv.parameters]
+    axes = (words[0], words[1])
     what = spec.get("assessment", "objective")
     if r.type == "sweep":
         pts = res.get("points", [])

@@ -10,8 +10,12 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from html import escape
+from typing import TypeAlias
 
 import numpy as np
+
+Values: TypeAlias = Sequence[float] | np.ndarray
+"""A chart's coordinates: numbers or a 1-D array of them."""
 
 OKABE_ITO = {"black": "#000000", "orange": "#E69F00", "sky_blue": "#56B4E9", "bluish_green": "#009E73",
              "yellow": "#F0E442", "blue": "#0072B2", "vermillion": "#D55E00", "reddish_purple": "#CC79A7"}
@@ -67,14 +71,14 @@ def _label(v: float) -> str:
 @dataclass(frozen=True)
 class Series:
     label: str
-    x: Sequence[float]
-    y: Sequence[float]
+    x: Values
+    y: Values
     colour: str
     dash: str = ""
     width: float = 1.6
 
     @classmethod
-    def styled(cls, label: str, x: Sequence[float], y: Sequence[float], style: Style) -> Series:
+    def styled(cls, label: str, x: Values, y: Values, style: Style) -> Series:
         return cls(label, x, y, style.colour, style.dash, style.width)
 
 
@@ -83,9 +87,9 @@ class Band:
     """A normative corridor: mean ± 1 SD over x."""
 
     label: str
-    x: Sequence[float]
-    mean: Sequence[float]
-    sd: Sequence[float]
+    x: Values
+    mean: Values
+    sd: Values
 
 
 @dataclass(frozen=True)
