@@ -17,6 +17,7 @@ from solver.model.intervention import Intervention
 from solver.model.kinematics import joint_points, positions_at, resample_cycle
 from solver.model.parameters import BY_NAME, REGISTRY, to_units
 from solver.model.patient import PatientModel
+from solver.model.state import Q, qdot
 from solver.ocp.solution import GaitSolution
 
 from .svg import STYLES, Marker, Series, Snapshot, Walker, line_chart, phi_map, stick_animation, stick_snapshots
@@ -180,9 +181,10 @@ def assessment_columns(model: dict[str, Any]) -> list[dict[str, str]]:
     return [assessment_for(pm, a).describe() for a in ASSESSMENT_NAMES]
 
 
-_Q_PLOTS = (("hip height y_p", 1, "m", 1.0), ("trunk angle φ_p (backward +)", 2, "deg", 180 / math.pi),
-            ("left hip φ_h,l", 3, "deg", 180 / math.pi), ("right hip φ_h,r", 5, "deg", 180 / math.pi),
-            ("left knee flexion φ_k,l", 4, "deg", 180 / math.pi), ("right knee flexion φ_k,r", 6, "deg", 180 / math.pi))
+_Q_PLOTS = (("hip height y_p", Q.YP, "m", 1.0), ("trunk angle φ_p (backward +)", Q.PHI_P, "deg", 180 / math.pi),
+            ("left hip φ_h,l", Q.HIP_L, "deg", 180 / math.pi), ("right hip φ_h,r", Q.HIP_R, "deg", 180 / math.pi),
+            ("left knee flexion φ_k,l", Q.KNEE_L, "deg", 180 / math.pi),
+            ("right knee flexion φ_k,r", Q.KNEE_R, "deg", 180 / math.pi))
 _CONTROLS = (("left hip", 0), ("left knee", 1), ("right hip", 2), ("right knee", 3))
 
 
@@ -201,13 +203,13 @@ def trajectory_charts(r: ReportInput) -> dict[str, list[str]]:
     grids = {k: r.outcomes[k].time_grid() for k in roles}
     cyc = {k: _cycle(r.outcomes[k]) for k in roles}
     x_lab = "% of the right cycle; left initial contact at T1"
-    for title, i, unit, f in _Q_PLOTS:
+    for title, qi, unit, f in _Q_PLOTS:
         out["coordinates"].append(line_chart(title, [
-            Series.styled(STYLES[k].short, cyc[k], grids[k]["x"][:, i] * f, STYLES[k]) for k in roles],
+            Series.styled(STYLES[k].short, cyc[k], grids[k]["x"][:, qi] * f, STYLES[k]) for k in roles],
             x_lab, unit, legend=True))
         vunit = f"{unit}/s"
         out["velocities"].append(line_chart(f"{title}, velocity", [
-            Series.styled(STYLES[k].short, cyc[k], grids[k]["x"][:, 7 + i] * f, STYLES[k]) for k in roles],
+            Series.styled(STYLES[k].short, cyc[k], grids[k]["x"][:, qdot(qi)] * f, STYLES[k]) for k in roles],
             x_lab, vunit, legend=True))
     for title, j in _CONTROLS:
         out["controls"].append(line_chart(f"{title} control u", [

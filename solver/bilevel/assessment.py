@@ -15,10 +15,8 @@ from typing import Any
 import numpy as np
 
 from ..model.parameters import THETA_INDEX
+from ..model.state import Q, qdot
 from ..ocp.solution import GaitSolution
-
-KNEE_L, KNEE_R = 4, 6
-"""Indices of the knee angles in x (7.15)."""
 
 
 @dataclass(frozen=True)
@@ -42,7 +40,7 @@ def _objective(s: Any) -> float:
 
 def _speed(s: GaitSolution) -> float:
     """Forward progression of the pelvis over the cycle, x_p(T2), divided by T2."""
-    return float(s.phases[1].x[-1][0] - s.phases[0].x[0][0]) / s.T2
+    return float(s.phases[1].x[-1][Q.XP] - s.phases[0].x[0][Q.XP]) / s.T2
 
 
 def _knee_torque(s: GaitSolution, tau_max: tuple[float, float], damping: tuple[float, float]) -> float:
@@ -52,8 +50,8 @@ def _knee_torque(s: GaitSolution, tau_max: tuple[float, float], damping: tuple[f
     peak = 0.0
     for ph in s.phases:
         x, u, pas = np.asarray(ph.x), np.asarray(ph.u), np.asarray(ph.passive)
-        for side, (qi, ui) in enumerate(((KNEE_L, 1), (KNEE_R, 3))):
-            tau = tau_max[side] * (u[:, ui] + pas[:, ui] - damping[side] * x[:, 7 + qi])
+        for side, (qi, ui) in enumerate(((Q.KNEE_L, 1), (Q.KNEE_R, 3))):
+            tau = tau_max[side] * (u[:, ui] + pas[:, ui] - damping[side] * x[:, qdot(qi)])
             peak = max(peak, float(np.max(np.abs(tau))))
     return peak
 
@@ -61,7 +59,7 @@ def _knee_torque(s: GaitSolution, tau_max: tuple[float, float], damping: tuple[f
 def _stance_knee_flexion(s: GaitSolution) -> float:
     """Time average of the stance knee's angle (right in phase 1, left in phase 2), in degrees."""
     total, span = 0.0, 0.0
-    for ph, qi in zip(s.phases, (KNEE_R, KNEE_L), strict=True):
+    for ph, qi in zip(s.phases, (Q.KNEE_R, Q.KNEE_L), strict=True):
         t, q = np.asarray(ph.t), np.asarray(ph.x)[:, qi]
         total += float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(t)))
         span += float(t[-1] - t[0])

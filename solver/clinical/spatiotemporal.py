@@ -12,6 +12,7 @@ import numpy as np
 
 from ..model.kinematics import POINT_NAMES, joint_points, positions_at
 from ..model.patient import PatientModel
+from ..model.state import Q
 from ..ocp.solution import GaitSolution
 
 G = 9.81
@@ -50,6 +51,6 @@ def spatiotemporal(sol: GaitSolution, model: PatientModel) -> Spatiotemporal:
     pts = joint_points(m, positions_at(sol, np.array([sol.T1, sol.T2])))
     fl, fr = _FOOT["left"], _FOOT["right"]
     steps = {"left": float(pts[0, fl, 0] - pts[0, fr, 0]), "right": float(pts[1, fr, 0] - pts[1, fl, 0])}
-    stride = float(sol.phases[1].x[-1][0] - sol.phases[0].x[0][0])
+    stride = float(sol.phases[1].x[-1][Q.XP] - sol.phases[0].x[0][Q.XP])
     return Spatiotemporal(speed_m_s=stride / sol.T2, cadence_steps_min=120.0 / sol.T2, stride_length_m=stride,
                           step_length_m=steps, leg_length_m=leg_length(m))

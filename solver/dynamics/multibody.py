@@ -30,11 +30,10 @@ import casadi as ca
 
 from ..model.parameters import JOINTS, SIDES, THETA
 from ..model.patient import PatientModel
+from ..model.state import NQ, NX, PELVIS
 from .planar_chain import chain, foot_kinematics, mass_matrix_and_effects
 from .torques import generalized_forces, passive_torques
 
-NQ = 7
-NX = 14
 NU = 4
 NTHETA = len(THETA)
 STANCE = ("right", "left")
@@ -182,7 +181,7 @@ def build_dynamics(topology: Topology, stabilisation: float = 0.0) -> WalkerDyna
     ch = chain(theta, q)
     feet = ca.vertcat(ch.foot["left"], ch.foot["right"],
                       ca.jtimes(ch.foot["left"], q, qd), ca.jtimes(ch.foot["right"], q, qd))
-    bodies = ca.horzcat(q[:2], ch.knee["left"], ch.foot["left"], ch.knee["right"], ch.foot["right"], ch.trunk_top)
+    bodies = ca.horzcat(q[PELVIS], ch.knee["left"], ch.foot["left"], ch.knee["right"], ch.foot["right"], ch.trunk_top)
     return _assemble(parts, topology.passive, stabilisation, x, u, theta, feet, bodies)
 
 
@@ -217,6 +216,6 @@ def biorbd_dynamics(model: PatientModel, stabilisation: float = 0.0) -> WalkerDy
     feet = ca.Function("feet_mx", [mq, mqd], [ca.vertcat(pos["left"], pos["right"], v["left"], v["right"])]).expand()
     knees = [free.globalJCS(mq, free.getBodyBiorbdId(f"{s}Shank")).trans().to_mx()[:2] for s in ("Left", "Right")]
     top = free.globalJCS(mq, 0).to_mx() @ ca.DM([0, 2 * model.upper_body.com[1], 0, 1])
-    pts = ca.Function("bodies_mx", [mq], [ca.horzcat(mq[:2], knees[0], pos["left"], knees[1], pos["right"],
+    pts = ca.Function("bodies_mx", [mq], [ca.horzcat(mq[PELVIS], knees[0], pos["left"], knees[1], pos["right"],
                                                      top[:2])]).expand()
     return _assemble(parts, Topology.of(model).passive, stabilisation, x, u, theta, feet(q, qd), pts(q))

@@ -17,10 +17,9 @@ from typing import TypeVar
 import casadi as ca
 
 from ..model.parameters import SIDES, index
+from ..model.state import PELVIS, SIDE_Q, Q
 
 GRAVITY = 9.81
-Q_INDEX = {"left": (3, 4), "right": (5, 6)}
-"""(hip, knee) of each side in q."""
 
 
 Sym = TypeVar("Sym", ca.SX, ca.MX)
@@ -59,7 +58,7 @@ class Chain:
 
 def chain(theta: ca.SX, q: ca.SX) -> Chain:
     """Bodies and points of the walker at q for the patient θ (Tables 7.2–7.3)."""
-    hip = q[:2]
+    hip = q[PELVIS]
 
     def com(seg: str) -> tuple[ca.SX, ca.SX]:
         return par(theta, f"{seg}_com_x"), par(theta, f"{seg}_com_y")
@@ -67,16 +66,16 @@ def chain(theta: ca.SX, q: ca.SX) -> Chain:
     def body(seg: str, origin: ca.SX, angle: ca.SX) -> Body:
         return Body(par(theta, f"{seg}_mass"), par(theta, f"{seg}_inertia"), origin + _rot(angle, com(seg)), angle)
 
-    bodies = [body("upper_body", hip, q[2])]
+    bodies = [body("upper_body", hip, q[Q.PHI_P])]
     knee, foot = {}, {}
     for side in SIDES:
-        ih, ik = Q_INDEX[side]
-        thigh_angle = q[2] + q[ih]
+        ih, ik = SIDE_Q[side]
+        thigh_angle = q[Q.PHI_P] + q[ih]
         shank_angle = thigh_angle - q[ik]
         knee[side] = hip + _rot(thigh_angle, (0, -par(theta, f"thigh_{side}_length")))
         foot[side] = knee[side] + _rot(shank_angle, (0, -par(theta, f"shank_{side}_length")))
         bodies += [body(f"thigh_{side}", hip, thigh_angle), body(f"shank_{side}", knee[side], shank_angle)]
-    top = hip + _rot(q[2], (0, 2 * par(theta, "upper_body_com_y")))
+    top = hip + _rot(q[Q.PHI_P], (0, 2 * par(theta, "upper_body_com_y")))
     return Chain(tuple(bodies), knee, foot, top)
 
 

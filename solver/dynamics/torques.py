@@ -9,10 +9,8 @@ from __future__ import annotations
 import casadi as ca
 
 from ..model.parameters import JOINTS
+from ..model.state import JOINT_Q
 from .planar_chain import par
-
-JOINT_Q_INDEX = {"hip_left": 3, "knee_left": 4, "hip_right": 5, "knee_right": 6}
-"""Index of each actuated joint's angle in q (7.15); j(i) of (4.18)."""
 
 
 def passive_torques(passive: tuple[bool, ...], q: ca.SX, theta: ca.SX) -> ca.SX:
@@ -20,7 +18,7 @@ def passive_torques(passive: tuple[bool, ...], q: ca.SX, theta: ca.SX) -> ca.SX:
     joints declared without passive forces (the thesis's hips) contribute zero."""
     out = []
     for name, on in zip(JOINTS, passive, strict=True):
-        phi = q[JOINT_Q_INDEX[name]]
+        phi = q[JOINT_Q[name]]
         if on:
             out.append(ca.exp(-par(theta, f"{name}_c_lower") * (phi - par(theta, f"{name}_lower")))
                        - ca.exp(par(theta, f"{name}_c_upper") * (phi - par(theta, f"{name}_upper"))))
@@ -33,7 +31,7 @@ def actuated_torques(passive: tuple[bool, ...], q: ca.SX, qdot: ca.SX, u: ca.SX,
     """τ_a = τ_max [u + τ^pass − β φ̇] for (hip_l, knee_l, hip_r, knee_r), (7.16a–d)."""
     pas = passive_torques(passive, q, theta)
     return ca.vertcat(*[
-        par(theta, f"{name}_tau_max") * (u[i] + pas[i] - par(theta, f"{name}_damping") * qdot[JOINT_Q_INDEX[name]])
+        par(theta, f"{name}_tau_max") * (u[i] + pas[i] - par(theta, f"{name}_damping") * qdot[JOINT_Q[name]])
         for i, name in enumerate(JOINTS)
     ])
 

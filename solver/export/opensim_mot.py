@@ -24,6 +24,7 @@ import numpy as np
 
 from ..measured.gait import PELVIS_FORWARD_OF_TRUNK_DEG
 from ..model.kinematics import refine_nodes
+from ..model.state import Q
 from ..ocp.solution import GaitSolution
 
 COLUMNS = ("time", "pelvis_tilt", "pelvis_tx", "pelvis_ty",
@@ -36,13 +37,13 @@ hip joints sit at (−0.0707, −0.0661, ±0.0835) in the pelvis)."""
 
 def _columns(q: np.ndarray) -> list[np.ndarray]:
     delta = np.radians(PELVIS_FORWARD_OF_TRUNK_DEG)
-    pelvis = q[:, 2] - delta
+    pelvis = q[:, Q.PHI_P] - delta
     c, s = np.cos(pelvis), np.sin(pelvis)
     fx, fy = PELVIS_FROM_HIP
     deg = np.degrees
-    shank = [q[:, 2] + q[:, 3] - q[:, 4], q[:, 2] + q[:, 5] - q[:, 6]]
-    return [deg(pelvis), q[:, 0] + c * fx - s * fy, q[:, 1] + s * fx + c * fy,
-            deg(q[:, 3] + delta), -deg(q[:, 4]), deg(q[:, 5] + delta), -deg(q[:, 6]),
+    shank = [q[:, Q.PHI_P] + q[:, Q.HIP_L] - q[:, Q.KNEE_L], q[:, Q.PHI_P] + q[:, Q.HIP_R] - q[:, Q.KNEE_R]]
+    return [deg(pelvis), q[:, Q.XP] + c * fx - s * fy, q[:, Q.YP] + s * fx + c * fy,
+            deg(q[:, Q.HIP_L] + delta), -deg(q[:, Q.KNEE_L]), deg(q[:, Q.HIP_R] + delta), -deg(q[:, Q.KNEE_R]),
             -deg(shank[0]), -deg(shank[1]), np.full(len(q), deg(delta))]
 
 

@@ -20,6 +20,7 @@ import numpy as np
 from ..clinical.normative import SpeedGroup, schwartz2008
 from ..model.kinematics import positions_at
 from ..model.parameters import SIDES
+from ..model.state import Q
 from ..ocp.solution import GaitSolution
 
 
@@ -53,9 +54,9 @@ assumption that their trunk is upright. A lab measures the hip from that pelvis,
 flexion is φ_h + δ and its anterior pelvic tilt −φ_p + δ; the thigh's orientation in the room is
 unchanged (docs/report.md)."""
 _DELTA = PELVIS_FORWARD_OF_TRUNK_DEG
-Q_OF_CHANNEL = {Channel.pelvis_tilt: (2, -1.0, _DELTA), Channel.hip_flexion_left: (3, 1.0, _DELTA),
-                Channel.knee_flexion_left: (4, 1.0, 0.0), Channel.hip_flexion_right: (5, 1.0, _DELTA),
-                Channel.knee_flexion_right: (6, 1.0, 0.0)}
+Q_OF_CHANNEL = {Channel.pelvis_tilt: (Q.PHI_P, -1.0, _DELTA), Channel.hip_flexion_left: (Q.HIP_L, 1.0, _DELTA),
+                Channel.knee_flexion_left: (Q.KNEE_L, 1.0, 0.0), Channel.hip_flexion_right: (Q.HIP_R, 1.0, _DELTA),
+                Channel.knee_flexion_right: (Q.KNEE_R, 1.0, 0.0)}
 """(index in q (7.15), sign, offset in degrees): φ_p > 0 leans the trunk backward, so anterior tilt
 is −φ_p (+ δ for the pelvis); φ_h and φ_k are flexion (kinematics.py), the hip measured from the
 pelvis (+ δ)."""

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..ocp.solution import GaitSolution
 from .patient import PatientModel
+from .state import NQ, PELVIS, SIDE_Q, Q
 
 POINT_NAMES = ("hip", "knee_left", "foot_left", "knee_right", "foot_right", "trunk_top")
 """Columns of :func:`joint_points`; the trunk is drawn to twice its centre of mass."""
@@ -27,9 +28,9 @@ def _down(angle: np.ndarray, length: float) -> np.ndarray:
 def joint_points(model: PatientModel, q: np.ndarray) -> np.ndarray:
     """(…, 6, 2) positions in m of ``POINT_NAMES`` for generalized coordinates q (…, 7)."""
     q = np.asarray(q, dtype=float)
-    hip, trunk = q[..., :2], q[..., 2]
+    hip, trunk = q[..., PELVIS], q[..., Q.PHI_P]
     cols = [hip]
-    for side, (ih, ik) in (("left", (3, 4)), ("right", (5, 6))):
+    for side, (ih, ik) in SIDE_Q.items():
         thigh_angle = trunk + q[..., ih]
         knee = hip + _down(thigh_angle, getattr(model, f"thigh_{side}").length)
         foot = knee + _down(thigh_angle - q[..., ik], getattr(model, f"shank_{side}").length)
@@ -67,10 +68,10 @@ def refine_nodes(sol: GaitSolution, substeps: int) -> tuple[np.ndarray, np.ndarr
         for k in range(len(tn) - 1):
             t = tn[k] + (tn[k + 1] - tn[k]) * np.arange(substeps) / substeps
             ts.append(t)
-            qs.append(_hermite(t, tn[k], tn[k + 1], x[k, :7], x[k + 1, :7], x[k, 7:], x[k + 1, 7:]))
+            qs.append(_hermite(t, tn[k], tn[k + 1], x[k, :NQ], x[k + 1, :NQ], x[k, NQ:], x[k + 1, NQ:]))
     last = sol.phases[-1]
     ts.append(np.asarray(last.t[-1:]))
-    qs.append(np.asarray(last.x[-1:])[:, :7])
+    qs.append(np.asarray(last.x[-1:])[:, :NQ])
     return np.concatenate(ts), np.vstack(qs)
 
 
@@ -80,14 +81,14 @@ def positions_at(sol: GaitSolution, t: np.ndarray) -> np.ndarray:
     t = np.asarray(t, dtype=float)
     if np.any(t < -1e-12) or np.any(t > sol.T2 + 1e-12):
         raise ValueError(f"t: times must lie in [0, T2] = [0, {sol.T2:.4g}] s")
-    q = np.full((len(t), 7), np.nan)
+    q = np.full((len(t), NQ), np.nan)
     for ph in sol.phases:
         tn, x = np.asarray(ph.t), np.asarray(ph.x)
         for k in range(len(tn) - 1):
             last = k == len(tn) - 2 and ph is sol.phases[-1]
             sel = (t >= tn[k]) & ((t <= tn[k + 1] + 1e-12) if last else (t < tn[k + 1]))
             if sel.any():
-                q[sel] = _hermite(t[sel], tn[k], tn[k + 1], x[k, :7], x[k + 1, :7], x[k, 7:], x[k + 1, 7:])
+                q[sel] = _hermite(t[sel], tn[k], tn[k + 1], x[k, :NQ], x[k + 1, :NQ], x[k, NQ:], x[k + 1, NQ:])
     return q
 
 

@@ -22,9 +22,10 @@ import numpy as np
 
 from ..dynamics.multibody import NTHETA
 from ..model.parameters import to_units
+from ..model.state import Q
 from ..transcription.multiple_shooting import Options
 from .compiled_cache import jit_scratch, load_or_build, structure_key
-from .gait_constraints import XP, Constraints, add_gait_constraints, state_bounds, worst_violation
+from .gait_constraints import Constraints, add_gait_constraints, state_bounds, worst_violation
 from .gait_ocp import GaitOCP, OCPGraph
 from .layout import ScenarioLayout
 from .solution import GaitSolution
@@ -101,7 +102,7 @@ class ClassicalGaitOCP:
         for s in range(S):
             lbw[L.states[s]] = np.tile(xlb, 2 * (N + 1))
             ubw[L.states[s]] = np.tile(xub, 2 * (N + 1))
-            lbw[L.x[s][0].start + XP] = ubw[L.x[s][0].start + XP] = 0.0
+            lbw[L.x[s][0].start + Q.XP] = ubw[L.x[s][0].start + Q.XP] = 0.0
         self.lbw, self.ubw = lbw, ubw
         self.lbg, self.ubg = np.concatenate(c.lb), np.concatenate(c.ub)
         self.g_labels = c.labels

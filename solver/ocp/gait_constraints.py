@@ -9,17 +9,20 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..dynamics.multibody import NQ, WalkerDynamics
+from ..dynamics.multibody import WalkerDynamics
 from ..dynamics.planar_chain import par
 from ..model.patient import JOINTS, PatientModel
+from ..model.state import JOINT_Q, NQ, Q, qdot
 from ..transcription.multiple_shooting import effort_interval
 
-# Indices in x = (q, q̇), (7.15) and Table 7.4.
-XP, YP, PHI_P, HIP_L, KNEE_L, HIP_R, KNEE_R = range(NQ)
 # Indices in the feet vector (x_l, y_l, x_r, y_r, ẋ_l, ẏ_l, ẋ_r, ẏ_r).
 FXL, FYL, FXR, FYR, FVXL, FVYL, FVXR, FVYR = range(8)
 SWING_Y = (FYL, FYR)
 """Height of the swing foot in phase 1 (left) and phase 2 (right)."""
+CYCLIC_POSTURE = [Q.YP, Q.PHI_P, Q.HIP_L, Q.HIP_R]
+"""The entries of x that (7.27) makes periodic."""
+CYCLIC_VELOCITIES = [qdot(i) for i in (Q.XP, Q.YP, Q.PHI_P, Q.HIP_L, Q.KNEE_L)]
+"""The entries of x that (7.28) makes periodic (after the impact x(T2⁺))."""
 
 class Constraints:
     """g(w) with bounds, each block labelled by the equation it implements."""
@@ -104,9 +107,9 @@ def add_gait_constraints(
     c.eq("(7.17b) right foot at rest at t=0", ca.vertcat(f0[FVXR], f0[FVYR]))
     c.geq("(7.18b) left foot behind right foot", f0[FXR] - f0[FXL])
     eps = ca.log(par(b, "eps_pass"))
-    for i, name in enumerate(JOINTS):
+    for name in JOINTS:
         if m.joint(name).passive:
-            qi = x0[[HIP_L, KNEE_L, HIP_R, KNEE_R][i]]
+            qi = x0[JOINT_Q[name]]
             lo, hi = par(b, f"{name}_lower"), par(b, f"{name}_upper")
             c.geq("(7.19) initial passive forces below eps_pass", qi - (lo - eps / par(b, f"{name}_c_lower")))
             c.geq("(7.19) initial passive forces below eps_pass", (hi + eps / par(b, f"{name}_c_upper")) - qi)
@@ -116,10 +119,9 @@ def add_gait_constraints(
     c.eq("(7.25a) right foot lands at T2", f2[FYR])
     c.add("(7.25b) right foot moves down at T2", f2[FVYR], -np.inf, 0.0)
     xend = dyn.phases[0].impact(x2m, b)
-    c.geq("(7.26) walk forward", x2m[XP] - par(b, "x_end"))
-    c.eq("(7.27) cyclic posture", x0[[YP, PHI_P, HIP_L, HIP_R]] - x2m[[YP, PHI_P, HIP_L, HIP_R]])
-    pos = [NQ + i for i in (XP, YP, PHI_P, HIP_L, KNEE_L)]
-    c.eq("(7.28) cyclic velocities", x0[pos] - xend[pos])
+    c.geq("(7.26) walk forward", x2m[Q.XP] - par(b, "x_end"))
+    c.eq("(7.27) cyclic posture", x0[CYCLIC_POSTURE] - x2m[CYCLIC_POSTURE])
+    c.eq("(7.28) cyclic velocities", x0[CYCLIC_VELOCITIES] - xend[CYCLIC_VELOCITIES])
 
     # (7.31) objective: duration weight · T2 + ∫ Σ u² dt.
     T2 = H[0] + H[1]
@@ -129,5 +131,5 @@ def add_gait_constraints(
 
 def state_bounds(model: PatientModel) -> tuple[np.ndarray, np.ndarray]:
     """(7.29) angles and (7.30) velocities within their bounds; the position is free."""
-    lb = np.array([-np.inf, -np.inf] + [-model.gait.angle_bound] * 5 + [-model.gait.velocity_bound] * 7)
+    lb = np.array([-np.inf] * Q.PHI_P + [-model.gait.angle_bound] * (NQ - Q.PHI_P) + [-model.gait.velocity_bound] * NQ)
     return lb, -lb

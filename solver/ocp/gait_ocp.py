@@ -20,10 +20,11 @@ import numpy as np
 from ..dynamics.multibody import NTHETA, NX, STANCE, Topology, WalkerDynamics, biorbd_dynamics, build_dynamics
 from ..model.parameters import BOUND_NAMES, BY_NAME, SEGMENT_NAMES, THETA, THETA_INDEX
 from ..model.patient import PatientModel, check_p
+from ..model.state import Q
 from ..transcription.multiple_shooting import JIT_FLAGS, Options, compiled, rk4_interval
 from .block_derivatives import BlockDerivatives
 from .compiled_cache import jit_scratch, load_or_build, structure_key
-from .gait_constraints import SWING_Y, XP, Constraints, add_gait_constraints, state_bounds, worst_violation
+from .gait_constraints import SWING_Y, Constraints, add_gait_constraints, state_bounds, worst_violation
 from .initial_guess import VARIANTS, kinematic_guess
 from .layout import Layout
 from .physics_checks import CheckTolerances, check_solution, dense_integrators
@@ -208,7 +209,7 @@ class GaitOCP:
             ubw[L.x[j]] = np.tile(xub, N + 1)
             lbw[L.u[j]] = -1.0
             ubw[L.u[j]] = 1.0
-        lbw[L.x[0].start + XP] = ubw[L.x[0].start + XP] = 0.0
+        lbw[L.x[0].start + Q.XP] = ubw[L.x[0].start + Q.XP] = 0.0
         lbw[L.h] = o.min_phase_duration
         ubw[L.h] = o.max_phase_duration
         self.lbw, self.ubw = lbw, ubw

@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from ..model.patient import PatientModel
+from ..model.state import NQ, SIDE_Q, Q
 from .layout import Layout
 
 LIFT_FRACTION = 0.06
@@ -77,12 +78,11 @@ class KinematicGait:
         x_swing = L * (phase - 0.5) + 2 * L * 0.5 * (1 - math.cos(math.pi * s))
         y_swing = self.lift * math.sin(math.pi * s) ** 2
         yp = math.sqrt(max(self.reach[stance] ** 2 - (xp - x_stance) ** 2, self.height0**2))
-        q = np.zeros(7)
-        q[0], q[1] = xp, yp
-        idx = {"left": (3, 4), "right": (5, 6)}
+        q = np.zeros(NQ)
+        q[Q.XP], q[Q.YP] = xp, yp
         for side, (fx, fy) in ((stance, (x_stance, 0.0)), (swing, (x_swing, y_swing))):
             hip, knee = leg_ik(fx - xp, fy - yp, *self.legs[side], self.flex[side])
-            q[idx[side][0]], q[idx[side][1]] = hip, knee
+            q[SIDE_Q[side][0]], q[SIDE_Q[side][1]] = hip, knee
         return q
 
     def qdd(self, phase: int, s: float) -> np.ndarray:
@@ -103,8 +103,8 @@ class KinematicGait:
 
 def fitted_controls(ode: ca.Function, x: np.ndarray, qdd: np.ndarray, b: np.ndarray) -> np.ndarray:
     """u ∈ [−1, 1]⁴ whose accelerations ode(x, u, θ = b) come closest to ``qdd`` (least squares)."""
-    a = np.asarray(ode(x, np.zeros(4), b)).ravel()[7:]
-    B = np.column_stack([np.asarray(ode(x, e, b)).ravel()[7:] - a for e in np.eye(4)])
+    a = np.asarray(ode(x, np.zeros(4), b)).ravel()[NQ:]
+    B = np.column_stack([np.asarray(ode(x, e, b)).ravel()[NQ:] - a for e in np.eye(4)])
     u, *_ = np.linalg.lstsq(B, qdd - a, rcond=None)
     return np.clip(u, -1.0, 1.0)
 

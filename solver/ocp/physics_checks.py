@@ -12,10 +12,12 @@ import casadi as ca
 import numpy as np
 
 from ..dynamics.multibody import NQ, NX, WalkerDynamics
+from ..model.state import Q
 from ..transcription.multiple_shooting import rk4_interval
+from .gait_constraints import CYCLIC_POSTURE, CYCLIC_VELOCITIES, FVXL, FVXR, FVYL, FVYR, FYL, FYR
 from .solution import GaitSolution
 
-FEET_Y = (1, 3)
+FEET_Y = (FYL, FYR)
 
 
 @dataclass(frozen=True)
@@ -74,17 +76,16 @@ def check_solution(
     x0 = np.asarray(sol.phases[0].x[0])
     xT_minus = np.asarray(sol.phases[1].x[-1])
     xT_plus = np.asarray(sol.x_end_plus)
-    pos = [1, 2, 3, 5]
-    vel = [NQ + i for i in (0, 1, 2, 3, 4)]
+    pos, vel = CYCLIC_POSTURE, CYCLIC_VELOCITIES
     cyc = float(max(np.max(np.abs(x0[pos] - xT_minus[pos])), np.max(np.abs(x0[vel] - xT_plus[vel]))))
     # Full-state cyclicity, which (7.27)–(7.28) are meant to imply (Section 7.2.2).
     full = x0.copy()
     full_end = np.concatenate([xT_minus[:NQ], xT_plus[NQ:]])
-    full_end[0] -= xT_minus[0] - x0[0]
+    full_end[Q.XP] -= xT_minus[Q.XP] - x0[Q.XP]
     cyc_full = float(np.max(np.abs(full - full_end)))
     after1 = np.asarray(feet_map(np.asarray(sol.phases[1].x[0]), theta)).ravel()
     after2 = np.asarray(feet_map(xT_plus, theta)).ravel()
-    rest = float(max(np.max(np.abs(after1[[4, 5]])), np.max(np.abs(after2[[6, 7]]))))
+    rest = float(max(np.max(np.abs(after1[[FVXL, FVYL]])), np.max(np.abs(after2[[FVXR, FVYR]]))))
     checks: dict[str, object] = {
         "min_foot_height_m": min_y,
         "no_ground_penetration": min_y >= -tol.penetration_m,
