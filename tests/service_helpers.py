@@ -19,11 +19,28 @@ from sqlalchemy import create_engine, text
 from service.models import Base
 from solver.problems.gait7 import thesis_patient
 
-POSTGRES_URL = os.environ.get("GAITPLAN_TEST_POSTGRES", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
+XDIST_WORKER = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw") or 0)
+"""This test process's index under pytest-xdist (0 without it): each process has its own Postgres
+database and Redis database, so tests in parallel processes never see each other's rows or queues."""
+_POSTGRES_BASE = os.environ.get("GAITPLAN_TEST_POSTGRES", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
+POSTGRES_URL = _POSTGRES_BASE if XDIST_WORKER == 0 else f"{_POSTGRES_BASE}_gw{XDIST_WORKER}"
+REDIS_URL = os.environ.get("GAITPLAN_TEST_REDIS", f"redis://127.0.0.1:6379/{15 - XDIST_WORKER % 16}")
+
+
+def _create_database(url: str) -> None:
+    """``url``'s database, created from the base database if it does not exist yet."""
+    name = url.rsplit("/", 1)[1]
+    eng = create_engine(_POSTGRES_BASE, isolation_level="AUTOCOMMIT")
+    with eng.connect() as c:
+        if c.scalar(text("SELECT 1 FROM pg_database WHERE datname = :n"), {"n": name}) is None:
+            c.execute(text(f'CREATE DATABASE "{name}"'))
+    eng.dispose()
 
 
 def reset_postgres(url: str = POSTGRES_URL) -> None:
     """Drop every table of ours (and Alembic's) so the migrations run on an empty database."""
+    if url != _POSTGRES_BASE:
+        _create_database(url)
     eng = create_engine(url)
     with eng.begin() as c:
         Base.metadata.drop_all(c)

@@ -14,7 +14,7 @@ from service.app import create_app
 from service.settings import Settings
 from service.storage import create_key, migrate
 
-from .service_helpers import POSTGRES_URL, reset_postgres
+from .service_helpers import POSTGRES_URL, REDIS_URL, reset_postgres
 
 pytestmark = pytest.mark.slow  # about half a minute per database: not a solver, but not fast either
 EXAMPLES = 35
@@ -24,7 +24,7 @@ EXAMPLES = 35
 def fuzz(url: str) -> dict[str, int]:
     migrate(url)
     key = create_key(url, "fuzz-clinic")
-    app = create_app(Settings(DATABASE_URL=url, REDIS_URL="redis://127.0.0.1:6379/15"), enqueue=lambda job_id: None)
+    app = create_app(Settings(DATABASE_URL=url, REDIS_URL=REDIS_URL), enqueue=lambda job_id: None)
     schema = schemathesis.openapi.from_asgi("/openapi.json", app)
     schema.config.generation.update(allow_x00=True)
     seen: dict[str, int] = {}

@@ -28,7 +28,7 @@ from solver.model.patient import PatientModel
 from solver.ocp.solution import GaitSolution
 from worker.runner import run_job
 
-from .service_helpers import intervention, served, thesis_model
+from .service_helpers import REDIS_URL, intervention, served, thesis_model
 
 pytestmark = pytest.mark.slow
 # p_nom is the centre of Ω_p here, so the best treatment's search starts from the plan too.
@@ -41,7 +41,7 @@ ROLES = {"preop": {"preop"}, "predict": {"preop", "nominal"}, "worst_case": {"pr
 def finished(tmp_path_factory):
     url = f"sqlite:///{tmp_path_factory.mktemp('reports') / 'gaitplan.db'}"
     migrate(url)
-    settings = Settings(DATABASE_URL=url, REDIS_URL="redis://127.0.0.1:6379/15", report_link_secret="t0p")
+    settings = Settings(DATABASE_URL=url, REDIS_URL=REDIS_URL, report_link_secret="t0p")
     queued: list[str] = []
     app = create_app(settings, enqueue=queued.append)
     keys = {t: create_key(url, t) for t in ("clinic-a", "clinic-b")}
@@ -333,7 +333,7 @@ def test_the_report_of_a_switched_gait_job(tmp_path):
     the impact jumps, the torques and the deviation from binary per iteration — each with data."""
     url = f"sqlite:///{tmp_path / 'gaitplan.db'}"
     migrate(url)
-    settings = Settings(DATABASE_URL=url, REDIS_URL="redis://127.0.0.1:6379/15")
+    settings = Settings(DATABASE_URL=url, REDIS_URL=REDIS_URL)
     queued: list[str] = []
     client = TestClient(create_app(settings, enqueue=queued.append))
     client.headers["Authorization"] = f"Bearer {create_key(url, 'clinic-a')}"

@@ -25,10 +25,9 @@ from service.reaper import Reaper
 from service.settings import Settings
 from service.storage import create_key, migrate, session_scope
 
-from .service_helpers import intervention, start_worker, stop_worker, thesis_model, wait
+from .service_helpers import REDIS_URL, intervention, start_worker, stop_worker, thesis_model, wait
 
 pytestmark = [pytest.mark.slow, pytest.mark.redis, pytest.mark.processes]
-REDIS_URL = os.environ.get("GAITPLAN_TEST_REDIS", "redis://127.0.0.1:6379/15")
 LEASE_S = 4.0
 """Short leases, so that a lost worker's job is requeued within seconds (the default is a minute)."""
 

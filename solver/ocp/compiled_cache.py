@@ -8,6 +8,7 @@ Writes are atomic, so concurrent workers never read half a file.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import functools
 import hashlib
 import json
@@ -95,31 +96,55 @@ _LOADED: dict[Path, ca.Function] = {}
 second OCP of one patient) reuses them without reading the file again."""
 
 
+def _load(path: Path) -> ca.Function | None:
+    """The cached Function at ``path``, or None (a file CasADi cannot read is removed)."""
+    if not path.exists():
+        return None
+    try:
+        with jit_scratch():
+            _LOADED[path] = ca.Function.load(str(path))
+            return _LOADED[path]
+    except RuntimeError:
+        path.unlink(missing_ok=True)
+        return None
+
+
+@contextlib.contextmanager
+def _building(path: Path) -> Iterator[None]:
+    """Held while ``path`` is built: processes that miss the cache together (workers on a new
+    machine) compile it once, the others wait and load it. The lock dies with its process."""
+    with open(path.with_suffix(".lock"), "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
 def load_or_build(key: str, name: str, build: Callable[[], ca.Function]) -> tuple[ca.Function, bool]:
     """The cached Function ``name`` under ``key`` for this CPU, or ``build()`` it and store it;
     (f, was_cached)."""
     path = (cache_dir() / f"{key}-{machine_tag()}" / f"{name}.casadi").resolve()
     if path in _LOADED:
         return _LOADED[path], True
-    if path.exists():
-        try:
-            with jit_scratch():
-                _LOADED[path] = ca.Function.load(str(path))
-                return _LOADED[path], True
-        except RuntimeError:
-            path.unlink(missing_ok=True)
-    with jit_scratch():
-        f = build()
+    if (f := _load(path)) is not None:
+        return f, True
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    os.close(fd)
-    try:
-        f.save(tmp)
-        os.replace(tmp, path)
-    except (OSError, RuntimeError) as e:  # not cached this time; the solver itself is fine
-        warnings.warn(f"compiled solver {name} not cached: {e}", RuntimeWarning, stacklevel=2)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with _building(path):
+        # Another process may have built it while this one waited for the lock.
+        if (f := _load(path)) is not None:
+            return f, True
+        with jit_scratch():
+            f = build()
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        os.close(fd)
+        try:
+            f.save(tmp)
+            os.replace(tmp, path)
+        except (OSError, RuntimeError) as e:  # not cached this time; the solver itself is fine
+            warnings.warn(f"compiled solver {name} not cached: {e}", RuntimeWarning, stacklevel=2)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
     _LOADED[path] = f
     return f, False

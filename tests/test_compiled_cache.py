@@ -1,0 +1,52 @@
+"""The compiled-solver cache: processes that miss it together build once; a damaged file is rebuilt."""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from pathlib import Path
+
+import casadi as ca
+
+from solver.ocp import compiled_cache
+
+
+def _square() -> ca.Function:
+    x = ca.SX.sym("x")
+    return ca.Function("square", [x], [x * x])
+
+
+def _build_in(cache: str, log: str) -> float:
+    import os
+
+    os.environ["GAITPLAN_CACHE_DIR"] = cache
+
+    def build() -> ca.Function:
+        with open(log, "a") as f:
+            f.write("built\n")
+        time.sleep(3.0)
+        return _square()
+
+    f, _ = compiled_cache.load_or_build("k", "square", build)
+    return float(f(3.0))
+
+
+def test_processes_that_miss_together_build_once(tmp_path):
+    log = tmp_path / "builds.log"
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(3) as pool:
+        values = pool.starmap(_build_in, [(str(tmp_path / "cache"), str(log))] * 3)
+    assert values == [9.0, 9.0, 9.0]
+    assert log.read_text().splitlines() == ["built"]
+
+
+def test_a_damaged_file_is_rebuilt(tmp_path, monkeypatch):
+    monkeypatch.setenv("GAITPLAN_CACHE_DIR", str(tmp_path))
+    compiled_cache._LOADED.clear()
+    f, cached = compiled_cache.load_or_build("k2", "square", _square)
+    assert not cached and float(f(2.0)) == 4.0
+    [path] = Path(tmp_path).glob("solvers/k2-*/square.casadi")
+    path.write_bytes(b"not a casadi file")
+    compiled_cache._LOADED.clear()
+    f, cached = compiled_cache.load_or_build("k2", "square", _square)
+    assert not cached and float(f(5.0)) == 25.0
