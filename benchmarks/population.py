@@ -5,10 +5,11 @@ Patients of 15–60 kg and 1.0–1.8 m (segments from body mass and height, Wint
 0–30° each side. For each: g(p_pre) from the kinematic guess, and again by homotopy in θ from
 the nearest patient solved before it (iterations and φ of both); a plan correcting the worse
 knee alone to 5°, a plan correcting both to 5°, and the worst case of the second over
-Ω_p = [0°, 10°]² (Training Approach). A case succeeds when IPOPT converged and every physical
-check passed; ``success_rate`` counts the clinical cases (g(p_pre), the two plans, the worst
-case), and the homotopy from another patient, which the service falls back from to the
-kinematic guess, is counted apart. ``--seed`` draws other patients (held-out runs),
+Ω_p = [0°, 10°]² (Training Approach), by the default upper level and again by BOBYQA, with
+whether the two agree (p* within 0.5°, φ within 0.1 %: issue 21). A case succeeds when IPOPT
+converged and every physical check passed; ``success_rate`` counts the clinical cases (g(p_pre),
+the two plans, the worst case), and the homotopy from another patient, which the service falls
+back from to the kinematic guess, is counted apart. ``--seed`` draws other patients (held-out runs),
 ``--patients`` how many.
 One topology: nothing is compiled after the first patient (``compiled_s``).
 """
@@ -98,12 +99,25 @@ def run_patient(exam: Exam, solved: list[GaitSolution]) -> tuple[list[dict[str, 
         folds = pred.homotopy.folds if pred.homotopy else 0
         rows.append(case(exam.name, label, pred.nominal, {"homotopy_folds": folds, "reason": pred.reason[:200]}))
     both = (math.radians(5.0), math.radians(5.0))
-    res = analyse(ocp, Box((0.0, 0.0), (math.radians(10.0),) * 2), "worst_case", both, preop=pre)
+    box = Box((0.0, 0.0), (math.radians(10.0),) * 2)
+    res = analyse(ocp, box, "worst_case", both, preop=pre)
+    ref = analyse(ocp, box, "worst_case", both, preop=pre, method="bobyqa")
     rows.append(case(exam.name, "worst case of both knees to 5° on [0°, 10°]²", res.result,
                      {"p_worst_deg": res.p_result_deg, "verdict": res.verdict,
+                      "method": res.search.method if res.search else None,
                       "lower_level_solves": res.search.lower_level_solves if res.search else None,
-                      "analysis_wall_s": round(res.wall_s, 1)}))
+                      "analysis_wall_s": round(res.wall_s, 1),
+                      "bobyqa": {"p_worst_deg": ref.p_result_deg, "phi_worst": ref.phi_result,
+                                 "lower_level_solves": ref.search.lower_level_solves if ref.search else None,
+                                 "analysis_wall_s": round(ref.wall_s, 1)},
+                      "methods_agree": agree(res.p_result_deg, res.phi_result, ref.p_result_deg, ref.phi_result)}))
     return rows, pre
+
+
+def agree(p: list[float] | None, phi: float, p_ref: list[float] | None, phi_ref: float) -> bool:
+    """Issue 21's agreement: the same p* within 0.5° and φ within 0.1 %."""
+    return bool(p is not None and p_ref is not None and max(abs(a - b) for a, b in zip(p, p_ref, strict=True)) <= 0.5
+                and abs(phi - phi_ref) <= 1e-3 * abs(phi_ref))
 
 
 def main() -> None:
@@ -123,12 +137,19 @@ def main() -> None:
     clinical = [r for r in rows if "nearest" not in r["case"]]
     ok = sum(r["success"] for r in clinical)
     cold = {r["patient"]: r for r in rows if "kinematic" in r["case"]}
+    worst = [r for r in rows if "bobyqa" in r]
     print(json.dumps({
         "seed": args.seed, "patients": args.patients, "cases": rows, "succeeded": ok, "total": len(clinical),
         "success_rate": round(ok / len(clinical), 3),
         "patient_homotopy_succeeded": sum(r["success"] for r in homotopy), "patient_homotopy_tried": len(homotopy),
         "iterations_kinematic_guess": sum(cold[r["patient"]].get("iterations", 0) for r in homotopy),
         "iterations_patient_homotopy": sum(r.get("iterations", 0) for r in homotopy),
+        "worst_case_methods_agree": sum(bool(r.get("methods_agree")) for r in worst),
+        "worst_cases_compared": len(worst),
+        "lower_level_solves_default": sum(r.get("lower_level_solves") or 0 for r in worst),
+        "lower_level_solves_bobyqa": sum(r["bobyqa"]["lower_level_solves"] or 0 for r in worst),
+        "worst_case_s_default": round(sum(r.get("analysis_wall_s") or 0 for r in worst), 1),
+        "worst_case_s_bobyqa": round(sum(r["bobyqa"]["analysis_wall_s"] or 0 for r in worst), 1),
         "wall_s": round(time.perf_counter() - t0, 1),
     }))
 

@@ -169,7 +169,7 @@ else:
 assert len(JOB_REQUESTS) == 8, "JobCreate names every job type"
 
 
-def options_of(job_type: str, stored: dict[str, Any] | None) -> Any:
+def options_of(job_type: str, stored: dict[str, Any] | None) -> Options:
     """A stored job's options as its type's model (keys of older rows that no longer apply are
     dropped; the defaults are the API's)."""
     model = JOB_TYPES[JobType(job_type)].options

@@ -9,10 +9,10 @@ from collections.abc import Callable
 from typing import Any
 
 from service import lifecycle
+from service.job_request import FrozenRequest
 from service.models import Job
 from service.settings import Settings
 from service.storage import link, session_scope, store_solution
-from solver.model.intervention import Intervention
 from solver.model.patient import PatientModel
 from solver.ocp.gait_ocp import GaitOCP, OCPOptions
 from solver.ocp.solution import GaitSolution
@@ -48,7 +48,7 @@ class JobContext:
     def __init__(self, settings: Settings, job: Job, enqueue_part: EnqueuePart | None = None) -> None:
         self.settings, self.url = settings, settings.db_url()
         self.job_id, self.tenant, self.patient_id = job.id, job.tenant_id, job.patient_id
-        self.request: dict[str, Any] = job.request
+        self.request = FrozenRequest.of(job)
         self.last_write = 0.0
         self.t0 = time.perf_counter()
         self.enqueue_part = enqueue_part
@@ -86,9 +86,7 @@ class JobContext:
             link(s, self.job_id, store_solution(s, self.tenant, self.patient_id, sol), role)
 
 
-def focus(req: dict[str, Any], model: PatientModel) -> list[float]:
+def focus(req: FrozenRequest, model: PatientModel) -> list[float]:
     """Where a job works: p_nom if it has an intervention, else p_pre (the cache's nearest first)."""
-    spec = req.get("intervention")
-    if spec:
-        return list(Intervention.from_spec(spec).nominal_internal())
-    return list(model.p())
+    plan = req.plan()
+    return list(plan.nominal_internal()) if plan is not None else list(model.p())

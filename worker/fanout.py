@@ -21,7 +21,7 @@ from celery.exceptions import SoftTimeLimitExceeded
 from sqlalchemy import select, update
 
 from service import lifecycle
-from service.job_types import JOB_TYPES, JobType, options_of
+from service.job_types import JOB_TYPES, AnalysisOptions, JobType, SweepOptions
 from service.lifecycle import JobState, Lease, Unit
 from service.models import GridPoint, Job, JobPart
 from service.settings import Settings, get_settings
@@ -33,6 +33,7 @@ from solver.bilevel.worst_case import analyse, analysis_sensitivity, usable
 from solver.model.intervention import Intervention
 from solver.model.parameters import to_units
 from solver.model.patient import PatientModel
+from solver.ocp.gait_ocp import GaitOCP
 from solver.ocp.solution import json_safe
 
 from .context import EnqueuePart, JobCancelled, JobContext, OverTimeLimit, focus, ocp_for
@@ -82,21 +83,25 @@ def _part(got: lifecycle.Started, k: int, settings: Settings,
     job, parts, url = got.job, got.parts, settings.db_url()
     ctx = JobContext(settings, job)
     ctx.lease = lease
-    spec, opts = job.request["intervention"], options_of(job.type, job.request.get("options"))
-    model = PatientModel.from_dict(job.request["model"])
+    plan, model = ctx.request.plan(), ctx.request.patient()
+    assert plan is not None, "a fanned-out job has an intervention"
     try:
         ocp = ocp_for(model, settings.solver_threads)
         if JOB_TYPES[JobType(job.type)].fans_out == "starts":
-            return _start_part(job, ctx, ocp, model, spec, got.given or {}, k, parts)
+            opts = ctx.request.options_for(job.type)
+            assert isinstance(opts, AnalysisOptions)
+            return _start_part(job, ctx, ocp, model, plan, opts, got.given or {}, k, parts)
+        sweep_opts = ctx.request.options_for(job.type)
+        assert isinstance(sweep_opts, SweepOptions)
         with session_scope(url) as s:
             known = usable(ocp, cached_solutions(s, ctx.tenant, ocp.solution_family,
-                                                    near=focus(job.request, model)))
-        box = Intervention.from_spec(spec).box_internal()
+                                                    near=focus(ctx.request, model)))
+        box = plan.box_internal()
         points = SolvedPoints(ocp, known, 1.0)
         ocp.on_solution = ctx.keep
         try:
-            res = sweep(points, assessment_for(model, spec.get("assessment", "objective")), box,
-                        opts.points_per_axis, cancelled=ctx.is_cancelled, part=(k, parts),
+            res = sweep(points, assessment_for(model, plan.assessment), box,
+                        sweep_opts.points_per_axis, cancelled=ctx.is_cancelled, part=(k, parts),
                         claim=lambda i: claim(url, job.id, i, k),
                         on_point=lambda q: answer(url, job.id, q, model.parameters),
                         progress=lambda e: ctx.progress({**e, "message": f"part {k + 1}/{parts}: {e['message']}"}))
@@ -143,23 +148,22 @@ def answer(url: str, job_id: str, q: SweepPoint, names: tuple[str, ...]) -> None
             state="done", result=json_safe(q.summary(_units(names)))))
 
 
-def _start_part(job: Job, ctx: JobContext, ocp: Any, model: PatientModel, spec: dict[str, Any],
-                given: dict[str, Any], k: int, parts: int) -> tuple[JobState, dict[str, Any]]:
+def _start_part(job: Job, ctx: JobContext, ocp: GaitOCP, model: PatientModel, plan: Intervention,
+                opts: AnalysisOptions, given: dict[str, Any], k: int, parts: int) -> tuple[JobState, dict[str, Any]]:
     """BOBYQA from this part's start, everything else from the cache (no solve is repeated)."""
     with session_scope(ctx.url) as s:
         known = usable(ocp, cached_solutions(s, ctx.tenant, ocp.solution_family,
-                                                    near=focus(job.request, model)))
+                                                    near=focus(ctx.request, model)))
         pre = solution_at(s, ctx.tenant, ocp.solution_family, list(model.p()))
     known += usable(ocp, [pre] if pre is not None else [])
-    iv = Intervention.from_spec(spec)
-    box = iv.box_internal()
-    nominal = None if job.type == "best_treatment" else iv.nominal_internal()
+    box = plan.box_internal()
+    nominal = None if job.type == "best_treatment" else plan.nominal_internal()
     ocp.on_solution = ctx.keep
     try:
-        res = analyse(ocp, box, job.type, nominal, spec.get("assessment", "objective"), [tuple(given["start"])],
+        res = analyse(ocp, box, job.type, nominal, plan.assessment, [tuple(given["start"])],
                       progress=lambda e: ctx.progress({**e, "message": f"start {k + 1}/{parts}: {e['message']}"}),
                       cancelled=ctx.is_cancelled, known=known,
-                      method=(job.request.get("options") or {}).get("method", "auto"))
+                      method=opts.method)
     finally:
         ocp.on_solution = None
     if res.search and res.search.starts and res.search.starts[-1].reason == "cancelled":

@@ -13,27 +13,35 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from celery.exceptions import SoftTimeLimitExceeded
 
 from service import lifecycle
-from service.job_types import JOB_TYPES, JobType, options_of
+from service.job_types import (
+    JOB_TYPES,
+    AnalysisOptions,
+    CalibrateOptions,
+    ClassicalOptions,
+    JobType,
+    Options,
+    SweepOptions,
+    SwitchedOptions,
+)
 from service.lifecycle import JobState, Lease, Unit
 from service.models import Job
 from service.settings import Settings, get_settings
 from service.storage import cached_solutions, other_patients_solutions, session_scope, solution_at
 from solver.bilevel.box import Box
 from solver.bilevel.classical import classical
-from solver.bilevel.training import start_points
-from solver.bilevel.worst_case import analyse, analysis_sensitivity, at, gait_sweep, reach_nominal, usable
+from solver.bilevel.gradient import Method
+from solver.bilevel.training import Starts, start_points
+from solver.bilevel.worst_case import GaitAnalysis, analyse, analysis_sensitivity, at, gait_sweep, reach_nominal, usable
 from solver.calibration.fit import calibrate
 from solver.homotopy.between_patients import nearest_patient
 from solver.homotopy.patient_gait import solve_preop
-from solver.measured.gait import MeasuredGait
 from solver.model.intervention import Intervention
 from solver.model.parameters import to_units
-from solver.model.patient import PatientModel
 from solver.ocp.gait_ocp import GaitOCP
 from solver.ocp.solution import GaitSolution
 
@@ -91,6 +99,9 @@ def time_limit(settings: Settings) -> str:
     return f"time limit: the job ran longer than {settings.max_job_s} s (GAITPLAN_MAX_JOB_S)"
 
 
+OptionsT = TypeVar("OptionsT", bound=Options)
+
+
 @dataclass(frozen=True)
 class Work:
     """What a gait job's runner is handed: the job's OCP, the pre-operative solution, the stored
@@ -99,33 +110,45 @@ class Work:
     ocp: GaitOCP
     preop: GaitSolution
     stored: list[GaitSolution]
-    options: Any
-    spec: dict[str, Any]
+    options: Options
     ctx: JobContext
     hits: dict[str, int]
 
     @property
+    def plan(self) -> Intervention:
+        plan = self.ctx.request.plan()
+        if plan is None:
+            raise ValueError("intervention: this job type needs one")
+        return plan
+
+    @property
     def p_nom(self) -> tuple[float, ...]:
-        return Intervention.from_spec(self.spec).nominal_internal()
+        return self.plan.nominal_internal()
 
     @property
     def box(self) -> Box:
-        return Intervention.from_spec(self.spec).box_internal()
+        return self.plan.box_internal()
 
     @property
     def assessment(self) -> str:
-        return str(self.spec.get("assessment", "objective"))
+        return self.plan.assessment
+
+    def options_as(self, kind: type[OptionsT]) -> OptionsT:
+        """The job's options as its type's model (``kind``)."""
+        assert isinstance(self.options, kind), (type(self.options), kind)
+        return self.options
 
     def fan_out(self) -> bool:
         return self.ctx.enqueue_part is not None
 
 
 def _run(job: Job, ctx: JobContext) -> dict[str, Any]:
-    req = job.request
-    options = options_of(job.type, req.get("options"))
+    req = ctx.request
+    options = req.options_for(job.type)
     if job.type == JobType.switched_gait:
+        assert isinstance(options, SwitchedOptions)
         return run_switched(options, ctx.progress)
-    model = PatientModel.from_dict(req["model"])
+    model = req.patient()
     ctx.progress({"stage": "build", "message": "loading the compiled gait OCP"})
     ocp = ocp_for(model, ctx.settings.solver_threads)
     with session_scope(ctx.url) as s:
@@ -148,7 +171,7 @@ def _run(job: Job, ctx: JobContext) -> dict[str, Any]:
             preop = solve_preop(ocp, progress=ctx.progress, neighbour=nearest_patient(ocp, others))
             start = preop.start
         ctx.keep(preop, "preop")
-        out = RUNNERS[JobType(job.type)](Work(ocp, preop, stored, options, req.get("intervention") or {}, ctx, hits))
+        out = RUNNERS[JobType(job.type)](Work(ocp, preop, stored, options, ctx, hits))
         out["preop_start"] = start
     finally:
         ocp.on_solution = None
@@ -170,11 +193,11 @@ def run_predict(w: Work) -> dict[str, Any]:
     return pred.summary()
 
 
-def _bilevel(w: Work, kind: JobType) -> Any:
+def _bilevel(w: Work, kind: JobType, starts: Starts, method: Method = Method.auto) -> GaitAnalysis:
     res = analyse(w.ocp, w.box, "best_treatment" if kind == JobType.best_treatment else "worst_case",
-                  None if kind == JobType.best_treatment else w.p_nom, w.assessment, w.options.starts,
+                  None if kind == JobType.best_treatment else w.p_nom, w.assessment, starts,
                   preop=w.preop, progress=w.ctx.progress, cancelled=w.ctx.is_cancelled, known=w.stored,
-                  method=getattr(w.options, "method", "auto"))
+                  method=method)
     if res.search and res.search.starts and res.search.starts[-1].reason == "cancelled":
         raise JobCancelled
     for role, sol in (("nominal", res.nominal), ("best" if kind == JobType.best_treatment else "worst", res.result)):
@@ -185,11 +208,12 @@ def _bilevel(w: Work, kind: JobType) -> Any:
 
 def _analysis(kind: JobType) -> Runner:
     def run(w: Work) -> dict[str, Any]:
-        """One BOBYQA start per part when there are several (worker/fanout.py), else here."""
-        if w.fan_out() and w.options.parallel:
+        """One upper-level start per part when there are several (worker/fanout.py), else here."""
+        opts = w.options_as(AnalysisOptions)
+        if w.fan_out() and opts.parallel:
             box = w.box
             start = box.centre() if kind == JobType.best_treatment else w.p_nom
-            pts = start_points(box, start, w.options.starts)
+            pts = start_points(box, start, opts.starts)
             if len(pts) > 1:
                 pred = reach_nominal(w.ocp, start, w.preop, w.stored, w.ctx.progress)
                 if pred.status != "success":
@@ -198,7 +222,7 @@ def _analysis(kind: JobType) -> Runner:
                 assert w.ctx.enqueue_part is not None
                 return start_parts(w.ctx.job_id, len(pts), w.ctx.url, w.ctx.enqueue_part,
                                    [{"start": list(p)} for p in pts])
-        res = _bilevel(w, kind)
+        res = _bilevel(w, kind, opts.starts, opts.method)
         out = res.summary()
         out["cache_hits"] = sum(1 for e in out["evaluations"] if e["route"] == "memory")
         w.ctx.progress({"stage": "sensitivity", "message": "sensitivities at the plan and at the answer"})
@@ -208,21 +232,23 @@ def _analysis(kind: JobType) -> Runner:
 
 
 def run_classical(w: Work) -> dict[str, Any]:
-    res = _bilevel(w, JobType.worst_case)
-    return classical(w.ocp, w.box, w.p_nom, w.options.samples, preop=w.preop, training=res, progress=w.ctx.progress)
+    opts = w.options_as(ClassicalOptions)
+    res = _bilevel(w, JobType.worst_case, opts.starts)
+    return classical(w.ocp, w.box, w.p_nom, opts.samples, preop=w.preop, training=res, progress=w.ctx.progress)
 
 
 def run_sweep(w: Work) -> dict[str, Any]:
     """In ``options.parts`` parts that share the grid (worker/fanout.py), or here in one."""
-    if w.options.parts > 1 and w.fan_out():
+    opts = w.options_as(SweepOptions)
+    if opts.parts > 1 and w.fan_out():
         pred = reach_nominal(w.ocp, w.p_nom, w.preop, w.stored, w.ctx.progress)
         if pred.status != "success":
             return {"status": "failed", "reason": f"homotopy to p_nom failed: {pred.reason}"}
         w.ctx.keep(pred.nominal, "nominal")
         assert w.ctx.enqueue_part is not None
-        grid = w.options.points_per_axis ** len(w.spec["parameters"])
-        return start_parts(w.ctx.job_id, w.options.parts, w.ctx.url, w.ctx.enqueue_part, grid_points=grid)
-    sw = gait_sweep(w.ocp, w.box, w.options.points_per_axis, w.p_nom, w.assessment, preop=w.preop,
+        grid = opts.points_per_axis ** len(w.plan.parameters)
+        return start_parts(w.ctx.job_id, opts.parts, w.ctx.url, w.ctx.enqueue_part, grid_points=grid)
+    sw = gait_sweep(w.ocp, w.box, opts.points_per_axis, w.p_nom, w.assessment, preop=w.preop,
                     progress=w.ctx.progress, cancelled=w.ctx.is_cancelled, known=w.stored)
     if sw.status == "cancelled":
         raise JobCancelled
@@ -235,10 +261,13 @@ def run_sweep(w: Work) -> dict[str, Any]:
 
 def run_calibrate(w: Work) -> dict[str, Any]:
     """The fit of ``options.fit`` (the OCP's p) to the job's measured gait, from the patient's values."""
-    req = w.ctx.request
-    res = calibrate(w.ocp, MeasuredGait.from_dict(req["gait"]),
-                    patient=w.ocp.model.with_parameters(req.get("patient_parameters") or w.ocp.model.parameters),
-                    preop=w.preop, known=w.stored, max_evals=w.options.max_evaluations, progress=w.ctx.progress,
+    req, opts = w.ctx.request, w.options_as(CalibrateOptions)
+    measured = req.measured()
+    if measured is None:
+        raise ValueError("gait: a calibration needs a measured gait")
+    res = calibrate(w.ocp, measured,
+                    patient=w.ocp.model.with_parameters(req.patient_parameters or w.ocp.model.parameters),
+                    preop=w.preop, known=w.stored, max_evals=opts.max_evaluations, progress=w.ctx.progress,
                     cancelled=w.ctx.is_cancelled)
     if res.reason == "cancelled":
         raise JobCancelled

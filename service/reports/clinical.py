@@ -15,7 +15,6 @@ from solver.clinical.cycle import PERCENT, SideCycle
 from solver.clinical.measures import MEASURES, Change, knee_peak_swing
 from solver.clinical.normative import Normal, SpeedGroup, schwartz2008
 from solver.clinical.spatiotemporal import G, Spatiotemporal
-from solver.measured.gait import MeasuredGait
 from solver.model.parameters import SIDES
 from solver.model.patient import PatientModel
 
@@ -57,7 +56,7 @@ def clinical(r: ReportInput) -> Clinical:
     group = speed_group(today, model)
     pics = {k: of_solution(s, model, group) for k, s in r.outcomes.items()}
     if r.measured is not None:
-        pics["measured"] = of_measured(MeasuredGait.from_dict(r.measured), group)
+        pics["measured"] = of_measured(r.measured, group)
     return Clinical(pics, group)
 
 

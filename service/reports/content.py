@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from solver.bilevel.assessment import ASSESSMENT_NAMES, assessment_for, knee_constants
+from solver.measured.gait import MeasuredGait
 from solver.model.intervention import Intervention
 from solver.model.kinematics import joint_points, positions_at, resample_cycle
 from solver.model.parameters import BY_NAME, REGISTRY, to_units
@@ -20,6 +21,7 @@ from solver.model.patient import PatientModel
 from solver.model.state import Q, qdot
 from solver.ocp.solution import GaitSolution
 
+from ..job_request import CalibratedTo
 from .svg import STYLES, Marker, Series, Snapshot, Walker, line_chart, phi_map, stick_animation, stick_snapshots
 
 OUTCOME_LABELS = {"preop": "today (model of the pre-operative gait)", "nominal": "as planned",
@@ -57,10 +59,10 @@ class ReportInput:
     solutions: list[dict[str, Any]] = field(default_factory=list)
     exam: dict[str, Any] | None = None
     """The physical exam the patient's model was built from (frozen with the job)."""
-    measured: dict[str, Any] | None = None
-    """A calibration's measured gait, or the one today's model was calibrated to (MeasuredGait.to_dict())."""
-    calibrated_to: dict[str, Any] | None = None
-    """When today's model came from a calibration: its job_id, gait and rms_deg (routes/patients.py)."""
+    measured: MeasuredGait | None = None
+    """A calibration's measured gait, or the one today's model was calibrated to."""
+    calibrated_to: CalibratedTo | None = None
+    """When today's model came from a calibration: its job, gait and RMS (routes/patients.py)."""
 
 
 EXAM_WORDS = {"age_years": ("age", "years"), "sex": ("sex", ""), "body_mass_kg": ("body mass", "kg"),
@@ -91,11 +93,9 @@ def exam_rows(r: ReportInput) -> list[dict[str, str]]:
 
 def measured_words(r: ReportInput) -> str:
     """Where the measured gait came from and how many cycles of each side it holds."""
-    from solver.measured.gait import MeasuredGait
-
     if r.measured is None:
         return ""
-    g = MeasuredGait.from_dict(r.measured)
+    g = r.measured
     c = g.cycles()
     return (f"{g.source}; {c.cycles['left']} left and {c.cycles['right']} right cycles averaged"
             + (f" ({c.skipped} with gaps left out)" if c.skipped else ""))

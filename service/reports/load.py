@@ -5,10 +5,10 @@ from __future__ import annotations
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from solver.model.intervention import Intervention
 from solver.model.parameters import to_units
 from solver.ocp.solution import GaitSolution
 
+from ..job_request import FrozenRequest
 from ..models import Job, JobSolution, Solution
 from .content import OUTCOME_LABELS, ReportInput
 
@@ -26,13 +26,13 @@ def _near(sol: Solution, names: list[str], p_units: list[float] | None) -> bool:
 
 
 def _nominal(job: Job) -> list[float] | None:
-    spec = job.request.get("intervention")
-    return list(Intervention.from_spec(spec).p_nominal) if spec else None
+    plan = FrozenRequest.of(job).plan()
+    return list(plan.p_nominal) if plan else None
 
 
 def _sweep_outcomes(job: Job, rows: list[tuple[str, Solution]], outcomes: dict[str, GaitSolution]) -> None:
     """A sweep's plan and worst point are grid points: their solutions are among the job's solves."""
-    names = job.request["model"].get("parameters", [])
+    names = FrozenRequest.of(job).parameters
     want = {"worst": ((job.result or {}).get("worst") or {}).get("p"), "nominal": _nominal(job)}
     for role, p in want.items():
         hit = next((sol for _, sol in rows if _near(sol, names, p)), None)
@@ -41,19 +41,17 @@ def _sweep_outcomes(job: Job, rows: list[tuple[str, Solution]], outcomes: dict[s
 
 
 def report_input(s: Session, job: Job) -> ReportInput:
-    rows = job_solution_rows(s, job.id)
-    p_nom, names = _nominal(job), job.request["model"].get("parameters", [])
+    rows, req = job_solution_rows(s, job.id), FrozenRequest.of(job)
+    p_nom, names = _nominal(job), req.parameters
     outcomes = {role: GaitSolution.from_json(sol.data) for role, sol in rows
                 if role in OUTCOME_LABELS and (role != "nominal" or _near(sol, names, p_nom))}
     if job.type == "sweep" and job.state == "succeeded":
         _sweep_outcomes(job, rows, outcomes)
     return ReportInput(
-        job_id=job.id, type=job.type, state=job.state, patient_id=job.patient_id, model=job.request["model"],
-        intervention=job.request.get("intervention"), result=job.result if job.state == "succeeded" else job.progress,
+        job_id=job.id, type=job.type, state=job.state, patient_id=job.patient_id, model=req.model,
+        intervention=req.intervention, result=job.result if job.state == "succeeded" else job.progress,
         error=job.error, finished_at=job.finished_at.strftime("%Y-%m-%d %H:%M UTC") if job.finished_at else None,
         outcomes=outcomes,
         solutions=[{"id": sol.id, "role": role, "p_deg": to_units(names, sol.p)} for role, sol in rows],
-        exam=job.request.get("exam"),
-        measured=job.request.get("gait") or (job.request.get("calibrated_to") or {}).get("gait"),
-        calibrated_to=job.request.get("calibrated_to"),
+        exam=req.exam, measured=req.measured(), calibrated_to=req.calibrated_to,
     )

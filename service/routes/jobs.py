@@ -17,6 +17,7 @@ from solver.model.parameters import to_units
 
 from .. import lifecycle
 from ..auth import DB, Tenant
+from ..job_request import FrozenRequest
 from ..job_types import JOB_TYPES, AnalysisOptions, CalibrateOptions, ClassicalOptions, JobCreate, JobType, SweepOptions
 from ..lifecycle import ACTIVE, FINAL, JobState
 from ..models import Job, JobSolution, Patient, Solution
@@ -117,22 +118,24 @@ def submit(body: JobCreate, request: Request, tenant: Tenant, s: DB,
             unprocessable(("intervention_id",), f"intervention_id: a {body.type} job needs an intervention")
         spec = get_intervention(s, tenant, body.patient_id, body.intervention_id).spec
         model["parameters"] = spec["parameters"]
-    extra: dict[str, Any] = {"exam": p.exam} if p.exam else {}
+    gait, patient_parameters, calibrated = None, None, None
     if kind.needs_gait:
         opts, gait_id = body.options, body.gait_id
         # Only the calibration takes a gait: its model requires gait_id and has CalibrateOptions.
         assert isinstance(opts, CalibrateOptions) and gait_id is not None
-        extra["gait"] = get_gait(s, tenant, body.patient_id, gait_id).data
-        extra["patient_parameters"] = model.get("parameters")
+        gait = get_gait(s, tenant, body.patient_id, gait_id).data
+        patient_parameters = model.get("parameters")
         model["parameters"] = list(check_calibration(model, opts.fit))
-    elif (calibrated := calibration_of(s, tenant, p)) is not None:
-        extra["calibrated_to"] = calibrated
+    else:
+        calibrated = calibration_of(s, tenant, p)
     check_limits(s, tenant, request.app.state.settings, body, spec)
+    frozen = FrozenRequest(model=model, intervention=spec, options=body.options.model_dump(mode="json"),
+                           exam=p.exam or None, gait=gait, patient_parameters=patient_parameters,
+                           calibrated_to=calibrated)
     j = lifecycle.submit(Job(
         id=str(uuid.uuid4()), tenant_id=tenant, type=body.type, patient_id=body.patient_id,
         intervention_id=body.intervention_id, gait_id=getattr(body, "gait_id", None),
-        request={"model": model, "intervention": spec, "options": body.options.model_dump(mode="json"), **extra},
-        idempotency_key=idempotency_key, request_hash=digest))
+        request=frozen.stored(), idempotency_key=idempotency_key, request_hash=digest))
     s.add(j)
     try:
         s.flush()  # holds the write lock (SQLite) or the patient's row lock (Postgres) from here
@@ -191,7 +194,7 @@ def job_result(job_id: Uuid, tenant: Tenant, s: DB) -> dict[str, Any]:
 
 @router.get("/jobs/{job_id}/solutions")
 def job_solutions(job_id: Uuid, tenant: Tenant, s: DB) -> list[dict[str, Any]]:
-    names = (get_job(s, tenant, job_id).request.get("model") or {}).get("parameters", [])
+    names = FrozenRequest.of(get_job(s, tenant, job_id)).parameters
     rows = s.execute(select(JobSolution.role, Solution.id, Solution.p, Solution.objective)
                      .join(Solution, Solution.id == JobSolution.solution_id)
                      .where(JobSolution.job_id == job_id).order_by(Solution.id)).all()

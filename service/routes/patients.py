@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 import uuid
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Response
 from sqlalchemy import func, select
@@ -16,6 +16,7 @@ from solver.model.parameters import to_units
 
 from ..auth import DB, Tenant
 from ..erasure import erase_patient
+from ..job_request import CalibratedTo
 from ..job_types import JobType
 from ..lifecycle import JobState
 from ..models import Intervention, Job, Patient, PatientVersion
@@ -62,7 +63,7 @@ CALIBRATION_SOURCE = "calibration job {job} to gait {gait}"
 _CALIBRATION = re.compile(r"^calibration job (\S+) to gait ")
 
 
-def calibration_of(s: DB, tenant: str, p: Patient) -> dict[str, Any] | None:
+def calibration_of(s: DB, tenant: str, p: Patient) -> CalibratedTo | None:
     """When the patient's current model came from a calibration: that job's measured gait (as it
     froze it) and the fit's RMS, for the reports of later jobs."""
     v = s.get(PatientVersion, (tenant, p.id, p.version))
@@ -70,7 +71,7 @@ def calibration_of(s: DB, tenant: str, p: Patient) -> dict[str, Any] | None:
     j = s.get(Job, m.group(1)) if m else None
     if j is None or j.tenant_id != tenant or not j.request.get("gait"):
         return None
-    return {"job_id": j.id, "gait": j.request["gait"], "rms_deg": (j.result or {}).get("rms_deg", {})}
+    return CalibratedTo(job_id=j.id, gait=j.request["gait"], rms_deg=(j.result or {}).get("rms_deg", {}))
 
 
 def add_version(s: DB, p: Patient, model: dict, source: str) -> None:

@@ -12,6 +12,7 @@ from solver.ocp.solution import GaitSolution
 
 from ..auth import DB, Tenant
 from ..exports import solution_csv
+from ..job_request import FrozenRequest
 from ..models import Job, JobSolution, Solution
 from ..params import Phase, SolutionId
 
@@ -32,7 +33,7 @@ def model_of(s: DB, row: Solution) -> PatientModel:
     if job is None:
         raise HTTPException(404, f"solution {row.id}: no job of this tenant stored it")
     try:
-        return PatientModel.from_dict(job.request["model"]).with_p(row.p)
+        return FrozenRequest.of(job).patient().with_p(row.p)
     except ValueError as e:
         raise HTTPException(409, f"solution {row.id}: its job's patient model is no longer valid: {e}") from None
 

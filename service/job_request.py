@@ -1,0 +1,63 @@
+"""What a job is computed from, frozen when it is submitted (the ``jobs.request`` column), declared
+once: POST /jobs writes it, the worker and the report read it. Later edits of the patient, its
+interventions or its gaits do not change a job that was already submitted."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from solver.measured.gait import MeasuredGait
+from solver.model.intervention import Intervention
+from solver.model.patient import PatientModel
+
+from .job_types import Options, options_of
+from .models import Job
+
+
+class CalibratedTo(BaseModel):
+    """The calibration the patient's current model came from: its measured gait and the fit's RMS."""
+
+    model_config = ConfigDict(extra="ignore", frozen=True)
+    job_id: str
+    gait: dict[str, Any] = Field(description="the measured gait (MeasuredGait's JSON form)")
+    rms_deg: dict[str, float] = Field(default_factory=dict)
+
+
+class FrozenRequest(BaseModel):
+    model_config = ConfigDict(extra="ignore", frozen=True)
+    model: dict[str, Any] = Field(description="the patient model (PatientModel's JSON form), with the "
+                                  "intervention's (or the calibration's) parameters")
+    intervention: dict[str, Any] | None = Field(default=None, description="Intervention's JSON form")
+    options: dict[str, Any] = Field(default_factory=dict, description="the job type's options")
+    exam: dict[str, Any] | None = Field(default=None, description="the physical exam the patient was built from")
+    gait: dict[str, Any] | None = Field(default=None, description="a calibration's measured gait")
+    patient_parameters: list[str] | None = Field(default=None, description="a calibration's patient parameters")
+    calibrated_to: CalibratedTo | None = None
+
+    @classmethod
+    def of(cls, job: Job) -> FrozenRequest:
+        return cls.model_validate(job.request)
+
+    def stored(self) -> dict[str, Any]:
+        """The column's JSON."""
+        return self.model_dump(mode="json", exclude_none=True)
+
+    def patient(self) -> PatientModel:
+        return PatientModel.from_dict(self.model)
+
+    @property
+    def parameters(self) -> list[str]:
+        return list(self.model.get("parameters") or [])
+
+    def plan(self) -> Intervention | None:
+        return Intervention.from_spec(self.intervention) if self.intervention else None
+
+    def measured(self) -> MeasuredGait | None:
+        """The measured gait the job fits (calibration) or draws beside the model (a later job)."""
+        data = self.gait or (self.calibrated_to.gait if self.calibrated_to else None)
+        return MeasuredGait.from_dict(data) if data else None
+
+    def options_for(self, job_type: str) -> Options:
+        return options_of(job_type, self.options)
