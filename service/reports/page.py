@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as dt
 from pathlib import Path
+from urllib.parse import urlencode
 
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 from markupsafe import Markup
@@ -49,8 +50,9 @@ _ENV.filters["num"] = num
 _ENV.filters["deg"] = deg
 
 
-def render_report(r: ReportInput) -> str:
-    """The whole page; SVG built by :mod:`.svg` (which escapes its text) goes in as markup."""
+def render_report(r: ReportInput, link_token: str | None = None) -> str:
+    """The whole page; SVG built by :mod:`.svg` (which escapes its text) goes in as markup. A page
+    opened by a signed link (``link_token``) links the ZIP with the same token."""
     done = r.state == "succeeded"
     switched = r.type == "switched_gait"
     model_gait = done and not switched
@@ -62,7 +64,8 @@ def render_report(r: ReportInput) -> str:
     generated = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     ctx = context(r)
     return _ENV.get_template("report.html.j2").render(
-        r=r, verdict=switched_verdict(r.result or {}, r.state) if done and switched else verdict(r),
+        r=r, zip_query=urlencode({"token": link_token}) if link_token else "",
+        verdict=switched_verdict(r.result or {}, r.state) if done and switched else verdict(r),
         switched=sw, phases=mode_table(r.result or {}) if sw else [],
         rows=table_rows(r) if model_gait else [], columns=assessment_columns(r.model),
         charts=charts, animation=Markup(anim) if anim else None, phi_map=Markup(phimap) if phimap else None,

@@ -48,10 +48,7 @@ def report(job_id: Uuid, request: Request, creds: Creds, s: DB,
            token: Token = None) -> HTMLResponse:
     """The clinician's page: verdict, outcome table, plots, animation; refreshes itself while running."""
     j = job_for_viewer(job_id, request, s, token, creds)
-    html = render_report(report_input(s, j))
-    if token is not None:
-        html = html.replace(f'href="/jobs/{job_id}/export.zip"', f'href="/jobs/{job_id}/export.zip?token={token}"')
-    return HTMLResponse(html)
+    return HTMLResponse(render_report(report_input(s, j), link_token=token))
 
 
 @router.post("/jobs/{job_id}/report-link")
