@@ -213,6 +213,8 @@ def test_a_sweep_fans_out_in_parts(live):
     # Within 0.1 %: the parts reach their points along other continuation paths (see test_worst_case).
     assert [q["value"] for q in two["points"]] == pytest.approx([q["value"] for q in one["points"]], rel=1e-3)
     assert two["worst"]["p"] == pytest.approx([20.0, 20.0])
+    # Today's value, which the report's verdict quotes, is the parts' join's too.
+    assert two["phi_preop"] == pytest.approx(one["phi_preop"], rel=1e-6) and two["phi_preop"] > 0.5
 
 
 def test_a_multi_start_worst_case_fans_out(live):

@@ -14,6 +14,7 @@ backend is needed: the database is the join.
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -28,7 +29,7 @@ from service.settings import Settings, get_settings
 from service.storage import cached_solutions, rowcount, session_scope, solution_at
 from solver.bilevel.assessment import assessment_for
 from solver.bilevel.solved_points import SolvedPoints
-from solver.bilevel.sweep import SweepPoint, sweep
+from solver.bilevel.sweep import SweepPoint, SweepResult, sweep
 from solver.bilevel.worst_case import analyse, analysis_sensitivity, usable
 from solver.model.intervention import Intervention
 from solver.model.parameters import to_units
@@ -96,6 +97,7 @@ def _part(got: lifecycle.Started, k: int, settings: Settings,
         with session_scope(url) as s:
             known = usable(ocp, cached_solutions(s, ctx.tenant, ocp.solution_family,
                                                     near=focus(ctx.request, model)))
+            stored_pre = solution_at(s, ctx.tenant, ocp.solution_family, list(model.p()))
         box = plan.box_internal()
         points = SolvedPoints(ocp, known, 1.0)
         ocp.on_solution = ctx.keep
@@ -109,6 +111,8 @@ def _part(got: lifecycle.Started, k: int, settings: Settings,
             ocp.on_solution = None
         for sol in res.solutions:  # cache hits too: the job lists every grid point's solution
             ctx.keep(sol, "solve")
+        for pre in usable(ocp, [stored_pre] if stored_pre is not None else []):  # the parent solved g(p_pre)
+            res.phi_preop = assessment_for(model, plan.assessment).value(pre)
         state = {"success": JobState.succeeded, "cancelled": JobState.cancelled}.get(res.status, JobState.failed)
         return state, res.summary(_units(model.parameters))
     except JobCancelled:
@@ -200,25 +204,23 @@ def _join_analysis(kind: str, parts: list[JobPart]) -> dict[str, Any]:
 
 
 def _join_sweep(parts: list[JobPart], grid: list[GridPoint]) -> dict[str, Any]:
-    """Every grid point's answer in grid order (from its row), and the worst of them."""
-    points = [g.result for g in grid if g.state == "done" and g.result]
+    """Every grid point's answer in grid order (from its row), and the worst of them: the
+    solver's SweepResult of the points the parts solved (their p already in user units)."""
+    points = [SweepPoint(**g.result) for g in grid if g.state == "done" and g.result]
     missing = [g.point for g in grid if g.state != "done"]
     failed = [p for p in parts if p.state == JobState.failed]
     first = parts[0].result or {}
-    ok = [q for q in points if q["status"] == "success"]
-    higher = (first.get("assessment") or {}).get("worse", "higher") == "higher"
-    worst = (max if higher else min)(ok, key=lambda q: q["value"]) if ok else None
     reasons = [(p.result or {}).get("reason", "") for p in failed]
     if missing and not failed:
         reasons.append(f"grid points {missing} were not solved")
-    return {
-        "status": "success" if not reasons else "failed",
-        "reason": "; ".join(reasons),
-        "assessment": first.get("assessment"), "points_per_axis": first.get("points_per_axis"),
-        "parts": len(parts), "points": points,
-        "worst": {"p": worst["p"], "value": worst["value"]} if worst else None,
-        "cache_hits": sum(1 for q in points if q.get("route") == "memory"),
-        "parts_wall_s": [(p.result or {}).get("wall_s") for p in parts],
+    walls = [(p.result or {}).get("wall_s") for p in parts]
+    joined = SweepResult(
+        status="success" if not reasons else "failed", reason="; ".join(reasons),
+        assessment=first.get("assessment") or {"worse": "higher"}, points_per_axis=first.get("points_per_axis", 0),
+        points=points, solutions=[], wall_s=max((w for w in walls if w is not None), default=0.0),
+        phi_preop=first.get("phi_preop", math.nan) if first.get("phi_preop") is not None else math.nan)
+    return joined.summary() | {
+        "parts": len(parts), "cache_hits": sum(1 for q in points if q.route == "memory"), "parts_wall_s": walls,
         "parts_points": [sum(1 for g in grid if g.part == p.part and g.state == "done") for p in parts],
     }
 
