@@ -30,6 +30,7 @@ from service.storage import cached_solutions, rowcount, session_scope, solution_
 from solver.bilevel.assessment import assessment_for
 from solver.bilevel.solved_points import SolvedPoints
 from solver.bilevel.sweep import SweepPoint, SweepResult, sweep
+from solver.bilevel.training import starts_agree
 from solver.bilevel.worst_case import analyse, analysis_sensitivity, usable
 from solver.model.intervention import Intervention
 from solver.model.parameters import to_units
@@ -188,10 +189,8 @@ def _join_analysis(kind: str, parts: list[JobPart]) -> dict[str, Any]:
     higher = ok[0]["assessment"]["worse"] == "higher"
     maximise = higher if kind == "worst_case" else not higher
     best = dict((max if maximise else min)(ok, key=lambda r: r[f"phi_{key}"]))
-    scale = max(abs(best[f"phi_{key}"]), 1e-12)
     best["starts"] = [st for r in runs for st in r.get("starts", [])]
-    best["starts_agree"] = len(ok) == len(runs) and all(
-        abs(r[f"phi_{key}"] - best[f"phi_{key}"]) <= 1e-3 * scale for r in ok)
+    best["starts_agree"] = len(ok) == len(runs) and starts_agree([r[f"phi_{key}"] for r in ok], best[f"phi_{key}"])
     best["evaluations"] = [e for r in runs for e in r.get("evaluations", [])]
     for field in ("lower_level_solves", "upper_level_evaluations", "approach_solves"):
         best[field] = sum(r.get(field, 0) for r in runs)
@@ -245,7 +244,7 @@ def join(job_id: str, url: str) -> None:
                 "error": result.get("reason") or "a part failed", "result": json_safe(result),
                 "progress": {"message": f"failed: {result.get('reason') or 'a part failed'}"}})
         else:
-            done = (f"{len(parts)} BOBYQA starts" if analysis
+            done = (f"{len(parts)} upper-level starts" if analysis
                     else f"{len(result['points'])} points in {len(parts)} parts")
             lifecycle.join_write(s, job_id, JobState.succeeded,
                                  {"result": json_safe(result), "progress": {"message": f"done: {done}"}})

@@ -106,6 +106,17 @@ class MultiStartResult:
         }
 
 
+AGREE_TOL = 1e-3
+"""Starts agree when each ends within this (relative) of the best value."""
+
+
+def starts_agree(values: list[float], best: float, tol: float = AGREE_TOL) -> bool:
+    """Whether every start's value lies within ``tol`` (relative) of the best one: the join of a
+    multi-start search, in one process (``search``) or over the worker's parts (worker/fanout.py)."""
+    scale = max(abs(best), 1e-12)
+    return all(abs(v - best) <= tol * scale for v in values)
+
+
 class SearchStopped(Exception):
     """Raised inside the optimiser's callback to end the search (a lower level that cannot be reached)."""
 
@@ -315,7 +326,7 @@ def search(
     initial_step: float = DEFAULT_INITIAL_STEP,
     progress: Progress | None = None,
     cancelled: Callable[[], bool] | None = None,
-    agree_tol: float = 1e-3,
+    agree_tol: float = AGREE_TOL,
     method: str = "auto",
 ) -> MultiStartResult:
     """The upper level from each start point (p_nom first), sharing what is solved; ``agree``
@@ -337,8 +348,7 @@ def search(
     pick = max if maximise else min
     best = pick(runs, key=lambda r: r.value_best) if runs else None
     failed = next((r for r in runs if r.status != "success"), None)
-    scale = max(abs(best.value_best), 1e-12) if best else 1.0
-    agree = best is not None and bool(ok) and all(abs(r.value_best - best.value_best) <= agree_tol * scale for r in ok)
+    agree = best is not None and bool(ok) and starts_agree([r.value_best for r in ok], best.value_best, agree_tol)
     return MultiStartResult(
         status="failed" if failed else "success",
         reason=failed.reason if failed else "",
