@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from .svg import Series, line_chart
+from .svg import OKABE_ITO, Series, line_chart
 
 _MODE_WORDS = {1: "left foot down", 2: "right foot down"}
 _COORDS = (("head position x_h", 0, "m", 1.0), ("head height y_h", 1, "m", 1.0),
@@ -49,17 +49,17 @@ def switched_charts(res: dict[str, Any]) -> dict[str, list[str]]:
     xs[0::2], xs[1::2] = before, after
     lab = "time (s)"
     modes = [line_chart(f"α_{j + 1}: {_MODE_WORDS[j + 1]}", [Series(f"α_{j + 1}", *_steps(t, A[:, j]), col)],
-                        lab, "indicator") for j, col in ((0, "#1f77b4"), (1, "#ff7f0e"))]
+                        lab, "indicator") for j, col in ((0, OKABE_ITO["blue"]), (1, OKABE_ITO["orange"]))]
     names = ("θ_12: left → right", "θ_21: right → left") if TH.shape[1] == 2 else tuple(
         f"θ_{k + 1}" for k in range(TH.shape[1]))
-    modes += [line_chart(name, [Series(name, t[1:-1], TH[:, k], "#2ca02c")], lab, "switch indicator")
-              for k, name in enumerate(names)]
-    coords = [line_chart(title, [Series(title, tt, xs[:, i] * f, "#1f77b4")], lab, unit)
+    modes += [line_chart(name, [Series(name, t[1:-1], TH[:, k], OKABE_ITO["bluish_green"])], lab,
+                         "switch indicator") for k, name in enumerate(names)]
+    coords = [line_chart(title, [Series(title, tt, xs[:, i] * f, OKABE_ITO["blue"])], lab, unit)
               for title, i, unit, f in _COORDS]
-    vels = [line_chart(f"{title}, velocity", [Series(title, tt, xs[:, 4 + i] * f, "#d62728")], lab, f"{unit}/s")
-            for title, i, unit, f in _COORDS]
+    vels = [line_chart(f"{title}, velocity", [Series(title, tt, xs[:, 4 + i] * f, OKABE_ITO["vermillion"])], lab,
+                       f"{unit}/s") for title, i, unit, f in _COORDS]
     u = np.asarray(tr["controls"])
-    controls = [line_chart(f"torque u_{j + 1} ({side} leg)", [Series(f"u_{j + 1}", t, u[:, j], "#555555")],
+    controls = [line_chart(f"torque u_{j + 1} ({side} leg)", [Series(f"u_{j + 1}", t, u[:, j], OKABE_ITO["black"])],
                            lab, "N·m") for j, side in ((0, "left"), (1, "right"))]
     its = res.get("iterations") or res.get("nlp_sizes") or []
     k = list(range(1, len(its) + 1))
@@ -67,9 +67,9 @@ def switched_charts(res: dict[str, Any]) -> dict[str, list[str]]:
         return math.log10(max(v, 1e-16))
 
     fig75 = [line_chart("distance from binary (Fig. 7.5)", [
-        Series("max min(a, 1 − a)", k, [log10(i["max_fractional_alpha"]) for i in its], "#1f77b4"),
-        Series("max min(θ, 1 − θ)", k, [log10(i["max_fractional_theta"]) for i in its], "#2ca02c")],
-        "homotopy iteration k", "log₁₀ max min(v, 1 − v)")] if its else []
+        Series("max min(a, 1 − a)", k, [log10(i["max_fractional_alpha"]) for i in its], OKABE_ITO["blue"]),
+        Series("max min(θ, 1 − θ)", k, [log10(i["max_fractional_theta"]) for i in its], OKABE_ITO["bluish_green"])],
+        "homotopy iteration k", "log₁₀ max min(v, 1 − v)", legend=True)] if its else []
     return {"modes": modes, "coordinates": coords, "velocities": vels, "controls": controls, "homotopy": fig75}
 
 
