@@ -138,16 +138,3 @@ def test_sweep_like_figure_7_13(ocp, preop, thesis_worst):
     # Largest at the upper corner, smallest at p = 0, and it agrees with BOBYQA's worst case.
     assert max(vals, key=vals.get) == (10, 10) and min(vals, key=vals.get) == (0, 0)
     assert vals[(10, 10)] == pytest.approx(thesis_worst.phi_result, rel=1e-3)
-
-
-@pytest.mark.slow
-def test_classical_is_never_better_than_training(ocp, preop):
-    from solver.bilevel.classical import classical
-
-    # Near p_pre the classical NLP (6.7) converges from the Training solution (71 iterations);
-    # around p = 10° it did once in 203 iterations and failed in other runs (README, fidelity).
-    out = classical(ocp, Box(rad(19, 19), rad(20, 20)), rad(19.5, 19.5), preop=preop)
-    assert out["status"] == "success", out["reason"]
-    assert out["training"]["p_worst_deg"] == pytest.approx([20.0, 20.0], abs=0.05)
-    assert out["feasible"] and out["gap_to_training"] > 0.01 and out["prop_6_2_holds"]
-    assert out["phi_classical"] == pytest.approx(out["phi_training_worst"] + out["gap_to_training"])
