@@ -23,8 +23,8 @@ RESULTS = HERE / "results"
 HEADLINES = {
     "parametric_ocp": ["iteration_ratio", "max_first_solve_wall_s"],
     "population": ["succeeded", "total", "success_rate", "patient_homotopy_succeeded", "iterations_kinematic_guess",
-                   "iterations_patient_homotopy",
-                   "wall_s"],
+                   "iterations_patient_homotopy", "worst_case_methods_agree", "worst_cases_compared",
+                   "lower_level_solves_default", "lower_level_solves_bobyqa", "wall_s"],
     "table_7_6": ["wall_s"],
     "calibration": ["max_calibration_s", "median_calibration_s", "max_error_deg", "all_within_1deg",
                     "max_lower_level_solves"],
