@@ -8,7 +8,6 @@ one into a failure instead. ``processes`` marks tests that start worker or servi
 from __future__ import annotations
 
 import functools
-import math
 import os
 import shutil
 import socket
@@ -118,7 +117,3 @@ def own_redis() -> Iterator[tuple[int, list[subprocess.Popen], object]]:
     for p in procs:
         p.kill()
         p.wait()
-
-
-def rad(*deg):
-    return tuple(math.radians(d) for d in deg)

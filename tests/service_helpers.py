@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import math
 import os
 import socket
 import subprocess
@@ -176,3 +177,8 @@ def wait(client, job_id, timeout=900.0, until=("succeeded", "failed", "cancelled
             return j, seen
         time.sleep(0.3)
     raise AssertionError(f"job {job_id} still {j['state']} after {timeout} s: {j}")
+
+
+def rad(*deg: float) -> tuple[float, ...]:
+    """Degrees → radians, the solver's unit for angles."""
+    return tuple(math.radians(d) for d in deg)

@@ -21,8 +21,8 @@ from solver.measured.gait import MeasuredGait, model_cycles, solution_as_measure
 from solver.measured.read import read_gait
 from solver.ocp.gait_ocp import GaitOCP
 
-from .conftest import rad
 from .gait_files import noisy, synthetic, write_c3d
+from .service_helpers import rad
 
 pytestmark = pytest.mark.slow
 NOISE_DEG = 1.0

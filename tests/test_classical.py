@@ -5,7 +5,7 @@ import pytest
 from solver.bilevel.box import Box
 from solver.ocp.classical_gait_ocp import ClassicalGaitOCP
 
-from .conftest import rad
+from .service_helpers import rad
 
 pytestmark = pytest.mark.slow
 

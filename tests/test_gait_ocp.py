@@ -18,7 +18,7 @@ from solver.ocp.gait_ocp import GaitOCP, OCPOptions
 from solver.ocp.solution import GaitSolution
 from solver.problems.gait7 import TABLE_7_6, thesis_patient
 
-from .conftest import rad
+from .service_helpers import rad
 
 pytestmark = pytest.mark.slow
 

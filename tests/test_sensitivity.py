@@ -14,7 +14,7 @@ from solver.bilevel.box import Box
 from solver.bilevel.gradient import Method, consistent
 from solver.problems.gait7 import OMEGA_DEG, P_NOM_DEG
 
-from .conftest import rad
+from .service_helpers import rad
 
 OMEGA = Box(rad(*(lo for lo, _ in OMEGA_DEG)), rad(*(hi for _, hi in OMEGA_DEG)))
 

@@ -11,7 +11,7 @@ from solver.bilevel.worst_case import validate_analysis
 from solver.cli import main
 from solver.problems.gait7 import OMEGA_DEG, P_NOM_DEG, TABLE_7_6
 
-from .conftest import rad
+from .service_helpers import rad
 
 OMEGA = Box(rad(*(lo for lo, _ in OMEGA_DEG)), rad(*(hi for _, hi in OMEGA_DEG)))
 P_NOM = rad(*P_NOM_DEG)
