@@ -17,6 +17,7 @@ from fastapi.testclient import TestClient
 
 from service.app import create_app
 from service.reports.content import SNAPSHOT_EVENTS
+from service.reports.svg import OKABE_ITO
 from service.settings import Settings
 from service.storage import create_key, migrate
 from solver.clinical.spatiotemporal import spatiotemporal
@@ -323,7 +324,8 @@ def test_a_browser_shows_the_report(finished, tmp_path):
     img = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
     assert img.shape[:2] == (1000, 1280) and img.std() > 20  # not blank
     top, left = int(box["y"]) + 3, int(box["x"]) + 2
-    assert tuple(img[top, left].astype(int)) == (0x1f, 0x77, 0xb4)  # the verdict's blue border is on screen
+    blue = tuple(int(OKABE_ITO["blue"][i:i + 2], 16) for i in (1, 3, 5))
+    assert tuple(img[top, left].astype(int)) == blue  # the verdict's blue border is on screen
     region = img[int(box["y"]):int(box["y"] + box["height"]), int(box["x"] + 10):int(box["x"] + box["width"])]
     assert (region.mean(axis=2) < 100).mean() > 0.01  # and dark text is written in it
 
