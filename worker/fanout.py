@@ -217,7 +217,7 @@ def _join_sweep(parts: list[JobPart], grid: list[GridPoint]) -> dict[str, Any]:
         status="success" if not reasons else "failed", reason="; ".join(reasons),
         assessment=first.get("assessment") or {"worse": "higher"}, points_per_axis=first.get("points_per_axis", 0),
         points=points, solutions=[], wall_s=max((w for w in walls if w is not None), default=0.0),
-        phi_preop=first.get("phi_preop", math.nan) if first.get("phi_preop") is not None else math.nan)
+        phi_preop=math.nan if first.get("phi_preop") is None else first["phi_preop"])
     return joined.summary() | {
         "parts": len(parts), "cache_hits": sum(1 for q in points if q.route == "memory"), "parts_wall_s": walls,
         "parts_points": [sum(1 for g in grid if g.part == p.part and g.state == "done") for p in parts],
