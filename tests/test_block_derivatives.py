@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from solver.dynamics.multibody import NX
 from solver.ocp.gait_ocp import GaitOCP, OCPOptions
 
 
@@ -36,3 +37,38 @@ def test_block_derivatives_equal_casadis_whole_nlp_ones(patient):
         assert np.count_nonzero(h0) > 1000
         assert np.max(np.abs(h1 - h0)) <= 1e-12 * np.max(np.abs(h0))
         assert np.allclose(np.tril(h1, -1), 0)
+
+
+def test_the_classical_ocps_derivatives_are_its_scenarios_blocks(patient):
+    """(6.7) takes each scenario's Jacobian and Hessian from the single OCP's blocks, placed at
+    that scenario's states and the shared controls; they equal CasADi's of the whole (6.7)."""
+    import casadi as ca
+
+    from solver.ocp.classical_gait_ocp import ClassicalGaitOCP
+
+    single = GaitOCP(patient, OCPOptions(compile=False))
+    classical = ClassicalGaitOCP(single, 3, shared_initial_state=True)
+    d = classical.derivatives(False)
+    J, g = classical.nlp(False)
+    w, th = classical.w_sym, classical.theta_sym
+    lam_f, lam_g = ca.MX.sym("lf"), ca.MX.sym("lg", g.numel())
+    ref_jac = ca.Function("j", [w, th], [g, ca.jacobian(g, w)])
+    ref_hess = ca.Function("h", [w, th, lam_f, lam_g], [ca.triu(ca.hessian(lam_f * J + ca.dot(lam_g, g), w)[0])])
+    rng = np.random.default_rng(5)
+    scen = [patient.p(), (0.2, 0.25), (0.3, 0.1)]
+    b = np.concatenate([patient.theta_for(p) for p in scen])
+    one = single.initial_guess(patient.p())
+    w0 = np.zeros(classical.size)
+    for s in range(3):
+        w0[classical.scenario_indices(s)] = one + 0.01 * rng.normal(size=one.size)
+    lam = rng.normal(size=g.numel())
+    g0, j0 = (np.asarray(ca.densify(v)) for v in ref_jac(w0, b))
+    g1, j1 = (np.asarray(ca.densify(v)) for v in d["jac_g"](w0, b))
+    assert g.numel() == len(classical.lbg) and classical.n_shared_rows == 2 * NX
+    assert np.array_equal(g1, g0)
+    assert np.max(np.abs(j1 - j0)) <= 1e-12 * np.max(np.abs(j0))
+    h0 = np.asarray(ca.densify(ref_hess(w0, b, 0.7, lam)))
+    h1 = np.asarray(ca.densify(d["hess_lag"](w0, b, 0.7, lam)))
+    assert np.count_nonzero(h0) > 3000
+    assert np.max(np.abs(h1 - h0)) <= 1e-11 * np.max(np.abs(h0))
+    assert np.allclose(np.tril(h1, -1), 0)

@@ -75,13 +75,15 @@ class ClassicalGaitOCP:
         self.layout = L = ScenarioLayout(N, S)
         self.size = L.size
         w = ca.MX.sym("w", self.size)
-        B = ca.MX.sym("B", NTHETA, S)
+        theta = ca.MX.sym("theta", NTHETA * S)
+        B = ca.reshape(theta, NTHETA, S)
         H = w[L.h]
         U = [L.U(w, j) for j in range(2)]
 
         def transcribe(gr: OCPGraph) -> tuple[Constraints, ca.MX]:
-            """(6.1b): every constraint of (7.32) for each scenario's θ, on ``gr``'s dynamics."""
-            c = Constraints()
+            """(6.1b): every constraint of (7.32) for each scenario's θ, on ``gr``'s dynamics, one
+            scenario's block after the other as the single OCP orders them; then (6.6c) if shared."""
+            c, shared = Constraints(), Constraints()
             first: tuple[ca.MX, ca.MX] | None = None  # J and x(0) of the first scenario
             for s in range(S):
                 X = [L.X(w, s, j) for j in range(2)]
@@ -89,11 +91,13 @@ class ClassicalGaitOCP:
                 if first is None:
                     first = Js, X[0][:, 0]
                 elif shared_initial_state:
-                    c.eq("(6.6c) one initial state for every scenario", X[0][:, 0] - first[1])
+                    shared.eq("(6.6c) one initial state for every scenario", X[0][:, 0] - first[1])
             assert first is not None  # S ≥ 1
+            c.extend(shared)
             return c, first[0]
 
         c, _ = transcribe(ocp.graph(False))
+        self.n_shared_rows = sum(e.numel() for e in c.g) - S * len(ocp.lbg)
         lbw, ubw = np.full(self.size, -np.inf), np.full(self.size, np.inf)
         lbw[L.h], ubw[L.h] = o.min_phase_duration, o.max_phase_duration
         for j in range(2):
@@ -109,14 +113,65 @@ class ClassicalGaitOCP:
         opts: Options = {**ocp.solver_options["cold"], "ipopt.max_wall_time": min(o.max_wall_s, 900.0)}
         self.shared_initial_state = shared_initial_state
         family = structure_key({"gait": ocp.family, "scenarios": S, "shared_x0": shared_initial_state,
-                                "ipopt": opts})
+                                "ipopt": opts, "derivatives": "scenario blocks" if o.block_derivatives else "casadi"})
+
+        self.w_sym, self.theta_sym = w, theta
+        self._transcribe = transcribe
 
         def build() -> ca.Function:
-            cc, J = transcribe(ocp.graph(o.compile))
-            return ca.nlpsol("gait_classical", "ipopt", {"x": w, "p": ca.vec(B), "f": J, "g": ca.vertcat(*cc.g)}, opts)
+            J, g = self.nlp(o.compile)
+            return ca.nlpsol("gait_classical", "ipopt", {"x": w, "p": theta, "f": J, "g": g},
+                             {**opts, **self.derivatives(o.compile)})
 
         with jit_scratch():
             self._solver = load_or_build(family, "gait_classical", build)[0] if o.compile else build()
+
+    def scenario_indices(self, s: int) -> np.ndarray:
+        """Where each entry of the single OCP's w sits in this w, for scenario s."""
+        one, L = self.ocp.layout, self.layout
+        idx = np.zeros(one.size, dtype=int)
+        idx[one.h] = np.arange(L.h.start, L.h.stop)
+        for j in range(2):
+            idx[one.u[j]] = np.arange(L.u[j].start, L.u[j].stop)
+            idx[one.x[j]] = np.arange(L.x[s][j].start, L.x[s][j].stop)
+        return idx
+
+    def nlp(self, compile: bool) -> tuple[ca.MX, ca.MX]:
+        """(J, g) of (6.7) on ``w_sym``, ``theta_sym`` (all scenarios' θ), on the compiled dynamics or not."""
+        c, J = self._transcribe(self.ocp.graph(compile))
+        return J, ca.vertcat(*c.g)
+
+    def derivatives(self, compile: bool) -> dict[str, ca.Function]:
+        """nlpsol's ``jac_g`` and ``hess_lag`` from the single OCP's (block_derivatives.py), one
+        scenario at a time: g of (6.7) is the scenarios' g of (7.32), each in its own states and the
+        shared controls and durations, then the (6.6c) rows, which are linear. The objective is the
+        first scenario's (it depends on the shared variables only). Nothing new to compile."""
+        one = self.ocp.derivatives() if compile == self.ocp.options.compile else {}
+        if not one:
+            return {}
+        w, theta = self.w_sym, self.theta_sym
+        g = self.nlp(compile)[1]
+        n, n1, S, nt = self.size, self.ocp.layout.size, self.S, NTHETA
+        ng1 = len(self.ocp.lbg)
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", len(self.lbg))
+        gs, jacs, hess = [], [], ca.MX(n, n)
+        for s in range(S):
+            idx = self.scenario_indices(s)
+            P = ca.DM.triplet(list(range(n1)), idx.tolist(), ca.DM.ones(n1), n1, n)
+            ws, bs = w[idx.tolist()], theta[s * nt:(s + 1) * nt]
+            gsc, jsc = one["jac_g"](ws, bs)
+            gs.append(gsc)
+            jacs.append(ca.mtimes(jsc, P))
+            up = one["hess_lag"](ws, bs, lam_f if s == 0 else 0, lam_g[s * ng1:(s + 1) * ng1])
+            full = up + up.T - ca.diag(ca.diag(up))
+            hess += ca.mtimes([P.T, full, P])
+        extra = g[S * ng1:]
+        jac = ca.vertcat(*jacs, ca.jacobian(extra, w))
+        return {
+            "jac_g": ca.Function("nlp_jac_g", [w, theta], [ca.vertcat(*gs, extra), jac], ["x", "p"], ["g", "jac_g_x"]),
+            "hess_lag": ca.Function("nlp_hess_l", [w, theta, lam_f, lam_g], [ca.triu(hess)],
+                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+        }
 
     def guess_from(self, sol: GaitSolution) -> np.ndarray:
         """Shared durations and controls from ``sol``, its states for every scenario."""

@@ -47,6 +47,13 @@ class Constraints:
     def geq(self, label: str, expr: ca.MX) -> None:
         self.add(label, expr, 0.0, np.inf)
 
+    def extend(self, other: Constraints) -> None:
+        """Append ``other``'s blocks after these."""
+        self.g += other.g
+        self.lb += other.lb
+        self.ub += other.ub
+        self.labels += other.labels
+
 
 SIMPLE_BOUNDS = "(7.29), (7.30), (7.32b–c) bounds on states, controls and durations"
 

@@ -112,7 +112,7 @@ class GaitOCP:
     _graphs: dict[bool, OCPGraph]
     """The transcription on plain SX functions (False) and on compiled ones (True), built on first use."""
     _derivs: dict[str, ca.Function] | None
-    """IPOPT's block Hessian and Jacobian (``_derivatives``), built on first use."""
+    """IPOPT's block Hessian and Jacobian (``derivatives``), built on first use."""
 
     def __init__(self, model: PatientModel, options: OCPOptions | None = None) -> None:
         t0 = time.perf_counter()
@@ -164,9 +164,11 @@ class GaitOCP:
         self._graphs[compile] = OCPGraph(intervals, grfs, F, grf, node_dyn, c, J, effort, xend)
         return self._graphs[compile]
 
-    def _derivatives(self) -> dict[str, ca.Function]:
+    def derivatives(self) -> dict[str, ca.Function]:
         """IPOPT's Hessian and Jacobian from per-interval blocks (block_derivatives.py), of the
-        compiled graph: differentiating the compiled dynamics runs gcc, so only on a cache miss."""
+        compiled graph, as nlpsol's ``hess_lag`` and ``jac_g`` options; empty without
+        ``block_derivatives``. Differentiating the compiled dynamics runs gcc, so compiled they are
+        cached on disk beside the solvers: the classical OCP (6.7) assembles its own from them."""
         if not self.options.block_derivatives:
             return {}
         if self._derivs is not None:
@@ -179,8 +181,17 @@ class GaitOCP:
             J2, _, _ = add_gait_constraints(c2, m, gr.node_dyn, Fs, gs, X, U, H, b, N)
             return J2, ca.vertcat(*c2.g)
 
-        d = BlockDerivatives(self.layout, gr.intervals, gr.grfs, self._par, self.w_sym, b, X, U, H, around)
-        self._derivs = {"hess_lag": d.hessian(), "jac_g": d.jacobian()}
+        blocks: list[BlockDerivatives] = []
+
+        def block() -> BlockDerivatives:
+            if not blocks:
+                blocks.append(BlockDerivatives(self.layout, gr.intervals, gr.grfs, self._par, self.w_sym, b, X, U, H,
+                                               around))
+            return blocks[0]
+
+        built = {"hess_lag": lambda: block().hessian(), "jac_g": lambda: block().jacobian()}
+        self._derivs = {k: load_or_build(self.family, f"gait_{k}", f)[0] if self.options.compile else f()
+                        for k, f in built.items()}
         return self._derivs
 
     def _build_nlp(self) -> None:
@@ -302,7 +313,7 @@ class GaitOCP:
             def build() -> ca.Function:
                 gr = self.graph(self.options.compile)
                 nlp = {"x": self.w_sym, "p": self.theta_sym, "f": gr.J, "g": ca.vertcat(*gr.c.g)}
-                return ca.nlpsol(name, "ipopt", nlp, {**opts, **self._derivatives()})
+                return ca.nlpsol(name, "ipopt", nlp, {**opts, **self.derivatives()})
 
             self._solvers[kind] = load_or_build(self.family, name, build)[0] if self.options.compile else build()
         return self._solvers[kind]
