@@ -63,11 +63,12 @@ def main() -> None:
             t = time.perf_counter()
             res = calibrate(ocp, gait, preop=pre)
             wall = time.perf_counter() - t
-            errors = [abs(res.fitted[n] - v) for n, v in zip(res.fit, truth_deg, strict=True)]
+            r = res.result
+            errors = [abs(r["fitted"][n] - v) for n, v in zip(r["fit"], truth_deg, strict=True)]
             case = {"case": label, "status": res.status, "truth_deg": list(truth_deg),
-                    "fitted_deg": [round(res.fitted[n], 3) for n in res.fit], "max_error_deg": round(max(errors), 3),
-                    "rms_deg": {k: round(v, 3) for k, v in res.rms_deg.items()}, "poor_fit": res.poor_fit,
-                    "lower_level_solves": res.lower_level_solves, "upper_level_evaluations": len(res.evaluations),
+                    "fitted_deg": [round(r["fitted"][n], 3) for n in r["fit"]], "max_error_deg": round(max(errors), 3),
+                    "rms_deg": {k: round(v, 3) for k, v in r["rms_deg"].items()}, "poor_fit": r["poor_fit"],
+                    "lower_level_solves": r["lower_level_solves"], "upper_level_evaluations": len(res.evaluations),
                     "calibration_s": round(wall, 2), "preop_s": round(preop_s, 2)}
             print(json.dumps(case), file=sys.stderr, flush=True)
             out["cases"].append(case)  # type: ignore[union-attr]

@@ -69,7 +69,7 @@ def main() -> None:
         "cold_status": preop.status,
         "homotopy_s": round(homotopy_s, 3),
         "homotopy_status": h.status,
-        "homotopy_iterations": [st.iterations for st in h.steps],
+        "homotopy_iterations": [st["iterations"] for st in h.steps],
         "warm_solve_median_s": round(statistics.median(warm), 3),
         "warm_solve_s": [round(w, 3) for w in warm],
         "iterations_warm_median": statistics.median(iters),

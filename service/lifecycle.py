@@ -21,6 +21,7 @@ import os
 import secrets
 import socket
 import threading
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
@@ -267,7 +268,7 @@ def progress(url: str, job_id: str, event: dict[str, Any]) -> None:
                   .values(progress=json_safe(event)))
 
 
-def finish(url: str, unit: Unit, state: JobState, result: dict[str, Any] | None = None,
+def finish(url: str, unit: Unit, state: JobState, result: Mapping[str, Any] | None = None,
            error: str | None = None, message: dict[str, Any] | None = None) -> bool:
     """Running → ``state``, by the lease's holder only (a worker whose lease went stale and was
     taken over writes nothing). A part's result goes to its row; the caller joins the job."""

@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +27,7 @@ from .model.parameters import BY_NAME, describe
 from .ocp.solution import json_safe
 
 
-def _print_solution(title: str, s: dict[str, Any]) -> None:
+def _print_solution(title: str, s: Mapping[str, Any]) -> None:
     print(f"{title}: {s['status']} ({s['reason']})")
     internal = [BY_NAME[n].to_internal(v) for n, v in zip(s["parameters"], s["p_deg"], strict=True)]
     print(f"  p: {describe(s['parameters'], internal)}")
@@ -45,7 +46,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         pred = Prediction(preop=sol, nominal=sol, homotopy=None, wall_s=sol.wall_s)
     else:
         pred = gait_at(ocp, p, progress=progress_printer(args))
-    out = pred.summary()
+    out: dict[str, Any] = {**pred.summary()}
     out.update({"wall_s": time.perf_counter() - t0, "build_s": build_s, "cold": bool(args.cold),
                 "iterations": pred.nominal.iterations})
     if args.mot and pred.nominal.success:
@@ -71,7 +72,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
     progress = progress_printer(args)
     preop = solve_preop(ocp, progress=progress)
     pred = gait_at(ocp, p_nom, preop=preop, steps=args.steps, progress=progress)
-    out = pred.summary()
+    out: dict[str, Any] = {**pred.summary()}
     out.update({"wall_s": time.perf_counter() - t0, "build_s": build_s})
     if args.json:
         print(json.dumps(json_safe(out), allow_nan=False))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Mapping
 from typing import Any
 
 from .bilevel.assessment import ASSESSMENT_NAMES
@@ -24,7 +25,7 @@ from .ocp.solution import json_safe
 from .problems.rocket_car_robust import APPROACHES, analyse_rocket_car
 
 
-def _emit(args: argparse.Namespace, out: dict[str, Any], text: list[str]) -> None:
+def _emit(args: argparse.Namespace, out: Mapping[str, Any], text: list[str]) -> None:
     if args.json:
         print(json.dumps(json_safe(out), allow_nan=False))
     else:
@@ -50,7 +51,7 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
     build_s = time.perf_counter() - t0
     res = analyse(ocp, box, kind, nominal, args.assessment, args.starts, progress=progress_printer(args),
                   rel_tol=args.rel_tol, method=args.method)
-    out = res.summary() | {"build_s": build_s, "wall_s": time.perf_counter() - t0}
+    out: dict[str, Any] = {**res.summary(), "build_s": build_s, "wall_s": time.perf_counter() - t0}
     t1 = time.perf_counter()
     out["sensitivity"] = analysis_sensitivity(ocp, res)
     out["sensitivity_s"] = time.perf_counter() - t1

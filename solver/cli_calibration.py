@@ -51,8 +51,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     progress: Callable[[dict[str, Any]], None] | None = progress_printer(args)
     preop = solve_preop(ocp, progress=progress)
     res = calibrate(ocp, gait, patient=patient, preop=preop, max_evals=args.max_evaluations, progress=progress)
-    out = res.summary() | {"build_s": ocp.build_s, "wall_s": time.perf_counter() - t0,
-                           "calibration_wall_s": res.wall_s, "measured": gait.summary()}
+    out: dict[str, Any] = {**res.summary(), "build_s": ocp.build_s, "wall_s": time.perf_counter() - t0,
+                           "calibration_wall_s": res.result["wall_s"], "measured": gait.summary()}
     out["lower_level_solves"] += 1  # the gait at the start, solved above
     if args.out and res.model is not None:
         Path(args.out).write_text(json.dumps(res.model.to_dict(), indent=2) + "\n")

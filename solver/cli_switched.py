@@ -19,7 +19,7 @@ def cmd_switched_walker(args: argparse.Namespace) -> int:
                                gamma0=args.gamma0, rho=args.rho, gamma_acc=args.gamma_acc)
     progress = None if args.json else (lambda ev: print(f"  {ev['message']}", file=sys.stderr, flush=True))
     res = switched_walker(args.indicators, opts, progress, steps=args.steps)
-    out = switched_summary(res)
+    out: dict[str, Any] = {**switched_summary(res)}
     if args.compare and res.mode_sequence:
         fixed = solve_multistage("fixed_order", steps=len(res.mode_sequence))
         out["fixed_order"] = {k: getattr(fixed, k) for k in (
@@ -39,9 +39,9 @@ def cmd_switched_walker(args: argparse.Namespace) -> int:
               f"{c['min_foot_height_m']:.4f} m; impacts change the energy by ≤ {c['impact_energy_change_max_J']:.3f} J")
     print("   k       γ  intervals  variables  constraints  IPOPT it.  frac α   frac θ    build s  solve s")
     for k, i in enumerate(res.iterations, 1):
-        print(f"  {k:2d} {i.gamma:8.2e} {i.intervals:9d} {i.nlp_variables:10d} {i.nlp_constraints:12d} "
-              f"{i.iterations:9d}  {i.max_fractional_alpha:7.1e}  {i.max_fractional_theta:7.1e}  "
-              f"{i.build_s:7.2f}  {i.solve_s:7.2f}")
+        print(f"  {k:2d} {i['gamma']:8.2e} {i['intervals']:9d} {i['nlp_variables']:10d} {i['nlp_constraints']:12d} "
+              f"{i['iterations']:9d}  {i['max_fractional_alpha']:7.1e}  {i['max_fractional_theta']:7.1e}  "
+              f"{i['build_s']:7.2f}  {i['solve_s']:7.2f}")
     print(f"  wall {res.wall_s:.1f} s")
     if "fixed_order" in out:
         f = out["fixed_order"]

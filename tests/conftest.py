@@ -50,13 +50,15 @@ def missing(need: str) -> str | None:
     raise ValueError(f"need: unknown {need!r}")
 
 
-LONG_POLES = ("test_classical.py", "test_calibration.py", "test_service_worker.py", "test_restarts.py",
-              "test_gait_ocp.py", "test_switched_walker.py", "test_reports.py", "test_sensitivity.py", "test_cli.py",
-              "test_fuzz_api.py", "test_worst_case.py", "test_embedded_serve.py", "test_cli_clinic_data.py")
-"""The slowest files, slowest first (``pytest --durations``; the first two start the suite's two
-gcc compiles: the classical OCP's and the gait OCP's). Under ``-n auto --dist loadfile
---no-loadscope-reorder`` the test processes take files in this order, so the long ones do not
-meet at the end of the run."""
+LONG_POLES = ("test_calibration.py", "test_fuzz_api.py", "test_classical.py", "test_service_worker.py",
+              "test_restarts.py", "test_gait_ocp.py", "test_switched_walker.py", "test_reports.py",
+              "test_sensitivity.py", "test_cli.py", "test_worst_case.py", "test_embedded_serve.py",
+              "test_cli_clinic_data.py")
+"""The slowest files, slowest first (``pytest --durations``). The first starts the suite's one gcc
+compile (the gait OCP's solvers and block derivatives, which the classical OCP reuses); the second
+needs no solver, so the other test process works while the first compiles. Under ``-n auto
+--dist loadfile --no-loadscope-reorder`` the test processes take files in this order, so the long
+ones do not meet at the end of the run."""
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

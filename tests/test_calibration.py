@@ -31,12 +31,13 @@ NOISE_DEG = 1.0
 def _assert_recovered(res, truth: dict[str, float], tol: float = 1.0) -> None:
     assert res.status == "success", res.reason
     for name, value in truth.items():
-        assert abs(res.fitted[name] - value) < tol, (name, res.fitted, truth)
-    for curve, rms in res.rms_deg.items():
-        assert 0.5 * NOISE_DEG < rms < 1.3 * NOISE_DEG, (curve, res.rms_deg)
-    assert not res.poor_fit and "good fit" in res.message
+        assert abs(res.result["fitted"][name] - value) < tol, (name, res.result["fitted"], truth)
+    for curve, rms in res.result["rms_deg"].items():
+        assert 0.5 * NOISE_DEG < rms < 1.3 * NOISE_DEG, (curve, res.result["rms_deg"])
+    assert not res.result["poor_fit"] and "good fit" in res.result["message"]
     assert res.model is not None  # the branch checks solve more than the evaluations:
-    assert res.lower_level_solves > sum((e.route != "memory") + e.homotopy_solves for e in res.evaluations)
+    solved = sum((e["route"] != "memory") + e["homotopy_solves"] for e in res.evaluations)
+    assert res.result["lower_level_solves"] > solved
 
 
 def _truth(ocp, preop, p_deg):
@@ -87,8 +88,8 @@ def test_calibration_from_a_noisy_c3d_recovers_the_contractures(ocp, preop, trut
     path = write_c3d(noisy(solution_as_measured(truth, cycles=2), NOISE_DEG, seed=1), tmp_path / "truth.c3d")
     res = calibrate(ocp, read_gait(path.read_bytes(), path.name), preop=preop)
     _assert_recovered(res, {"knee_left_lower": 12.0, "knee_right_lower": 6.0})
-    assert res.start == {"knee_left_lower": 20.0, "knee_right_lower": 20.0}
-    assert res.rms_start_deg["knee_left"] > 5.0  # the patient before calibration did not fit
+    assert res.result["start"] == {"knee_left_lower": 20.0, "knee_right_lower": 20.0}
+    assert res.result["rms_start_deg"]["knee_left"] > 5.0  # the patient before calibration did not fit
     assert json.dumps(res.summary())  # the job's result and the CLI's --json
 
 
@@ -101,7 +102,7 @@ def test_calibration_fits_the_stride_length_too(ocp, preop):
     assert truth.success, truth.reason
     res = calibrate(two, noisy(solution_as_measured(truth, cycles=2), NOISE_DEG, seed=4), preop=start)
     _assert_recovered(res, {"knee_left_lower": 14.0})
-    assert abs(res.fitted["x_end"] - 0.84) < 0.01
+    assert abs(res.result["fitted"]["x_end"] - 0.84) < 0.01
     assert res.model.parameters == ("knee_left_lower", "x_end")
 
 
@@ -110,8 +111,8 @@ def test_a_gait_the_model_cannot_walk_is_called_a_poor_fit(ocp, preop):
     model's hips and knees stay far from it, and the result says so."""
     res = calibrate(ocp, synthetic(), preop=preop, max_evals=12)
     assert res.status == "success", res.reason
-    assert res.poor_fit and max(res.rms_deg.values()) > 5.0
-    assert "cannot reproduce this child's measured gait" in res.message
+    assert res.result["poor_fit"] and max(res.result["rms_deg"].values()) > 5.0
+    assert "cannot reproduce this child's measured gait" in res.result["message"]
 
 
 def test_the_measured_gait_and_the_model_compare_on_the_same_cycles(truth):

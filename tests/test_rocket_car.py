@@ -137,4 +137,4 @@ def test_a_lower_level_that_cannot_be_reached_fails_the_search_with_its_reason(c
     res = search(points, OBJECTIVE, Box((2.0,), (4.0,)), (3.0,), maximise=True)
     assert res.status == "failed"
     assert "could not be solved" in res.reason and "Maximum_Iterations_Exceeded" in res.reason
-    assert res.evaluations[0].route == "memory"
+    assert res.evaluations[0]["route"] == "memory"

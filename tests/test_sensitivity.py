@@ -82,13 +82,16 @@ def test_the_solutions_sensitivity_matches_resolved_gaits(ocp, point):
         e[i] = h
         plus, minus = (ocp.solve(tuple(np.array(point.p) + sg * e), point) for sg in (1, -1))
         dw = (np.array(plus.w) - np.array(minus.w)) / (2 * h)
-        assert np.linalg.norm(s.dw[:, i] - dw) < 0.05 * np.linalg.norm(dw), i
+        # 10 %: the linearisation at IPOPT's final barrier point against re-solves at theirs, each a
+        # warm start of 2–4 iterations. About 20 inequalities are nearly active here, and the difference
+        # quotient itself moves by that much with h (measured: peak right knee flexion 13.5–15.9 per rad
+        # for h from 0.02° to 0.2°). A wrong term, sign or unit is far larger.
+        assert np.linalg.norm(s.dw[:, i] - dw) < 0.10 * np.linalg.norm(dw), i
         mp, mm = measured(plus), measured(minus)
         for key in ("speed", "crouch", "cadence_steps_min", "knee_flexion_peak_swing_left",
                     "knee_flexion_peak_swing_right", "knee_range_of_motion_left"):
             fd = (mp[key] - mm[key]) / (2 * h)
-            # 5 %: the linearisation at IPOPT's final barrier point against re-solves at theirs
-            assert exact[key][i] == pytest.approx(fd, rel=0.05, abs=1e-3 * max(abs(fd), 1.0)), (key, i)
+            assert exact[key][i] == pytest.approx(fd, rel=0.10, abs=1e-3 * max(abs(fd), 1.0)), (key, i)
 
 
 @pytest.fixture(scope="module")

@@ -118,15 +118,15 @@ def test_two_parts_in_lock_step_share_a_rocket_car_sweep():
         t.start()
     for t in threads:
         t.join(120)
-    got = sorted((q for r in results.values() for q in r.points), key=lambda q: q.index)
-    assert [q.index for q in got] == list(range(n))
+    got = sorted((q for r in results.values() for q in r.points), key=lambda q: q["index"])
+    assert [q["index"] for q in got] == list(range(n))
     assert {len(results[0].points), len(results[1].points)} == {4, 5}
-    assert [q.index for q in results[0].points][:4] == [0, 1, 2, 3]  # each its own half first
-    assert [q.index for q in results[1].points][:4] == [4, 5, 6, 7]
+    assert [q["index"] for q in results[0].points][:4] == [0, 1, 2, 3]  # each its own half first
+    assert [q["index"] for q in results[1].points][:4] == [4, 5, 6, 7]
     for q, r in zip(got, one.points, strict=True):
-        assert q.p == r.p and q.status == "success"
-        assert q.value == pytest.approx(r.value, rel=1e-6)
-        assert q.value == pytest.approx(t_nominal(q.p[0]), rel=1e-3)
+        assert q["p"] == r["p"] and q["status"] == "success"
+        assert q["value"] == pytest.approx(r["value"], rel=1e-6)
+        assert q["value"] == pytest.approx(t_nominal(q["p"][0]), rel=1e-3)
 
 
 def test_a_cancel_stops_the_sweep_and_claims_nothing_more():
@@ -139,9 +139,9 @@ def test_a_cancel_stops_the_sweep_and_claims_nothing_more():
         return True
 
     cut = sweep(SolvedPoints(car, [car.solve(3.0)], 0.5), OBJECTIVE, box, 5, part=(0, 2), claim=claim,
-                cancelled=lambda: len(done) >= 2, on_point=lambda q: done.append(q.index))
-    assert cut.status == "cancelled" and [q.index for q in cut.points] == [0, 1] and claimed == [0, 1]
+                cancelled=lambda: len(done) >= 2, on_point=lambda q: done.append(q["index"]))
+    assert cut.status == "cancelled" and [q["index"] for q in cut.points] == [0, 1] and claimed == [0, 1]
     # A cancel that comes after the last point leaves the finished sweep as it is.
     whole = sweep(SolvedPoints(car, [car.solve(3.0)], 0.5), OBJECTIVE, box, 5,
-                  cancelled=lambda: len(done) >= 7, on_point=lambda q: done.append(q.index))
+                  cancelled=lambda: len(done) >= 7, on_point=lambda q: done.append(q["index"]))
     assert whole.status == "success" and len(whole.points) == 5

@@ -89,9 +89,9 @@ def test_warm_start_indicators_are_the_min():
 def test_two_iterations_refine_the_grid_and_keep_the_modes_binary():
     res = switched_walker(opts=dataclasses.replace(WALKER_OPTIONS, gamma_acc=2.6e-3))
     assert res.status == "success", res.reason
-    assert [i.gamma for i in res.iterations] == [5e-3, 2.5e-3]
-    assert res.iterations[1].intervals > res.iterations[0].intervals == 20  # (7.14) bisected some
-    assert res.iterations[1].nlp_variables > res.iterations[0].nlp_variables
+    assert [i["gamma"] for i in res.iterations] == [5e-3, 2.5e-3]
+    assert res.iterations[1]["intervals"] > res.iterations[0]["intervals"] == 20  # (7.14) bisected some
+    assert res.iterations[1]["nlp_variables"] > res.iterations[0]["nlp_variables"]
     assert res.mode_sequence == [1, 2, 1, 2]
     assert res.max_fractional_alpha < 1e-3 and res.max_fractional_theta < 1e-3
     assert res.checks["x_h_end_m"] >= 1.8 - 1e-6
@@ -116,12 +116,12 @@ def walk():
 def test_section_7_1_6_homotopy(walk):
     res = walk
     assert res.status == "success", res.reason
-    assert len(res.iterations) == 10 and res.iterations[-1].gamma <= 1e-5  # "in the 10th iteration"
-    assert all(i.status == "Solve_Succeeded" for i in res.iterations)
+    assert len(res.iterations) == 10 and res.iterations[-1]["gamma"] <= 1e-5  # "in the 10th iteration"
+    assert all(i["status"] == "Solve_Succeeded" for i in res.iterations)
     assert res.max_fractional_alpha < 1e-3 and res.max_fractional_theta < 1e-3  # Fig. 7.5
     assert res.mode_sequence == [1, 2, 1, 2] and res.switches == 3
     assert abs(res.t_f - T_F_THESIS) / T_F_THESIS < 0.1  # ours 5.19 s against ≈ 5.436 s
-    sizes = [i.nlp_variables for i in res.iterations]
+    sizes = [i["nlp_variables"] for i in res.iterations]
     assert sizes == sorted(sizes) and sizes[-1] > 10 * sizes[0]
 
 

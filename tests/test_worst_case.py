@@ -133,7 +133,7 @@ def test_sweep_like_figure_7_13(ocp, preop, thesis_worst):
 
     res = gait_sweep(ocp, OMEGA, 3, P_NOM, preop=preop)
     assert res.status == "success", res.reason
-    vals = {tuple(round(math.degrees(v)) for v in q.p): q.value for q in res.points}
+    vals = {tuple(round(math.degrees(v)) for v in q["p"]): q["value"] for q in res.points}
     assert len(vals) == 9
     # Largest at the upper corner, smallest at p = 0, and it agrees with BOBYQA's worst case.
     assert max(vals, key=vals.get) == (10, 10) and min(vals, key=vals.get) == (0, 0)

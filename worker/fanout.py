@@ -16,12 +16,13 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 from celery.exceptions import SoftTimeLimitExceeded
 from sqlalchemy import select, update
 
 from service import lifecycle
+from service.job_results import AnalysisResult, Failed, FannedOut, SweepJobResult, analysis_result, sweep_result
 from service.job_types import JOB_TYPES, AnalysisOptions, JobType, SweepOptions
 from service.lifecycle import JobState, Lease, Unit
 from service.models import GridPoint, Job, JobPart
@@ -29,7 +30,7 @@ from service.settings import Settings, get_settings
 from service.storage import cached_solutions, rowcount, session_scope, solution_at
 from solver.bilevel.assessment import assessment_for
 from solver.bilevel.solved_points import SolvedPoints
-from solver.bilevel.sweep import SweepPoint, SweepResult, sweep
+from solver.bilevel.sweep import SweepResult, in_units, sweep
 from solver.bilevel.training import starts_agree
 from solver.bilevel.worst_case import analyse, analysis_sensitivity, usable
 from solver.model.intervention import Intervention
@@ -37,12 +38,16 @@ from solver.model.parameters import to_units
 from solver.model.patient import PatientModel
 from solver.ocp.gait_ocp import GaitOCP
 from solver.ocp.solution import json_safe
+from solver.summaries import SweepPoint, SweepSummary
 
 from .context import EnqueuePart, JobCancelled, JobContext, OverTimeLimit, focus, ocp_for
 
+PartResult = AnalysisResult | SweepSummary | Failed
+"""What a part stores in its row: its start's analysis, its share of the sweep, or why it failed."""
+
 
 def start_parts(job_id: str, parts: int, url: str, enqueue_part: EnqueuePart,
-                inputs: list[dict[str, Any]] | None = None, grid_points: int = 0) -> dict[str, Any]:
+                inputs: list[dict[str, Any]] | None = None, grid_points: int = 0) -> FannedOut:
     """Create the parts (and a sweep's ``grid_points`` rows) once and enqueue the parts not
     started: a redelivered parent does not start a part twice (a running part's own message is
     redelivered if its worker dies)."""
@@ -58,7 +63,7 @@ def start_parts(job_id: str, parts: int, url: str, enqueue_part: EnqueuePart,
                                                             JobPart.state == JobState.queued)))
     for k in waiting:
         enqueue_part(job_id, k)
-    return {"_fanned_out": parts}
+    return {"fanned_out": parts}
 
 
 def run_part(job_id: str, k: int, settings: Settings | None = None) -> None:
@@ -81,7 +86,7 @@ def run_part(job_id: str, k: int, settings: Settings | None = None) -> None:
 
 
 def _part(got: lifecycle.Started, k: int, settings: Settings,
-          lease: lifecycle.Lease) -> tuple[JobState, dict[str, Any]]:
+          lease: lifecycle.Lease) -> tuple[JobState, PartResult | None]:
     job, parts, url = got.job, got.parts, settings.db_url()
     ctx = JobContext(settings, job)
     ctx.lease = lease
@@ -119,7 +124,7 @@ def _part(got: lifecycle.Started, k: int, settings: Settings,
     except JobCancelled:
         if lease.lost.is_set():
             raise lifecycle.LeaseLost from None
-        return JobState.cancelled, {}
+        return JobState.cancelled, None
     except lifecycle.LeaseLost:
         raise
     except (OverTimeLimit, SoftTimeLimitExceeded):
@@ -149,12 +154,12 @@ def claim(url: str, job_id: str, point: int, part: int) -> bool:
 
 def answer(url: str, job_id: str, q: SweepPoint, names: tuple[str, ...]) -> None:
     with session_scope(url) as s:
-        s.execute(update(GridPoint).where(GridPoint.job_id == job_id, GridPoint.point == q.index).values(
-            state="done", result=json_safe(q.summary(_units(names)))))
+        s.execute(update(GridPoint).where(GridPoint.job_id == job_id, GridPoint.point == q["index"]).values(
+            state="done", result=json_safe(in_units(q, _units(names)))))
 
 
 def _start_part(job: Job, ctx: JobContext, ocp: GaitOCP, model: PatientModel, plan: Intervention,
-                opts: AnalysisOptions, given: dict[str, Any], k: int, parts: int) -> tuple[JobState, dict[str, Any]]:
+                opts: AnalysisOptions, given: dict[str, Any], k: int, parts: int) -> tuple[JobState, PartResult | None]:
     """BOBYQA from this part's start, everything else from the cache (no solve is repeated)."""
     with session_scope(ctx.url) as s:
         known = usable(ocp, cached_solutions(s, ctx.tenant, ocp.solution_family,
@@ -171,29 +176,34 @@ def _start_part(job: Job, ctx: JobContext, ocp: GaitOCP, model: PatientModel, pl
                       method=opts.method)
     finally:
         ocp.on_solution = None
-    if res.search and res.search.starts and res.search.starts[-1].reason == "cancelled":
-        return JobState.cancelled, {}
+    if res.search and res.search.starts and res.search.starts[-1]["reason"] == "cancelled":
+        return JobState.cancelled, None
     if res.result is not None:
         ctx.keep(res.result, "worst" if job.type == "worst_case" else "best")
-    return ((JobState.succeeded if res.status == "success" else JobState.failed),
-            res.summary() | {"sensitivity": analysis_sensitivity(ocp, res)})
+    out = AnalysisResult(**res.summary())
+    out["sensitivity"] = analysis_sensitivity(ocp, res)
+    return (JobState.succeeded if res.status == "success" else JobState.failed), out
 
 
-def _join_analysis(kind: str, parts: list[JobPart]) -> dict[str, Any]:
+def _join_analysis(kind: str, parts: list[JobPart]) -> AnalysisResult | Failed:
     """The best of the starts, whether they agree, and every evaluation of every start."""
-    key = "worst" if kind == "worst_case" else "best"
-    runs = [p.result or {} for p in parts]
+    runs = [analysis_result(p.result) for p in parts]
     ok = [r for r in runs if r.get("status") == "success"]
     if not ok:
         return {"status": "failed", "reason": "; ".join(r.get("reason", "") for r in runs)}
     higher = ok[0]["assessment"]["worse"] == "higher"
     maximise = higher if kind == "worst_case" else not higher
-    best = dict((max if maximise else min)(ok, key=lambda r: r[f"phi_{key}"]))
+
+    def phi(r: AnalysisResult) -> float:
+        return r["phi_worst"] if kind == "worst_case" else r["phi_best"]
+
+    best = AnalysisResult(**(max if maximise else min)(ok, key=phi))
     best["starts"] = [st for r in runs for st in r.get("starts", [])]
-    best["starts_agree"] = len(ok) == len(runs) and starts_agree([r[f"phi_{key}"] for r in ok], best[f"phi_{key}"])
+    best["starts_agree"] = len(ok) == len(runs) and starts_agree([phi(r) for r in ok], phi(best))
     best["evaluations"] = [e for r in runs for e in r.get("evaluations", [])]
-    for field in ("lower_level_solves", "upper_level_evaluations", "approach_solves"):
-        best[field] = sum(r.get(field, 0) for r in runs)
+    best["lower_level_solves"] = sum(r.get("lower_level_solves", 0) for r in runs)
+    best["upper_level_evaluations"] = sum(r.get("upper_level_evaluations", 0) for r in runs)
+    best["approach_solves"] = sum(r.get("approach_solves", 0) for r in runs)
     best["cache_hits"] = sum(1 for e in best["evaluations"] if e.get("route") == "memory")
     best["parts"] = len(parts)
     best["parts_wall_s"] = [r.get("wall_s") for r in runs]
@@ -202,13 +212,13 @@ def _join_analysis(kind: str, parts: list[JobPart]) -> dict[str, Any]:
     return best
 
 
-def _join_sweep(parts: list[JobPart], grid: list[GridPoint]) -> dict[str, Any]:
+def _join_sweep(parts: list[JobPart], grid: list[GridPoint]) -> SweepJobResult:
     """Every grid point's answer in grid order (from its row), and the worst of them: the
     solver's SweepResult of the points the parts solved (their p already in user units)."""
-    points = [SweepPoint(**g.result) for g in grid if g.state == "done" and g.result]
+    points = [cast(SweepPoint, g.result) for g in grid if g.state == "done" and g.result]
     missing = [g.point for g in grid if g.state != "done"]
     failed = [p for p in parts if p.state == JobState.failed]
-    first = parts[0].result or {}
+    first = sweep_result(parts[0].result)
     reasons = [(p.result or {}).get("reason", "") for p in failed]
     if missing and not failed:
         reasons.append(f"grid points {missing} were not solved")
@@ -218,10 +228,12 @@ def _join_sweep(parts: list[JobPart], grid: list[GridPoint]) -> dict[str, Any]:
         assessment=first.get("assessment") or {"worse": "higher"}, points_per_axis=first.get("points_per_axis", 0),
         points=points, solutions=[], wall_s=max((w for w in walls if w is not None), default=0.0),
         phi_preop=math.nan if first.get("phi_preop") is None else first["phi_preop"])
-    return joined.summary() | {
-        "parts": len(parts), "cache_hits": sum(1 for q in points if q.route == "memory"), "parts_wall_s": walls,
+    out = SweepJobResult(**joined.summary())
+    out |= {
+        "parts": len(parts), "cache_hits": sum(1 for q in points if q["route"] == "memory"), "parts_wall_s": walls,
         "parts_points": [sum(1 for g in grid if g.part == p.part and g.state == "done") for p in parts],
     }
+    return out
 
 
 def join(job_id: str, url: str) -> None:
@@ -232,11 +244,14 @@ def join(job_id: str, url: str) -> None:
             return
         job = s.get(Job, job_id)
         analysis = job is not None and JOB_TYPES[JobType(job.type)].fans_out == "starts"
+        result: AnalysisResult | SweepJobResult | Failed
         if job is not None and analysis:
             result = _join_analysis(job.type, parts)
+            done = f"{len(parts)} upper-level starts"
         else:
             grid = list(s.scalars(select(GridPoint).where(GridPoint.job_id == job_id).order_by(GridPoint.point)))
             result = _join_sweep(parts, grid)
+            done = f"{len(result['points'])} points in {len(parts)} parts"
         if any(p.state == JobState.cancelled for p in parts):
             lifecycle.join_write(s, job_id, JobState.cancelled, {"progress": {"message": "cancelled"}})
         elif result["status"] != "success":
@@ -244,7 +259,5 @@ def join(job_id: str, url: str) -> None:
                 "error": result.get("reason") or "a part failed", "result": json_safe(result),
                 "progress": {"message": f"failed: {result.get('reason') or 'a part failed'}"}})
         else:
-            done = (f"{len(parts)} upper-level starts" if analysis
-                    else f"{len(result['points'])} points in {len(parts)} parts")
             lifecycle.join_write(s, job_id, JobState.succeeded,
                                  {"result": json_safe(result), "progress": {"message": f"done: {done}"}})

@@ -7,17 +7,27 @@ and finds them stored. A finished job is never run (or stored) twice.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import TypeVar
 
 from celery.exceptions import SoftTimeLimitExceeded
 
 from service import lifecycle
+from service.job_results import (
+    AnalysisResult,
+    CalibrateResult,
+    ClassicalResult,
+    Failed,
+    FannedOut,
+    JobResult,
+    PredictResult,
+    PreopResult,
+    SweepJobResult,
+)
 from service.job_types import (
     JOB_TYPES,
     AnalysisOptions,
@@ -84,15 +94,19 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
         if ctx.over_time():  # the soft limit was swallowed inside a solve: still over the limit
             lifecycle.finish(url, unit, JobState.failed, error=time_limit(settings))
             return
-        if result.get("_fanned_out"):
-            lifecycle.fan_out(url, job_id, f"split into {result['_fanned_out']} parts over the workers")
+        if "fanned_out" in result:
+            lifecycle.fan_out(url, job_id, f"split into {result['fanned_out']} parts over the workers")
             return
         result["attempts"] = got.attempts
-        ok = result.get("status") == "success"
+        ok = result["status"] == "success"
         lifecycle.finish(url, unit, JobState.succeeded if ok else JobState.failed, result=result,
-                         error=None if ok else (result.get("reason") or "failed"),
-                         message={"message": "done" if ok else f"failed: {result.get('reason')}",
+                         error=None if ok else (result["reason"] or "failed"),
+                         message={"message": "done" if ok else f"failed: {result['reason']}",
                                   "elapsed_s": round(time.perf_counter() - ctx.t0, 2)})
+
+
+Outcome = JobResult | Failed | FannedOut
+"""What a runner returns: the job's result, an early failure, or the news that it runs in parts."""
 
 
 def time_limit(settings: Settings) -> str:
@@ -142,7 +156,7 @@ class Work:
         return self.ctx.enqueue_part is not None
 
 
-def _run(job: Job, ctx: JobContext) -> dict[str, Any]:
+def _run(job: Job, ctx: JobContext) -> Outcome:
     req = ctx.request
     options = req.options_for(job.type)
     if job.type == JobType.switched_gait:
@@ -172,25 +186,27 @@ def _run(job: Job, ctx: JobContext) -> dict[str, Any]:
             start = preop.start
         ctx.keep(preop, "preop")
         out = RUNNERS[JobType(job.type)](Work(ocp, preop, stored, options, ctx, hits))
-        out["preop_start"] = start
     finally:
         ocp.on_solution = None
+    if "fanned_out" in out:
+        return out
+    out["preop_start"] = start
     out["cache_hits"] = out.get("cache_hits", 0) + hits["n"]
     out["cached_solutions_available"] = len(stored)
     out["solve_wall_s"] = time.perf_counter() - t0
     return out
 
 
-def run_preop(w: Work) -> dict[str, Any]:
-    return w.preop.summary()
+def run_preop(w: Work) -> PreopResult:
+    return PreopResult(**w.preop.summary())
 
 
-def run_predict(w: Work) -> dict[str, Any]:
+def run_predict(w: Work) -> PredictResult:
     pred = reach_nominal(w.ocp, w.p_nom, w.preop, w.stored, w.ctx.progress)
     if pred.homotopy is None:
         w.hits["n"] += 1
     w.ctx.keep(pred.nominal, "nominal")
-    return pred.summary()
+    return PredictResult(**pred.summary())
 
 
 def _bilevel(w: Work, kind: JobType, starts: Starts, method: Method = Method.auto) -> GaitAnalysis:
@@ -198,7 +214,7 @@ def _bilevel(w: Work, kind: JobType, starts: Starts, method: Method = Method.aut
                   None if kind == JobType.best_treatment else w.p_nom, w.assessment, starts,
                   preop=w.preop, progress=w.ctx.progress, cancelled=w.ctx.is_cancelled, known=w.stored,
                   method=method)
-    if res.search and res.search.starts and res.search.starts[-1].reason == "cancelled":
+    if res.search and res.search.starts and res.search.starts[-1]["reason"] == "cancelled":
         raise JobCancelled
     for role, sol in (("nominal", res.nominal), ("best" if kind == JobType.best_treatment else "worst", res.result)):
         if sol is not None:
@@ -207,7 +223,7 @@ def _bilevel(w: Work, kind: JobType, starts: Starts, method: Method = Method.aut
 
 
 def _analysis(kind: JobType) -> Runner:
-    def run(w: Work) -> dict[str, Any]:
+    def run(w: Work) -> AnalysisResult | Failed | FannedOut:
         """One upper-level start per part when there are several (worker/fanout.py), else here."""
         opts = w.options_as(AnalysisOptions)
         if w.fan_out() and opts.parallel:
@@ -223,21 +239,23 @@ def _analysis(kind: JobType) -> Runner:
                 return start_parts(w.ctx.job_id, len(pts), w.ctx.url, w.ctx.enqueue_part,
                                    [{"start": list(p)} for p in pts])
         res = _bilevel(w, kind, opts.starts, opts.method)
-        out = res.summary()
+        out = AnalysisResult(**res.summary())
         out["cache_hits"] = sum(1 for e in out["evaluations"] if e["route"] == "memory")
         w.ctx.progress({"stage": "sensitivity", "message": "sensitivities at the plan and at the answer"})
-        return out | {"sensitivity": analysis_sensitivity(w.ocp, res)}
+        out["sensitivity"] = analysis_sensitivity(w.ocp, res)
+        return out
 
     return run
 
 
-def run_classical(w: Work) -> dict[str, Any]:
+def run_classical(w: Work) -> ClassicalResult:
     opts = w.options_as(ClassicalOptions)
     res = _bilevel(w, JobType.worst_case, opts.starts)
-    return classical(w.ocp, w.box, w.p_nom, opts.samples, preop=w.preop, training=res, progress=w.ctx.progress)
+    return ClassicalResult(**classical(w.ocp, w.box, w.p_nom, opts.samples, preop=w.preop, training=res,
+                                       progress=w.ctx.progress))
 
 
-def run_sweep(w: Work) -> dict[str, Any]:
+def run_sweep(w: Work) -> SweepJobResult | Failed | FannedOut:
     """In ``options.parts`` parts that share the grid (worker/fanout.py), or here in one."""
     opts = w.options_as(SweepOptions)
     if opts.parts > 1 and w.fan_out():
@@ -254,12 +272,12 @@ def run_sweep(w: Work) -> dict[str, Any]:
         raise JobCancelled
     for sol in sw.solutions:  # cache hits too: the job lists every grid point's solution
         w.ctx.keep(sol, "solve")
-    out = sw.summary(lambda p: to_units(w.ocp.model.parameters, p))
-    out["cache_hits"] = sum(1 for q in sw.points if q.route == "memory")
+    out = SweepJobResult(**sw.summary(lambda p: to_units(w.ocp.model.parameters, p)))
+    out["cache_hits"] = sum(1 for q in sw.points if q["route"] == "memory")
     return out
 
 
-def run_calibrate(w: Work) -> dict[str, Any]:
+def run_calibrate(w: Work) -> CalibrateResult:
     """The fit of ``options.fit`` (the OCP's p) to the job's measured gait, from the patient's values."""
     req, opts = w.ctx.request, w.options_as(CalibrateOptions)
     measured = req.measured()
@@ -273,13 +291,13 @@ def run_calibrate(w: Work) -> dict[str, Any]:
         raise JobCancelled
     if res.solution is not None:
         w.ctx.keep(res.solution, "calibrated")
-    out = res.summary()
-    out["evaluations"] = [dataclasses.asdict(e) for e in res.evaluations]
-    out["cache_hits"] = sum(1 for e in res.evaluations if e.route == "memory")
+    out = CalibrateResult(**res.summary())
+    out["evaluations"] = list(res.evaluations)
+    out["cache_hits"] = sum(1 for e in res.evaluations if e["route"] == "memory")
     return out
 
 
-Runner = Callable[[Work], dict[str, Any]]
+Runner = Callable[[Work], JobResult | Failed | FannedOut]
 RUNNERS: dict[JobType, Runner] = {
     JobType.preop: run_preop,
     JobType.predict: run_predict,

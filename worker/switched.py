@@ -10,17 +10,18 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
+from service.job_results import SwitchedResult
 from service.job_types import SwitchedOptions
 from solver.problems.switched_walker import WALKER_OPTIONS, switched_summary, switched_trajectory, switched_walker
 
 
-def run_switched(options: SwitchedOptions, progress: Callable[[dict[str, Any]], None]) -> dict[str, Any]:
+def run_switched(options: SwitchedOptions, progress: Callable[[dict[str, Any]], None]) -> SwitchedResult:
     opts = WALKER_OPTIONS
     if options.homotopy_iterations:
         k = options.homotopy_iterations
         opts = dataclasses.replace(opts, gamma_acc=opts.gamma0 * opts.rho ** (k - 1) * (1 + 1e-9))
     res = switched_walker(options.indicators, opts, progress, steps=options.guess_steps)
-    out = switched_summary(res)
+    out = SwitchedResult(**switched_summary(res))
     out["trajectory"] = switched_trajectory(res)
     out["model"] = "the simplest walker (7.13): masses 1 kg, legs 1 m"
     return out

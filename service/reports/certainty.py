@@ -9,6 +9,7 @@ import math
 from solver.model.intervention import Intervention
 from solver.model.parameters import BY_NAME
 
+from ..job_results import analysis_result
 from .content import PARAMETER_WORDS, ReportInput, deg, named, num
 
 METHOD_WORDS = {"gradient": "a gradient search (exact sensitivities of the gait, projected quasi-Newton)",
@@ -30,12 +31,11 @@ def _edge_words(iv: Intervention, p: list[float]) -> list[str]:
 
 def how_sure(r: ReportInput) -> list[str]:
     """Sentences for the worst-case and best-treatment analyses (empty for the others)."""
-    res = r.result or {}
+    res = analysis_result(r.result)
     if r.state != "succeeded" or r.type not in ("worst_case", "best_treatment") or not r.intervention:
         return []
     iv = Intervention.from_spec(r.intervention, r.model.get("parameters", []))
     worst = r.type == "worst_case"
-    key = "p_worst_deg" if worst else "p_best_deg"
     starts = res.get("starts") or []
     values = [s["value_best"] for s in starts if isinstance(s.get("value_best"), (int, float))
               and math.isfinite(s["value_best"])]
@@ -48,7 +48,7 @@ def how_sure(r: ReportInput) -> list[str]:
                            "the search may not have found the global one.")]
     if len(starts) < 2:
         out.append("One start finds a local answer; more starts (option starts) would show whether others exist.")
-    p = res.get(key)
+    p = res.get("p_worst_deg") if worst else res.get("p_best_deg")
     if p is not None:
         edge = _edge_words(iv, p)
         if edge and worst:
@@ -81,12 +81,12 @@ def _change_words(name: str) -> str:
 
 def sensitivity_lines(r: ReportInput) -> list[str]:
     """The result's sensitivities (solver/bilevel/sensitivity.py) in words, at the plan and at the answer."""
-    sens = (r.result or {}).get("sensitivity") or {}
+    sens = analysis_result(r.result).get("sensitivity") or {}
     where = {"nominal": "At the plan", "worst": "At the worst case", "best": "At the best treatment"}
     out = []
     for role, s in sens.items():
-        per = s.get("per_unit", {})
-        at = named(s.get("p_deg"), r.model.get("parameters"))
+        per = s["per_unit"]
+        at = named(s["p_deg"], r.model.get("parameters"))
         for name in r.model.get("parameters", []):
             side = "left" if "left" in name else "right" if "right" in name else ""
             parts = []

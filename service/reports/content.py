@@ -20,8 +20,10 @@ from solver.model.parameters import BY_NAME, REGISTRY, to_units
 from solver.model.patient import PatientModel
 from solver.model.state import Q, qdot
 from solver.ocp.solution import GaitSolution
+from solver.summaries import AssessmentSummary
 
 from ..job_request import CalibratedTo
+from ..job_results import analysis_result, sweep_result
 from .svg import STYLES, Marker, Series, Snapshot, Walker, line_chart, phi_map, stick_animation, stick_snapshots
 
 OUTCOME_LABELS = {"preop": "today (model of the pre-operative gait)", "nominal": "as planned",
@@ -53,6 +55,8 @@ class ReportInput:
     model: dict[str, Any]
     intervention: dict[str, Any] | None
     result: dict[str, Any] | None
+    """The stored result as the database holds it (JSON) when the job succeeded, else its progress;
+    read through the typed views of service/job_results.py."""
     error: str | None
     finished_at: str | None
     outcomes: dict[str, GaitSolution] = field(default_factory=dict)
@@ -176,7 +180,7 @@ def table_rows(r: ReportInput) -> list[dict[str, Any]]:
     return rows
 
 
-def assessment_columns(model: dict[str, Any]) -> list[dict[str, str]]:
+def assessment_columns(model: dict[str, Any]) -> list[AssessmentSummary]:
     pm = PatientModel.from_dict(model)
     return [assessment_for(pm, a).describe() for a in ASSESSMENT_NAMES]
 
@@ -264,14 +268,13 @@ def _map_markers(r: ReportInput, p_result: Any, result_label: str) -> list[Marke
     return ms
 
 
-def _today(res: dict[str, Any]) -> tuple[str, float] | None:
-    v = res.get("phi_preop")
+def _today(v: float | None) -> tuple[str, float] | None:
     return ("today", float(v)) if isinstance(v, (int, float)) and math.isfinite(v) else None
 
 
 def phi_map_svg(r: ReportInput) -> str | None:
     """Fig. 7.13: φ(g(p)) over Ω_p — the sweep's grid, or the points the BOBYQA search solved."""
-    res, spec, iv = r.result or {}, r.intervention or {}, intervention_of(r)
+    spec, iv = r.intervention or {}, intervention_of(r)
     if iv is None or len(iv.box) != 2 or r.state != "succeeded":
         return None
     box = [list(b) for b in iv.box]
@@ -279,17 +282,19 @@ def phi_map_svg(r: ReportInput) -> str | None:
     axes = (words[0], words[1])
     what = spec.get("assessment", "objective")
     if r.type == "sweep":
-        pts = res.get("points", [])
-        worst = res.get("worst") or {}
+        sw = sweep_result(r.result)
+        pts = sw.get("points", [])
+        worst = sw.get("worst")
         return phi_map(f"{what} over the uncertainty set (grid of {len(pts)} solved operations)", axes, box,
                        [q["p"] for q in pts], [q["value"] if q.get("status") == "success" else math.nan for q in pts],
-                       _map_markers(r, worst.get("p"), "worst point"), True, what,
-                       reference=_today(res))
+                       _map_markers(r, worst["p"] if worst else None, "worst point"), True, what,
+                       reference=_today(sw.get("phi_preop")))
+    res = analysis_result(r.result)
     evals = res.get("evaluations") or []
     if r.type in ("worst_case", "best_treatment") and evals:
-        key = "p_worst_deg" if r.type == "worst_case" else "p_best_deg"
         return phi_map(f"{what} at each operation the search solved ({len(evals)} evaluations)", axes, box,
                        [e["p_deg"] for e in evals], [e.get("value", math.nan) for e in evals],
-                       _map_markers(r, res.get(key), "worst point" if r.type == "worst_case" else "best point"),
-                       False, what, reference=_today(res))
+                       _map_markers(r, res.get("p_worst_deg") if r.type == "worst_case" else res.get("p_best_deg"),
+                                    "worst point" if r.type == "worst_case" else "best point"),
+                       False, what, reference=_today(res.get("phi_preop")))
     return None

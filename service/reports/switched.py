@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from ..job_results import SwitchedResult
 from .svg import OKABE_ITO, Series, line_chart
 
 _MODE_WORDS = {1: "left foot down", 2: "right foot down"}
@@ -14,7 +15,7 @@ _COORDS = (("head position x_h", 0, "m", 1.0), ("head height y_h", 1, "m", 1.0),
            ("left leg angle φ_l", 2, "deg", 180 / math.pi), ("right leg angle φ_r", 3, "deg", 180 / math.pi))
 
 
-def switched_verdict(res: dict[str, Any], state: str) -> str:
+def switched_verdict(res: SwitchedResult, state: str) -> str:
     """The first sentence: how far, how long, how many steps, and how binary the modes ended."""
     seq = ", ".join(_MODE_WORDS.get(m, str(m)) for m in res.get("mode_sequence", []))
     c = res.get("checks") or {}
@@ -33,11 +34,11 @@ def _steps(grid: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return x, np.repeat(values, 2)
 
 
-def switched_charts(res: dict[str, Any]) -> dict[str, list[str]]:
+def switched_charts(res: SwitchedResult) -> dict[str, list[str]]:
     """Fig. 7.4 (modes α and indicators θ), Fig. 7.3 (coordinates; velocities with the jumps),
     the controls, and Fig. 7.5 (the deviation from binary per homotopy iteration)."""
-    tr = res.get("trajectory") or {}
-    if not tr.get("grid"):
+    tr = res.get("trajectory")
+    if not tr or not tr["grid"]:
         return {}
     T = float(tr["t_f"])
     t = np.asarray(tr["grid"]) * T
@@ -61,7 +62,7 @@ def switched_charts(res: dict[str, Any]) -> dict[str, list[str]]:
     u = np.asarray(tr["controls"])
     controls = [line_chart(f"torque u_{j + 1} ({side} leg)", [Series(f"u_{j + 1}", t, u[:, j], OKABE_ITO["black"])],
                            lab, "N·m") for j, side in ((0, "left"), (1, "right"))]
-    its = res.get("iterations") or res.get("nlp_sizes") or []
+    its = res.get("iterations") or []
     k = list(range(1, len(its) + 1))
     def log10(v: float) -> float:
         return math.log10(max(v, 1e-16))
@@ -73,10 +74,10 @@ def switched_charts(res: dict[str, Any]) -> dict[str, list[str]]:
     return {"modes": modes, "coordinates": coords, "velocities": vels, "controls": controls, "homotopy": fig75}
 
 
-def mode_table(res: dict[str, Any]) -> list[dict[str, Any]]:
+def mode_table(res: SwitchedResult) -> list[dict[str, Any]]:
     """One row per stance phase: mode, start, end and duration in seconds."""
-    tr = res.get("trajectory") or {}
-    if not tr.get("grid"):
+    tr = res.get("trajectory")
+    if not tr or not tr["grid"]:
         return []
     t = np.asarray(tr["grid"]) * float(tr["t_f"])
     modes = tr["modes"]

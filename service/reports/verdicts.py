@@ -8,6 +8,7 @@ from typing import Any
 
 from solver.bilevel.assessment import gait_assessments
 
+from ..job_results import analysis_result, calibrate_result, classical_result, sweep_result
 from ..job_types import JOB_TYPES, JobType
 from .content import PARAMETER_WORDS, ReportInput, box_words, deg, named, num
 
@@ -35,7 +36,8 @@ def criterion(spec: dict[str, Any]) -> str:
             else f"the model's {what.replace('_', ' ')}")
 
 
-def _worst_case(r: ReportInput, res: dict[str, Any], spec: dict[str, Any], names: Any) -> str | None:
+def _worst_case(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
+    res = analysis_result(r.result)
     phi, v, pre = _phi(spec), res.get("phi_worst"), res.get("phi_preop")
     where = f"within {box_words(spec)} (at {named(res.get('p_worst_deg'), names)}: {phi} = {num(v)})"
     by, starts = criterion(spec), len(res.get("starts") or [])
@@ -50,13 +52,14 @@ def _worst_case(r: ReportInput, res: dict[str, Any], spec: dict[str, Any], names
     return f"Undetermined: the worst outcome {where} could not be compared with today's model gait."
 
 
-def _best_treatment(r: ReportInput, res: dict[str, Any], spec: dict[str, Any], names: Any) -> str | None:
+def _best_treatment(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
+    res = analysis_result(r.result)
     return (f"The best intervention within {box_words(spec)}, judged by {criterion(spec)}, is "
             f"{named(res.get('p_best_deg'), names)}: {_phi(spec)} = {num(res.get('phi_best'))}, against today's "
             f"model gait's {num(res.get('phi_preop'))}.")
 
 
-def _predict(r: ReportInput, res: dict[str, Any], spec: dict[str, Any], names: Any) -> str | None:
+def _predict(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
     nom, pre = r.outcomes.get("nominal"), r.outcomes.get("preop")
     if nom is None or pre is None:
         return None
@@ -66,7 +69,7 @@ def _predict(r: ReportInput, res: dict[str, Any], spec: dict[str, Any], names: A
             " The clinical measures below say what changes.")
 
 
-def _preop(r: ReportInput, res: dict[str, Any], spec: dict[str, Any], names: Any) -> str | None:
+def _preop(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
     pre = r.outcomes.get("preop")
     if pre is None:
         return None
@@ -74,7 +77,8 @@ def _preop(r: ReportInput, res: dict[str, Any], spec: dict[str, Any], names: Any
             f"{pre.T2:.2f} s; the model's cost φ = {num(pre.objective)}.")
 
 
-def _sweep(r: ReportInput, res: dict[str, Any], spec: dict[str, Any], names: Any) -> str | None:
+def _sweep(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
+    res = sweep_result(r.result)
     pts = [q for q in res.get("points", []) if q.get("status") == "success"]
     if not pts:
         return None
@@ -85,7 +89,8 @@ def _sweep(r: ReportInput, res: dict[str, Any], spec: dict[str, Any], names: Any
             f"{num(res.get('phi_preop'))}" + (f"; {failed} points could not be solved." if failed else "."))
 
 
-def _classical(r: ReportInput, res: dict[str, Any], spec: dict[str, Any], names: Any) -> str | None:
+def _classical(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
+    res = classical_result(r.result)
     if res.get("feasible") is False:
         return ("Without adapting to the result (classical robust approach) no single gait is feasible over "
                 f"{box_words(spec)}; the Training Approach's worst case is φ = {num(res.get('phi_training_worst'))}.")
@@ -94,7 +99,8 @@ def _classical(r: ReportInput, res: dict[str, Any], spec: dict[str, Any], names:
             f"φ = {num(res.get('phi_training_worst'))}: a gap of {num(res.get('gap_to_training'))}.")
 
 
-def _calibrate(r: ReportInput, res: dict[str, Any], spec: dict[str, Any], names: Any) -> str | None:
+def _calibrate(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
+    res = calibrate_result(r.result)
     start = res.get("start") or {}
     fitted = "; ".join(f"{PARAMETER_WORDS.get(n, n)} {deg([start.get(n)], [n])} before → {deg([v], [n])} fitted"
                        for n, v in (res.get("fitted") or {}).items())
@@ -113,7 +119,8 @@ def _calibrate(r: ReportInput, res: dict[str, Any], spec: dict[str, Any], names:
             f"would be called poor. {what}")
 
 
-Verdict = Callable[[ReportInput, dict[str, Any], dict[str, Any], Any], str | None]
+Verdict = Callable[[ReportInput, dict[str, Any], Any], str | None]
+"""(the job, its intervention's spec, the parameters' names) → the sentence; each reads its type's result."""
 VERDICTS: dict[JobType, Verdict] = {
     JobType.worst_case: _worst_case, JobType.best_treatment: _best_treatment, JobType.predict: _predict,
     JobType.preop: _preop, JobType.sweep: _sweep, JobType.classical: _classical, JobType.calibrate: _calibrate,
@@ -123,10 +130,9 @@ assert set(VERDICTS) | {JobType.switched_gait} == set(JOB_TYPES), "every job typ
 
 def verdict(r: ReportInput) -> str:
     """The one sentence that comes first, with its numbers."""
-    res, spec = r.result or {}, r.intervention or {}
     if r.state == "failed":
         return f"The analysis failed: {r.error or 'no reason recorded'}."
     if r.state != "succeeded":
-        return f"The analysis is {r.state}: {(res or {}).get('message', 'the report appears when it finishes')}."
-    said = VERDICTS[JobType(r.type)](r, res, spec, r.model.get("parameters"))
+        return f"The analysis is {r.state}: {(r.result or {}).get('message', 'the report appears when it finishes')}."
+    said = VERDICTS[JobType(r.type)](r, r.intervention or {}, r.model.get("parameters"))
     return said or f"The {JOB_TYPES[JobType(r.type)].words} finished."

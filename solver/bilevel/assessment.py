@@ -17,6 +17,7 @@ import numpy as np
 from ..model.parameters import THETA_INDEX
 from ..model.state import Q, qdot
 from ..ocp.solution import GaitSolution
+from ..summaries import AssessmentSummary
 
 
 @dataclass(frozen=True)
@@ -27,7 +28,7 @@ class Assessment:
     description: str
     value: Callable[[Any], float]
 
-    def describe(self) -> dict[str, Any]:
+    def describe(self) -> AssessmentSummary:
         return {
             "name": self.name, "unit": self.unit, "description": self.description,
             "worse": "higher" if self.higher_is_worse else "lower",

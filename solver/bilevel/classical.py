@@ -8,7 +8,7 @@ g(p) at the Training Approach's worst vertex; its feasible set may be empty (Fig
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import cast
 
 import numpy as np
 
@@ -17,6 +17,7 @@ from ..model.parameters import to_units
 from ..ocp.classical_gait_ocp import ClassicalGaitOCP
 from ..ocp.gait_ocp import GaitOCP
 from ..ocp.solution import GaitSolution
+from ..summaries import ClassicalSummary, TrainingSummary
 from .box import Box
 from .worst_case import GaitAnalysis, analyse, box_units
 
@@ -44,27 +45,36 @@ def classical(
     training: GaitAnalysis | None = None,
     progress: Progress | None = None,
     shared_initial_state: bool = False,
-) -> dict[str, Any]:
+) -> ClassicalSummary:
     """(6.7) over Ω_p = ``box`` and the gap to the Training Approach's worst case; JSON-ready."""
     t0 = time.perf_counter()
     scen = scenarios_for(box, samples)
     if training is None:
         training = analyse(ocp, box, "worst_case", nominal, preop=preop, progress=progress)
-    out: dict[str, Any] = {
-        "analysis": "classical", "parameters": list(ocp.model.parameters),
+    t = training.summary()
+    out: ClassicalSummary = {
+        "analysis": "classical", "status": "failed", "reason": f"Training Approach failed: {training.reason}",
+        "parameters": list(ocp.model.parameters),
         "box_deg": box_units(ocp.model.parameters, box), "p_nominal_deg": to_units(ocp.model.parameters, nominal),
-        "training": {k: v for k, v in training.summary().items()
-                     if k in ("status", "reason", "p_worst_deg", "phi_worst", "phi_preop", "phi_nominal",
-                              "lower_level_solves", "homotopy_solves", "verdict")},
+        "training": cast(TrainingSummary, {k: v for k, v in t.items()
+                                           if k in ("status", "reason", "p_worst_deg", "phi_worst", "phi_preop",
+                                                    "phi_nominal", "lower_level_solves", "homotopy_solves",
+                                                    "verdict")}),
+        "feasible": None, "wall_s": 0.0,
     }
     if training.status != "success" or training.result is None:
-        return out | {"status": "failed", "reason": f"Training Approach failed: {training.reason}",
-                      "feasible": None, "wall_s": time.perf_counter() - t0}
+        out["wall_s"] = time.perf_counter() - t0
+        return out
     if progress:
         progress({"stage": "classical", "message": f"classical robust OCP over {len(scen)} scenarios"})
     res = ClassicalGaitOCP(ocp, len(scen), shared_initial_state).solve(scen, training.result)
-    out |= res.summary() | {"shared_initial_state": shared_initial_state}
-    out["status"] = "success" if res.status in ("success", "infeasible") else "failed"
+    ok = res.status == "success"
+    out |= {
+        "status": "success" if res.status in ("success", "infeasible") else "failed", "reason": res.reason,
+        "feasible": res.feasible, "scenarios_deg": res.scenarios_deg, "objective": res.objective if ok else None,
+        "T1": res.T1 if ok else None, "T2": res.T2 if ok else None, "iterations": res.iterations,
+        "max_constraint_violation": res.max_constraint_violation, "shared_initial_state": shared_initial_state,
+    }
     out["phi_classical"] = res.objective if res.status == "success" else None
     out["phi_training_worst"] = training.phi_result
     if res.status == "success":

@@ -17,10 +17,11 @@ import numpy as np
 from scipy.optimize import minimize
 
 from ..ocp.gait_ocp import GaitOCP
+from ..summaries import Start
 from .assessment import Assessment
 from .box import Box
 from .sensitivity import objective_gradient, sensitivity, supports
-from .training import SearchResult, SearchStopped, StartEvaluator
+from .training import SearchStopped, StartEvaluator, start_result
 
 
 class Method(StrEnum):
@@ -64,7 +65,7 @@ def consistent(trace: list[tuple[np.ndarray, float, np.ndarray]]) -> tuple[bool,
 
 
 def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_evals: int = 30
-                    ) -> tuple[SearchResult, bool, str]:
+                    ) -> tuple[Start, bool, str]:
     """L-BFGS-B from ``start`` over the box, evaluating through ``ev`` (stage 'gradient');
     (result, gradients consistent, why not)."""
     free = [i for i, w in enumerate(box.width) if w > 0]
@@ -99,7 +100,7 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
     n_before = len(evaluations)
     if not free:
         evaluate(np.zeros(0))
-        return SearchResult(list(start), list(best["p"]), best["v"], 1, "fixed point", "success", "",
+        return start_result(list(start), list(best["p"]), best["v"], 1, "fixed point", "success", "",
                             best["sol"]), True, ""
     try:
         # Scaled so that the first gradient has unit length: L-BFGS-B's first step (the gradient
@@ -119,5 +120,5 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
     n = len(evaluations) - n_before
     ok, why = consistent(trace)
     status = "failed" if failure else "success"
-    return (SearchResult(list(start), list(best["p"]), best["v"], n, code, status, failure[0] if failure else "",
+    return (start_result(list(start), list(best["p"]), best["v"], n, code, status, failure[0] if failure else "",
                          best["sol"]), ok, why)

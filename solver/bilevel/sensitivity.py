@@ -29,6 +29,7 @@ import numpy as np
 from ..model.parameters import BY_NAME, per_unit, to_units
 from ..ocp.gait_ocp import GaitOCP
 from ..ocp.solution import GaitSolution
+from ..summaries import SensitivitySummary
 
 ACTIVE_RATIO = 0.1
 """An inequality (or simple bound) counts as active when Σ = |λ|/slack exceeds this: IPOPT's final
@@ -117,12 +118,12 @@ class Sensitivity:
 
 
 def summarise(ocp: GaitOCP, sol: GaitSolution, measures: Callable[[GaitSolution], dict[str, float]] | None = None
-              ) -> dict[str, Any]:
+              ) -> SensitivitySummary:
     """name → {parameter → derivative per unit of the parameter (per degree for angles)}: the
     objective φ and every measure of ``measures``, with the KKT solve's diagnostics."""
     names = list(ocp.model.parameters)
     s = sensitivity(ocp, sol)
-    out: dict[str, Any] = {"objective": per_unit(names, s.objective)}
+    out: dict[str, dict[str, float]] = {"objective": per_unit(names, s.objective)}
     if measures is not None:
         out |= {k: per_unit(names, d) for k, d in s.of_many(ocp, sol, measures).items()}
     return {"p_deg": to_units(names, sol.p), "per_unit": out, "nearly_active": s.degenerate,

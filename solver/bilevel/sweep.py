@@ -10,37 +10,26 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 from ..homotopy.continuation import Progress
+from ..summaries import AssessmentSummary, SweepPoint, SweepSummary
 from .assessment import Assessment
 from .box import Box
 from .solved_points import LowerLevelFailure, SolvedPoints
 
 
-@dataclass
-class SweepPoint:
-    index: int
-    """Position in the grid's walk (Box.grid order)."""
-    p: list[float]
-    value: float
-    objective: float
-    status: str
-    reason: str
-    route: str
-    iterations: int
-    wall_s: float
-
-    def summary(self, to_user: Callable[[list[float]], list[float]] = list) -> dict[str, Any]:
-        return {**asdict(self), "p": to_user(self.p)}
+def in_units(q: SweepPoint, to_user: Callable[[list[float]], list[float]] = list) -> SweepPoint:
+    """The point with p in the parameters' units (``to_user``)."""
+    return {**q, "p": to_user(q["p"])}
 
 
 @dataclass
 class SweepResult:
     status: str
     reason: str
-    assessment: dict[str, Any]
+    assessment: AssessmentSummary
     points_per_axis: int
     points: list[SweepPoint]
     solutions: list[Any]
@@ -49,19 +38,19 @@ class SweepResult:
     homotopy_solves: int = 0
 
     def worst(self, higher_is_worse: bool) -> SweepPoint | None:
-        ok = [q for q in self.points if q.status == "success"]
+        ok = [q for q in self.points if q["status"] == "success"]
         if not ok:
             return None
-        return (max if higher_is_worse else min)(ok, key=lambda q: q.value)
+        return (max if higher_is_worse else min)(ok, key=lambda q: q["value"])
 
-    def summary(self, to_user: Callable[[list[float]], list[float]] = list) -> dict[str, Any]:
+    def summary(self, to_user: Callable[[list[float]], list[float]] = list) -> SweepSummary:
         w = self.worst(self.assessment["worse"] == "higher")
         return {
             "status": self.status, "reason": self.reason, "assessment": self.assessment,
             "points_per_axis": self.points_per_axis, "wall_s": self.wall_s,
             "phi_preop": self.phi_preop, "homotopy_solves": self.homotopy_solves,
-            "worst": None if w is None else {"p": to_user(w.p), "value": w.value},
-            "points": [q.summary(to_user) for q in self.points],
+            "worst": None if w is None else {"p": to_user(w["p"]), "value": w["value"]},
+            "points": [in_units(q, to_user) for q in self.points],
         }
 
 
@@ -131,11 +120,13 @@ def sweep(
         try:
             r = points.reach(p)
             s = r.solution
-            q = SweepPoint(i, list(p), assessment.value(s), float(s.objective), s.status, s.reason, r.route,
-                           int(s.iterations), time.perf_counter() - t)
+            q = SweepPoint(index=i, p=list(p), value=assessment.value(s), objective=float(s.objective),
+                           status=s.status, reason=s.reason, route=r.route, iterations=int(s.iterations),
+                           wall_s=time.perf_counter() - t)
             sols.append(s)
         except LowerLevelFailure as e:
-            q = SweepPoint(i, list(p), math.nan, math.nan, "failed", e.reason, "failed", 0, time.perf_counter() - t)
+            q = SweepPoint(index=i, p=list(p), value=math.nan, objective=math.nan, status="failed", reason=e.reason,
+                           route="failed", iterations=0, wall_s=time.perf_counter() - t)
             failures.append(f"p = {list(p)}: {e.reason}")
         out.append(q)
         if on_point:
@@ -145,7 +136,7 @@ def sweep(
                      else f"grid point {i + 1}/{len(grid)} ({len(out)} in this part)")
             progress({
                 "stage": "sweep", "point": len(out), "index": i, "points": len(grid), "p": list(p),
-                "value": q.value, "message": f"{where}: {assessment.name} = {q.value:.5g}",
+                "value": q["value"], "message": f"{where}: {assessment.name} = {q['value']:.5g}",
             })
     if stopped:  # a point was left because of the cancel (one that finished all of them is not cancelled)
         return SweepResult("cancelled", "cancelled", assessment.describe(), per_axis, out, sols,

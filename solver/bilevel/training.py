@@ -11,13 +11,14 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, cast
 
 import nlopt
 import numpy as np
 
 from ..homotopy.continuation import Progress
+from ..summaries import AssessmentSummary, Evaluation, SearchSummary, Start
 from .assessment import Assessment
 from .box import Box
 from .solved_points import LowerLevelFailure, SolvedPoints
@@ -32,52 +33,25 @@ DEFAULT_INITIAL_STEP = 0.1
 keep each lower-level solve a warm start near the last (benchmarks/worst_case.py, docs/speed.md)."""
 
 
-@dataclass
-class Evaluation:
-    """One upper-level evaluation: the lower level at p and its assessment."""
-
-    index: int
-    start: int
-    p: list[float]
-    value: float
-    objective: float
-    status: str
-    reason: str
-    route: str
-    homotopy_solves: int
-    iterations: int
-    wall_s: float
-    gradient: list[float] | None = None
-    """d value/dp at p (solver units), when the gradient method evaluated it."""
-
-
-@dataclass
-class SearchResult:
-    """BOBYQA from one start point."""
-
-    start: list[float]
-    p_best: list[float]
-    value_best: float
-    evaluations: int
-    nlopt_result: str
-    status: str
-    reason: str
-    solution: Any = field(repr=False, default=None)
-    method: str = "bobyqa"
-    """Which upper level found it: 'gradient', 'bobyqa', or 'gradient, then bobyqa' (non-smooth)."""
-    method_note: str = ""
+def start_result(start: list[float], p_best: list[float], value_best: float, evaluations: int, nlopt_result: str,
+                 status: str, reason: str, solution: Any = None, method: str = "bobyqa",
+                 method_note: str = "") -> Start:
+    """One start's answer (``Start``: BOBYQA's or the gradient method's from one start point)."""
+    return Start(start=start, p_best=p_best, value_best=value_best, evaluations=evaluations,
+                 nlopt_result=nlopt_result, status=status, reason=reason, solution=solution, method=method,
+                 method_note=method_note)
 
 
 @dataclass
 class MultiStartResult:
     status: str
     reason: str
-    assessment: dict[str, Any]
+    assessment: AssessmentSummary
     maximise: bool
     p_best: list[float]
     value_best: float
     best_solution: Any
-    starts: list[SearchResult]
+    starts: list[Start]
     agree: bool
     evaluations: list[Evaluation]
     homotopy_solves: int
@@ -86,21 +60,21 @@ class MultiStartResult:
     @property
     def method(self) -> str:
         """The upper level's method, over the starts ('bobyqa' when BOBYQA ran in any of them)."""
-        methods = {s.method for s in self.starts}
+        methods = {s["method"] for s in self.starts}
         return methods.pop() if len(methods) == 1 else ", ".join(sorted(methods))
 
     @property
     def lower_level_solves(self) -> int:
         """Upper-level evaluations that needed a lower-level solve (not answered from memory)."""
-        return sum(1 for e in self.evaluations if e.route != "memory")
+        return sum(1 for e in self.evaluations if e["route"] != "memory")
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> SearchSummary:
         return {
             "status": self.status, "reason": self.reason, "assessment": self.assessment,
             "sense": "max" if self.maximise else "min",
             "p_best": self.p_best, "value_best": self.value_best, "agree": self.agree,
-            "starts": [{k: v for k, v in asdict(s).items() if k != "solution"} for s in self.starts],
-            "evaluations": [asdict(e) for e in self.evaluations],
+            "starts": [cast(Start, {k: v for k, v in s.items() if k != "solution"}) for s in self.starts],
+            "evaluations": list(self.evaluations),
             "lower_level_solves": self.lower_level_solves, "upper_level_evaluations": len(self.evaluations),
             "homotopy_solves": self.homotopy_solves, "wall_s": self.wall_s, "method": self.method,
         }
@@ -244,7 +218,7 @@ def bobyqa(
     initial_step: float = DEFAULT_INITIAL_STEP,
     progress: Progress | None = None,
     cancelled: Callable[[], bool] | None = None,
-) -> SearchResult:
+) -> Start:
     """One BOBYQA run from ``start``; components of zero width stay fixed."""
     free = [i for i, w in enumerate(box.width) if w > 0]
     ev = StartEvaluator(points, assessment, maximise, evaluations, start_index, start, "bobyqa", progress, cancelled)
@@ -261,7 +235,7 @@ def bobyqa(
 
     if not free:
         evaluate(tuple(start))
-        return SearchResult(list(start), list(best["p"]), best["v"], 1, "fixed point", "success", "", best["sol"])
+        return start_result(list(start), list(best["p"]), best["v"], 1, "fixed point", "success", "", best["sol"])
     opt = nlopt.opt(nlopt.LN_BOBYQA, len(free))
     opt.set_lower_bounds([box.lower[i] for i in free])
     opt.set_upper_bounds([box.upper[i] for i in free])
@@ -282,13 +256,13 @@ def bobyqa(
         code = "roundoff limited (the best point is kept)"
     n = len(evaluations) - n_before
     if failure:
-        return SearchResult(list(start), list(best["p"]), best["v"], n, code, "failed", failure[0], best["sol"])
-    return SearchResult(list(start), list(best["p"]), best["v"], n, code, "success", "", best["sol"])
+        return start_result(list(start), list(best["p"]), best["v"], n, code, "failed", failure[0], best["sol"])
+    return start_result(list(start), list(best["p"]), best["v"], n, code, "success", "", best["sol"])
 
 
 def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tuple[float, ...], maximise: bool,
                evaluations: list[Evaluation], k: int, rel_tol: float, max_evals: int, initial_step: float,
-               progress: Progress | None, cancelled: Callable[[], bool] | None, method: str) -> SearchResult:
+               progress: Progress | None, cancelled: Callable[[], bool] | None, method: str) -> Start:
     from .gradient import Method, gradient_search
     from .sensitivity import supports
 
@@ -300,18 +274,19 @@ def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tu
         raise ValueError("method: this lower level has no exact sensitivities; use 'bobyqa' or 'auto'")
     ev = StartEvaluator(points, assessment, maximise, evaluations, k, start, "gradient", progress, cancelled)
     run, ok, why = gradient_search(ev, box, start, max_evals)
-    run.method = "gradient"
-    if ok or run.status != "success":
+    run["method"] = "gradient"
+    if ok or run["status"] != "success":
         return run
     if m == Method.gradient:
-        run.method_note = why
+        run["method_note"] = why
         return run
-    then = bobyqa(points, assessment, box, tuple(run.p_best), maximise, evaluations, k, rel_tol, max_evals,
+    then = bobyqa(points, assessment, box, tuple(run["p_best"]), maximise, evaluations, k, rel_tol, max_evals,
                   initial_step, progress, cancelled)
-    pick = (then.value_best >= run.value_best) if maximise else (then.value_best <= run.value_best)
+    pick = (then["value_best"] >= run["value_best"]) if maximise else (then["value_best"] <= run["value_best"])
     best = then if pick else run
-    return SearchResult(list(start), best.p_best, best.value_best, run.evaluations + then.evaluations,
-                        then.nlopt_result, then.status, then.reason, best.solution, "gradient, then bobyqa", why)
+    return start_result(list(start), best["p_best"], best["value_best"], run["evaluations"] + then["evaluations"],
+                        then["nlopt_result"], then["status"], then["reason"], best["solution"], "gradient, then bobyqa",
+                        why)
 
 
 def search(
@@ -337,29 +312,29 @@ def search(
     if not box.contains(nominal):
         raise ValueError(f"nominal: p_nom = {list(nominal)} lies outside the box")
     evaluations: list[Evaluation] = []
-    runs: list[SearchResult] = []
+    runs: list[Start] = []
     for k, s in enumerate(start_points(box, nominal, starts)):
         run = _one_start(points, assessment, box, s, maximise, evaluations, k, rel_tol, max_evals, initial_step,
                          progress, cancelled, method)
         runs.append(run)
-        if run.status != "success":
+        if run["status"] != "success":
             break
-    ok = [r for r in runs if r.status == "success"]
+    ok = [r for r in runs if r["status"] == "success"]
     pick = max if maximise else min
-    best = pick(runs, key=lambda r: r.value_best) if runs else None
-    failed = next((r for r in runs if r.status != "success"), None)
-    agree = best is not None and bool(ok) and starts_agree([r.value_best for r in ok], best.value_best, agree_tol)
+    best = pick(runs, key=lambda r: r["value_best"]) if runs else None
+    failed = next((r for r in runs if r["status"] != "success"), None)
+    agree = best is not None and bool(ok) and starts_agree([r["value_best"] for r in ok], best["value_best"], agree_tol)
     return MultiStartResult(
         status="failed" if failed else "success",
-        reason=failed.reason if failed else "",
+        reason=failed["reason"] if failed else "",
         assessment=assessment.describe(),
         maximise=maximise,
-        p_best=best.p_best if best else list(nominal),
-        value_best=best.value_best if best else math.nan,
-        best_solution=best.solution if best else None,
+        p_best=best["p_best"] if best else list(nominal),
+        value_best=best["value_best"] if best else math.nan,
+        best_solution=best["solution"] if best else None,
         starts=runs,
         agree=agree,
         evaluations=evaluations,
-        homotopy_solves=sum(e.homotopy_solves for e in evaluations),
+        homotopy_solves=sum(e["homotopy_solves"] for e in evaluations),
         wall_s=time.perf_counter() - t0,
     )

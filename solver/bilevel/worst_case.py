@@ -22,6 +22,14 @@ from ..model.parameters import BY_NAME, describe, per_unit, to_units
 from ..model.patient import PatientModel, check_p
 from ..ocp.gait_ocp import GaitOCP
 from ..ocp.solution import GaitSolution
+from ..summaries import (
+    AnalysisEvaluation,
+    AnalysisStart,
+    AnalysisSummary,
+    AssessmentSummary,
+    SearchSummary,
+    SensitivitySummary,
+)
 from .assessment import Assessment, assessment_for
 from .box import Box
 from .sensitivity import summarise, supports
@@ -77,7 +85,7 @@ class GaitAnalysis:
     kind: str
     status: str
     reason: str
-    assessment: dict[str, Any]
+    assessment: AssessmentSummary
     parameters: list[str]
     box_deg: list[list[float]]
     p_preop_deg: list[float]
@@ -97,33 +105,41 @@ class GaitAnalysis:
     solutions: list[GaitSolution] = field(repr=False, default_factory=list)
     """Every converged lower-level solution (the cache stores these)."""
 
-    def summary(self) -> dict[str, Any]:
-        key = "worst" if self.kind == "worst_case" else "best"
-        s = self.search.summary() if self.search else {}
+    def summary(self) -> AnalysisSummary:
+        s: SearchSummary | None = self.search.summary() if self.search else None
         u = functools.partial(to_units, self.parameters)
-        evaluations = [{**e, "p_deg": u(e.pop("p"))} for e in s.get("evaluations", [])]
-        for e in evaluations:
-            e["gradient_per_unit"] = None if e.get("gradient") is None else per_unit(self.parameters, e.pop("gradient"))
-            e.pop("gradient", None)
-        starts = [{**r, "start_deg": u(r.pop("start")), "p_best_deg": u(r.pop("p_best"))}
-                  for r in s.get("starts", [])]
-        return {
+        evaluations: list[AnalysisEvaluation] = [{
+            "index": e["index"], "start": e["start"], "p_deg": u(e["p"]), "value": e["value"],
+            "objective": e["objective"], "status": e["status"], "reason": e["reason"], "route": e["route"],
+            "homotopy_solves": e["homotopy_solves"], "iterations": e["iterations"], "wall_s": e["wall_s"],
+            "gradient_per_unit": None if e["gradient"] is None else per_unit(self.parameters, e["gradient"]),
+        } for e in (s["evaluations"] if s else [])]
+        starts: list[AnalysisStart] = [{
+            "start_deg": u(r["start"]), "p_best_deg": u(r["p_best"]), "value_best": r["value_best"],
+            "evaluations": r["evaluations"], "nlopt_result": r["nlopt_result"], "status": r["status"],
+            "reason": r["reason"], "method": r["method"], "method_note": r["method_note"],
+        } for r in (s["starts"] if s else [])]
+        out: AnalysisSummary = {
             "analysis": self.kind, "status": self.status, "reason": self.reason,
             "assessment": self.assessment, "parameters": self.parameters,
             "units": [BY_NAME[n].unit for n in self.parameters], "box_deg": self.box_deg,
             "p_preop_deg": self.p_preop_deg, "p_nominal_deg": self.p_nominal_deg,
-            f"p_{key}_deg": self.p_result_deg, f"phi_{key}": self.phi_result,
             "phi_preop": self.phi_preop, "phi_nominal": self.phi_nominal,
             "verdict": self.verdict, "margin": self.margin,
-            "starts_agree": s.get("agree"), "starts": starts, "method": s.get("method"),
-            "lower_level_solves": s.get("lower_level_solves", 0),
-            "upper_level_evaluations": s.get("upper_level_evaluations", 0),
-            "approach_solves": s.get("homotopy_solves", 0),
+            "starts_agree": s["agree"] if s else None, "starts": starts, "method": s["method"] if s else None,
+            "lower_level_solves": s["lower_level_solves"] if s else 0,
+            "upper_level_evaluations": s["upper_level_evaluations"] if s else 0,
+            "approach_solves": s["homotopy_solves"] if s else 0,
             "homotopy_solves": self.homotopy_solves,
             "evaluations": evaluations,
             "wall_s": self.wall_s,
-            f"{key}_solution": self.result.summary() if self.result else None,
         }
+        answer = self.result.summary() if self.result else None
+        if self.kind == "worst_case":
+            out |= {"p_worst_deg": self.p_result_deg, "phi_worst": self.phi_result, "worst_solution": answer}
+        else:
+            out |= {"p_best_deg": self.p_result_deg, "phi_best": self.phi_result, "best_solution": answer}
+        return out
 
 
 def _verdict(higher_is_worse: bool, phi_worst: float, phi_preop: float) -> tuple[str, float]:
@@ -207,7 +223,7 @@ def analyse(
     )
 
 
-def analysis_sensitivity(ocp: GaitOCP, res: GaitAnalysis) -> dict[str, Any]:
+def analysis_sensitivity(ocp: GaitOCP, res: GaitAnalysis) -> dict[str, SensitivitySummary]:
     """role → sensitivity.summarise at the plan ('nominal') and at the answer ('worst' or 'best'):
     dφ/dp and d/dp of every clinical measure (against the speed group of today's gait), per unit
     of each parameter. Empty when the analysis failed or the lower level has no sensitivities."""

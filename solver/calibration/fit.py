@@ -10,17 +10,17 @@ Timings: ``benchmarks/calibration.py``.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from ..bilevel.assessment import Assessment
 from ..bilevel.box import Box
 from ..bilevel.solved_points import SolvedPoints
-from ..bilevel.training import Evaluation, bobyqa
+from ..bilevel.training import bobyqa
 from ..homotopy.continuation import Progress
 from ..homotopy.patient_gait import gait_at, solve_preop
 from ..measured.gait import MeasuredGait
@@ -28,6 +28,7 @@ from ..model.parameters import BY_NAME, CALIBRATABLE, parameter, to_units
 from ..model.patient import PatientModel
 from ..ocp.gait_ocp import GaitOCP
 from ..ocp.solution import GaitSolution
+from ..summaries import CalibrationSummary, Evaluation
 from .misfit import POOR_FIT_RMS_DEG, Misfit
 
 MAX_EVALUATIONS = 60
@@ -82,46 +83,26 @@ def fit_box(model: PatientModel) -> Box:
 
 @dataclass
 class Calibration:
-    """The fitted parameters, how well g(θ) then matches the measured gait, and the cost."""
+    """The fitted parameters, how well g(θ) then matches the measured gait, and the cost:
+    ``result`` is the JSON form (solver/summaries.py), the rest what only Python callers need."""
 
-    status: str
-    reason: str
-    fit: list[str]
-    start: dict[str, float]
-    fitted: dict[str, float]
-    """Name → value in the parameter's unit (degrees for angles)."""
-    box: dict[str, list[float]]
-    rms_deg: dict[str, float]
-    rms_start_deg: dict[str, float]
-    """The same before calibration (the patient's own values)."""
-    max_difference_deg: dict[str, float]
-    at_range_edge: list[str]
-    """Fitted parameters that ended on an edge of their search range (the best fit may lie beyond)."""
-    step_times: dict[str, Any]
-    misfit: float
-    poor_fit: bool
-    message: str
-    lower_level_solves: int
+    result: CalibrationSummary
     evaluations: list[Evaluation]
-    wall_s: float
     model: PatientModel | None = field(default=None, repr=False)
     """The calibrated patient: the fitted values in, its intervention parameters as before."""
     solution: GaitSolution | None = field(default=None, repr=False)
     solutions: list[GaitSolution] = field(default_factory=list, repr=False)
 
-    def summary(self) -> dict[str, Any]:
-        return {
-            "status": self.status, "reason": self.reason, "fit": self.fit, "start": self.start,
-            "fitted": self.fitted, "box": self.box,
-            "rms_deg": {k: round(v, 4) for k, v in self.rms_deg.items()},
-            "rms_start_deg": {k: round(v, 4) for k, v in self.rms_start_deg.items()},
-            "max_difference_deg": {k: round(v, 4) for k, v in self.max_difference_deg.items()},
-            "at_range_edge": self.at_range_edge,
-            "step_times": self.step_times, "misfit": self.misfit, "poor_fit": self.poor_fit,
-            "poor_fit_threshold_deg": POOR_FIT_RMS_DEG, "message": self.message,
-            "lower_level_solves": self.lower_level_solves, "upper_level_evaluations": len(self.evaluations),
-            "wall_s": self.wall_s, "calibrated_patient": self.model.to_dict() if self.model else None,
-        }
+    @property
+    def status(self) -> str:
+        return self.result["status"]
+
+    @property
+    def reason(self) -> str:
+        return self.result["reason"]
+
+    def summary(self) -> CalibrationSummary:
+        return self.result
 
 
 def _around(box: Box, p: tuple[float, ...], steps: tuple[float, ...]) -> list[tuple[float, ...]]:
@@ -189,14 +170,19 @@ def calibrate(
                         "beyond it")
         fitted = tuple(sol.p) if sol is not None else start
         calibrated = base.with_values(dict(zip(names, fitted, strict=True))) if sol is not None else None
-        return Calibration(
-            status=status, reason=reason, fit=list(names), start=_named(names, start), fitted=_named(names, fitted),
-            box=box_units, rms_deg=rms, rms_start_deg=before,
-            max_difference_deg=misfit.max_difference_deg(sol) if sol is not None else {}, at_range_edge=edge,
-            step_times=misfit.step_times(sol) if sol is not None else {},
-            misfit=misfit.value(sol) if sol is not None else float("nan"), poor_fit=poor, message=msg,
-            lower_level_solves=solved, evaluations=evals, wall_s=time.perf_counter() - t0,
-            model=calibrated, solution=sol, solutions=sols)
+        r4 = functools.partial(round, ndigits=4)
+        result: CalibrationSummary = {
+            "status": status, "reason": reason, "fit": list(names), "start": _named(names, start),
+            "fitted": _named(names, fitted), "box": box_units,
+            "rms_deg": {k: r4(v) for k, v in rms.items()}, "rms_start_deg": {k: r4(v) for k, v in before.items()},
+            "max_difference_deg": {k: r4(v) for k, v in (misfit.max_difference_deg(sol) if sol else {}).items()},
+            "at_range_edge": edge, "step_times": misfit.step_times(sol) if sol is not None else {},
+            "misfit": misfit.value(sol) if sol is not None else float("nan"), "poor_fit": poor,
+            "poor_fit_threshold_deg": POOR_FIT_RMS_DEG, "message": msg, "lower_level_solves": solved,
+            "upper_level_evaluations": len(evals), "wall_s": time.perf_counter() - t0,
+            "calibrated_patient": calibrated.to_dict() if calibrated else None,
+        }
+        return Calibration(result, evals, calibrated, sol, sols)
 
     if not preop.success:
         return done("failed", f"the gait at the start could not be solved: {preop.reason}", None, [],
@@ -211,12 +197,12 @@ def calibrate(
         n0 = len(evaluations)
         run = bobyqa(points, upper, box, p0, False, evaluations, rel_tol=REL_TOL, max_evals=max_evals,
                      initial_step=step, progress=progress, cancelled=cancelled)
-        solved += sum((e.route != "memory") + e.homotopy_solves for e in evaluations[n0:])
+        solved += sum((e["route"] != "memory") + e["homotopy_solves"] for e in evaluations[n0:])
         sols += [s for s in points.solutions if s.success and s not in sols]
-        if run.solution is not None and (best is None or misfit.value(run.solution) < misfit.value(best)):
-            best = run.solution
-        if run.status != "success" or best is None:
-            reason = run.reason
+        if run["solution"] is not None and (best is None or misfit.value(run["solution"]) < misfit.value(best)):
+            best = run["solution"]
+        if run["status"] != "success" or best is None:
+            reason = run["reason"]
             break
         # The branch check: g at the answer by the prediction's own route, homotopy from the start
         # (Assumption 6.4), and at its neighbours (± half a homotopy step of each parameter) from

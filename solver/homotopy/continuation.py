@@ -15,6 +15,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ..ocp.solution import GaitSolution
+from ..summaries import HomotopyStep, HomotopySummary
 
 Progress = Callable[[dict[str, Any]], None]
 
@@ -35,17 +36,6 @@ parameter's own is its registry ``homotopy_step`` (``GaitOCP.p_step``)."""
 
 
 @dataclass
-class HomotopyStep:
-    p_deg: list[float]
-    status: str
-    reason: str
-    objective: float
-    iterations: int
-    wall_s: float
-    halvings: int
-
-
-@dataclass
 class HomotopyResult:
     status: str
     reason: str
@@ -62,14 +52,14 @@ class HomotopyResult:
     def solves(self) -> int:
         return len(self.steps)
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> HomotopySummary:
         return {
             "status": self.status,
             "reason": self.reason,
             "solves": self.solves,
             "folds": self.folds,
             "wall_s": self.wall_s,
-            "steps": [s.__dict__ for s in self.steps],
+            "steps": list(self.steps),
         }
 
 

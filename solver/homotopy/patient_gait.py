@@ -10,10 +10,11 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import cast
 
 from ..ocp.gait_ocp import GaitOCP
 from ..ocp.solution import GaitSolution
+from ..summaries import PredictionSummary
 from .between_patients import from_patient
 from .continuation import HomotopyResult, Progress, homotopy, steps_for
 
@@ -69,16 +70,16 @@ class Prediction:
             return self.homotopy.reason
         return self.nominal.reason
 
-    def summary(self) -> dict[str, Any]:
-        return {
+    def summary(self) -> PredictionSummary:
+        return cast(PredictionSummary, {
+            **self.nominal.summary(),
             "status": self.status,
             "reason": self.reason,
-            **{k: v for k, v in self.nominal.summary().items() if k not in ("status", "reason")},
             "preop": self.preop.summary(),
             "homotopy": self.homotopy.summary() if self.homotopy else None,
             "homotopy_solves": self.homotopy.solves if self.homotopy else 0,
             "wall_s": self.wall_s,
-        }
+        })
 
 
 def gait_at(

@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -53,15 +52,6 @@ class ClassicalResult:
     def feasible(self) -> bool | None:
         return True if self.status == "success" else (False if self.status == "infeasible" else None)
 
-    def summary(self) -> dict[str, Any]:
-        ok = self.status == "success"
-        return {
-            "status": self.status, "reason": self.reason, "feasible": self.feasible,
-            "scenarios_deg": self.scenarios_deg, "objective": self.objective if ok else None,
-            "T1": self.T1 if ok else None, "T2": self.T2 if ok else None,
-            "iterations": self.iterations, "wall_s": self.wall_s,
-            "max_constraint_violation": self.max_constraint_violation,
-        }
 
 
 class ClassicalGaitOCP:

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from ..summaries import SolutionSummary
+
 STATE_NAMES = (
     "x_p", "y_p", "phi_p", "phi_hip_l", "phi_knee_l", "phi_hip_r", "phi_knee_r",
     "dx_p", "dy_p", "dphi_p", "dphi_hip_l", "dphi_knee_l", "dphi_hip_r", "dphi_knee_r",
@@ -96,7 +98,7 @@ class GaitSolution:
         return [BY_NAME[n].to_unit(v) if n in BY_NAME else math.degrees(v)
                 for n, v in zip(self.parameters, self.p, strict=True)]
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> SolutionSummary:
         return {
             "status": self.status,
             "reason": self.reason,

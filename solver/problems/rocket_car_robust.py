@@ -55,7 +55,7 @@ def analyse_rocket_car(
                 "p_worst": res.p_best[0], "T_closed_form": t_training(p_lower, p_upper),
                 "p_worst_closed_form": p_upper, "status": res.status, "reason": res.reason,
                 "lower_level_solves": res.lower_level_solves + 1,
-                "evaluations": [{"p": e.p[0], "T": e.value, "status": e.status} for e in res.evaluations],
+                "evaluations": [{"p": e["p"][0], "T": e["value"], "status": e["status"]} for e in res.evaluations],
             }
     else:
         scen = [p_lower, p_upper] if p_upper > p_lower else [p_lower]

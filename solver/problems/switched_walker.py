@@ -7,7 +7,6 @@ objective (7.12), ε_c = 1/20, ε_p = 1/10 (Section 7.1.4); masses 1 kg, legs 1 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 from typing import Any
@@ -15,6 +14,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..summaries import SwitchedSummary, SwitchedTrajectory
 from ..switched.homotopy import solve_switched
 from ..switched.problem import Discretisation, HomotopyOptions, SwitchedProblem, SwitchedResult
 from ..transcription.radau import radau_points
@@ -168,9 +168,9 @@ def switched_walker(indicators: str = "omniscient", opts: HomotopyOptions | None
     return res
 
 
-def switched_summary(res: SwitchedResult) -> dict[str, Any]:
+def switched_summary(res: SwitchedResult) -> SwitchedSummary:
     """The CLI's and the service's JSON of a switched-walker run."""
-    its = [dataclasses.asdict(i) for i in res.iterations]
+    its = list(res.iterations)
     return {
         "status": res.status, "reason": res.reason,
         "t_f": res.t_f, "t_f_thesis": T_F_THESIS, "objective": res.objective, "effort": res.effort,
@@ -181,7 +181,7 @@ def switched_summary(res: SwitchedResult) -> dict[str, Any]:
     }
 
 
-def switched_trajectory(res: SwitchedResult) -> dict[str, Any]:
+def switched_trajectory(res: SwitchedResult) -> SwitchedTrajectory:
     """Grid, modes, α, θ, states before and after each grid point, controls: Fig. 7.3 and 7.4."""
     return {"grid": res.grid, "modes": res.modes, "alpha": res.alpha, "theta": res.theta,
             "states": res.states, "states_after": res.states_after, "controls": res.controls, "t_f": res.t_f}

@@ -81,9 +81,11 @@ def solve_switched(prob: SwitchedProblem, guess: Discretisation, opts: HomotopyO
         s_new, th, _ = nlp.unpack(w)
         ok = bool(st["success"])
         marked = marked_intervals(s_new, th, gamma)
-        its.append(Iteration(gamma, nlp.N, w.size, nlp.lbg.size, st["return_status"], int(st["iter_count"]), f,
-                             frac(s_new.A), frac(th), int(marked.sum()) if ok else 0, nlp.build_s,
-                             st["wall_s"], st.get("retried_after", "")))
+        its.append(Iteration(gamma=gamma, intervals=nlp.N, nlp_variables=w.size, nlp_constraints=nlp.lbg.size,
+                             status=st["return_status"], iterations=int(st["iter_count"]), objective=f,
+                             max_fractional_alpha=frac(s_new.A), max_fractional_theta=frac(th),
+                             refined=int(marked.sum()) if ok else 0, build_s=nlp.build_s, solve_s=st["wall_s"],
+                             retried_after=st.get("retried_after", "")))
         say({"stage": "switched", "iteration": len(its), "of": planned_iterations(opts), "gamma": gamma,
              "message": f"γ = {gamma:.2e}: {st['return_status']} in {st['iter_count']} iterations, "
                         f"{nlp.N} intervals, fractional α {frac(s_new.A):.1e}, θ {frac(th):.1e}"})
@@ -147,9 +149,9 @@ def _result(status: str, reason: str, last: tuple[SwitchedNLP, np.ndarray] | Non
     if status == "success" and max(fa, ft) > 1e-3:
         status = "fractional"
         reason = f"the modes are not binary at the end: max min(a, 1 − a) = {fa:.2e}, for θ {ft:.2e}"
-    ok = [i for i in its if i.status == "Solve_Succeeded"]
+    ok = [i for i in its if i["status"] == "Solve_Succeeded"]
     return SwitchedResult(
-        status=status, reason=reason, t_f=s.T, objective=ok[-1].objective if ok else math.nan,
+        status=status, reason=reason, t_f=s.T, objective=ok[-1]["objective"] if ok else math.nan,
         effort=float(s.Z[-1][-1]), switches=len(seq) - 1, mode_sequence=seq,
         max_fractional_alpha=fa, max_fractional_theta=ft, iterations=its,
         grid=np.concatenate([[0.0], np.cumsum(s.h)]).tolist(), modes=modes,

@@ -14,6 +14,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..summaries import SwitchedIteration
 from .indicators import INDICATORS, Jumps
 
 
@@ -110,24 +111,8 @@ class Discretisation:
     """The duration z₂."""
 
 
-@dataclass
-class Iteration:
-    """One NLP of the homotopy: what Fig. 7.5 plots, and the NLP's size."""
-
-    gamma: float
-    intervals: int
-    nlp_variables: int
-    nlp_constraints: int
-    status: str
-    iterations: int
-    objective: float
-    max_fractional_alpha: float
-    max_fractional_theta: float
-    refined: int
-    build_s: float
-    solve_s: float
-    retried_after: str = ""
-    """IPOPT's status of the adaptive-barrier attempt, when the monotone retry solved this NLP."""
+Iteration = SwitchedIteration
+"""One NLP of the homotopy (its JSON form is the record itself)."""
 
 
 @dataclass

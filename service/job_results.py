@@ -1,0 +1,118 @@
+"""A finished job's result, per job type: the solver's summary (solver/summaries.py) and what the
+worker adds (where g(p_pre) came from, cache hits, parts). Declared once; the worker writes these,
+the report reads them (``analysis_result`` and the others type a stored row's JSON). The leaves are
+``final`` so that a key's presence tells them apart."""
+
+from __future__ import annotations
+
+from typing import Any, TypedDict, cast, final
+
+from solver.summaries import (
+    AnalysisSummary,
+    CalibrationSummary,
+    ClassicalSummary,
+    PredictionSummary,
+    SolutionSummary,
+    SweepSummary,
+    SwitchedSummary,
+)
+
+from .job_types import JobType
+
+
+class JobExtras(TypedDict, total=False):
+    """What the worker adds to every gait job's result."""
+
+    preop_start: str
+    """Where g(p_pre) came from: 'stored solution', 'kinematic guess', 'patient homotopy from …'."""
+    cache_hits: int
+    cached_solutions_available: int
+    solve_wall_s: float
+    attempts: int
+    """Deliveries of the job's task (more than one after a worker died)."""
+    parts: int
+    """Worker tasks a fanned-out job ran in (worker/fanout.py)."""
+    parts_wall_s: list[float | None]
+    parts_points: list[int]
+
+
+@final
+class PreopResult(SolutionSummary, JobExtras):
+    pass
+
+
+@final
+class PredictResult(PredictionSummary, JobExtras):
+    pass
+
+
+@final
+class AnalysisResult(AnalysisSummary, JobExtras):
+    """A worst case or a best treatment."""
+
+
+@final
+class ClassicalResult(ClassicalSummary, JobExtras):
+    pass
+
+
+@final
+class SweepJobResult(SweepSummary, JobExtras):
+    pass
+
+
+@final
+class CalibrateResult(CalibrationSummary, JobExtras):
+    pass
+
+
+@final
+class SwitchedResult(SwitchedSummary, JobExtras):
+    pass
+
+
+@final
+class Failed(JobExtras):
+    """A job that failed before its solver ran (e.g. the homotopy to the plan)."""
+
+    status: str
+    reason: str
+
+
+@final
+class FannedOut(TypedDict):
+    """The parent's answer when the job runs in parts: nothing to store yet."""
+
+    fanned_out: int
+
+
+JobResult = (PreopResult | PredictResult | AnalysisResult | ClassicalResult | SweepJobResult | CalibrateResult
+             | SwitchedResult)
+
+JOB_RESULTS: dict[JobType, type] = {
+    JobType.preop: PreopResult, JobType.predict: PredictResult, JobType.worst_case: AnalysisResult,
+    JobType.best_treatment: AnalysisResult, JobType.classical: ClassicalResult, JobType.sweep: SweepJobResult,
+    JobType.calibrate: CalibrateResult, JobType.switched_gait: SwitchedResult,
+}
+assert set(JOB_RESULTS) == set(JobType), "every job type declares its result"
+
+
+def analysis_result(stored: dict[str, Any] | None) -> AnalysisResult:
+    """A stored worst-case or best-treatment result (JSON from the database) as its type."""
+    return cast(AnalysisResult, stored or {})
+
+
+def sweep_result(stored: dict[str, Any] | None) -> SweepJobResult:
+    return cast(SweepJobResult, stored or {})
+
+
+def classical_result(stored: dict[str, Any] | None) -> ClassicalResult:
+    return cast(ClassicalResult, stored or {})
+
+
+def calibrate_result(stored: dict[str, Any] | None) -> CalibrateResult:
+    return cast(CalibrateResult, stored or {})
+
+
+def switched_result(stored: dict[str, Any] | None) -> SwitchedResult:
+    return cast(SwitchedResult, stored or {})

@@ -1,0 +1,344 @@
+"""The JSON form of every result the solver hands to its callers (the CLI prints it, the worker
+stores it as a job's result, the report reads it), declared once as TypedDicts. Values in a
+parameter's unit (degrees for angles) carry ``_deg`` in their name; ``p`` of an evaluation or a
+start is in solver units."""
+
+from __future__ import annotations
+
+from typing import Any, NotRequired, TypedDict
+
+Checks = dict[str, float | bool]
+"""A physical check's measured value or pass flag, by name (ocp/physics_checks.py)."""
+
+
+class AssessmentSummary(TypedDict):
+    """φ of the upper level (bilevel/assessment.py)."""
+
+    name: str
+    unit: str
+    description: str
+    worse: str
+    """'higher' or 'lower'."""
+
+
+class SolutionSummary(TypedDict):
+    """One solution of the gait OCP (7.32) (ocp/solution.py)."""
+
+    status: str
+    reason: str
+    p_deg: list[float]
+    parameters: list[str]
+    objective: float
+    T1: float
+    T2: float
+    T2_minus_T1: float
+    effort: float
+    iterations: int
+    wall_s: float
+    max_constraint_violation: float
+    checks: Checks
+
+
+class HomotopyStep(TypedDict):
+    """One solve of the parameter homotopy (homotopy/continuation.py)."""
+
+    p_deg: list[float]
+    status: str
+    reason: str
+    objective: float
+    iterations: int
+    wall_s: float
+    halvings: int
+
+
+class HomotopySummary(TypedDict):
+    """The parameter homotopy of Section 6.4 (homotopy/continuation.py)."""
+
+    status: str
+    reason: str
+    solves: int
+    folds: int
+    wall_s: float
+    steps: list[HomotopyStep]
+
+
+class PredictionSummary(SolutionSummary):
+    """g(p_nom) reached from g(p_pre) (homotopy/patient_gait.py)."""
+
+    preop: SolutionSummary
+    homotopy: HomotopySummary | None
+    homotopy_solves: int
+
+
+class _EvaluationOutcome(TypedDict):
+    index: int
+    """Its place among all the upper level's evaluations (from 1)."""
+    start: int
+    """The start it belongs to (from 0)."""
+    value: float
+    """φ(g(p)), the upper level's assessment."""
+    objective: float
+    status: str
+    reason: str
+    route: str
+    """How the lower level was reached: 'memory' (already solved), 'warm', 'homotopy', 'failed'."""
+    homotopy_solves: int
+    iterations: int
+    wall_s: float
+
+
+class Evaluation(_EvaluationOutcome):
+    """One upper-level evaluation: the lower level at p (solver units) and its assessment;
+    ``gradient`` dφ/dp where the gradient method asked for it."""
+
+    p: list[float]
+    gradient: list[float] | None
+
+
+class _StartOutcome(TypedDict):
+    value_best: float
+    evaluations: int
+    nlopt_result: str
+    status: str
+    reason: str
+    method: str
+    """Which upper level found it: 'gradient', 'bobyqa', or 'gradient, then bobyqa' (non-smooth)."""
+    method_note: str
+
+
+class Start(_StartOutcome):
+    """One start of the upper level (bilevel/training.py), p in solver units; ``solution`` (not
+    JSON) is g at the start's answer, dropped from the summary."""
+
+    start: list[float]
+    p_best: list[float]
+    solution: NotRequired[Any]
+
+
+class SearchSummary(TypedDict):
+    """The multi-start upper level (bilevel/training.py ``MultiStartResult``)."""
+
+    status: str
+    reason: str
+    assessment: AssessmentSummary
+    sense: str
+    p_best: list[float]
+    value_best: float
+    agree: bool
+    starts: list[Start]
+    evaluations: list[Evaluation]
+    lower_level_solves: int
+    upper_level_evaluations: int
+    homotopy_solves: int
+    wall_s: float
+    method: str
+
+
+class AnalysisEvaluation(_EvaluationOutcome):
+    """An evaluation as the analysis reports it: p and the gradient per unit of each parameter."""
+
+    p_deg: list[float]
+    gradient_per_unit: dict[str, float] | None
+
+
+class AnalysisStart(_StartOutcome):
+    start_deg: list[float]
+    p_best_deg: list[float]
+
+
+class SensitivitySummary(TypedDict):
+    """d/dp at one solution, per unit of each parameter (bilevel/sensitivity.py ``summarise``):
+    ``per_unit`` maps 'objective' and every clinical measure to parameter → derivative."""
+
+    p_deg: list[float]
+    per_unit: dict[str, dict[str, float]]
+    nearly_active: int
+    kkt_residual: float
+
+
+class AnalysisSummary(TypedDict):
+    """A worst case (``p_worst_deg``, ``phi_worst``, ``worst_solution``) or a best treatment
+    (``p_best_deg``, ``phi_best``, ``best_solution``) (bilevel/worst_case.py)."""
+
+    analysis: str
+    status: str
+    reason: str
+    assessment: AssessmentSummary
+    parameters: list[str]
+    units: list[str]
+    box_deg: list[list[float]]
+    p_preop_deg: list[float]
+    p_nominal_deg: list[float] | None
+    p_worst_deg: NotRequired[list[float] | None]
+    phi_worst: NotRequired[float]
+    worst_solution: NotRequired[SolutionSummary | None]
+    p_best_deg: NotRequired[list[float] | None]
+    phi_best: NotRequired[float]
+    best_solution: NotRequired[SolutionSummary | None]
+    phi_preop: float
+    phi_nominal: float
+    verdict: str
+    margin: float
+    starts_agree: bool | None
+    starts: list[AnalysisStart]
+    method: str | None
+    lower_level_solves: int
+    upper_level_evaluations: int
+    approach_solves: int
+    homotopy_solves: int
+    evaluations: list[AnalysisEvaluation]
+    wall_s: float
+    sensitivity: NotRequired[dict[str, SensitivitySummary]]
+    """Role ('nominal', 'worst' or 'best') → the sensitivities there; added by the worker and the CLI."""
+
+
+class TrainingSummary(TypedDict):
+    """The Training Approach's worst case beside the classical one."""
+
+    status: str
+    reason: str
+    p_worst_deg: NotRequired[list[float] | None]
+    phi_worst: NotRequired[float]
+    phi_preop: float
+    phi_nominal: float
+    lower_level_solves: int
+    homotopy_solves: int
+    verdict: str
+
+
+class ClassicalSummary(TypedDict):
+    """The classical robust OCP (6.7) and its gap to the Training Approach (bilevel/classical.py)."""
+
+    analysis: str
+    status: str
+    reason: str
+    parameters: list[str]
+    box_deg: list[list[float]]
+    p_nominal_deg: list[float]
+    training: TrainingSummary
+    feasible: bool | None
+    wall_s: float
+    scenarios_deg: NotRequired[list[list[float]]]
+    objective: NotRequired[float | None]
+    T1: NotRequired[float | None]
+    T2: NotRequired[float | None]
+    iterations: NotRequired[int]
+    max_constraint_violation: NotRequired[float]
+    shared_initial_state: NotRequired[bool]
+    phi_classical: NotRequired[float | None]
+    phi_training_worst: NotRequired[float]
+    gap_to_training: NotRequired[float]
+    prop_6_2_holds: NotRequired[bool]
+
+
+class SweepPoint(TypedDict):
+    """One grid point of a sweep (bilevel/sweep.py): ``p`` in solver units while it is solved, in
+    the parameters' units in a summary."""
+
+    index: int
+    """Position in the grid's walk (Box.grid order)."""
+    p: list[float]
+    value: float
+    objective: float
+    status: str
+    reason: str
+    route: str
+    iterations: int
+    wall_s: float
+
+
+class SweepWorst(TypedDict):
+    p: list[float]
+    value: float
+
+
+class SweepSummary(TypedDict):
+    """φ(g(p)) on a grid of the box (bilevel/sweep.py)."""
+
+    status: str
+    reason: str
+    assessment: AssessmentSummary
+    points_per_axis: int
+    wall_s: float
+    phi_preop: float
+    homotopy_solves: int
+    worst: SweepWorst | None
+    points: list[SweepPoint]
+
+
+class CalibrationSummary(TypedDict):
+    """The fit of patient parameters to a measured gait (calibration/fit.py)."""
+
+    status: str
+    reason: str
+    fit: list[str]
+    start: dict[str, float]
+    fitted: dict[str, float]
+    box: dict[str, list[float]]
+    rms_deg: dict[str, float]
+    rms_start_deg: dict[str, float]
+    max_difference_deg: dict[str, float]
+    at_range_edge: list[str]
+    step_times: dict[str, Any]
+    misfit: float
+    poor_fit: bool
+    poor_fit_threshold_deg: float
+    message: str
+    lower_level_solves: int
+    upper_level_evaluations: int
+    wall_s: float
+    calibrated_patient: dict[str, Any] | None
+    """The calibrated patient in the patient JSON form (model/patient_json.py)."""
+    evaluations: NotRequired[list[Evaluation]]
+
+
+class SwitchedIteration(TypedDict):
+    """One NLP of the switched homotopy (switched/homotopy.py): what Fig. 7.5 plots, and the NLP's size."""
+
+    gamma: float
+    intervals: int
+    nlp_variables: int
+    nlp_constraints: int
+    status: str
+    iterations: int
+    objective: float
+    max_fractional_alpha: float
+    max_fractional_theta: float
+    refined: int
+    build_s: float
+    solve_s: float
+    retried_after: str
+    """IPOPT's status of the adaptive-barrier attempt, when the monotone retry solved this NLP."""
+
+
+class SwitchedTrajectory(TypedDict):
+    grid: list[float]
+    modes: list[int]
+    alpha: list[list[float]]
+    theta: list[list[float]]
+    states: list[list[float]]
+    states_after: list[list[float]]
+    controls: list[list[float]]
+    t_f: float
+
+
+class SwitchedSummary(TypedDict):
+    """The switched walker of Section 7.1 (problems/switched_walker.py)."""
+
+    status: str
+    reason: str
+    t_f: float
+    t_f_thesis: float
+    objective: float
+    effort: float
+    switches: int
+    steps: int
+    mode_sequence: list[int]
+    max_fractional_alpha: float
+    max_fractional_theta: float
+    homotopy_iterations: int
+    iterations: list[SwitchedIteration]
+    checks: Checks
+    wall_s: float
+    trajectory: NotRequired[SwitchedTrajectory]
+    model: NotRequired[str]
