@@ -22,6 +22,7 @@ from solver.ocp.gait_ocp import GaitOCP
 from solver.problems.gait7 import thesis_patient
 
 from .service_helpers import POSTGRES_URL, free_port
+from .stored_solutions import stored
 
 NEEDS = ("postgres", "redis", "browser")
 
@@ -87,11 +88,10 @@ def ocp(patient):
 
 @pytest.fixture(scope="session")
 def preop(ocp):
+    """The thesis patient's g(p_pre), solved once per run by whichever test process asks first."""
     from solver.homotopy.patient_gait import solve_preop
 
-    sol = solve_preop(ocp)
-    assert sol.success, sol.reason
-    return sol
+    return stored(ocp, "preop", lambda: solve_preop(ocp))
 
 
 @pytest.fixture

@@ -19,7 +19,7 @@ from service.app import create_app
 from service.reports.content import SNAPSHOT_EVENTS
 from service.reports.svg import OKABE_ITO
 from service.settings import Settings
-from service.storage import create_key, migrate
+from service.storage import create_key, migrate, session_scope, store_solution
 from solver.clinical.spatiotemporal import spatiotemporal
 from solver.dynamics.multibody import load_biorbd
 from solver.export.opensim_mot import COLUMNS, read_mot
@@ -39,7 +39,9 @@ ROLES = {"preop": {"preop"}, "predict": {"preop", "nominal"}, "worst_case": {"pr
 
 
 @pytest.fixture(scope="module")
-def finished(tmp_path_factory):
+def finished(tmp_path_factory, preop):
+    """A finished job of every type; the clinic's store holds g(p_pre) already (the run's stored
+    solution), as it would after any first job of the patient."""
     url = f"sqlite:///{tmp_path_factory.mktemp('reports') / 'gaitplan.db'}"
     migrate(url)
     settings = Settings(DATABASE_URL=url, REDIS_URL=REDIS_URL, report_link_secret="t0p")
@@ -49,6 +51,8 @@ def finished(tmp_path_factory):
     client = TestClient(app)
     client.headers["Authorization"] = f"Bearer {keys['clinic-a']}"
     assert client.post("/patients", json={"id": "r-1", "model": thesis_model()}).status_code == 201
+    with session_scope(url) as s:
+        store_solution(s, "clinic-a", "r-1", preop)
     iv = client.post("/patients/r-1/interventions",
                      json=intervention(p=(19.5, 19.5), box=((19.0, 20.0), (19.0, 20.0)))).json()["id"]
     jobs = {}
