@@ -96,7 +96,11 @@ def test_failed_solve_is_a_result_with_ipopt_reason(patient):
     assert "Maximum_Iterations_Exceeded" in sol.reason
     assert re.search(r"largest constraint violation \S+, in \(7\.\d+[a-z]?\)", sol.reason), sol.reason
     assert not sol.success
-    GaitSolution.from_json(sol.to_json())
+    # A failed solve is stored too (the job shows it): its JSON form gives back what it said.
+    back = GaitSolution.from_json(sol.to_json())
+    assert (back.status, back.reason, back.p, back.iterations) == (sol.status, sol.reason, sol.p, sol.iterations)
+    assert back.w == sol.w and back.lam_g == sol.lam_g and len(back.w) == ocp.layout.size
+    assert back.objective == sol.objective or (math.isnan(back.objective) and math.isnan(sol.objective))
 
 
 def test_gait_at_uses_homotopy(ocp, preop):
