@@ -26,6 +26,7 @@ HEADLINES = {
                    "iterations_patient_homotopy", "worst_case_methods_agree", "worst_cases_compared",
                    "lower_level_solves_default", "lower_level_solves_bobyqa", "wall_s"],
     "table_7_6": ["wall_s"],
+    "ci_time": ["commit_tested", "rc", "wall_s", "install_s", "checks_s", "pytest_s", "passed", "failed"],
     "calibration": ["max_calibration_s", "median_calibration_s", "max_error_deg", "all_within_1deg",
                     "max_lower_level_solves"],
     "worst_case": ["wall_s", "after_preop_s", "upper_level_s", "p_worst_deg", "phi_worst", "lower_level_solves",
