@@ -135,6 +135,24 @@ def test_the_methods_agree_on_boxes_the_thesis_never_prints(ocp, preop, kind, bo
 
 
 @pytest.mark.slow
+def test_auto_continues_with_bobyqa_where_the_assessment_is_not_smooth(ocp, preop):
+    """The peak knee torque is a maximum over the cycle: on this box its gradient predicted a change
+    of 4.46 between two evaluations where the values changed by 2.78. 'auto' says so and continues
+    with BOBYQA, and ends where BOBYQA alone does (p within 0.5°, φ within 0.1 %)."""
+    from solver.bilevel.worst_case import analyse
+
+    box = Box(rad(2.0, 0.0), rad(12.0, 6.0))
+    a, b = (analyse(ocp, box, "worst_case", rad(7.0, 3.0), "peak_knee_torque", preop=preop, method=m)
+            for m in ("auto", "bobyqa"))
+    assert a.status == b.status == "success", (a.reason, b.reason)
+    s = a.summary()
+    assert s["method"] == "gradient, then bobyqa"
+    assert "not smooth" in s["starts"][0]["method_note"]
+    assert a.p_result_deg == pytest.approx(b.p_result_deg, abs=0.5)
+    assert a.phi_result == pytest.approx(b.phi_result, rel=1e-3)
+
+
+@pytest.mark.slow
 def test_sensitivities_at_the_plan_and_the_worst_case(ocp, both_methods):
     """In each parameter's unit: a degree more of residual contracture costs φ and raises the
     knee's flexion at initial contact on its own side by about a degree (the knee rests at its bound)."""
