@@ -53,7 +53,6 @@ class ClassicalResult:
         return True if self.status == "success" else (False if self.status == "infeasible" else None)
 
 
-
 class ClassicalGaitOCP:
     """(6.7) for ``n_scenarios`` values of p, built once from a GaitOCP's compiled intervals."""
 
@@ -111,7 +110,7 @@ class ClassicalGaitOCP:
         def build() -> ca.Function:
             J, g = self.nlp(o.compile)
             return ca.nlpsol("gait_classical", "ipopt", {"x": w, "p": theta, "f": J, "g": g},
-                             {**opts, **self.derivatives(o.compile)})
+                             {**opts, **self.derivatives(o.compile, g)})
 
         with jit_scratch():
             self._solver = load_or_build(family, "gait_classical", build)[0] if o.compile else build()
@@ -131,16 +130,17 @@ class ClassicalGaitOCP:
         c, J = self._transcribe(self.ocp.graph(compile))
         return J, ca.vertcat(*c.g)
 
-    def derivatives(self, compile: bool) -> dict[str, ca.Function]:
+    def derivatives(self, compile: bool, g: ca.MX | None = None) -> dict[str, ca.Function]:
         """nlpsol's ``jac_g`` and ``hess_lag`` from the single OCP's (block_derivatives.py), one
         scenario at a time: g of (6.7) is the scenarios' g of (7.32), each in its own states and the
         shared controls and durations, then the (6.6c) rows, which are linear. The objective is the
-        first scenario's (it depends on the shared variables only). Nothing new to compile."""
+        first scenario's (it depends on the shared variables only). Nothing new to compile. ``g``: the
+        constraints of ``nlp(compile)``, if the caller has them already."""
         one = self.ocp.derivatives() if compile == self.ocp.options.compile else {}
         if not one:
             return {}
         w, theta = self.w_sym, self.theta_sym
-        g = self.nlp(compile)[1]
+        g = self.nlp(compile)[1] if g is None else g
         n, n1, S, nt = self.size, self.ocp.layout.size, self.S, NTHETA
         ng1 = len(self.ocp.lbg)
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", len(self.lbg))
@@ -165,13 +165,9 @@ class ClassicalGaitOCP:
 
     def guess_from(self, sol: GaitSolution) -> np.ndarray:
         """Shared durations and controls from ``sol``, its states for every scenario."""
-        one, L = self.ocp.layout, self.layout
         w, out = np.asarray(sol.w), np.zeros(self.layout.size)
-        out[L.h] = w[one.h]
-        for j in range(2):
-            out[L.u[j]] = w[one.u[j]]
-            for s in range(self.S):
-                out[L.x[s][j]] = w[one.x[j]]
+        for s in range(self.S):
+            out[self.scenario_indices(s)] = w
         return out
 
     def solve(self, scenarios: list[tuple[float, ...]], guess: GaitSolution) -> ClassicalResult:
