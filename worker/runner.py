@@ -297,7 +297,7 @@ def run_calibrate(w: Work) -> CalibrateResult:
     return out
 
 
-Runner = Callable[[Work], JobResult | Failed | FannedOut]
+Runner = Callable[[Work], Outcome]
 RUNNERS: dict[JobType, Runner] = {
     JobType.preop: run_preop,
     JobType.predict: run_predict,
