@@ -1,11 +1,11 @@
 """A finished job's result, per job type: the solver's summary (solver/summaries.py) and what the
 worker adds (where g(p_pre) came from, cache hits, parts). Declared once; the worker writes these,
-the report reads them (``analysis_result`` and the others type a stored row's JSON). The leaves are
+the report reads them (``stored_as`` types a stored row's JSON). The leaves are
 ``final`` so that a key's presence tells them apart."""
 
 from __future__ import annotations
 
-from typing import Any, TypedDict, cast, final
+from typing import Any, TypedDict, TypeVar, cast, final
 
 from solver.summaries import (
     AnalysisSummary,
@@ -16,8 +16,6 @@ from solver.summaries import (
     SweepSummary,
     SwitchedSummary,
 )
-
-from .job_types import JobType
 
 
 class JobExtras(TypedDict, total=False):
@@ -89,30 +87,9 @@ class FannedOut(TypedDict):
 JobResult = (PreopResult | PredictResult | AnalysisResult | ClassicalResult | SweepJobResult | CalibrateResult
              | SwitchedResult)
 
-JOB_RESULTS: dict[JobType, type] = {
-    JobType.preop: PreopResult, JobType.predict: PredictResult, JobType.worst_case: AnalysisResult,
-    JobType.best_treatment: AnalysisResult, JobType.classical: ClassicalResult, JobType.sweep: SweepJobResult,
-    JobType.calibrate: CalibrateResult, JobType.switched_gait: SwitchedResult,
-}
-assert set(JOB_RESULTS) == set(JobType), "every job type declares its result"
+ResultT = TypeVar("ResultT", AnalysisResult, SweepJobResult, ClassicalResult, CalibrateResult, SwitchedResult)
 
 
-def analysis_result(stored: dict[str, Any] | None) -> AnalysisResult:
-    """A stored worst-case or best-treatment result (JSON from the database) as its type."""
-    return cast(AnalysisResult, stored or {})
-
-
-def sweep_result(stored: dict[str, Any] | None) -> SweepJobResult:
-    return cast(SweepJobResult, stored or {})
-
-
-def classical_result(stored: dict[str, Any] | None) -> ClassicalResult:
-    return cast(ClassicalResult, stored or {})
-
-
-def calibrate_result(stored: dict[str, Any] | None) -> CalibrateResult:
-    return cast(CalibrateResult, stored or {})
-
-
-def switched_result(stored: dict[str, Any] | None) -> SwitchedResult:
-    return cast(SwitchedResult, stored or {})
+def stored_as(kind: type[ResultT], stored: dict[str, Any] | None) -> ResultT:
+    """A stored result (JSON from the database) as its type's ``kind`` (no check: it was written as one)."""
+    return cast(ResultT, stored or {})

@@ -22,7 +22,7 @@ from celery.exceptions import SoftTimeLimitExceeded
 from sqlalchemy import select, update
 
 from service import lifecycle
-from service.job_results import AnalysisResult, Failed, FannedOut, SweepJobResult, analysis_result, sweep_result
+from service.job_results import AnalysisResult, Failed, FannedOut, SweepJobResult, stored_as
 from service.job_types import JOB_TYPES, AnalysisOptions, JobType, SweepOptions
 from service.lifecycle import JobState, Lease, Unit
 from service.models import GridPoint, Job, JobPart
@@ -187,7 +187,7 @@ def _start_part(job: Job, ctx: JobContext, ocp: GaitOCP, model: PatientModel, pl
 
 def _join_analysis(kind: str, parts: list[JobPart]) -> AnalysisResult | Failed:
     """The best of the starts, whether they agree, and every evaluation of every start."""
-    runs = [analysis_result(p.result) for p in parts]
+    runs = [stored_as(AnalysisResult, p.result) for p in parts]
     ok = [r for r in runs if r.get("status") == "success"]
     if not ok:
         return {"status": "failed", "reason": "; ".join(r.get("reason", "") for r in runs)}
@@ -218,7 +218,7 @@ def _join_sweep(parts: list[JobPart], grid: list[GridPoint]) -> SweepJobResult:
     points = [cast(SweepPoint, g.result) for g in grid if g.state == "done" and g.result]
     missing = [g.point for g in grid if g.state != "done"]
     failed = [p for p in parts if p.state == JobState.failed]
-    first = sweep_result(parts[0].result)
+    first = stored_as(SweepJobResult, parts[0].result)
     reasons = [(p.result or {}).get("reason", "") for p in failed]
     if missing and not failed:
         reasons.append(f"grid points {missing} were not solved")

@@ -9,7 +9,7 @@ import math
 from solver.model.intervention import Intervention
 from solver.model.parameters import BY_NAME
 
-from ..job_results import analysis_result
+from ..job_results import AnalysisResult, stored_as
 from .content import PARAMETER_WORDS, ReportInput, deg, named, num
 
 METHOD_WORDS = {"gradient": "a gradient search (exact sensitivities of the gait, projected quasi-Newton)",
@@ -31,7 +31,7 @@ def _edge_words(iv: Intervention, p: list[float]) -> list[str]:
 
 def how_sure(r: ReportInput) -> list[str]:
     """Sentences for the worst-case and best-treatment analyses (empty for the others)."""
-    res = analysis_result(r.result)
+    res = stored_as(AnalysisResult, r.result)
     if r.state != "succeeded" or r.type not in ("worst_case", "best_treatment") or not r.intervention:
         return []
     iv = Intervention.from_spec(r.intervention, r.model.get("parameters", []))
@@ -81,7 +81,7 @@ def _change_words(name: str) -> str:
 
 def sensitivity_lines(r: ReportInput) -> list[str]:
     """The result's sensitivities (solver/bilevel/sensitivity.py) in words, at the plan and at the answer."""
-    sens = analysis_result(r.result).get("sensitivity") or {}
+    sens = stored_as(AnalysisResult, r.result).get("sensitivity") or {}
     where = {"nominal": "At the plan", "worst": "At the worst case", "best": "At the best treatment"}
     out = []
     for role, s in sens.items():

@@ -23,7 +23,7 @@ from solver.ocp.solution import GaitSolution
 from solver.summaries import AssessmentSummary
 
 from ..job_request import CalibratedTo
-from ..job_results import analysis_result, sweep_result
+from ..job_results import AnalysisResult, SweepJobResult, stored_as
 from .svg import STYLES, Marker, Series, Snapshot, Walker, line_chart, phi_map, stick_animation, stick_snapshots
 
 OUTCOME_LABELS = {"preop": "today (model of the pre-operative gait)", "nominal": "as planned",
@@ -282,14 +282,14 @@ def phi_map_svg(r: ReportInput) -> str | None:
     axes = (words[0], words[1])
     what = spec.get("assessment", "objective")
     if r.type == "sweep":
-        sw = sweep_result(r.result)
+        sw = stored_as(SweepJobResult, r.result)
         pts = sw.get("points", [])
         worst = sw.get("worst")
         return phi_map(f"{what} over the uncertainty set (grid of {len(pts)} solved operations)", axes, box,
                        [q["p"] for q in pts], [q["value"] if q.get("status") == "success" else math.nan for q in pts],
                        _map_markers(r, worst["p"] if worst else None, "worst point"), True, what,
                        reference=_today(sw.get("phi_preop")))
-    res = analysis_result(r.result)
+    res = stored_as(AnalysisResult, r.result)
     evals = res.get("evaluations") or []
     if r.type in ("worst_case", "best_treatment") and evals:
         return phi_map(f"{what} at each operation the search solved ({len(evals)} evaluations)", axes, box,

@@ -12,7 +12,7 @@ from markupsafe import Markup
 from solver.measured.gait import PELVIS_FORWARD_OF_TRUNK_DEG
 from solver.model.parameters import BOUND_NAMES
 
-from ..job_results import switched_result
+from ..job_results import SwitchedResult, stored_as
 from .certainty import how_sure, sensitivity_lines
 from .clinical import (
     LABELS,
@@ -59,15 +59,15 @@ def render_report(r: ReportInput, link_token: str | None = None) -> str:
     model_gait = done and not switched
     charts = {k: [Markup(c) for c in v] for k, v in trajectory_charts(r).items()} if model_gait else {}
     anim, phimap, shots = (animation(r), phi_map_svg(r), snapshots(r)) if model_gait else (None, None, None)
-    sw = ({k: [Markup(c) for c in v] for k, v in switched_charts(switched_result(r.result)).items()}
+    sw = ({k: [Markup(c) for c in v] for k, v in switched_charts(stored_as(SwitchedResult, r.result)).items()}
           if done and switched else {})
     cl = clinical(r) if model_gait else Clinical()
     generated = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     ctx = context(r)
     return _ENV.get_template("report.html.j2").render(
         r=r, zip_query=urlencode({"token": link_token}) if link_token else "",
-        verdict=switched_verdict(switched_result(r.result), r.state) if done and switched else verdict(r),
-        switched=sw, phases=mode_table(switched_result(r.result)) if sw else [],
+        verdict=switched_verdict(stored_as(SwitchedResult, r.result), r.state) if done and switched else verdict(r),
+        switched=sw, phases=mode_table(stored_as(SwitchedResult, r.result)) if sw else [],
         rows=table_rows(r) if model_gait else [], columns=assessment_columns(r.model),
         charts=charts, animation=Markup(anim) if anim else None, phi_map=Markup(phimap) if phimap else None,
         snapshots=Markup(shots) if shots else None,

@@ -8,7 +8,7 @@ from typing import Any
 
 from solver.bilevel.assessment import gait_assessments
 
-from ..job_results import analysis_result, calibrate_result, classical_result, sweep_result
+from ..job_results import AnalysisResult, CalibrateResult, ClassicalResult, SweepJobResult, stored_as
 from ..job_types import JOB_TYPES, JobType
 from .content import PARAMETER_WORDS, ReportInput, box_words, deg, named, num
 
@@ -37,7 +37,7 @@ def criterion(spec: dict[str, Any]) -> str:
 
 
 def _worst_case(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
-    res = analysis_result(r.result)
+    res = stored_as(AnalysisResult, r.result)
     phi, v, pre = _phi(spec), res.get("phi_worst"), res.get("phi_preop")
     where = f"within {box_words(spec)} (at {named(res.get('p_worst_deg'), names)}: {phi} = {num(v)})"
     by, starts = criterion(spec), len(res.get("starts") or [])
@@ -53,7 +53,7 @@ def _worst_case(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
 
 
 def _best_treatment(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
-    res = analysis_result(r.result)
+    res = stored_as(AnalysisResult, r.result)
     return (f"The best intervention within {box_words(spec)}, judged by {criterion(spec)}, is "
             f"{named(res.get('p_best_deg'), names)}: {_phi(spec)} = {num(res.get('phi_best'))}, against today's "
             f"model gait's {num(res.get('phi_preop'))}.")
@@ -78,7 +78,7 @@ def _preop(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
 
 
 def _sweep(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
-    res = sweep_result(r.result)
+    res = stored_as(SweepJobResult, r.result)
     pts = [q for q in res.get("points", []) if q.get("status") == "success"]
     if not pts:
         return None
@@ -90,7 +90,7 @@ def _sweep(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
 
 
 def _classical(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
-    res = classical_result(r.result)
+    res = stored_as(ClassicalResult, r.result)
     if res.get("feasible") is False:
         return ("Without adapting to the result (classical robust approach) no single gait is feasible over "
                 f"{box_words(spec)}; the Training Approach's worst case is φ = {num(res.get('phi_training_worst'))}.")
@@ -100,7 +100,7 @@ def _classical(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
 
 
 def _calibrate(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
-    res = calibrate_result(r.result)
+    res = stored_as(CalibrateResult, r.result)
     start = res.get("start") or {}
     fitted = "; ".join(f"{PARAMETER_WORDS.get(n, n)} {deg([start.get(n)], [n])} before → {deg([v], [n])} fitted"
                        for n, v in (res.get("fitted") or {}).items())
