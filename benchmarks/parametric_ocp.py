@@ -1,10 +1,12 @@
 """One NLP per topology: per-iteration speed against the transcription before θ, and a new
 patient's first solve in a fresh process; prints one JSON object.
 
-Both transcriptions solve the thesis patient in one run (g(p_pre) from the kinematic guess, then
+Three transcriptions solve the thesis patient in one run (g(p_pre) from the kinematic guess, then
 the homotopy 20° → 5° in 4 steps): ``chain`` is the default (the planar chain in θ, the contact
-projected at every node), ``biorbd`` the one before it (RBDL with the patient's numbers baked in,
-one graph per patient). ``iteration_ratio`` = chain's s/iteration over biorbd's.
+projected at every node, the landing interval of each phase on finer RK4 substeps), ``chain,
+uniform RK4`` the same with every interval on ``substeps``, ``biorbd`` the one before θ (RBDL with
+the patient's numbers baked in, one graph per patient). ``iteration_ratio`` = chain's s/iteration
+over biorbd's, ``landing_iteration_ratio`` chain's over the uniform one's.
 
 Then, with the topology compiled, each new patient (children of other sizes, asymmetric
 contractures) runs ``gaitplan solve`` in a fresh process; ``first_solve_wall_s`` is its wall
@@ -38,17 +40,16 @@ NEW_PATIENTS = {
 }
 
 
-def transcription(dynamics: str) -> dict[str, object]:
-    projection = dynamics == "chain"
+def transcription(label: str, options: OCPOptions) -> dict[str, object]:
     t = time.perf_counter()
-    ocp = GaitOCP(thesis_patient(), OCPOptions(dynamics=dynamics, contact_projection=projection))
+    ocp = GaitOCP(thesis_patient(), options)
     build_s = time.perf_counter() - t
     pre = ocp.solve_from_guess(ocp.model.p())
     h = homotopy(ocp, pre, (math.radians(5.0),) * 2, 4)
     sols = [pre, *h.solutions]
     iters = sum(s.iterations for s in sols)
     wall = sum(s.wall_s for s in sols)
-    return {"dynamics": dynamics, "build_s": round(build_s, 1), "status": h.status,
+    return {"transcription": label, "start": pre.start.split(";")[0], "build_s": round(build_s, 1), "status": h.status,
             "objective_p_pre": round(pre.objective, 4), "objective_5deg": round(h.final.objective, 4),
             "iterations": iters, "ipopt_wall_s": round(wall, 3), "s_per_iteration": round(wall / iters, 5),
             "min_foot_height_mm": round(1000 * min(s.checks["min_foot_height_m"] for s in sols), 3)}
@@ -70,11 +71,14 @@ def first_solve(label: str, exam: Exam, tmp: Path) -> dict[str, object]:
 def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         os.environ.setdefault("GAITPLAN_CACHE_DIR", str(Path(d) / "cache"))
-        rows = [transcription("biorbd"), transcription("chain")]
+        rows = [transcription("biorbd", OCPOptions(dynamics="biorbd", contact_projection=False, landing_substeps=None)),
+                transcription("chain", OCPOptions()),
+                transcription("chain, uniform RK4", OCPOptions(landing_substeps=None))]
         new = [first_solve(k, v, Path(d)) for k, v in NEW_PATIENTS.items()]
     print(json.dumps({
         "transcriptions": rows,
         "iteration_ratio": round(rows[1]["s_per_iteration"] / rows[0]["s_per_iteration"], 3),  # type: ignore[operator]
+        "landing_iteration_ratio": round(rows[1]["s_per_iteration"] / rows[2]["s_per_iteration"], 3),  # type: ignore[operator]
         "new_patients": new,
         "max_first_solve_wall_s": max(r["first_solve_wall_s"] for r in new),  # type: ignore[type-var]
     }))

@@ -1,6 +1,7 @@
 """IPOPT's Hessian and Jacobian assembled from blocks are CasADi's own for the whole NLP."""
 
 import numpy as np
+import pytest
 
 from solver.dynamics.multibody import NX
 from solver.ocp.gait_ocp import GaitOCP, OCPOptions
@@ -13,10 +14,14 @@ def _derivatives(ocp: GaitOCP, w: np.ndarray, b: np.ndarray, lam: np.ndarray) ->
     return np.asarray(g), jac.full(), hess.full(), np.asarray(s.get_function("nlp_g")(w, b))
 
 
-def test_block_derivatives_equal_casadis_whole_nlp_ones(patient):
+@pytest.mark.parametrize("landing", [None, OCPOptions().landing_substeps], ids=["uniform", "finer landing interval"])
+def test_block_derivatives_equal_casadis_whole_nlp_ones(patient, landing):
     p = patient.p()
-    own = GaitOCP(patient, OCPOptions(compile=False, block_derivatives=False))
-    block = GaitOCP(patient, OCPOptions(compile=False, block_derivatives=True))
+    own = GaitOCP(patient, OCPOptions(compile=False, block_derivatives=False, landing_substeps=landing))
+    block = GaitOCP(patient, OCPOptions(compile=False, block_derivatives=True, landing_substeps=landing))
+    if landing is not None:  # each phase's landing interval observes the swing foot `landing` times, not 4
+        uniform = GaitOCP(patient, OCPOptions(compile=False, landing_substeps=None))
+        assert len(block.lbg) == len(uniform.lbg) + 2 * (landing - uniform.options.substeps)
     for name in ("nlp_hess_l", "nlp_jac_g"):
         sp = [o.nlp_solver("cold").get_function(name).sparsity_out(name == "nlp_jac_g") for o in (own, block)]
         # The blocks hold every structural nonzero of CasADi's (the projection onto the contact

@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from ..dynamics.multibody import NU, NX
+from ..transcription.multiple_shooting import Segment
 from .layout import Layout
 
 BuildConstraints = Callable[[list, list], tuple[ca.MX, ca.MX]]
@@ -77,19 +78,24 @@ def assemble_blocks(shape: tuple[int, int], values: list[ca.MX],
 class BlockDerivatives:
     """``hessian()`` and ``jacobian()``: IPOPT's nlp_hess_l and nlp_jac_g for (7.32)."""
 
-    def __init__(self, layout: Layout, intervals: list[ca.Function], grfs: list[ca.Function],
+    def __init__(self, layout: Layout, segments: list[list[Segment]], grfs: list[ca.Function],
                  par: tuple[str, int], w: ca.MX, b: ca.MX, X: list[ca.MX], U: list[ca.MX],
                  H: ca.MX, build: BuildConstraints) -> None:
         L, N = layout, layout.n
         self.n, self.w, self.b, self.X, self.U, self.H = L.size, w, b, X, U, H
-        self._hf = [_hessian_block(F, [NX, NU, NU, 1], N).map(N, *par) for F in intervals]
-        self._jf = [_jacobian_block(F, [NX, NU, NU, 1], N).map(N, *par) for F in intervals]
+        # Per phase, per segment (a run of intervals with one interval function): its intervals' k.
+        self._ks = [[np.arange(k0, k0 + k) for k0, k in zip(np.cumsum([0] + [k for _, k in seg])[:-1].tolist(),
+                                                            [k for _, k in seg], strict=True)] for seg in segments]
+        self._hf = [[_hessian_block(F, [NX, NU, NU, 1], N).map(k, *par) for F, k in seg] for seg in segments]
+        self._jf = [[_jacobian_block(F, [NX, NU, NU, 1], N).map(k, *par) for F, k in seg] for seg in segments]
         self._hg = [_hessian_block(G, [NX, NU], None).map(N + 1, *par) for G in grfs]
-        m = [F.size_out(1)[0] * F.size_out(1)[1] for F in intervals]  # observations per interval
+        # Observations of each interval of a phase, and where its first one sits among the phase's.
+        m = [np.concatenate([np.full(k, F.size_out(1)[0] * F.size_out(1)[1]) for F, k in seg]) for seg in segments]
+        m0 = [np.concatenate([[0], np.cumsum(mj)[:-1]]) for mj in m]
 
         # The constraints with every map output a free symbol.
         yx = [ca.MX.sym(f"yx{j}", NX, N) for j in range(2)]
-        yo = [ca.MX.sym(f"yo{j}", intervals[j].size_out(1)[0], intervals[j].size_out(1)[1] * N) for j in range(2)]
+        yo = [ca.MX.sym(f"yo{j}", segments[j][0][0].size_out(1)[0], int(m[j].sum())) for j in range(2)]
         yg = [ca.MX.sym(f"yg{j}", 2, N + 1) for j in range(2)]
         fake_F = [lambda *a, j=j: (yx[j], yo[j]) for j in range(2)]
         J, gexpr = build(fake_F, [lambda *a, j=j: yg[j] for j in range(2)])
@@ -101,21 +107,26 @@ class BlockDerivatives:
         self._g_f = build(fake_F, [G.map(N + 1, *par) for G in grfs])[1]
         self._Y_f = ca.vertcat(*[ca.vec(v) for v in (yx[0], yo[0], yx[1], yo[1])])
         start = np.cumsum([0] + [v.numel() for v in free])
-        # Where interval k's outputs (x_f, then the observations) and node k's λ sit in Y.
-        k = np.arange(N)[:, None]
-        self._yrows_f = [np.hstack([start[3 * j] + NX * k + np.arange(NX),
-                                    start[3 * j + 1] + m[j] * k + np.arange(m[j])]) for j in range(2)]
+        # Where interval k's outputs (x_f, then the observations) and node k's λ sit in Y, per segment.
+        self._yrows_f = [[np.hstack([start[3 * j] + NX * ks[:, None] + np.arange(NX),
+                                     start[3 * j + 1] + m0[j][ks][:, None] + np.arange(m[j][ks[0]])])
+                          for ks in self._ks[j]] for j in range(2)]
         kn = np.arange(N + 1)[:, None]
         self._yrows_g = [start[3 * j + 2] + 2 * kn + np.arange(2) for j in range(2)]
-        self._cols_f = [np.hstack([L.x[j].start + NX * k + np.arange(NX), L.u[j].start + NU * k + np.arange(NU),
-                                   L.u[j].start + NU * (k + 1) + np.arange(NU), np.full((N, 1), L.h.start + j)])
+        self._cols_f = [[np.hstack([L.x[j].start + NX * ks[:, None] + np.arange(NX),
+                                    L.u[j].start + NU * ks[:, None] + np.arange(NU),
+                                    L.u[j].start + NU * (ks[:, None] + 1) + np.arange(NU),
+                                    np.full((len(ks), 1), L.h.start + j)]) for ks in self._ks[j]]
                         for j in range(2)]
         self._cols_g = [np.hstack([L.x[j].start + NX * kn + np.arange(NX), L.u[j].start + NU * kn + np.arange(NU)])
                         for j in range(2)]
 
-    def _map_inputs(self, j: int) -> tuple[ca.MX, ca.MX]:
-        X, U, H, N = self.X[j], self.U[j], self.H[j], self.X[j].shape[1] - 1
-        return ca.vertcat(X[:, :-1], U[:, :-1], U[:, 1:], ca.repmat(H, 1, N)), ca.vertcat(X, U)
+    def _map_inputs(self, j: int) -> tuple[list[ca.MX], ca.MX]:
+        """Phase j's interval inputs, one matrix per segment (a column per interval), and its nodes'."""
+        X, U, H = self.X[j], self.U[j], self.H[j]
+        zs = [ca.vertcat(X[:, ks[0]:ks[-1] + 1], U[:, ks[0]:ks[-1] + 1], U[:, ks[0] + 1:ks[-1] + 2],
+                         ca.repmat(H, 1, len(ks))) for ks in self._ks[j]]
+        return zs, ca.vertcat(X, U)
 
     def hessian(self) -> ca.Function:
         """(w, b, λ_f, λ_g) → triu ∇²_w (λ_f J + λ_gᵀ g)."""
@@ -132,7 +143,7 @@ class BlockDerivatives:
         entries = [(r, c, np.arange(len(r)), np.ones(len(r)))]
         for j in range(2):
             zf, zg = self._map_inputs(j)
-            for hmap, z, yrows, cols in ((self._hf[j], zf, self._yrows_f[j], self._cols_f[j]),
+            for hmap, z, yrows, cols in (*zip(self._hf[j], zf, self._yrows_f[j], self._cols_f[j], strict=True),
                                          (self._hg[j], zg, self._yrows_g[j], self._cols_g[j])):
                 K = yrows.shape[0]
                 hv = hmap(z, b, ca.reshape(ybar[yrows.ravel().tolist()], yrows.shape[1], K))
@@ -154,23 +165,29 @@ class BlockDerivatives:
         into: dict[int, list[tuple[int, float]]] = {}
         for gi, fi, v in zip(*G.sparsity().get_triplet(), G.nonzeros(), strict=True):
             into.setdefault(fi, []).append((gi, v))
-        ys, values, entries = [], [], []
+        ys: list[list[ca.MX]] = []
+        values, entries = [], []
         for j in range(2):
-            yv, jv = self._jf[j](self._map_inputs(j)[0], b)
-            ys.append(yv)
-            values.append(jv)
-            fr, wc = block_places(jv.sparsity(), self._yrows_f[j], self._cols_f[j])
-            # Each output enters g in the rows where ∂g/∂Y is nonzero, with that weight.
-            rr, cc, src, wt = [], [], [], []
-            for i, (fi, ci) in enumerate(zip(fr.tolist(), wc.tolist(), strict=True)):
-                for gi, gw in into.get(fi, []):
-                    rr.append(gi)
-                    cc.append(ci)
-                    src.append(i)
-                    wt.append(gw)
-            entries.append((np.array(rr), np.array(cc), np.array(src), np.array(wt)))
-        # Y_f = (x_f, observations) of phase 1, then of phase 2, as the map outputs are stacked.
-        Yv = ca.vertcat(*[ca.vec(part) for y in ys for part in (y[:NX, :], y[NX:, :])])
+            ys.append([])
+            for jmap, z, yrows, cols in zip(self._jf[j], self._map_inputs(j)[0], self._yrows_f[j], self._cols_f[j],
+                                            strict=True):
+                yv, jv = jmap(z, b)
+                ys[j].append(yv)
+                values.append(jv)
+                fr, wc = block_places(jv.sparsity(), yrows, cols)
+                # Each output enters g in the rows where ∂g/∂Y is nonzero, with that weight.
+                rr, cc, src, wt = [], [], [], []
+                for i, (fi, ci) in enumerate(zip(fr.tolist(), wc.tolist(), strict=True)):
+                    for gi, gw in into.get(fi, []):
+                        rr.append(gi)
+                        cc.append(ci)
+                        src.append(i)
+                        wt.append(gw)
+                entries.append((np.array(rr), np.array(cc), np.array(src), np.array(wt)))
+        # Y_f = (x_f, observations) of phase 1, then of phase 2, as the map outputs are stacked:
+        # every segment's x_f, then every segment's observations, interval after interval.
+        Yv = ca.vertcat(*[ca.vertcat(*[ca.vec(y[:NX, :]) for y in yj], *[ca.vec(y[NX:, :]) for y in yj])
+                          for yj in ys])
         rest = ca.Function("jac_rest", [w, b, self._Y_f], [self._g_f, ca.jacobian(self._g_f, w)])
         g, j_rest = rest(w, b, Yv)
         r, c = (np.array(v, dtype=int) for v in j_rest.sparsity().get_triplet())

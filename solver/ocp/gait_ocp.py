@@ -21,7 +21,7 @@ from ..dynamics.multibody import NTHETA, NX, STANCE, Topology, WalkerDynamics, b
 from ..model.parameters import BOUND_NAMES, BY_NAME, SEGMENT_NAMES, THETA, THETA_INDEX
 from ..model.patient import PatientModel, check_p
 from ..model.state import Q
-from ..transcription.multiple_shooting import JIT_FLAGS, Options, compiled, rk4_interval
+from ..transcription.multiple_shooting import JIT_FLAGS, Options, Segment, compiled, phase_map, rk4_interval
 from .block_derivatives import BlockDerivatives
 from .compiled_cache import jit_scratch, load_or_build, structure_key
 from .gait_constraints import SWING_Y, Constraints, add_gait_constraints, state_bounds, worst_violation
@@ -41,8 +41,13 @@ class OCPOptions:
 
     n_intervals: int = 10
     substeps: int = 4
-    """RK4 substeps per interval. 6 keeps every row of Table 7.6 within 4 % (4: 4.06 % at p = 0)
-    but then the cold start of the −20 % mass patient fails; see README."""
+    """RK4 substeps per interval (docs/fidelity.md: what 4, 6 and 16 give)."""
+    landing_substeps: int | None = 8
+    """RK4 substeps of each phase's last interval, which ends at the swing foot's landing (7.23a),
+    (7.25a); None: ``substeps``. There the swing knee extends into its stiff passive bound
+    (4.17), and with too few substeps IPOPT finds gaits whose landing exists only in the
+    discretisation: re-integrated finely, the foot lands under the ground (physics_checks.py).
+    Its cost per iteration: benchmarks/parametric_ocp.py."""
     tol: float = 1e-6
     max_iter: int = 500
     warm_max_iter: int = 50
@@ -77,6 +82,9 @@ class OCPOptions:
             raise ValueError(f"n_intervals: must be an integer ≥ 2, got {self.n_intervals!r}")
         if not isinstance(self.substeps, int) or self.substeps < 1:
             raise ValueError(f"substeps: must be an integer ≥ 1, got {self.substeps!r}")
+        if self.landing_substeps is not None and (not isinstance(self.landing_substeps, int)
+                                                  or self.landing_substeps < 1):
+            raise ValueError(f"landing_substeps: must be an integer ≥ 1 or None, got {self.landing_substeps!r}")
         if not isinstance(self.threads, int) or self.threads < 1:
             raise ValueError(f"threads: must be an integer ≥ 1, got {self.threads!r}")
         if not isinstance(self.warm_max_iter, int) or self.warm_max_iter < 1:
@@ -95,7 +103,8 @@ class OCPOptions:
 class OCPGraph:
     """The NLP's pieces built from one set of dynamics functions (compiled to C or not)."""
 
-    intervals: list[ca.Function]
+    segments: list[list[Segment]]
+    """Per phase, its interval functions and how many intervals each carries (the landing last)."""
     grfs: list[ca.Function]
     F: list[ca.Function]
     grf: list[ca.Function]
@@ -147,12 +156,15 @@ class GaitOCP:
 
         xs, th = ca.SX.sym("x", NX), ca.SX.sym("theta", NTHETA)
         swing = [ca.Function(f"swing_height_{j}", [xs, th], [self.dyn.feet(xs, th)[SWING_Y[j]]]) for j in range(2)]
-        intervals = [
-            rk4_interval(c_(ph.ode), o.substeps, f"F_{s}", c_(sw), c_(ph.project) if o.contact_projection else None)
-            for ph, s, sw in zip(self.dyn.phases, STANCE, swing, strict=True)
-        ]
+        landing = o.substeps if o.landing_substeps is None else o.landing_substeps
+        segments: list[list[Segment]] = []
+        for ph, s, sw in zip(self.dyn.phases, STANCE, swing, strict=True):
+            proj = c_(ph.project) if o.contact_projection else None
+            body = rk4_interval(c_(ph.ode), o.substeps, f"F_{s}", c_(sw), proj)
+            segments.append([(body, N)] if landing == o.substeps else
+                            [(body, N - 1), (rk4_interval(c_(ph.ode), landing, f"F_{s}_landing", c_(sw), proj), 1)])
         grfs = [c_(ph.ground_reaction) for ph in self.dyn.phases]
-        F = [f.map(N, *self._par) for f in intervals]
+        F = [phase_map(seg, self._par) for seg in segments]
         grf = [g.map(N + 1, *self._par) for g in grfs]
         # The feet and the impact maps (7.32f) too: in the SX virtual machine their Hessians
         # were 15 % of a homotopy's time.
@@ -161,7 +173,7 @@ class GaitOCP:
         node_dyn = dataclasses.replace(self.dyn, feet=feet, phases=(ph0, ph1))
         c = Constraints()
         J, effort, xend = add_gait_constraints(c, m, node_dyn, F, grf, X, U, H, b, N)
-        self._graphs[compile] = OCPGraph(intervals, grfs, F, grf, node_dyn, c, J, effort, xend)
+        self._graphs[compile] = OCPGraph(segments, grfs, F, grf, node_dyn, c, J, effort, xend)
         return self._graphs[compile]
 
     def derivatives(self) -> dict[str, ca.Function]:
@@ -185,7 +197,7 @@ class GaitOCP:
 
         def block() -> BlockDerivatives:
             if not blocks:
-                blocks.append(BlockDerivatives(self.layout, gr.intervals, gr.grfs, self._par, self.w_sym, b, X, U, H,
+                blocks.append(BlockDerivatives(self.layout, gr.segments, gr.grfs, self._par, self.w_sym, b, X, U, H,
                                                around))
             return blocks[0]
 
@@ -280,6 +292,8 @@ class GaitOCP:
             "jit": JIT_FLAGS if o.compile else None, "block_derivatives": o.block_derivatives,
             "dynamics": o.dynamics, "alpha": o.contact_stabilisation, "projection": o.contact_projection,
         }
+        if o.landing_substeps not in (None, o.substeps):
+            graph["m_landing"] = o.landing_substeps
         self.family = structure_key({"model": self.structure(), "options": {**graph, "threads": o.threads}})
         # The topology family: solutions of every patient of this graph (warm starts across patients).
         self.topology_family = structure_key({"model": self.structure(), "options": graph})

@@ -77,6 +77,34 @@ def rk4_interval(
     return ca.Function(name, [x0, u0, u1, h, b], [x, obs], ["x0", "u0", "u1", "h", "b"], ["xf", "obs"])
 
 
+Segment: TypeAlias = "tuple[ca.Function, int]"
+"""A shooting interval function and how many consecutive intervals of a phase it carries."""
+
+
+def phase_map(segments: list[Segment], par: tuple[str, int]) -> ca.Function:
+    """(X0, U0, U1, h, b) → (x(h), observations) over a phase's intervals, column k for interval
+    k, each run of intervals by its own interval function mapped over the run (``par``: CasADi's
+    map parallelisation); a single segment is that function's map. Observations are concatenated
+    interval after interval."""
+    if len(segments) == 1:
+        f, n = segments[0]
+        return f.map(n, *par)
+    f0 = segments[0][0]
+    n = sum(k for _, k in segments)
+    nx, nu, nb = f0.size1_in(0), f0.size1_in(1), f0.size1_in(4)
+    X0, U0, U1 = ca.MX.sym("x0", nx, n), ca.MX.sym("u0", nu, n), ca.MX.sym("u1", nu, n)
+    h, b = ca.MX.sym("h"), ca.MX.sym("b", nb)
+    xs, obs, k0 = [], [], 0
+    for f, k in segments:
+        cols = slice(k0, k0 + k)
+        xf, ob = f.map(k, *par)(X0[:, cols], U0[:, cols], U1[:, cols], h, b)
+        xs.append(xf)
+        obs.append(ob)
+        k0 += k
+    return ca.Function("phase_map", [X0, U0, U1, h, b], [ca.horzcat(*xs), ca.horzcat(*obs)],
+                       ["x0", "u0", "u1", "h", "b"], ["xf", "obs"])
+
+
 def effort_interval(u0: ca.MX, u1: ca.MX, h: ca.MX) -> ca.MX:
     """∫₀ʰ Σᵢ uᵢ(t)² dt for u linear from u0 to u1: exact, h/3 Σ(u0² + u0·u1 + u1²) (7.31)."""
     return h / 3 * ca.sum1(u0**2 + u0 * u1 + u1**2)
