@@ -111,6 +111,18 @@ def test_gait_at_uses_homotopy(ocp, preop):
     _assert_physical(pred.nominal)
 
 
+def test_past_a_fold_without_a_way_on_the_branch_a_cold_start_finds(ocp, preop):
+    """Where the full step from the last gait finds nothing (here: a neighbour IPOPT cannot start
+    from), ``solve_past_fold`` takes the branch of the kinematic guess at p and says so."""
+    lost = GaitSolution.from_dict(preop.to_dict())
+    lost.w = [math.nan] * len(lost.w)
+    sol = ocp.solve_past_fold(rad(18, 18), lost)
+    assert sol.success, sol.reason
+    assert sol.start.startswith("kinematic guess at the fold (from the last gait: ")
+    assert [round(v, 9) for v in sol.p_deg] == [18.0, 18.0]
+    _assert_physical(sol)
+
+
 VARIATIONS = {
     "heavier": (1.2, 1.0, 20.0),
     "lighter": (0.8, 1.0, 20.0),

@@ -419,9 +419,18 @@ class GaitOCP:
         return sol
 
     def solve_past_fold(self, p: list[float] | tuple[float, ...], guess: GaitSolution) -> GaitSolution:
-        """(7.32) at p from a converged neighbour whose branch ends before p: the adaptive barrier
-        and the full iteration budget from its primal and dual point (a homotopy's last resort)."""
-        return self.solve(p, guess, kind="cold")
+        """(7.32) at p from a converged neighbour whose branch ends before p (a homotopy's last
+        resort): the adaptive barrier and the full iteration budget from its primal and dual
+        point; if that finds no gait that passes the checks, the branch a cold start at p finds
+        (``solve_from_guess``), with ``start`` saying so."""
+        sol = self.solve(p, guess, kind="cold")
+        if sol.success:
+            return sol
+        cold = self.solve_from_guess(p)
+        cold.iterations += sol.iterations
+        cold.wall_s += sol.wall_s
+        cold.start = f"kinematic guess at the fold (from the last gait: {sol.reason})"[:500]
+        return cold
 
     def solve_from_guess(self, p: list[float] | tuple[float, ...]) -> GaitSolution:
         """(7.32) at p from the kinematic guess: adaptive barrier first, monotone if that fails;
