@@ -111,6 +111,22 @@ def test_gait_at_uses_homotopy(ocp, preop):
     _assert_physical(pred.nominal)
 
 
+def test_the_secant_predictor_follows_the_same_branch_in_fewer_iterations(ocp, preop):
+    """20° → 5° in 4 steps: the predictor–corrector homotopy reaches, at every step, the gait the
+    plain warm starts from the last solution reach, in fewer IPOPT iterations."""
+    h = homotopy(ocp, preop, rad(5, 5), 4)
+    assert h.status == "success", h.reason
+    current, plain = preop, []
+    for sol in h.solutions:
+        current = ocp.solve(tuple(sol.p), current)
+        assert current.success, current.reason
+        plain.append(current)
+    for a, b in zip(h.solutions, plain, strict=True):
+        assert a.objective == pytest.approx(b.objective, rel=1e-6)
+        assert np.max(np.abs(np.asarray(a.w) - np.asarray(b.w))) < 1e-4
+    assert sum(s.iterations for s in h.solutions) < sum(s.iterations for s in plain)
+
+
 def test_past_a_fold_without_a_way_on_the_branch_a_cold_start_finds(ocp, preop):
     """Where the full step from the last gait finds nothing (here: a neighbour IPOPT cannot start
     from), ``solve_past_fold`` takes the branch of the kinematic guess at p and says so."""

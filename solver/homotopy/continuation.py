@@ -1,11 +1,15 @@
 """Parameter homotopy p_pre → p_target (Section 6.4, Assumption 6.4).
 
 p_i = p_{i-1} + (p_target − p_pre)/n_s, each OCP warm-started from the solution at p_{i-1}; a
-step whose solve fails is halved and retried from the last solution that converged.
+step whose solve fails is halved and retried from the last solution that converged. From the
+second step on, the primal start of a full step is the secant predictor through the last two
+solutions (a predictor–corrector continuation); where IPOPT fails from it, the step is solved
+again from the last solution itself before it is halved.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -63,6 +67,17 @@ class HomotopyResult:
         }
 
 
+def predicted(current: Any, previous: Any, ratio: float) -> Any:
+    """The secant predictor: ``current`` with its primal vector w extrapolated by ``ratio`` times
+    the last step, w + ratio·(w − w_prev), its multipliers kept; ``current`` itself where either is
+    not a gait solution with a primal vector."""
+    if not (isinstance(current, GaitSolution) and isinstance(previous, GaitSolution)
+            and current.w and len(previous.w) == len(current.w)):
+        return current
+    w, w_prev = np.asarray(current.w), np.asarray(previous.w)
+    return dataclasses.replace(current, w=(w + ratio * (w - w_prev)).tolist())
+
+
 def homotopy(
     ocp: ParametricOCP,
     start: GaitSolution,
@@ -82,14 +97,24 @@ def homotopy(
     ocp.check_p(tuple(target))
     result = HomotopyResult(status="success", reason="", start=start, final=start)
     current, s_done = start, 0.0
+    previous: GaitSolution | None = None  # the solution before ``current`` on this branch
+    s_previous = 0.0
     delta = 1.0 / n_steps
     step_no = 0
     while s_done < 1.0 - 1e-12:
         halvings = 0
+        folded = False
         ds = min(delta, 1.0 - s_done)
         while True:
             p = p0 + (s_done + ds) * (target - p0)
-            sol = ocp.solve(tuple(p), current)
+            guess = (predicted(current, previous, ds / (s_done - s_previous)) if previous is not None and halvings == 0
+                     else current)
+            sol = ocp.solve(tuple(p), guess)
+            if not sol.success and guess is not current:
+                first = sol
+                sol = ocp.solve(tuple(p), current)
+                sol.iterations += first.iterations
+                sol.wall_s += first.wall_s
             result.steps.append(
                 HomotopyStep(
                     p_deg=list(getattr(sol, "p_deg", [math.degrees(v) for v in p])), status=sol.status,
@@ -112,6 +137,7 @@ def homotopy(
                 if sol.success:
                     ds = min(delta, 1.0 - s_done)
                     result.folds += 1
+                    folded = True
                     break
             if halvings >= max_halvings:
                 result.status = "failed"
@@ -125,6 +151,8 @@ def homotopy(
             halvings += 1
             ds /= 2
         step_no += 1
+        # No secant through a fold: the gait before it is on another branch.
+        previous, s_previous = (None, 0.0) if folded else (current, s_done)
         s_done += ds
         current = sol
         result.solutions.append(sol)
