@@ -6,7 +6,11 @@ the homotopy 20° → 5° in 4 steps): ``chain`` is the default (the planar chai
 projected at every node, the landing interval of each phase on finer RK4 substeps), ``chain,
 uniform RK4`` the same with every interval on ``substeps``, ``biorbd`` the one before θ (RBDL with
 the patient's numbers baked in, one graph per patient). ``iteration_ratio`` = chain's s/iteration
-over biorbd's, ``landing_iteration_ratio`` chain's over the uniform one's.
+over biorbd's, ``landing_iteration_ratio`` chain's over the uniform one's. Both depend on the
+path IPOPT takes (restoration phases and line searches cost more than a plain iteration), so each
+transcription also reports ``evaluation_ms``: IPOPT's Hessian of the Lagrangian, constraint
+Jacobian and constraints, each evaluated 40 times at the same point (the kinematic guess, the
+same multipliers), the bulk of an iteration; ``landing_evaluation_ratio`` compares them.
 
 Then, with the topology compiled, each new patient (children of other sizes, asymmetric
 contractures) runs ``gaitplan solve`` in a fresh process; ``first_solve_wall_s`` is its wall
@@ -23,6 +27,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -44,6 +50,7 @@ def transcription(label: str, options: OCPOptions) -> dict[str, object]:
     t = time.perf_counter()
     ocp = GaitOCP(thesis_patient(), options)
     build_s = time.perf_counter() - t
+    evaluation = evaluation_ms(ocp)
     pre = ocp.solve_from_guess(ocp.model.p())
     h = homotopy(ocp, pre, (math.radians(5.0),) * 2, 4)
     sols = [pre, *h.solutions]
@@ -52,7 +59,26 @@ def transcription(label: str, options: OCPOptions) -> dict[str, object]:
     return {"transcription": label, "start": pre.start.split(";")[0], "build_s": round(build_s, 1), "status": h.status,
             "objective_p_pre": round(pre.objective, 4), "objective_5deg": round(h.final.objective, 4),
             "iterations": iters, "ipopt_wall_s": round(wall, 3), "s_per_iteration": round(wall / iters, 5),
-            "min_foot_height_mm": round(1000 * min(s.checks["min_foot_height_m"] for s in sols), 3)}
+            "min_foot_height_mm": round(1000 * min(s.checks["min_foot_height_m"] for s in sols), 3),
+            "evaluation_ms": evaluation}
+
+
+def evaluation_ms(ocp: GaitOCP, repeats: int = 40) -> dict[str, float]:
+    """Milliseconds per evaluation of IPOPT's nlp_hess_l, nlp_jac_g and nlp_g at the kinematic guess."""
+    s = ocp.nlp_solver("warm_near")
+    w, b = ocp.initial_guess(ocp.model.p()), ocp.model.theta_for(ocp.model.p())
+    lam = np.random.default_rng(0).normal(size=len(ocp.lbg))
+    calls = {"hessian": lambda: s.get_function("nlp_hess_l")(w, b, 1.0, lam),
+             "jacobian": lambda: s.get_function("nlp_jac_g")(w, b),
+             "constraints": lambda: s.get_function("nlp_g")(w, b)}
+    out = {}
+    for name, f in calls.items():
+        f()
+        t = time.perf_counter()
+        for _ in range(repeats):
+            f()
+        out[name] = round(1e3 * (time.perf_counter() - t) / repeats, 3)
+    return out
 
 
 def first_solve(label: str, exam: Exam, tmp: Path) -> dict[str, object]:
@@ -79,6 +105,8 @@ def main() -> None:
         "transcriptions": rows,
         "iteration_ratio": round(rows[1]["s_per_iteration"] / rows[0]["s_per_iteration"], 3),  # type: ignore[operator]
         "landing_iteration_ratio": round(rows[1]["s_per_iteration"] / rows[2]["s_per_iteration"], 3),  # type: ignore[operator]
+        "landing_evaluation_ratio": {k: round(v / rows[2]["evaluation_ms"][k], 3)  # type: ignore[index]
+                                     for k, v in rows[1]["evaluation_ms"].items()},  # type: ignore[attr-defined]
         "new_patients": new,
         "max_first_solve_wall_s": max(r["first_solve_wall_s"] for r in new),  # type: ignore[type-var]
     }))
