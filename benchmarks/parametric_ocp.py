@@ -8,9 +8,9 @@ uniform RK4`` the same with every interval on ``substeps``, ``biorbd`` the one b
 the patient's numbers baked in, one graph per patient). ``iteration_ratio`` = chain's s/iteration
 over biorbd's, ``landing_iteration_ratio`` chain's over the uniform one's. Both depend on the
 path IPOPT takes (restoration phases and line searches cost more than a plain iteration), so each
-transcription also reports ``evaluation_ms``: IPOPT's Hessian of the Lagrangian, constraint
-Jacobian and constraints, each evaluated 40 times at the same point (the kinematic guess, the
-same multipliers), the bulk of an iteration; ``landing_evaluation_ratio`` compares them.
+chain transcription also reports ``evaluation_ms``: IPOPT's Hessian of the Lagrangian, constraint
+Jacobian and constraints at one point (the kinematic guess, the same multipliers), the bulk of an
+iteration, the two taking turns; ``landing_evaluation_ratio`` compares them.
 
 Then, with the topology compiled, each new patient (children of other sizes, asymmetric
 contractures) runs ``gaitplan solve`` in a fresh process; ``first_solve_wall_s`` is its wall
@@ -22,10 +22,12 @@ from __future__ import annotations
 import json
 import math
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -50,7 +52,6 @@ def transcription(label: str, options: OCPOptions) -> dict[str, object]:
     t = time.perf_counter()
     ocp = GaitOCP(thesis_patient(), options)
     build_s = time.perf_counter() - t
-    evaluation = evaluation_ms(ocp)
     pre = ocp.solve_from_guess(ocp.model.p())
     h = homotopy(ocp, pre, (math.radians(5.0),) * 2, 4)
     sols = [pre, *h.solutions]
@@ -59,26 +60,33 @@ def transcription(label: str, options: OCPOptions) -> dict[str, object]:
     return {"transcription": label, "start": pre.start.split(";")[0], "build_s": round(build_s, 1), "status": h.status,
             "objective_p_pre": round(pre.objective, 4), "objective_5deg": round(h.final.objective, 4),
             "iterations": iters, "ipopt_wall_s": round(wall, 3), "s_per_iteration": round(wall / iters, 5),
-            "min_foot_height_mm": round(1000 * min(s.checks["min_foot_height_m"] for s in sols), 3),
-            "evaluation_ms": evaluation}
+            "min_foot_height_mm": round(1000 * min(s.checks["min_foot_height_m"] for s in sols), 3)}
 
 
-def evaluation_ms(ocp: GaitOCP, repeats: int = 40) -> dict[str, float]:
-    """Milliseconds per evaluation of IPOPT's nlp_hess_l, nlp_jac_g and nlp_g at the kinematic guess."""
+def evaluation_calls(ocp: GaitOCP) -> dict[str, Callable[[], object]]:
+    """IPOPT's nlp_hess_l, nlp_jac_g and nlp_g of ``ocp`` at the kinematic guess, as calls."""
     s = ocp.nlp_solver("warm_near")
     w, b = ocp.initial_guess(ocp.model.p()), ocp.model.theta_for(ocp.model.p())
     lam = np.random.default_rng(0).normal(size=len(ocp.lbg))
-    calls = {"hessian": lambda: s.get_function("nlp_hess_l")(w, b, 1.0, lam),
-             "jacobian": lambda: s.get_function("nlp_jac_g")(w, b),
-             "constraints": lambda: s.get_function("nlp_g")(w, b)}
-    out = {}
-    for name, f in calls.items():
-        f()
-        t = time.perf_counter()
-        for _ in range(repeats):
-            f()
-        out[name] = round(1e3 * (time.perf_counter() - t) / repeats, 3)
-    return out
+    return {"hessian": lambda: s.get_function("nlp_hess_l")(w, b, 1.0, lam),
+            "jacobian": lambda: s.get_function("nlp_jac_g")(w, b),
+            "constraints": lambda: s.get_function("nlp_g")(w, b)}
+
+
+def evaluation_ms(ocps: dict[str, GaitOCP], rounds: int = 15, repeats: int = 10) -> dict[str, dict[str, float]]:
+    """Median milliseconds per evaluation of each OCP's IPOPT functions, the OCPs taking turns
+    round by round (this machine's speed drifts by more than the difference between them)."""
+    calls = {label: evaluation_calls(o) for label, o in ocps.items()}
+    times: dict[str, dict[str, list[float]]] = {label: {k: [] for k in c} for label, c in calls.items()}
+    for _ in range(rounds):
+        for label, c in calls.items():
+            for name, f in c.items():
+                f()
+                t = time.perf_counter()
+                for _ in range(repeats):
+                    f()
+                times[label][name].append(1e3 * (time.perf_counter() - t) / repeats)
+    return {label: {k: round(statistics.median(v), 3) for k, v in d.items()} for label, d in times.items()}
 
 
 def first_solve(label: str, exam: Exam, tmp: Path) -> dict[str, object]:
@@ -100,13 +108,16 @@ def main() -> None:
         rows = [transcription("biorbd", OCPOptions(dynamics="biorbd", contact_projection=False, landing_substeps=None)),
                 transcription("chain", OCPOptions()),
                 transcription("chain, uniform RK4", OCPOptions(landing_substeps=None))]
+        evaluation = evaluation_ms({"chain": GaitOCP(thesis_patient()),
+                                    "chain, uniform RK4": GaitOCP(thesis_patient(), OCPOptions(landing_substeps=None))})
         new = [first_solve(k, v, Path(d)) for k, v in NEW_PATIENTS.items()]
     print(json.dumps({
         "transcriptions": rows,
         "iteration_ratio": round(rows[1]["s_per_iteration"] / rows[0]["s_per_iteration"], 3),  # type: ignore[operator]
         "landing_iteration_ratio": round(rows[1]["s_per_iteration"] / rows[2]["s_per_iteration"], 3),  # type: ignore[operator]
-        "landing_evaluation_ratio": {k: round(v / rows[2]["evaluation_ms"][k], 3)  # type: ignore[index]
-                                     for k, v in rows[1]["evaluation_ms"].items()},  # type: ignore[attr-defined]
+        "evaluation_ms": evaluation,
+        "landing_evaluation_ratio": {k: round(v / evaluation["chain, uniform RK4"][k], 3)
+                                     for k, v in evaluation["chain"].items()},
         "new_patients": new,
         "max_first_solve_wall_s": max(r["first_solve_wall_s"] for r in new),  # type: ignore[type-var]
     }))
