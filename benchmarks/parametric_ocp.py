@@ -3,14 +3,15 @@ patient's first solve in a fresh process; prints one JSON object.
 
 Three transcriptions solve the thesis patient in one run (g(p_pre) from the kinematic guess, then
 the homotopy 20° → 5° in 4 steps): ``chain`` is the default (the planar chain in θ, the contact
-projected at every node, the landing interval of each phase on finer RK4 substeps), ``chain,
-uniform RK4`` the same with every interval on ``substeps``, ``biorbd`` the one before θ (RBDL with
-the patient's numbers baked in, one graph per patient). ``iteration_ratio`` = chain's s/iteration
-over biorbd's, ``landing_iteration_ratio`` chain's over the uniform one's. Both depend on the
-path IPOPT takes (restoration phases and line searches cost more than a plain iteration), so each
-chain transcription also reports ``evaluation_ms``: IPOPT's Hessian of the Lagrangian, constraint
-Jacobian and constraints at one point (the kinematic guess, the same multipliers), the bulk of an
-iteration, the two taking turns; ``landing_evaluation_ratio`` compares them.
+projected at every node), ``chain, finer landing interval`` the same with each phase's last
+interval on 8 RK4 substeps (``OCPOptions.landing_substeps``), ``biorbd`` the one before θ (RBDL
+with the patient's numbers baked in, one graph per patient). ``iteration_ratio`` = chain's
+s/iteration over biorbd's, ``landing_iteration_ratio`` the finer landing's over chain's. Both
+depend on the path IPOPT takes (restoration phases and line searches cost more than a plain
+iteration), so the two chain transcriptions also report ``evaluation_ms``: IPOPT's Hessian of the
+Lagrangian, constraint Jacobian and constraints at one point (the kinematic guess, the same
+multipliers), the bulk of an iteration, the two taking turns; ``landing_evaluation_ratio``
+compares them.
 
 Then, with the topology compiled, each new patient (children of other sizes, asymmetric
 contractures) runs ``gaitplan solve`` in a fresh process; ``first_solve_wall_s`` is its wall
@@ -105,19 +106,20 @@ def first_solve(label: str, exam: Exam, tmp: Path) -> dict[str, object]:
 def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         os.environ.setdefault("GAITPLAN_CACHE_DIR", str(Path(d) / "cache"))
-        rows = [transcription("biorbd", OCPOptions(dynamics="biorbd", contact_projection=False, landing_substeps=None)),
+        rows = [transcription("biorbd", OCPOptions(dynamics="biorbd", contact_projection=False)),
                 transcription("chain", OCPOptions()),
-                transcription("chain, uniform RK4", OCPOptions(landing_substeps=None))]
+                transcription("chain, finer landing interval", OCPOptions(landing_substeps=8))]
         evaluation = evaluation_ms({"chain": GaitOCP(thesis_patient()),
-                                    "chain, uniform RK4": GaitOCP(thesis_patient(), OCPOptions(landing_substeps=None))})
+                                    "chain, finer landing interval": GaitOCP(thesis_patient(),
+                                                                             OCPOptions(landing_substeps=8))})
         new = [first_solve(k, v, Path(d)) for k, v in NEW_PATIENTS.items()]
     print(json.dumps({
         "transcriptions": rows,
         "iteration_ratio": round(rows[1]["s_per_iteration"] / rows[0]["s_per_iteration"], 3),  # type: ignore[operator]
-        "landing_iteration_ratio": round(rows[1]["s_per_iteration"] / rows[2]["s_per_iteration"], 3),  # type: ignore[operator]
+        "landing_iteration_ratio": round(rows[2]["s_per_iteration"] / rows[1]["s_per_iteration"], 3),  # type: ignore[operator]
         "evaluation_ms": evaluation,
-        "landing_evaluation_ratio": {k: round(v / evaluation["chain, uniform RK4"][k], 3)
-                                     for k, v in evaluation["chain"].items()},
+        "landing_evaluation_ratio": {k: round(v / evaluation["chain"][k], 3)
+                                     for k, v in evaluation["chain, finer landing interval"].items()},
         "new_patients": new,
         "max_first_solve_wall_s": max(r["first_solve_wall_s"] for r in new),  # type: ignore[type-var]
     }))

@@ -14,7 +14,7 @@ def _derivatives(ocp: GaitOCP, w: np.ndarray, b: np.ndarray, lam: np.ndarray) ->
     return np.asarray(g), jac.full(), hess.full(), np.asarray(s.get_function("nlp_g")(w, b))
 
 
-@pytest.mark.parametrize("landing", [None, OCPOptions().landing_substeps], ids=["uniform", "finer landing interval"])
+@pytest.mark.parametrize("landing", [None, 8], ids=["uniform", "finer landing interval"])
 def test_block_derivatives_equal_casadis_whole_nlp_ones(patient, landing):
     p = patient.p()
     own = GaitOCP(patient, OCPOptions(compile=False, block_derivatives=False, landing_substeps=landing))

@@ -136,15 +136,13 @@ def test_the_methods_agree_on_boxes_the_thesis_never_prints(ocp, preop, kind, bo
 
 @pytest.mark.slow
 def test_auto_continues_with_bobyqa_where_the_assessment_is_not_smooth(ocp, preop):
-    """The peak knee torque is a maximum over the cycle: on Ω_p = [0°, 10°]² from (5°, 5°) its
-    gradient predicts a change between two evaluations that the values do not show. 'auto' says so
-    and continues with BOBYQA, and ends where BOBYQA alone does (p within 0.5°, φ within 0.1 %).
-    (Which boxes are not smooth depends on the transcription: with a uniform RK4 it was
-    [2°, 12°] × [0°, 6°] from (7°, 3°), which the gradient now solves alone.)"""
+    """The peak knee torque is a maximum over the cycle: on this box its gradient predicted a change
+    of 4.46 between two evaluations where the values changed by 2.78. 'auto' says so and continues
+    with BOBYQA, and ends where BOBYQA alone does (p within 0.5°, φ within 0.1 %)."""
     from solver.bilevel.worst_case import analyse
 
-    box = Box(rad(0.0, 0.0), rad(10.0, 10.0))
-    a, b = (analyse(ocp, box, "worst_case", rad(5.0, 5.0), "peak_knee_torque", preop=preop, method=m)
+    box = Box(rad(2.0, 0.0), rad(12.0, 6.0))
+    a, b = (analyse(ocp, box, "worst_case", rad(7.0, 3.0), "peak_knee_torque", preop=preop, method=m)
             for m in ("auto", "bobyqa"))
     assert a.status == b.status == "success", (a.reason, b.reason)
     s = a.summary()

@@ -42,12 +42,14 @@ class OCPOptions:
     n_intervals: int = 10
     substeps: int = 4
     """RK4 substeps per interval (docs/fidelity.md: what 4, 6 and 16 give)."""
-    landing_substeps: int | None = 8
+    landing_substeps: int | None = None
     """RK4 substeps of each phase's last interval, which ends at the swing foot's landing (7.23a),
     (7.25a); None: ``substeps``. There the swing knee extends into its stiff passive bound
     (4.17), and with too few substeps IPOPT finds gaits whose landing exists only in the
     discretisation: re-integrated finely, the foot lands under the ground (physics_checks.py).
-    Its cost per iteration: benchmarks/parametric_ocp.py."""
+    8 lets the thesis patient's cold start pass at its first attempt, but the landing interval
+    runs beside the threaded map, which costs more per iteration than the issue allows
+    (benchmarks/parametric_ocp.py, docs/speed.md), so it is not the default yet."""
     tol: float = 1e-6
     max_iter: int = 500
     warm_max_iter: int = 50
