@@ -98,6 +98,9 @@ class AuditLog:
         self.app, self.db_url, self.flush_s = app, db_url, flush_s
         self.pending: list[dict[str, Any]] = []
         self.lock = threading.Lock()
+        self.writing = threading.Lock()
+        """Held for a whole flush, so that GET /audit's flush waits for rows the background thread
+        has taken but not yet committed (it used to read the table without them)."""
         self.wake = threading.Event()
         threading.Thread(target=self._flusher, daemon=True, name="gaitplan-audit").start()
         atexit.register(self._last_flush)
@@ -128,6 +131,10 @@ class AuditLog:
                         "status": status["code"], "at": now()})
 
     def flush(self) -> None:
+        with self.writing:
+            self._write_pending()
+
+    def _write_pending(self) -> None:
         with self.lock:
             rows, self.pending = self.pending, []
         if not rows:
