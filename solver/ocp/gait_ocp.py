@@ -79,6 +79,11 @@ class OCPOptions:
     instead of CasADi's whole-NLP colouring: fewer directions per interval, so cheaper Hessian and
     Jacobian evaluations (benchmarks/gait_ocp.py, docs/speed.md)."""
 
+    @property
+    def landing(self) -> int:
+        """The RK4 substeps of each phase's landing interval (``landing_substeps`` or ``substeps``)."""
+        return self.substeps if self.landing_substeps is None else self.landing_substeps
+
     def __post_init__(self) -> None:
         if not isinstance(self.n_intervals, int) or self.n_intervals < 2:
             raise ValueError(f"n_intervals: must be an integer ≥ 2, got {self.n_intervals!r}")
@@ -158,7 +163,7 @@ class GaitOCP:
 
         xs, th = ca.SX.sym("x", NX), ca.SX.sym("theta", NTHETA)
         swing = [ca.Function(f"swing_height_{j}", [xs, th], [self.dyn.feet(xs, th)[SWING_Y[j]]]) for j in range(2)]
-        landing = o.substeps if o.landing_substeps is None else o.landing_substeps
+        landing = o.landing
         segments: list[list[Segment]] = []
         for ph, s, sw in zip(self.dyn.phases, STANCE, swing, strict=True):
             proj = c_(ph.project) if o.contact_projection else None
@@ -294,8 +299,8 @@ class GaitOCP:
             "jit": JIT_FLAGS if o.compile else None, "block_derivatives": o.block_derivatives,
             "dynamics": o.dynamics, "alpha": o.contact_stabilisation, "projection": o.contact_projection,
         }
-        if o.landing_substeps not in (None, o.substeps):
-            graph["m_landing"] = o.landing_substeps
+        if o.landing != o.substeps:
+            graph["m_landing"] = o.landing
         self.family = structure_key({"model": self.structure(), "options": {**graph, "threads": o.threads}})
         # The topology family: solutions of every patient of this graph (warm starts across patients).
         self.topology_family = structure_key({"model": self.structure(), "options": graph})
