@@ -52,6 +52,21 @@ def _jacobian_block(f: ca.Function, sizes: list[int], scale_last: float | None) 
     return ca.Function(f"jac_{f.name()}", [z, b], [y, ca.jtimes(y, z, ca.DM.eye(z.numel()))])
 
 
+def _padded_hessian(f: ca.Function, m: int) -> ca.Function:
+    """``_hessian_block`` ``f`` taking ȳ of length m ≥ its own (the rest ignored)."""
+    z, b, ybar = ca.MX.sym("z", f.size1_in(0)), ca.MX.sym("b", f.size1_in(1)), ca.MX.sym("ybar", m)
+    return ca.Function(f"{f.name()}_{m}", [z, b, ybar], [f(z, b, ybar[:f.size1_in(2)])])
+
+
+def _padded_jacobian(f: ca.Function, m: int) -> ca.Function:
+    """``_jacobian_block`` ``f`` with its outputs padded by structural zeros to m rows."""
+    z, b = ca.MX.sym("z", f.size1_in(0)), ca.MX.sym("b", f.size1_in(1))
+    y, jac = f(z, b)
+    pad = m - y.size1()
+    return ca.Function(f"{f.name()}_{m}", [z, b],
+                       [ca.vertcat(y, ca.MX(pad, 1)), ca.vertcat(jac, ca.MX(pad, z.numel()))])
+
+
 def block_places(sp: ca.Sparsity, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(row, col) in the NLP's matrix of each nonzero of a mapped block (m × nb·K, CasADi's
     nonzero order): block k's local (a, c) belongs at (rows[k, a], cols[k, c])."""
@@ -83,19 +98,38 @@ class BlockDerivatives:
                  H: ca.MX, build: BuildConstraints) -> None:
         L, N = layout, layout.n
         self.n, self.w, self.b, self.X, self.U, self.H = L.size, w, b, X, U, H
-        # Per phase, per segment (a run of intervals with one interval function): its intervals' k.
-        self._ks = [[np.arange(k0, k0 + k) for k0, k in zip(np.cumsum([0] + [k for _, k in seg])[:-1].tolist(),
-                                                            [k for _, k in seg], strict=True)] for seg in segments]
-        self._hf = [[_hessian_block(F, [NX, NU, NU, 1], N).map(k, *par) for F, k in seg] for seg in segments]
-        self._jf = [[_jacobian_block(F, [NX, NU, NU, 1], N).map(k, *par) for F, k in seg] for seg in segments]
-        self._hg = [_hessian_block(G, [NX, NU], None).map(N + 1, *par) for G in grfs]
-        # Observations of each interval of a phase, and where its first one sits among the phase's.
-        m = [np.concatenate([np.full(k, F.size_out(1)[0] * F.size_out(1)[1]) for F, k in seg]) for seg in segments]
-        m0 = [np.concatenate([[0], np.cumsum(mj)[:-1]]) for mj in m]
+        # Every interval of both phases is one item of one map, phase 1's intervals and then
+        # phase 2's; a Switch picks each item's interval function (its "case"). CasADi's thread
+        # map gives each thread a contiguous run of items, so a phase's dearer landing interval
+        # (``OCPOptions.landing_substeps``) costs each thread the same instead of one thread alone.
+        cases: list[ca.Function] = []
+        case_of: list[int] = []
+        for seg in segments:
+            for F, count in seg:
+                case_of += [len(cases)] * count
+                cases.append(F)
+        n_obs = [F.size_out(1)[0] * F.size_out(1)[1] for F in cases]
+        self._m = NX + max(n_obs)
+        """Rows of an item's outputs (x_f, then its observations), the longest case's; shorter
+        cases are padded with structural zeros."""
+        self._case = ca.DM(case_of).T
+        self._item_obs = np.array([n_obs[c] for c in case_of]).reshape(2, N)
+        self._hf = ca.Function.conditional(
+            "hess_intervals", [_padded_hessian(_hessian_block(F, [NX, NU, NU, 1], N), self._m) for F in cases],
+            _padded_hessian(_hessian_block(cases[-1], [NX, NU, NU, 1], N), self._m)).map(2 * N, *par)
+        self._jf = ca.Function.conditional(
+            "jac_intervals", [_padded_jacobian(_jacobian_block(F, [NX, NU, NU, 1], N), self._m) for F in cases],
+            _padded_jacobian(_jacobian_block(cases[-1], [NX, NU, NU, 1], N), self._m)).map(2 * N, *par)
+        # The nodes' ground reactions likewise: both phases' nodes in one map.
+        hg = [_hessian_block(G, [NX, NU], None) for G in grfs]
+        self._hg = ca.Function.conditional("hess_nodes", hg, hg[-1]).map(2 * (N + 1), *par)
+        self._node_case = ca.DM(np.repeat([0, 1], N + 1)).T
+        # Where each interval's first observation sits among its phase's.
+        m0 = [np.concatenate([[0], np.cumsum(mj)[:-1]]) for mj in self._item_obs]
 
         # The constraints with every map output a free symbol.
         yx = [ca.MX.sym(f"yx{j}", NX, N) for j in range(2)]
-        yo = [ca.MX.sym(f"yo{j}", segments[j][0][0].size_out(1)[0], int(m[j].sum())) for j in range(2)]
+        yo = [ca.MX.sym(f"yo{j}", segments[j][0][0].size_out(1)[0], int(self._item_obs[j].sum())) for j in range(2)]
         yg = [ca.MX.sym(f"yg{j}", 2, N + 1) for j in range(2)]
         fake_F = [lambda *a, j=j: (yx[j], yo[j]) for j in range(2)]
         J, gexpr = build(fake_F, [lambda *a, j=j: yg[j] for j in range(2)])
@@ -107,26 +141,33 @@ class BlockDerivatives:
         self._g_f = build(fake_F, [G.map(N + 1, *par) for G in grfs])[1]
         self._Y_f = ca.vertcat(*[ca.vec(v) for v in (yx[0], yo[0], yx[1], yo[1])])
         start = np.cumsum([0] + [v.numel() for v in free])
-        # Where interval k's outputs (x_f, then the observations) and node k's λ sit in Y, per segment.
-        self._yrows_f = [[np.hstack([start[3 * j] + NX * ks[:, None] + np.arange(NX),
-                                     start[3 * j + 1] + m0[j][ks][:, None] + np.arange(m[j][ks[0]])])
-                          for ks in self._ks[j]] for j in range(2)]
+        # Per item, where its outputs (x_f, then the observations) sit in Y; −1 on padded rows.
+        self._yrows_f = np.full((2 * N, self._m), -1, dtype=int)
+        k = np.arange(N)
+        for j in range(2):
+            for kk in range(N):
+                rows = np.concatenate([start[3 * j] + NX * kk + np.arange(NX),
+                                       start[3 * j + 1] + m0[j][kk] + np.arange(self._item_obs[j][kk])])
+                self._yrows_f[j * N + kk, :len(rows)] = rows
         kn = np.arange(N + 1)[:, None]
-        self._yrows_g = [start[3 * j + 2] + 2 * kn + np.arange(2) for j in range(2)]
-        self._cols_f = [[np.hstack([L.x[j].start + NX * ks[:, None] + np.arange(NX),
-                                    L.u[j].start + NU * ks[:, None] + np.arange(NU),
-                                    L.u[j].start + NU * (ks[:, None] + 1) + np.arange(NU),
-                                    np.full((len(ks), 1), L.h.start + j)]) for ks in self._ks[j]]
-                        for j in range(2)]
-        self._cols_g = [np.hstack([L.x[j].start + NX * kn + np.arange(NX), L.u[j].start + NU * kn + np.arange(NU)])
-                        for j in range(2)]
+        self._yrows_g = np.vstack([start[3 * j + 2] + 2 * kn + np.arange(2) for j in range(2)])
+        # Per item, its variables x_k, u_k, u_{k+1}, T_j in w.
+        self._cols_f = np.vstack([np.hstack([L.x[j].start + NX * k[:, None] + np.arange(NX),
+                                             L.u[j].start + NU * k[:, None] + np.arange(NU),
+                                             L.u[j].start + NU * (k[:, None] + 1) + np.arange(NU),
+                                             np.full((N, 1), L.h.start + j)]) for j in range(2)])
+        self._cols_g = np.vstack([np.hstack([L.x[j].start + NX * kn + np.arange(NX),
+                                             L.u[j].start + NU * kn + np.arange(NU)]) for j in range(2)])
 
-    def _map_inputs(self, j: int) -> tuple[list[ca.MX], ca.MX]:
-        """Phase j's interval inputs, one matrix per segment (a column per interval), and its nodes'."""
-        X, U, H = self.X[j], self.U[j], self.H[j]
-        zs = [ca.vertcat(X[:, ks[0]:ks[-1] + 1], U[:, ks[0]:ks[-1] + 1], U[:, ks[0] + 1:ks[-1] + 2],
-                         ca.repmat(H, 1, len(ks))) for ks in self._ks[j]]
-        return zs, ca.vertcat(X, U)
+    def _interval_inputs(self) -> ca.MX:
+        """Every item's (x_k, u_k, u_{k+1}, T_j), a column per interval, phase 1's first."""
+        X, U, H, N = self.X, self.U, self.H, self.X[0].shape[1] - 1
+        return ca.horzcat(*[ca.vertcat(X[j][:, :N], U[j][:, :N], U[j][:, 1:], ca.repmat(H[j], 1, N))
+                            for j in range(2)])
+
+    def _node_inputs(self) -> ca.MX:
+        """Every node's (x_k, u_k), phase 1's first."""
+        return ca.horzcat(*[ca.vertcat(self.X[j], self.U[j]) for j in range(2)])
 
     def hessian(self) -> ca.Function:
         """(w, b, λ_f, λ_g) → triu ∇²_w (λ_f J + λ_gᵀ g)."""
@@ -141,16 +182,19 @@ class BlockDerivatives:
         values = [h_rest]
         r, c = (np.array(v, dtype=int) for v in h_rest.sparsity().get_triplet())
         entries = [(r, c, np.arange(len(r)), np.ones(len(r)))]
-        for j in range(2):
-            zf, zg = self._map_inputs(j)
-            for hmap, z, yrows, cols in (*zip(self._hf[j], zf, self._yrows_f[j], self._cols_f[j], strict=True),
-                                         (self._hg[j], zg, self._yrows_g[j], self._cols_g[j])):
-                K = yrows.shape[0]
-                hv = hmap(z, b, ca.reshape(ybar[yrows.ravel().tolist()], yrows.shape[1], K))
-                values.append(hv)
-                r, c = block_places(hv.sparsity(), cols, cols)
-                assert np.all(r <= c), "a block's variables must follow w's order"
-                entries.append((r, c, np.arange(len(r)), np.ones(len(r))))
+        # Padded rows read a zero appended to ȳ.
+        rows = np.where(self._yrows_f < 0, self._Y.numel(), self._yrows_f)
+        ybar0 = ca.vertcat(ybar, 0)
+        hv = self._hf(self._case, self._interval_inputs(), b,
+                      ca.reshape(ybar0[rows.ravel().tolist()], rows.shape[1], rows.shape[0]))
+        yg = self._yrows_g
+        hg = self._hg(self._node_case, self._node_inputs(), b,
+                      ca.reshape(ybar[yg.ravel().tolist()], yg.shape[1], yg.shape[0]))
+        for v, cols in ((hv, self._cols_f), (hg, self._cols_g)):
+            values.append(v)
+            r, c = block_places(v.sparsity(), cols, cols)
+            assert np.all(r <= c), "a block's variables must follow w's order"
+            entries.append((r, c, np.arange(len(r)), np.ones(len(r))))
         hess = assemble_blocks((n, n), values, entries)
         return ca.Function("nlp_hess_l", [w, b, lam_f, lam_g], [hess],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
@@ -165,29 +209,24 @@ class BlockDerivatives:
         into: dict[int, list[tuple[int, float]]] = {}
         for gi, fi, v in zip(*G.sparsity().get_triplet(), G.nonzeros(), strict=True):
             into.setdefault(fi, []).append((gi, v))
-        ys: list[list[ca.MX]] = []
-        values, entries = [], []
-        for j in range(2):
-            ys.append([])
-            for jmap, z, yrows, cols in zip(self._jf[j], self._map_inputs(j)[0], self._yrows_f[j], self._cols_f[j],
-                                            strict=True):
-                yv, jv = jmap(z, b)
-                ys[j].append(yv)
-                values.append(jv)
-                fr, wc = block_places(jv.sparsity(), yrows, cols)
-                # Each output enters g in the rows where ∂g/∂Y is nonzero, with that weight.
-                rr, cc, src, wt = [], [], [], []
-                for i, (fi, ci) in enumerate(zip(fr.tolist(), wc.tolist(), strict=True)):
-                    for gi, gw in into.get(fi, []):
-                        rr.append(gi)
-                        cc.append(ci)
-                        src.append(i)
-                        wt.append(gw)
-                entries.append((np.array(rr), np.array(cc), np.array(src), np.array(wt)))
-        # Y_f = (x_f, observations) of phase 1, then of phase 2, as the map outputs are stacked:
-        # every segment's x_f, then every segment's observations, interval after interval.
-        Yv = ca.vertcat(*[ca.vertcat(*[ca.vec(y[:NX, :]) for y in yj], *[ca.vec(y[NX:, :]) for y in yj])
-                          for yj in ys])
+        yv, jv = self._jf(self._case, self._interval_inputs(), b)
+        fr, wc = block_places(jv.sparsity(), self._yrows_f, self._cols_f)
+        # Each output enters g in the rows where ∂g/∂Y is nonzero, with that weight (none for padding).
+        rr, cc, src, wt = [], [], [], []
+        for i, (fi, ci) in enumerate(zip(fr.tolist(), wc.tolist(), strict=True)):
+            for gi, gw in into.get(fi, []):
+                rr.append(gi)
+                cc.append(ci)
+                src.append(i)
+                wt.append(gw)
+        values = [jv]
+        entries = [(np.array(rr), np.array(cc), np.array(src), np.array(wt))]
+        # Y_f = (x_f, observations) of phase 1, then of phase 2: every interval's x_f, then every
+        # interval's observations, interval after interval.
+        N = self.X[0].shape[1] - 1
+        Yv = ca.vertcat(*[ca.vertcat(ca.vec(yv[:NX, j * N:(j + 1) * N]),
+                                     *[yv[NX:NX + int(self._item_obs[j][k]), j * N + k] for k in range(N)])
+                          for j in range(2)])
         rest = ca.Function("jac_rest", [w, b, self._Y_f], [self._g_f, ca.jacobian(self._g_f, w)])
         g, j_rest = rest(w, b, Yv)
         r, c = (np.array(v, dtype=int) for v in j_rest.sparsity().get_triplet())

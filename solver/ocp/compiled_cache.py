@@ -23,7 +23,7 @@ from typing import Any
 
 import casadi as ca
 
-FORMAT_VERSION = "9"
+FORMAT_VERSION = "10"
 """Bump when the transcription changes in a way the key does not see."""
 
 

@@ -44,12 +44,13 @@ class OCPOptions:
     """RK4 substeps per interval (docs/fidelity.md: what 4, 6 and 16 give)."""
     landing_substeps: int | None = None
     """RK4 substeps of each phase's last interval, which ends at the swing foot's landing (7.23a),
-    (7.25a); None: ``substeps``. There the swing knee extends into its stiff passive bound
-    (4.17), and with too few substeps IPOPT finds gaits whose landing exists only in the
-    discretisation: re-integrated finely, the foot lands under the ground (physics_checks.py).
-    8 lets the thesis patient's cold start pass at its first attempt, but the landing interval
-    runs beside the threaded map, which costs more per iteration than the issue allows
-    (benchmarks/parametric_ocp.py, docs/speed.md), so it is not the default yet."""
+    (7.25a), at least ``substeps``; None: ``substeps`` (a uniform grid). There the swing knee
+    extends into its stiff passive bound (4.17), and with too few substeps IPOPT finds gaits whose
+    landing exists only in the discretisation: re-integrated finely, the foot lands under the
+    ground (physics_checks.py), and the cold start needs another attempt. The block derivatives
+    give each thread one landing interval (block_derivatives.py); the cost per evaluation is
+    ``benchmarks/parametric_ocp.py``'s ``landing_evaluation_ratio``. Not the default: with 8, two
+    of the worst-case tests reached other local gaits (docs/patients.md)."""
     tol: float = 1e-6
     max_iter: int = 500
     warm_max_iter: int = 50
@@ -81,8 +82,8 @@ class OCPOptions:
 
     @property
     def landing(self) -> int:
-        """The RK4 substeps of each phase's landing interval (``landing_substeps`` or ``substeps``)."""
-        return self.substeps if self.landing_substeps is None else self.landing_substeps
+        """The RK4 substeps of each phase's landing interval (``landing_substeps``, at least ``substeps``)."""
+        return self.substeps if self.landing_substeps is None else max(self.substeps, self.landing_substeps)
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_intervals, int) or self.n_intervals < 2:
