@@ -134,17 +134,32 @@ def test_the_methods_agree_on_boxes_the_thesis_never_prints(ocp, preop, kind, bo
     assert g.summary()["lower_level_solves"] < b.summary()["lower_level_solves"]
 
 
+NOT_SMOOTH_CANDIDATES = [
+    (((2.0, 12.0), (0.0, 6.0)), (7.0, 3.0)),
+    (((0.0, 10.0), (0.0, 10.0)), (5.0, 5.0)),
+]
+"""(Ω_p in degrees, p_nom) where the peak knee torque was seen not smooth along the gradient's
+path. Which one is depends on the pre-operative gait the cold start reached (its local minimum)
+and on the transcription, so the test takes the first where 'auto' falls back."""
+
+
 @pytest.mark.slow
 def test_auto_continues_with_bobyqa_where_the_assessment_is_not_smooth(ocp, preop):
-    """The peak knee torque is a maximum over the cycle: on this box its gradient predicted a change
-    of 4.46 between two evaluations where the values changed by 2.78. 'auto' says so and continues
-    with BOBYQA, and ends where BOBYQA alone does (p within 0.5°, φ within 0.1 %)."""
+    """The peak knee torque is a maximum over the cycle: where its gradient predicts a change
+    between two evaluations that the values do not show, 'auto' says so and continues with BOBYQA,
+    and ends where BOBYQA alone does (p within 0.5°, φ within 0.1 %)."""
     from solver.bilevel.worst_case import analyse
 
-    box = Box(rad(2.0, 0.0), rad(12.0, 6.0))
-    a, b = (analyse(ocp, box, "worst_case", rad(7.0, 3.0), "peak_knee_torque", preop=preop, method=m)
-            for m in ("auto", "bobyqa"))
-    assert a.status == b.status == "success", (a.reason, b.reason)
+    for box_deg, nominal_deg in NOT_SMOOTH_CANDIDATES:
+        box = Box(rad(*(lo for lo, _ in box_deg)), rad(*(hi for _, hi in box_deg)))
+        a = analyse(ocp, box, "worst_case", rad(*nominal_deg), "peak_knee_torque", preop=preop, method="auto")
+        assert a.status == "success", a.reason
+        if a.summary()["method"] != "gradient":
+            break
+    else:
+        pytest.fail("'auto' found the peak knee torque smooth on every candidate box")
+    b = analyse(ocp, box, "worst_case", rad(*nominal_deg), "peak_knee_torque", preop=preop, method="bobyqa")
+    assert b.status == "success", b.reason
     s = a.summary()
     assert s["method"] == "gradient, then bobyqa"
     assert "not smooth" in s["starts"][0]["method_note"]
