@@ -8,15 +8,11 @@ interval on 8 RK4 substeps (``OCPOptions.landing_substeps``), ``biorbd`` the one
 with the patient's numbers baked in, one graph per patient). ``iteration_ratio`` = chain's
 s/iteration over biorbd's, ``landing_iteration_ratio`` the finer landing's over chain's. Both
 depend on the path IPOPT takes (restoration phases and line searches cost more than a plain
-iteration), so the two chain transcriptions also report ``evaluation_ms``: IPOPT's Hessian of the
-Lagrangian, constraint Jacobian and constraints at one point (the kinematic guess, the same
-multipliers), the bulk of an iteration, the two taking turns; ``landing_evaluation_ratio``
-compares them.
-
-Then, with the topology compiled, each new patient (children of other sizes, asymmetric
-contractures) runs ``gaitplan solve`` in a fresh process; ``first_solve_wall_s`` is its wall
-time, process start to answer.
-"""
+iteration, and the transcriptions may reach other local minima), so every transcription also
+reports ``evaluation_ms``: IPOPT's Hessian of the Lagrangian, constraint Jacobian and
+constraints at one point (the kinematic guess, the same multipliers), the bulk of an iteration,
+the transcriptions taking turns; ``evaluation_ratio`` compares chain with biorbd,
+``landing_evaluation_ratio`` the finer landing with chain."""
 
 from __future__ import annotations
 
@@ -106,18 +102,17 @@ def first_solve(label: str, exam: Exam, tmp: Path) -> dict[str, object]:
 def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         os.environ.setdefault("GAITPLAN_CACHE_DIR", str(Path(d) / "cache"))
-        rows = [transcription("biorbd", OCPOptions(dynamics="biorbd", contact_projection=False)),
-                transcription("chain", OCPOptions()),
-                transcription("chain, finer landing interval", OCPOptions(landing_substeps=8))]
-        evaluation = evaluation_ms({"chain": GaitOCP(thesis_patient()),
-                                    "chain, finer landing interval": GaitOCP(thesis_patient(),
-                                                                             OCPOptions(landing_substeps=8))})
+        options = {"biorbd": OCPOptions(dynamics="biorbd", contact_projection=False), "chain": OCPOptions(),
+                   "chain, finer landing interval": OCPOptions(landing_substeps=8)}
+        rows = [transcription(label, o) for label, o in options.items()]
+        evaluation = evaluation_ms({label: GaitOCP(thesis_patient(), o) for label, o in options.items()})
         new = [first_solve(k, v, Path(d)) for k, v in NEW_PATIENTS.items()]
     print(json.dumps({
         "transcriptions": rows,
         "iteration_ratio": round(rows[1]["s_per_iteration"] / rows[0]["s_per_iteration"], 3),  # type: ignore[operator]
         "landing_iteration_ratio": round(rows[2]["s_per_iteration"] / rows[1]["s_per_iteration"], 3),  # type: ignore[operator]
         "evaluation_ms": evaluation,
+        "evaluation_ratio": {k: round(v / evaluation["biorbd"][k], 3) for k, v in evaluation["chain"].items()},
         "landing_evaluation_ratio": {k: round(v / evaluation["chain"][k], 3)
                                      for k, v in evaluation["chain, finer landing interval"].items()},
         "new_patients": new,

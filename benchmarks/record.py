@@ -21,7 +21,7 @@ from typing import Any
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
 HEADLINES = {
-    "parametric_ocp": ["iteration_ratio", "landing_iteration_ratio", "landing_evaluation_ratio",
+    "parametric_ocp": ["iteration_ratio", "evaluation_ratio", "landing_iteration_ratio", "landing_evaluation_ratio",
                        "max_first_solve_wall_s"],
     "population": ["succeeded", "total", "success_rate", "patient_homotopy_succeeded", "iterations_kinematic_guess",
                    "iterations_patient_homotopy", "worst_case_methods_agree", "worst_cases_compared",
