@@ -97,7 +97,7 @@ class BlockDerivatives:
                  par: tuple[str, int], w: ca.MX, b: ca.MX, X: list[ca.MX], U: list[ca.MX],
                  H: ca.MX, build: BuildConstraints) -> None:
         L, N = layout, layout.n
-        self.n, self.w, self.b, self.X, self.U, self.H = L.size, w, b, X, U, H
+        self.n, self.N, self.w, self.b, self.X, self.U, self.H = L.size, N, w, b, X, U, H
         # Every interval of both phases is one item of one map, phase 1's intervals and then
         # phase 2's; a Switch picks each item's interval function (its "case"). CasADi's thread
         # map gives each thread a contiguous run of items, so a phase's dearer landing interval
@@ -114,12 +114,10 @@ class BlockDerivatives:
         cases are padded with structural zeros."""
         self._case = ca.DM(case_of).T
         self._item_obs = np.array([n_obs[c] for c in case_of]).reshape(2, N)
-        self._hf = ca.Function.conditional(
-            "hess_intervals", [_padded_hessian(_hessian_block(F, [NX, NU, NU, 1], N), self._m) for F in cases],
-            _padded_hessian(_hessian_block(cases[-1], [NX, NU, NU, 1], N), self._m)).map(2 * N, *par)
-        self._jf = ca.Function.conditional(
-            "jac_intervals", [_padded_jacobian(_jacobian_block(F, [NX, NU, NU, 1], N), self._m) for F in cases],
-            _padded_jacobian(_jacobian_block(cases[-1], [NX, NU, NU, 1], N), self._m)).map(2 * N, *par)
+        hf = [_padded_hessian(_hessian_block(F, [NX, NU, NU, 1], N), self._m) for F in cases]
+        jf = [_padded_jacobian(_jacobian_block(F, [NX, NU, NU, 1], N), self._m) for F in cases]
+        self._hf = ca.Function.conditional("hess_intervals", hf, hf[-1]).map(2 * N, *par)
+        self._jf = ca.Function.conditional("jac_intervals", jf, jf[-1]).map(2 * N, *par)
         # The nodes' ground reactions likewise: both phases' nodes in one map.
         hg = [_hessian_block(G, [NX, NU], None) for G in grfs]
         self._hg = ca.Function.conditional("hess_nodes", hg, hg[-1]).map(2 * (N + 1), *par)
@@ -161,7 +159,7 @@ class BlockDerivatives:
 
     def _interval_inputs(self) -> ca.MX:
         """Every item's (x_k, u_k, u_{k+1}, T_j), a column per interval, phase 1's first."""
-        X, U, H, N = self.X, self.U, self.H, self.X[0].shape[1] - 1
+        X, U, H, N = self.X, self.U, self.H, self.N
         return ca.horzcat(*[ca.vertcat(X[j][:, :N], U[j][:, :N], U[j][:, 1:], ca.repmat(H[j], 1, N))
                             for j in range(2)])
 
@@ -223,7 +221,7 @@ class BlockDerivatives:
         entries = [(np.array(rr), np.array(cc), np.array(src), np.array(wt))]
         # Y_f = (x_f, observations) of phase 1, then of phase 2: every interval's x_f, then every
         # interval's observations, interval after interval.
-        N = self.X[0].shape[1] - 1
+        N = self.N
         Yv = ca.vertcat(*[ca.vertcat(ca.vec(yv[:NX, j * N:(j + 1) * N]),
                                      *[yv[NX:NX + int(self._item_obs[j][k]), j * N + k] for k in range(N)])
                           for j in range(2)])
