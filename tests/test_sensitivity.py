@@ -16,6 +16,11 @@ from solver.problems.gait7 import OMEGA_DEG, P_NOM_DEG
 
 from .service_helpers import rad
 
+
+def box_from_deg(box_deg: tuple[tuple[float, float], ...]) -> Box:
+    """Ω_p from ((lo, hi), …) in degrees."""
+    return Box(rad(*(lo for lo, _ in box_deg)), rad(*(hi for _, hi in box_deg)))
+
 OMEGA = Box(rad(*(lo for lo, _ in OMEGA_DEG)), rad(*(hi for _, hi in OMEGA_DEG)))
 
 
@@ -125,7 +130,7 @@ def test_the_gradient_method_finds_bobyqas_worst_case_in_fewer_solves(both_metho
 def test_the_methods_agree_on_boxes_the_thesis_never_prints(ocp, preop, kind, box_deg, nominal_deg):
     from solver.bilevel.worst_case import analyse
 
-    box = Box(rad(*(lo for lo, _ in box_deg)), rad(*(hi for _, hi in box_deg)))
+    box = box_from_deg(box_deg)
     nominal = rad(*nominal_deg) if nominal_deg else None
     g, b = (analyse(ocp, box, kind, nominal, preop=preop, method=m) for m in ("gradient", "bobyqa"))
     assert g.status == b.status == "success", (g.reason, b.reason)
@@ -151,7 +156,7 @@ def test_auto_continues_with_bobyqa_where_the_assessment_is_not_smooth(ocp, preo
     from solver.bilevel.worst_case import analyse
 
     for box_deg, nominal_deg in NOT_SMOOTH_CANDIDATES:
-        box = Box(rad(*(lo for lo, _ in box_deg)), rad(*(hi for _, hi in box_deg)))
+        box = box_from_deg(box_deg)
         a = analyse(ocp, box, "worst_case", rad(*nominal_deg), "peak_knee_torque", preop=preop, method="auto")
         assert a.status == "success", a.reason
         if a.summary()["method"] != "gradient":
