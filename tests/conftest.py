@@ -51,19 +51,30 @@ def missing(need: str) -> str | None:
     raise ValueError(f"need: unknown {need!r}")
 
 
-LONG_POLES = ("test_calibration.py", "test_fuzz_api.py", "test_classical.py", "test_service_worker.py",
-              "test_restarts.py", "test_gait_ocp.py", "test_switched_walker.py", "test_reports.py",
-              "test_sensitivity.py", "test_cli.py", "test_worst_case.py", "test_embedded_serve.py",
-              "test_cli_clinic_data.py")
-"""The slowest files, slowest first (``pytest --durations``). The first starts the suite's one gcc
-compile (the gait OCP's solvers and block derivatives, which the classical OCP reuses); the second
-needs no solver, so the other test process works while the first compiles. Under ``-n auto
---dist loadfile --no-loadscope-reorder`` the test processes take files in this order, so the long
-ones do not meet at the end of the run."""
+COMPILES = "test_calibration.py"
+"""The first file: its first test starts the suite's one gcc compile (the gait OCP's solvers and
+block derivatives, which the classical OCP reuses)."""
+NEED_NO_SOLVER = ("test_fuzz_api.py", "test_switched_walker.py", "test_docs_offline.py",
+                  "test_service_hardening.py", "test_block_derivatives.py", "test_api_process.py",
+                  "test_service_clinic_data.py", "test_dependencies_down.py", "test_dynamics.py",
+                  "test_service_api.py", "test_security.py", "test_switching_indicators.py",
+                  "test_compiled_cache.py", "test_ocp_threads.py", "test_rocket_car.py", "test_sweep_parts.py",
+                  "test_measured_gait.py", "test_report_parts.py", "test_simplest_walker.py",
+                  "test_patient_model.py", "test_clinical.py", "test_radau.py")
+"""Files that never load the gait OCP's compiled solvers, slowest first: the other test process
+runs them while the first compiles, instead of waiting for the compile."""
+NEED_THE_SOLVER = ("test_classical.py", "test_service_worker.py", "test_restarts.py", "test_gait_ocp.py",
+                   "test_reports.py", "test_sensitivity.py", "test_cli.py", "test_worst_case.py",
+                   "test_embedded_serve.py", "test_cli_clinic_data.py")
+"""The files that solve the gait OCP, slowest first (``pytest --durations``), so the long ones do
+not meet at the end of the run. Under ``-n auto --dist loadfile --no-loadscope-reorder`` the test
+processes take files in the order ``COMPILES``, ``NEED_NO_SOLVER``, ``NEED_THE_SOLVER``, then any
+file not listed."""
+FILE_ORDER = (COMPILES, *NEED_NO_SOLVER, *NEED_THE_SOLVER)
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    rank = {name: i for i, name in enumerate(LONG_POLES)}
+    rank = {name: i for i, name in enumerate(FILE_ORDER)}
     items.sort(key=lambda it: rank.get(it.path.name, len(rank)))
 
 

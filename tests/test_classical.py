@@ -12,9 +12,8 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def classical_ocp(ocp):
-    """The four-scenario NLP, built (and compiled into the cache) before anything is solved: its
-    compile is the suite's longest, and needs no solver of the single OCP, so a parallel run
-    starts it first (conftest.LONG_POLES)."""
+    """The four-scenario NLP, built (and compiled into the cache) before anything is solved; it
+    reuses the single OCP's compiled block derivatives (conftest.FILE_ORDER)."""
     return ClassicalGaitOCP(ocp, 4)
 
 
