@@ -2,15 +2,16 @@
 
 Patients of 15–60 kg and 1.0–1.8 m (segments from body mass and height, Winter 2009 Table 4.1:
 ``solver/model/anthropometry.py``) with symmetric and asymmetric knee flexion contractures of
-0–30° each side. For each: g(p_pre) from the kinematic guess, and again by homotopy in θ from
-the nearest patient solved before it (iterations and φ of both); a plan correcting the worse
-knee alone to 5°, a plan correcting both to 5°, and the worst case of the second over
-Ω_p = [0°, 10°]² (Training Approach), by the default upper level and again by BOBYQA, with
-whether the two agree (p* within 0.5°, φ within 0.1 %: issue 21). A case succeeds when IPOPT
+0–30° each side. For each: g(p_pre) from the kinematic guess, as the service finds it (from a
+reference gait), and by homotopy in θ from the nearest patient solved before it (iterations and
+φ of each); a plan correcting the worse knee alone to 5°, a plan correcting both to 5°, and the
+worst case of the second over Ω_p = [0°, 10°]² (Training Approach), by the default upper level
+and again by BOBYQA, with whether the two agree (p* within 0.5°, φ within 0.1 %: issue 21). A case succeeds when IPOPT
 converged and every physical check passed; ``success_rate`` counts the clinical cases (g(p_pre),
-the two plans, the worst case), and the homotopy from another patient, which the service falls
-back from to the kinematic guess, is counted apart. ``--seed`` draws other patients (held-out runs),
-``--patients`` how many.
+the two plans, the worst case) with g(p_pre) as the service finds it (``solve_preop``: by
+homotopy from the nearest shipped reference gait, ``reference_gaits.py``); g(p_pre) from the
+kinematic guess alone and by homotopy from another patient of the run are counted apart, with
+their iterations. ``--seed`` draws other patients (held-out runs), ``--patients`` how many.
 One topology: nothing is compiled after the first patient (``compiled_s``).
 """
 
@@ -32,6 +33,7 @@ from solver.bilevel.box import Box  # noqa: E402
 from solver.bilevel.worst_case import analyse  # noqa: E402
 from solver.homotopy.between_patients import from_patient, nearest_patient  # noqa: E402
 from solver.homotopy.patient_gait import gait_at, solve_preop  # noqa: E402
+from solver.homotopy.reference_gaits import age_for  # noqa: E402
 from solver.model.anthropometry import exam_for, patient_from_exam  # noqa: E402
 from solver.model.exam import Exam  # noqa: E402
 from solver.ocp.gait_ocp import GaitOCP  # noqa: E402
@@ -52,9 +54,7 @@ def patients(n: int, seed: int) -> list[Exam]:
         height = float(np.clip(math.sqrt(mass / rng.uniform(14, 22)), 1.0, 1.8))
         left, right = (float(v) for v in rng.choice(np.arange(0, 31, 5), 2))
         rows.append((round(mass, 1), round(height, 2), left, right))
-    # age from height by a child's growth of about 6 cm a year from 0.75 m at 1 year (a rough
-    # stand-in that picks Jensen's mass fractions; anthropometry.py)
-    return [exam_for(m, h, (lft, rgt), age_years=float(np.clip(1 + (h - 0.75) / 0.06, 2, 18)),
+    return [exam_for(m, h, (lft, rgt), age_years=age_for(h),
                      name=f"{m:g}kg-{h:g}m-{lft:g}-{rgt:g}")
             for m, h, lft, rgt in rows[:n]]
 
@@ -80,8 +80,11 @@ def run_patient(exam: Exam, solved: list[GaitSolution]) -> tuple[list[dict[str, 
     ocp = GaitOCP(model)
     build_s = time.perf_counter() - t
     rows = []
+    cold = ocp.solve_from_guess(ocp.model.p())
+    rows.append(case(exam.name, "preop (kinematic guess)", cold, {"build_s": round(build_s, 2)}))
     pre = solve_preop(ocp)
-    rows.append(case(exam.name, "preop (kinematic guess)", pre, {"build_s": round(build_s, 2)}))
+    rows.append(case(exam.name, "preop (the service's start)", pre,
+                     {"start": pre.start, "objective_difference": round(pre.objective - cold.objective, 4)}))
     near = nearest_patient(ocp, solved)
     if near is not None:
         other = from_patient(ocp, near)
@@ -134,7 +137,8 @@ def main() -> None:
         if pre is not None:
             solved.append(pre)
     homotopy = [r for r in rows if "nearest" in r["case"]]
-    clinical = [r for r in rows if "nearest" not in r["case"]]
+    clinical = [r for r in rows if "nearest" not in r["case"] and "kinematic" not in r["case"]]
+    service = [r for r in rows if "service" in r["case"]]
     ok = sum(r["success"] for r in clinical)
     cold = {r["patient"]: r for r in rows if "kinematic" in r["case"]}
     worst = [r for r in rows if "bobyqa" in r]
@@ -144,6 +148,10 @@ def main() -> None:
         "patient_homotopy_succeeded": sum(r["success"] for r in homotopy), "patient_homotopy_tried": len(homotopy),
         "iterations_kinematic_guess": sum(cold[r["patient"]].get("iterations", 0) for r in homotopy),
         "iterations_patient_homotopy": sum(r.get("iterations", 0) for r in homotopy),
+        "preop_kinematic_guess_succeeded": sum(r["success"] for r in rows if "kinematic" in r["case"]),
+        "preop_from_a_reference_gait": sum("reference gait" in str(r.get("start", "")) for r in service),
+        "iterations_preop_kinematic_guess": sum(r.get("iterations", 0) for r in cold.values()),
+        "iterations_preop_service": sum(r.get("iterations", 0) for r in service),
         "worst_case_methods_agree": sum(bool(r.get("methods_agree")) for r in worst),
         "worst_cases_compared": len(worst),
         "lower_level_solves_default": sum(r.get("lower_level_solves") or 0 for r in worst),

@@ -50,6 +50,7 @@ from solver.bilevel.worst_case import GaitAnalysis, analyse, analysis_sensitivit
 from solver.calibration.fit import calibrate
 from solver.homotopy.between_patients import nearest_patient
 from solver.homotopy.patient_gait import solve_preop
+from solver.homotopy.reference_gaits import near_references
 from solver.model.intervention import Intervention
 from solver.model.parameters import to_units
 from solver.ocp.gait_ocp import GaitOCP
@@ -182,7 +183,8 @@ def _run(job: Job, ctx: JobContext) -> Outcome:
         if preop is not None:
             hits["n"] += 1
         else:
-            preop = solve_preop(ocp, progress=ctx.progress, neighbour=nearest_patient(ocp, others))
+            neighbour = nearest_patient(ocp, others + near_references(ocp))
+            preop = solve_preop(ocp, progress=ctx.progress, neighbour=neighbour)
             start = preop.start
         ctx.keep(preop, "preop")
         out = RUNNERS[JobType(job.type)](Work(ocp, preop, stored, options, ctx, hits))

@@ -20,6 +20,8 @@ from ..ocp.solution import GaitSolution
 from .continuation import Progress
 
 STEPS = np.array([p.step_internal for p in THETA])
+REFERENCE_START = "reference gait"
+"""How the ``start`` of a shipped reference gait begins (reference_gaits.py)."""
 
 
 def acting(passive: tuple[bool, ...] | list[bool]) -> np.ndarray:
@@ -84,5 +86,6 @@ def from_patient(ocp: GaitOCP, source: GaitSolution, progress: Progress | None =
             progress({"stage": "patient_homotopy", "fraction": s_done, "objective": sol.objective,
                       "message": f"from a similar patient: {100 * s_done:.0f} % of the way, φ = {sol.objective:.4f}"})
     current.iterations, current.wall_s = iterations, time.perf_counter() - t0
-    current.start = f"patient homotopy ({solves} solves)"
+    origin = source.start if source.start.startswith(REFERENCE_START) else "a similar patient"
+    current.start = f"patient homotopy ({solves} solves) from {origin}"
     return current

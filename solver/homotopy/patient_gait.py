@@ -17,16 +17,20 @@ from ..ocp.solution import GaitSolution
 from ..summaries import PredictionSummary
 from .between_patients import from_patient
 from .continuation import HomotopyResult, Progress, homotopy, steps_for
+from .reference_gaits import nearest_reference
 
 
 def solve_preop(ocp: GaitOCP, stored: GaitSolution | None = None, progress: Progress | None = None,
                 neighbour: GaitSolution | None = None) -> GaitSolution:
     """g(p_pre): from ``stored`` if given (warm); else by homotopy in θ from ``neighbour``, a
-    similar patient's solution of this topology (``between_patients``), if given; else, or if
-    that fails, from the kinematic guess. ``start`` of the result says which."""
+    similar patient's solution of this topology (``between_patients``), or from the nearest
+    reference gait (``reference_gaits``) if none is given; else, or if that fails, from the
+    kinematic guess. ``start`` of the result says which."""
     p_pre = ocp.model.p()
     if progress:
         progress({"stage": "preop", "message": "solving the pre-operative gait"})
+    if stored is None and neighbour is None:
+        neighbour = nearest_reference(ocp)
     if stored is not None:
         sol = ocp.solve(p_pre, stored)
     elif neighbour is not None:

@@ -90,7 +90,10 @@ def _segment_params() -> list[Parameter]:
                       f"{'height' if trunk else 'distance below the joint'} of the {w}'s centre of mass",
                       homotopy_step=0.02),
             Parameter(f"{s}_inertia", (s, "inertia"), f"segments.{s}.inertia_kgm2", "kg·m²", 1e-4, 10.0,
-                      f"moment of inertia of the {w} about its centre of mass", homotopy_step=0.02),
+                      f"moment of inertia of the {w} about its centre of mass",
+                      # The trunk's inertia grows as m·h², from 0.2 to 2.6 kg·m² over children of
+                      # 15–60 kg (de Leva): a limb's 0.02 step would make it every homotopy's longest.
+                      homotopy_step=0.1 if trunk else 0.02),
         ]
         if not trunk:
             out.append(Parameter(f"{s}_length", (s, "length"), f"segments.{s}.length_m", "m", 0.1, 0.7,

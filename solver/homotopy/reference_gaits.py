@@ -1,0 +1,101 @@
+"""Reference gaits: g(p_pre) of a grid of children, shipped with gaitplan, so that a new patient's
+first solve starts by homotopy in θ from the nearest one (``between_patients.py``) instead of
+from the kinematic guess.
+
+Cold starts from the kinematic guess have a long tail (a first attempt that wanders for
+``max_iter`` iterations, then another); a homotopy over a few steps of θ does not. The grid runs
+along the growth curve of ``benchmarks/population.py`` (15–60 kg, 1.0–1.8 m) with both knees at
+15°; every patient of that range lies within ``RADIUS`` of one of them, the thesis's adult
+beyond it. Each gait is the reference patient's own solution of (7.32), checked physically when
+it was made; one whose topology or transcription no longer matches is never used. Regenerate
+with ``python -m solver.homotopy.reference_gaits`` after a change of the NLP (``FORMAT_VERSION``);
+``tests/test_reference_gaits.py`` fails until then. ``benchmarks/parametric_ocp.py`` measures a
+new patient's first solve.
+"""
+
+from __future__ import annotations
+
+import functools
+import gzip
+import json
+import sys
+from pathlib import Path
+
+from ..model.anthropometry import exam_for, patient_from_exam
+from ..model.exam import Exam
+from ..ocp.gait_ocp import GaitOCP
+from ..ocp.solution import GaitSolution, json_safe
+from .between_patients import REFERENCE_START, acting, from_patient, nearest_patient, theta_distance
+
+SIZES = ((15.0, 1.00), (19.0, 1.10), (24.0, 1.20), (30.0, 1.30), (36.0, 1.40), (43.0, 1.50), (50.0, 1.60),
+         (56.0, 1.70), (60.0, 1.80))
+"""(body mass kg, height m) of the reference children."""
+KNEES_DEG = (15.0, 15.0)
+"""Their knee flexion contractures (left, right): the middle of the 0–30° each side a clinic sees."""
+RADIUS = 4.5
+"""Largest θ distance (``theta_distance``, in homotopy steps) at which a reference is used. The
+grid covers the population range within 3.75 (the knee bounds, 15° in 4° steps); the thesis's
+adult is about 7 away and keeps its cold start."""
+DATA = Path(__file__).parent / "data" / "reference_gaits.json.gz"
+
+
+def age_for(height_m: float) -> float:
+    """A child's age from height, about 6 cm a year from 0.75 m at 1 year: a rough stand-in that
+    picks Jensen's mass fractions (anthropometry.py) where no age is known."""
+    return min(18.0, max(2.0, 1.0 + (height_m - 0.75) / 0.06))
+
+
+def reference_exams() -> list[Exam]:
+    return [exam_for(m, h, KNEES_DEG, age_years=age_for(h),
+                     name=f"{REFERENCE_START} ({m:g} kg, {h:.2f} m, knees {KNEES_DEG[0]:g}°/{KNEES_DEG[1]:g}°)")
+            for m, h in SIZES]
+
+
+@functools.cache
+def _load(path: Path) -> tuple[GaitSolution, ...]:
+    if not path.exists():
+        return ()
+    with gzip.open(path, "rt", encoding="utf-8") as f:
+        return tuple(GaitSolution.from_dict(d) for d in json.load(f))
+
+
+def load(path: Path = DATA) -> list[GaitSolution]:
+    """Every reference gait on disk (none if the file is missing)."""
+    return list(_load(path))
+
+
+def near_references(ocp: GaitOCP, path: Path = DATA) -> list[GaitSolution]:
+    """The reference gaits of ``ocp``'s topology and transcription within ``RADIUS`` of its patient."""
+    own, mask = ocp.model.theta(), acting(ocp.topology.passive)
+    return [r for r in load(path) if r.success and r.topology == ocp.topology_family
+            and len(r.w) == ocp.layout.size and theta_distance(r.theta, own, mask) <= RADIUS]
+
+
+def nearest_reference(ocp: GaitOCP, path: Path = DATA) -> GaitSolution | None:
+    return nearest_patient(ocp, near_references(ocp, path))
+
+
+def generate(path: Path = DATA) -> list[GaitSolution]:
+    """Solve every reference child (from the kinematic guess; by homotopy from the one before
+    where that fails) and write them to ``path``."""
+    out: list[GaitSolution] = []
+    for exam in reference_exams():
+        ocp = GaitOCP(patient_from_exam(exam))
+        sol = ocp.solve_from_guess(ocp.model.p())
+        if not sol.success and out:
+            sol = from_patient(ocp, out[-1])
+        if not sol.success:
+            raise RuntimeError(f"{exam.name}: {sol.reason}")
+        sol.start = exam.name
+        out.append(sol)
+        print(f"{exam.name}: φ {sol.objective:.4f}, {sol.iterations} iterations", file=sys.stderr)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    blob = json.dumps([json_safe(s.to_dict()) for s in out], allow_nan=False).encode()
+    with gzip.GzipFile(path, "wb", mtime=0) as f:
+        f.write(blob)
+    _load.cache_clear()
+    return out
+
+
+if __name__ == "__main__":
+    generate()
