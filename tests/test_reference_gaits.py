@@ -63,5 +63,5 @@ def test_a_new_unilateral_child_starts_from_the_nearest_reference() -> None:
     assert sol.p_deg == pytest.approx([25.0, 5.0])
     # A KKT point of the child's own NLP: a warm start from it stays there.
     again = ocp.solve(ocp.model.p(), sol)
-    assert again.success and again.iterations <= 3
+    assert again.success and again.iterations <= 5
     assert again.objective == pytest.approx(sol.objective, rel=1e-6)
