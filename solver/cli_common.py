@@ -132,10 +132,11 @@ def intervention_box(model: PatientModel, args: argparse.Namespace, required: bo
 def build_ocp(model: PatientModel, args: argparse.Namespace) -> GaitOCP:
     opts = OCPOptions(n_intervals=args.intervals, substeps=args.substeps, compile=not args.no_compile,
                       threads=args.threads)
-    if not args.json:
-        print("building the gait OCP (first time for this model: compiling, about two minutes) ...",
+    ocp = GaitOCP(model, opts)
+    if not args.json and not ocp.solvers_cached():
+        print("compiling the gait OCP for this machine (once per model topology, about two minutes) ...",
               file=sys.stderr, flush=True)
-    return GaitOCP(model, opts)
+    return ocp
 
 
 def progress_printer(args: argparse.Namespace) -> Callable[[dict[str, Any]], None] | None:

@@ -1,4 +1,5 @@
-"""The compiled-solver cache: processes that miss it together build once; a damaged file is rebuilt."""
+"""The compiled-solver cache: processes that miss it together build once; a damaged file is rebuilt;
+whether a solver is cached can be asked before loading it."""
 
 from __future__ import annotations
 
@@ -50,3 +51,17 @@ def test_a_damaged_file_is_rebuilt(tmp_path, monkeypatch):
     compiled_cache._LOADED.clear()
     f, cached = compiled_cache.load_or_build("k2", "square", _square)
     assert not cached and float(f(5.0)) == 25.0
+
+
+def test_is_cached_says_whether_a_load_would_build(tmp_path, monkeypatch):
+    """What the CLI asks before it announces a compile: false before the build, true after, in
+    this process and in a new one (the file), and false again in another cache."""
+    monkeypatch.setenv("GAITPLAN_CACHE_DIR", str(tmp_path / "a"))
+    compiled_cache._LOADED.clear()
+    assert not compiled_cache.is_cached("k3", "square")
+    compiled_cache.load_or_build("k3", "square", _square)
+    assert compiled_cache.is_cached("k3", "square")
+    compiled_cache._LOADED.clear()
+    assert compiled_cache.is_cached("k3", "square") and not compiled_cache.is_cached("k3", "cube")
+    monkeypatch.setenv("GAITPLAN_CACHE_DIR", str(tmp_path / "b"))
+    assert not compiled_cache.is_cached("k3", "square")

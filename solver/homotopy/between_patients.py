@@ -62,6 +62,7 @@ def from_patient(ocp: GaitOCP, source: GaitSolution, progress: Progress | None =
     # Constants that do not act are the new patient's from the start.
     theta_a = np.where(mask, np.asarray(source.theta, dtype=float), theta_b)
     n = max(1, math.ceil(theta_distance(theta_a, theta_b, mask) - 1e-9))
+    origin = source.start if source.start.startswith(REFERENCE_START) else "a similar patient"
     current, s_done, iterations, solves = source, 0.0, 0, 0
     ds = 1.0 / n
     while s_done < 1.0 - 1e-12:
@@ -84,8 +85,7 @@ def from_patient(ocp: GaitOCP, source: GaitSolution, progress: Progress | None =
         s_done, current = s_done + step, sol
         if progress:
             progress({"stage": "patient_homotopy", "fraction": s_done, "objective": sol.objective,
-                      "message": f"from a similar patient: {100 * s_done:.0f} % of the way, φ = {sol.objective:.4f}"})
+                      "message": f"from {origin}: {100 * s_done:.0f} % of the way, φ = {sol.objective:.4f}"})
     current.iterations, current.wall_s = iterations, time.perf_counter() - t0
-    origin = source.start if source.start.startswith(REFERENCE_START) else "a similar patient"
     current.start = f"patient homotopy ({solves} solves) from {origin}"
     return current

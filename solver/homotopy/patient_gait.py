@@ -44,7 +44,7 @@ def solve_preop(ocp: GaitOCP, stored: GaitSolution | None = None, progress: Prog
         sol = ocp.solve_from_guess(p_pre)
     if progress:
         progress({"stage": "preop", "message": f"pre-operative gait: {sol.status}, φ = {sol.objective:.4f} "
-                  f"(from the {sol.start})"})
+                  f"(start: {sol.start})"})
     return sol
 
 

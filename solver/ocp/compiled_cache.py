@@ -121,10 +121,20 @@ def _building(path: Path) -> Iterator[None]:
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
+def _path(key: str, name: str) -> Path:
+    return (cache_dir() / f"{key}-{machine_tag()}" / f"{name}.casadi").resolve()
+
+
+def is_cached(key: str, name: str) -> bool:
+    """Whether ``load_or_build(key, name, …)`` would load rather than build."""
+    path = _path(key, name)
+    return path in _LOADED or path.exists()
+
+
 def load_or_build(key: str, name: str, build: Callable[[], ca.Function]) -> tuple[ca.Function, bool]:
     """The cached Function ``name`` under ``key`` for this CPU, or ``build()`` it and store it;
     (f, was_cached)."""
-    path = (cache_dir() / f"{key}-{machine_tag()}" / f"{name}.casadi").resolve()
+    path = _path(key, name)
     if path in _LOADED:
         return _LOADED[path], True
     if (f := _load(path)) is not None:

@@ -23,7 +23,7 @@ from ..model.patient import PatientModel, check_p
 from ..model.state import Q
 from ..transcription.multiple_shooting import JIT_FLAGS, Options, Segment, compiled, phase_map, rk4_interval
 from .block_derivatives import BlockDerivatives
-from .compiled_cache import jit_scratch, load_or_build, structure_key
+from .compiled_cache import is_cached, jit_scratch, load_or_build, structure_key
 from .gait_constraints import SWING_Y, Constraints, add_gait_constraints, state_bounds, worst_violation
 from .initial_guess import VARIANTS, kinematic_guess
 from .layout import Layout
@@ -322,6 +322,11 @@ class GaitOCP:
         four by default): before processes that share the cache start solving."""
         for kind in kinds or tuple(self.solver_options):
             self.nlp_solver(kind)
+
+    def solvers_cached(self) -> bool:
+        """Whether every IPOPT solver of this OCP is compiled and on disk (nothing to compile)."""
+        return not self.options.compile or all(is_cached(self.family, self._solver_name(kind))
+                                               for kind in self.solver_options)
 
     def _solver_name(self, kind: str) -> str:
         """File name of a solver: its kind and a hash of its IPOPT options."""
