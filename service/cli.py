@@ -77,11 +77,15 @@ def cmd_serve(args: argparse.Namespace) -> int:
     env = {**os.environ, "GAITPLAN_DATA_DIR": str(data_dir), "DATABASE_URL": url, "REDIS_URL": redis_url,
            "GAITPLAN_REPORT_LINK_SECRET": link_secret}
 
-    def stop(*_: Any) -> None:
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, stop)
     sup: Supervisor | None = None
+
+    def stop(*_: Any) -> None:
+        if sup is None:
+            raise KeyboardInterrupt  # before any child exists
+        sup.stopping = True  # supervising: the loops end at their next look, never inside a Popen
+
+    for sig in (signal.SIGTERM, signal.SIGINT):  # Ctrl-C as SIGTERM
+        signal.signal(sig, stop)
     try:
         sup = Supervisor(env, args.workers, data_dir if redis_server is not None else None, redis_server, sockets)
         _until_answering(args.host, args.port, sup)
@@ -101,7 +105,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
         print(f"gaitplan serve: {e}; stopping", file=sys.stderr, flush=True)
         return 1
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not cut the stop short
+        for sig in (signal.SIGTERM, signal.SIGINT):  # a second signal must not cut the stop short
+            signal.signal(sig, signal.SIG_IGN)
         if sup is not None:
             sup.stop()
         elif redis_server is not None:
@@ -137,6 +142,8 @@ def _until_answering(host: str, port: int, sup: Any, timeout_s: float = 120.0) -
             httpx.get(f"http://{where}:{port}/docs", timeout=2.0, trust_env=False)  # never via a proxy
             return
         except httpx.HTTPError:
+            if sup.stopping:
+                return
             sup.check()
             time.sleep(0.2)
     print(f"gaitplan serve: no API process answered within {timeout_s:.0f} s", file=sys.stderr, flush=True)

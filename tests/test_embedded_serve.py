@@ -24,8 +24,17 @@ def _children(pid: int) -> list[int]:
     return [int(p) for p in out]
 
 
+def _cmdline(pid: int) -> bytes:
+    """A process's command line; empty once it has gone (pgrep may list one that serve reaps next)."""
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return f.read()
+    except OSError:
+        return b""
+
+
 def _api_processes(pid: int) -> list[int]:
-    return [p for p in _children(pid) if b"service.api_process" in open(f"/proc/{p}/cmdline", "rb").read()]
+    return [p for p in _children(pid) if b"service.api_process" in _cmdline(p)]
 
 
 def _tree(pid: int) -> set[int]:
@@ -71,8 +80,14 @@ def _serve(data_dir, port: int) -> tuple[subprocess.Popen, str, list[str]]:
 
 
 def _live(pids) -> list[int]:
-    return [p for p in pids if os.path.exists(f"/proc/{p}")
-            and b"zombie" not in open(f"/proc/{p}/status", "rb").read().lower()]
+    def alive(p: int) -> bool:
+        try:
+            with open(f"/proc/{p}/status", "rb") as f:
+                return b"zombie" not in f.read().lower()
+        except OSError:
+            return False
+
+    return [p for p in pids if alive(p)]
 
 
 def _our_redis(data_dir) -> list[int]:
@@ -95,11 +110,11 @@ def test_serve_supervises_and_stops_everything(tmp_path):
         assert f"Docs: http://127.0.0.1:{port}/docs\n" in lines
         url, auth = f"http://127.0.0.1:{port}", {"Authorization": f"Bearer {key}"}
         # The worker, killed as a whole, comes back.
-        celery = [p for p in _children(serve.pid) if b"celery" in open(f"/proc/{p}/cmdline", "rb").read()]
+        celery = [p for p in _children(serve.pid) if b"celery" in _cmdline(p)]
         assert len(celery) == 1
         os.kill(celery[0], signal.SIGKILL)
         _until(lambda: [p for p in _children(serve.pid) if p != celery[0]
-                        and b"celery" in open(f"/proc/{p}/cmdline", "rb").read()])
+                        and b"celery" in _cmdline(p)])
         # So does an API process (it takes over its predecessor's socket).
         api = _api_processes(serve.pid)
         assert len(api) == 2, api
