@@ -65,10 +65,10 @@ def load(path: Path = DATA) -> list[GaitSolution]:
 
 
 def near_references(ocp: GaitOCP, path: Path = DATA) -> list[GaitSolution]:
-    """The reference gaits of ``ocp``'s topology and transcription within ``RADIUS`` of its patient."""
+    """The reference gaits within ``RADIUS`` of ``ocp``'s patient; ``nearest_patient`` keeps
+    those of its topology and transcription."""
     own, mask = ocp.model.theta(), acting(ocp.topology.passive)
-    return [r for r in load(path) if r.success and r.topology == ocp.topology_family
-            and len(r.w) == ocp.layout.size and theta_distance(r.theta, own, mask) <= RADIUS]
+    return [r for r in load(path) if theta_distance(r.theta, own, mask) <= RADIUS]
 
 
 def nearest_reference(ocp: GaitOCP, path: Path = DATA) -> GaitSolution | None:
