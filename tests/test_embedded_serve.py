@@ -94,10 +94,9 @@ def _our_redis(data_dir) -> list[int]:
     """redis-server processes (daemons, outside serve's process tree) serving this data dir."""
     out = []
     for d in os.listdir("/proc"):
-        try:
-            title = open(f"/proc/{d}/cmdline", "rb").read()  # redis-server retitles itself with its socket
-        except OSError:
+        if not d.isdigit():
             continue
+        title = _cmdline(int(d))  # redis-server retitles itself with its socket
         if b"redis-server" in title and str(data_dir).encode() in title:
             out.append(int(d))
     return out
