@@ -147,7 +147,7 @@ class AnalysisStart(_StartOutcome):
 
 
 class SensitivitySummary(TypedDict):
-    """d/dp at one solution, per unit of each parameter (bilevel/sensitivity.py ``summarise``):
+    """d/dp at one solution, per unit of each parameter (ocp/sensitivity.py ``summarise``):
     ``per_unit`` maps 'objective' and every clinical measure to parameter → derivative."""
 
     p_deg: list[float]

@@ -1,4 +1,4 @@
-"""Exact sensitivities of g(p) (solver/bilevel/sensitivity.py) against central finite differences
+"""Exact sensitivities of g(p) (solver/ocp/sensitivity.py) against central finite differences
 of re-solved gaits, and the gradient-based upper level against BOBYQA on the thesis's box and on
 one it never prints."""
 
@@ -51,7 +51,7 @@ def point(ocp, preop):
 @pytest.mark.slow
 def test_the_objectives_gradient_is_the_envelope_of_resolved_gaits(ocp, point):
     """dφ*/dp = ∂L/∂p at (w*, λ*) against central differences of re-solved φ(g(p ± h))."""
-    from solver.bilevel.sensitivity import objective_gradient
+    from solver.ocp.sensitivity import objective_gradient
 
     exact = objective_gradient(ocp, point)
     h = math.radians(0.1)
@@ -69,8 +69,8 @@ def test_the_objectives_gradient_is_the_envelope_of_resolved_gaits(ocp, point):
 def test_the_solutions_sensitivity_matches_resolved_gaits(ocp, point):
     """dw*/dp from the primal-dual system, and the derivatives of assessments and clinical
     measures along it, against central differences of re-solved gaits (h = 0.05°)."""
-    from solver.bilevel.sensitivity import sensitivity
     from solver.clinical.assess import measure_values, speed_group
+    from solver.ocp.sensitivity import sensitivity
 
     s = sensitivity(ocp, point)
     assert s.residual < 1e-8
@@ -97,6 +97,25 @@ def test_the_solutions_sensitivity_matches_resolved_gaits(ocp, point):
                     "knee_flexion_peak_swing_right", "knee_range_of_motion_left"):
             fd = (mp[key] - mm[key]) / (2 * h)
             assert exact[key][i] == pytest.approx(fd, rel=0.10, abs=1e-3 * max(abs(fd), 1.0)), (key, i)
+
+
+@pytest.mark.slow
+def test_the_tangent_predicts_the_next_homotopy_step(ocp, point):
+    """The homotopy's first predictor w* + dw*/dp·Δp lies ten times nearer g(p + Δp), re-solved,
+    than g(p) itself (measured: 24×; a wrong sign or term is farther than g(p)); and the homotopy
+    step from it converges to the same gait."""
+    from solver.homotopy.continuation import homotopy
+    from solver.ocp.sensitivity import tangent
+
+    target = tuple(np.array(point.p) + np.array(rad(-1.0, 0.5)))
+    guess = tangent(ocp, point, target)
+    solved = ocp.solve(target, point)
+    assert solved.success, solved.reason
+    w, far, near = (np.array(v) for v in (solved.w, point.w, guess.w))
+    assert np.linalg.norm(near - w) < 0.1 * np.linalg.norm(far - w)
+    assert np.all(near >= ocp.lbw) and np.all(near <= ocp.ubw)
+    h = homotopy(ocp, point, target, 1)
+    assert h.status == "success" and h.final.objective == pytest.approx(solved.objective, rel=1e-6)
 
 
 @pytest.fixture(scope="module")

@@ -80,7 +80,7 @@ def _change_words(name: str) -> str:
 
 
 def sensitivity_lines(r: ReportInput) -> list[str]:
-    """The result's sensitivities (solver/bilevel/sensitivity.py) in words, at the plan and at the answer."""
+    """The result's sensitivities (solver/ocp/sensitivity.py) in words, at the plan and at the answer."""
     sens = stored_as(AnalysisResult, r.result).get("sensitivity") or {}
     where = {"nominal": "At the plan", "worst": "At the worst case", "best": "At the best treatment"}
     out = []

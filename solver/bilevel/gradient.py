@@ -1,6 +1,6 @@
 """A gradient-based upper level for the worst case and the best treatment (Chapter 8's outlook):
 projected quasi-Newton on the box (L-BFGS-B), each evaluation's gradient exact from the lower
-level's solution (bilevel/sensitivity.py), and a check that the gradients agree with the values.
+level's solution (ocp/sensitivity.py), and a check that the gradients agree with the values.
 
 Where an active-set change makes φ(g(·)) non-smooth the gradients and the values disagree; the
 check compares, between consecutive evaluations, the change of φ with the trapezoidal prediction
@@ -17,10 +17,10 @@ import numpy as np
 from scipy.optimize import minimize
 
 from ..ocp.gait_ocp import GaitOCP
+from ..ocp.sensitivity import objective_gradient, sensitivity, supports
 from ..summaries import Start
 from .assessment import Assessment
 from .box import Box
-from .sensitivity import objective_gradient, sensitivity, supports
 from .training import SearchStopped, StartEvaluator, start_result
 
 

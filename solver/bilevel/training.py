@@ -263,8 +263,8 @@ def bobyqa(
 def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tuple[float, ...], maximise: bool,
                evaluations: list[Evaluation], k: int, rel_tol: float, max_evals: int, initial_step: float,
                progress: Progress | None, cancelled: Callable[[], bool] | None, method: str) -> Start:
+    from ..ocp.sensitivity import supports
     from .gradient import Method, gradient_search
-    from .sensitivity import supports
 
     m = Method(method)
     if m == Method.bobyqa or (m == Method.auto and not supports(points.ocp)):

@@ -21,6 +21,7 @@ from ..homotopy.patient_gait import Prediction, gait_at, solve_preop
 from ..model.parameters import BY_NAME, describe, per_unit, to_units
 from ..model.patient import PatientModel, check_p
 from ..ocp.gait_ocp import GaitOCP
+from ..ocp.sensitivity import summarise, supports
 from ..ocp.solution import GaitSolution
 from ..summaries import (
     AnalysisEvaluation,
@@ -32,7 +33,6 @@ from ..summaries import (
 )
 from .assessment import Assessment, assessment_for
 from .box import Box
-from .sensitivity import summarise, supports
 from .solved_points import SAME_P, SolvedPoints
 from .sweep import SweepResult, sweep
 from .training import DEFAULT_INITIAL_STEP, DEFAULT_MAX_EVALS, DEFAULT_REL_TOL, MultiStartResult, Starts, search

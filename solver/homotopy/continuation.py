@@ -1,10 +1,12 @@
 """Parameter homotopy p_pre → p_target (Section 6.4, Assumption 6.4).
 
 p_i = p_{i-1} + (p_target − p_pre)/n_s, each OCP warm-started from the solution at p_{i-1}; a
-step whose solve fails is halved and retried from the last solution that converged. From the
-second step on, the primal start of a full step is the secant predictor through the last two
-solutions (a predictor–corrector continuation); where IPOPT fails from it, the step is solved
-again from the last solution itself before it is halved.
+step whose solve fails is halved and retried from the last solution that converged. The primal
+start of a full step is a predictor (a predictor–corrector continuation): on the first step, and
+after a fold, the tangent w* + dw*/dp·Δp of the exact sensitivity (ocp/sensitivity.py) where the
+OCP has one; from the second step on, the secant through the last two solutions, which costs
+nothing. Where IPOPT fails from a predictor, the step is solved again from the last solution
+itself before it is halved.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from ..ocp.sensitivity import supports, tangent
 from ..ocp.solution import GaitSolution
 from ..summaries import HomotopyStep, HomotopySummary
 
@@ -107,8 +110,12 @@ def homotopy(
         ds = min(delta, 1.0 - s_done)
         while True:
             p = p0 + (s_done + ds) * (target - p0)
-            guess = (predicted(current, previous, ds / (s_done - s_previous)) if previous is not None and halvings == 0
-                     else current)
+            if halvings > 0:
+                guess = current
+            elif previous is not None:
+                guess = predicted(current, previous, ds / (s_done - s_previous))
+            else:
+                guess = tangent(ocp, current, tuple(p)) if supports(ocp) else current
             sol = ocp.solve(tuple(p), guess)
             if not sol.success and guess is not current:
                 first = sol

@@ -481,7 +481,7 @@ class GaitOCP:
 
     def solution_from(self, p: tuple[float, ...], theta: np.ndarray, res: dict[str, Any]) -> GaitSolution:
         """The GaitSolution of a point IPOPT did not return (``res``: x, g, lam_g, lam_x), e.g. the
-        linearised solution of bilevel/sensitivity.py; marked not solved."""
+        linearised solution of ocp/sensitivity.py; marked not solved."""
         return self._solution(p, theta, res, {"return_status": "not solved", "success": False}, 0.0)
 
     def _solution(self, p: Sequence[float], b: np.ndarray, res: Mapping[str, Any], stats: Mapping[str, Any],

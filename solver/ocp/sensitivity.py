@@ -12,13 +12,15 @@ At a KKT point (w*, λ*) of min J(w, θ) s.t. g(w, θ) ∈ [lbg, ubg], w ∈ [lb
   function of the solution (an assessment, a clinical measure) has the derivative of its value
   along the linearised solution w* + dw*·δp.
 
-The CasADi functions are built once per topology (and OCP options) on the uncompiled graph.
+The functions are built once per topology (and OCP options): the Hessian and Jacobian are the
+IPOPT solver's own compiled ones, the small mixed products come from the uncompiled graph.
 Where the active set changes near p the derivative is one-sided at best: ``Sensitivity.degenerate``
 counts inequalities that are neither clearly active nor clearly inactive.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, TypeGuard
@@ -27,9 +29,9 @@ import casadi as ca
 import numpy as np
 
 from ..model.parameters import BY_NAME, per_unit, to_units
-from ..ocp.gait_ocp import GaitOCP
-from ..ocp.solution import GaitSolution
 from ..summaries import SensitivitySummary
+from .gait_ocp import GaitOCP
+from .solution import GaitSolution
 
 ACTIVE_RATIO = 0.1
 """An inequality (or simple bound) counts as active when Σ = |λ|/slack exceeds this: IPOPT's final
@@ -43,7 +45,11 @@ function of it (central difference, exact for the linearisation up to rounding).
 
 
 class _Functions:
-    """∇_θ L, ∇²_ww L, ∇_w g, and the mixed products ∇²_wθ L·v, ∇_θ g·v of (7.32), per OCP."""
+    """∇_θ L, ∇²_ww L, ∇_w g, and the mixed products ∇²_wθ L·v, ∇_θ g·v of (7.32), per OCP.
+
+    ∇²_ww L and ∇_w g are the IPOPT solver's own (compiled) ``nlp_hess_l`` and ``nlp_jac_g``, the
+    derivatives its last iterations were computed with; the others are small products on the
+    uncompiled graph."""
 
     def __init__(self, ocp: GaitOCP) -> None:
         gr = ocp.graph(False)
@@ -54,10 +60,19 @@ class _Functions:
         lag = gr.J + ca.dot(lam, g)
         grad_w = ca.gradient(lag, w)
         self.grad_theta = ca.Function("grad_theta_L", [w, b, lam], [ca.gradient(lag, b)])
-        self.hess = ca.Function("hess_ww_L", [w, b, lam], [ca.hessian(lag, w)[0]])
-        self.jac_g = ca.Function("jac_w_g", [w, b], [ca.jacobian(g, w)])
         self.cross = ca.Function("cross", [w, b, lam, v], [ca.jtimes(grad_w, b, v), ca.jtimes(g, b, v)])
         self.g = ca.Function("g", [w, b], [g])
+        solver = ocp.nlp_solver("warm")
+        self._hess_triu = solver.get_function("nlp_hess_l")
+        self._jac_g = solver.get_function("nlp_jac_g")
+
+    def hess(self, w: np.ndarray, b: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """∇²_ww L (objective weight 1), dense and symmetric."""
+        upper = np.asarray(self._hess_triu(w, b, 1.0, lam).full())
+        return np.triu(upper) + np.triu(upper, 1).T
+
+    def jac_g(self, w: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.asarray(self._jac_g(w, b)[1].full())
 
 
 _FUNCTIONS: dict[str, _Functions] = {}
@@ -141,6 +156,15 @@ def linearised(ocp: GaitOCP, sol: GaitSolution, s: Sensitivity, dp: np.ndarray) 
     return ocp.solution_from(tuple(p), b, res)
 
 
+def tangent(ocp: GaitOCP, sol: GaitSolution, p: list[float] | tuple[float, ...]) -> GaitSolution:
+    """The tangent predictor of g(p) from the converged ``sol``: ``sol`` with its primal vector
+    w* + dw*/dp·(p − p*) clipped to the simple bounds, its multipliers kept (a warm start, not a
+    gait: the homotopy's corrector solves (7.32) from it)."""
+    s = sensitivity(ocp, sol)
+    w = np.asarray(sol.w) + s.dw @ (np.asarray(p, dtype=float) - np.asarray(sol.p))
+    return dataclasses.replace(sol, w=np.clip(w, ocp.lbw, ocp.ubw).tolist())
+
+
 def supports(ocp: Any) -> TypeGuard[GaitOCP]:
     """Whether the lower level offers these sensitivities (the gait OCP; not the rocket car)."""
     return isinstance(ocp, GaitOCP)
@@ -174,8 +198,8 @@ def sensitivity(ocp: GaitOCP, sol: GaitSolution) -> Sensitivity:
     degenerate = int(np.sum(~eq & (sigma_g > WEAK_RATIO) & (sigma_g <= ACTIVE_RATIO))
                      + np.sum(~fixed & (sigma_w > WEAK_RATIO) & (sigma_w <= ACTIVE_RATIO)))
 
-    H = np.asarray(f.hess(w, b, lam))
-    A = np.asarray(f.jac_g(w, b))
+    H = f.hess(w, b, lam)
+    A = f.jac_g(w, b)
     AI = A[~eq]
     # The barrier's curvature on every inequality, Σ = |λ|/slack (as IPOPT's primal-dual system at
     # its final μ): large where active, vanishing where not, and smooth in between.
