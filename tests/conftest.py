@@ -63,9 +63,9 @@ NEED_NO_SOLVER = ("test_fuzz_api.py", "test_switched_walker.py", "test_docs_offl
                   "test_patient_model.py", "test_clinical.py", "test_radau.py")
 """Files that never load the gait OCP's compiled solvers, slowest first: the other test process
 runs them while the first compiles, instead of waiting for the compile."""
-NEED_THE_SOLVER = ("test_classical.py", "test_service_worker.py", "test_restarts.py", "test_gait_ocp.py",
-                   "test_reports.py", "test_sensitivity.py", "test_cli.py", "test_worst_case.py",
-                   "test_embedded_serve.py", "test_cli_clinic_data.py", "test_reference_gaits.py")
+NEED_THE_SOLVER = ("test_service_worker.py", "test_gait_ocp.py", "test_sensitivity.py", "test_embedded_serve.py",
+                   "test_restarts.py", "test_cli.py", "test_cli_clinic_data.py", "test_classical.py",
+                   "test_reports.py", "test_worst_case.py", "test_reference_gaits.py")
 """The files that solve the gait OCP, slowest first (``pytest --durations``), so the long ones do
 not meet at the end of the run. Under ``-n auto --dist loadfile --no-loadscope-reorder`` the test
 processes take files in the order ``COMPILES``, ``NEED_NO_SOLVER``, ``NEED_THE_SOLVER``, then any

@@ -19,6 +19,13 @@ from .service_helpers import Relay, fresh_database, start_worker, stop_worker, t
 
 pytestmark = [pytest.mark.slow, pytest.mark.redis, pytest.mark.processes]
 
+LEASE_S = 6.0
+"""The workers' lease here: a job left running on no worker is queued again after this, not after
+the minute of the default (the relay is cut for half of it)."""
+COLD_P_PRE_DEG = 26.0
+"""Both knees' p_pre of a patient nobody has solved: a cold solve of about 190 iterations (6 s on
+its own), long enough to restart something under it. Cold starts vary: 22° took 992 (31 s)."""
+
 
 def test_jobs_survive_a_broker_restart(tmp_path_factory, own_redis, caplog):
     port, procs, start = own_redis
@@ -32,7 +39,7 @@ def test_jobs_survive_a_broker_restart(tmp_path_factory, own_redis, caplog):
             client.headers["Authorization"] = f"Bearer {create_key(url, 'clinic-a')}"
             m = thesis_model()
             for knee in ("knee_left", "knee_right"):
-                m["joints"][knee]["lower_deg"] = 22.0  # a p_pre nobody has solved: a cold solve
+                m["joints"][knee]["lower_deg"] = COLD_P_PRE_DEG
             for pid in ("b-1", "b-2"):
                 assert client.post("/patients", json={"id": pid, "model": m}).status_code == 201
             running = client.post("/jobs", json={"type": "preop", "patient_id": "b-1"}).json()["id"]
@@ -68,15 +75,17 @@ def test_a_job_survives_the_database_going_away_while_its_worker_writes(tmp_path
     relay.start()
     via = url.replace("127.0.0.1:5432", f"127.0.0.1:{relay.port}")
     broker = f"redis://127.0.0.1:{port}/0"
-    env = {**os.environ, "DATABASE_URL": via, "REDIS_URL": broker, "GAITPLAN_PROGRESS_INTERVAL_S": "0.1"}
+    env = {**os.environ, "DATABASE_URL": via, "REDIS_URL": broker, "GAITPLAN_PROGRESS_INTERVAL_S": "0.1",
+           "GAITPLAN_LEASE_S": str(LEASE_S)}
     worker = start_worker(env)
-    app = create_app(Settings(DATABASE_URL=via, REDIS_URL=broker, reaper_interval_s=1.0, queued_resend_s=3.0))
+    app = create_app(Settings(DATABASE_URL=via, REDIS_URL=broker, reaper_interval_s=1.0, queued_resend_s=3.0,
+                              lease_s=LEASE_S))
     try:
         with TestClient(app, raise_server_exceptions=False) as client:
             client.headers["Authorization"] = f"Bearer {create_key(via, 'clinic-a')}"
             m = thesis_model()
             for knee in ("knee_left", "knee_right"):
-                m["joints"][knee]["lower_deg"] = 23.0  # a cold solve that writes progress as it goes
+                m["joints"][knee]["lower_deg"] = COLD_P_PRE_DEG  # a cold solve, then the homotopy to 18°
             assert client.post("/patients", json={"id": "d-1", "model": m}).status_code == 201
             jid = client.post("/jobs", json={"type": "predict", "patient_id": "d-1", "intervention_id":
                               client.post("/patients/d-1/interventions", json={
