@@ -51,6 +51,7 @@ class Run:
     lower_level_solves: int
     upper_level_evaluations: int
     homotopy_solves: int
+    runs_wall_s: list[float] | None = None
 
 
 def run(model: PatientModel, box_deg: tuple, nominal_deg: tuple, method: str) -> Run:
@@ -76,7 +77,22 @@ def run(model: PatientModel, box_deg: tuple, nominal_deg: tuple, method: str) ->
                s["upper_level_evaluations"], s["homotopy_solves"])
 
 
+def fastest(model: PatientModel, box_deg: tuple, nominal_deg: tuple, repeat: int) -> tuple[Run, Run]:
+    """Each method ``repeat`` times, alternating; the fastest run of each, with every run's time."""
+    runs: dict[str, list[Run]] = {m: [] for m in METHODS}
+    for _ in range(repeat):
+        for m in METHODS:
+            runs[m].append(run(model, box_deg, nominal_deg, m))
+    best = []
+    for m in METHODS:
+        r = min(runs[m], key=lambda x: x.wall_s)
+        r.runs_wall_s = [x.wall_s for x in runs[m]]
+        best.append(r)
+    return best[0], best[1]
+
+
 def main() -> None:
+    repeat = int(sys.argv[sys.argv.index("--repeat") + 1]) if "--repeat" in sys.argv else 2
     model = thesis_patient()
     out: dict[str, object] = {"cpu_count": os.cpu_count()}
     cases: dict[str, dict[str, object]] = {}
@@ -87,7 +103,7 @@ def main() -> None:
             GaitOCP(model).load_solvers()
             out["build_cold_s"] = round(time.perf_counter() - t, 2)
         for name, (box_deg, nominal_deg) in CASES.items():
-            g, b = (run(model, box_deg, nominal_deg, m) for m in METHODS)
+            g, b = fastest(model, box_deg, nominal_deg, repeat)
             cases[name] = {
                 "gradient": asdict(g), "bobyqa": asdict(b),
                 "agreement": {"p_deg": max(abs(x - y) for x, y in zip(g.p_worst_deg, b.p_worst_deg, strict=True)),

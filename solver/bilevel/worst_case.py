@@ -201,11 +201,16 @@ def analyse(
         return failed(f"homotopy to p_nom failed: {pred.reason}", phi_preop=phi_preop, preop=preop,
                       homotopy_solves=h_solves, solutions=[s for s in path if s.success])
     phi_nom = a.value(pred.nominal)
-    points = SolvedPoints(ocp, [*path, pred.nominal, *stored], max_step=1.0, progress=progress)
+    # The upper level continues g(p) from g(p_nom) (6.14), not from the gaits of the approach
+    # from p_pre: where the lower level has two branches, both methods then follow the same one
+    # (a 57.7 kg child: φ 0.3396 at (10°, 10°) from the approach's (8.57°, 5.71°), 0.3403 by every
+    # homotopy from g(p_nom), which BOBYQA's iterates follow).
+    points = SolvedPoints(ocp, [s for s in [preop, pred.nominal, *stored] if box.contains(s.p)],
+                          max_step=1.0, progress=progress)
     maximise = a.higher_is_worse if kind == "worst_case" else not a.higher_is_worse
     res = search(points, a, box, tuple(nominal), maximise, starts, rel_tol, max_evals, initial_step,
                  progress, cancelled, method=method)
-    sols = [s for s in points.solutions if s.success]
+    sols = [s for s in path if s.success and s not in points.solutions] + [s for s in points.solutions if s.success]
     if res.status != "success":
         return failed(res.reason, phi_preop=phi_preop, phi_nominal=phi_nom, search=res, preop=preop,
                       nominal=pred.nominal, homotopy_solves=h_solves, solutions=sols)
