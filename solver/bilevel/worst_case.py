@@ -210,7 +210,8 @@ def analyse(
     maximise = a.higher_is_worse if kind == "worst_case" else not a.higher_is_worse
     res = search(points, a, box, tuple(nominal), maximise, starts, rel_tol, max_evals, initial_step,
                  progress, cancelled, method=method)
-    sols = [s for s in path if s.success and s not in points.solutions] + [s for s in points.solutions if s.success]
+    seeded = {id(s) for s in points.solutions}
+    sols = [s for s in path if s.success and id(s) not in seeded] + [s for s in points.solutions if s.success]
     if res.status != "success":
         return failed(res.reason, phi_preop=phi_preop, phi_nominal=phi_nom, search=res, preop=preop,
                       nominal=pred.nominal, homotopy_solves=h_solves, solutions=sols)
