@@ -7,6 +7,7 @@ Writes are atomic, so concurrent workers never read half a file.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import fcntl
 import functools
@@ -23,7 +24,7 @@ from typing import Any
 
 import casadi as ca
 
-FORMAT_VERSION = "10"
+FORMAT_VERSION = "11"
 """Bump when the transcription changes in a way the key does not see."""
 
 
@@ -39,7 +40,7 @@ def structure_key(parts: dict[str, Any]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:24]
 
 
-_SCRATCH: list[str] = []
+_SCRATCH: dict[int, str] = {}
 SCRATCH_PREFIX = "gaitplan-jit-"
 
 
@@ -54,23 +55,37 @@ def _alive(pid: int) -> bool:
 
 
 def _remove_stale_scratch() -> None:
-    """Scratch directories of processes that have exited. A process cannot remove its own at
-    exit: CasADi deletes its files there only when its Functions are destroyed, after atexit."""
+    """Scratch directories of processes that have exited without removing their own (killed)."""
     for d in Path(tempfile.gettempdir()).glob(f"{SCRATCH_PREFIX}*-*"):
         pid = d.name[len(SCRATCH_PREFIX):].split("-", 1)[0]
         if pid.isdigit() and not _alive(int(pid)):
             shutil.rmtree(d, ignore_errors=True)
 
 
+def _remove_own_scratch(pid: int, path: str) -> None:
+    """At exit: the libraries this process has opened stay mapped after their files are unlinked.
+    A forked child inherits the handler, not the directory."""
+    if os.getpid() == pid:
+        shutil.rmtree(path, ignore_errors=True)
+
+
+def scratch_dir() -> str:
+    """This process's private scratch directory, made on first use. Per process id: a forked
+    child (a Celery worker's pool) gets its own, never its parent's."""
+    pid = os.getpid()
+    if pid not in _SCRATCH:
+        _remove_stale_scratch()
+        _SCRATCH[pid] = tempfile.mkdtemp(prefix=f"{SCRATCH_PREFIX}{pid}-")
+        atexit.register(_remove_own_scratch, pid, _SCRATCH[pid])
+    return _SCRATCH[pid]
+
+
 @contextlib.contextmanager
 def jit_scratch() -> Iterator[None]:
-    """Run in a private scratch directory: CasADi's shell compiler writes its .c/.so files
-    into the working directory, at build and at load time."""
-    if not _SCRATCH:
-        _remove_stale_scratch()
-        _SCRATCH.append(tempfile.mkdtemp(prefix=f"{SCRATCH_PREFIX}{os.getpid()}-"))
+    """Run in this process's scratch directory: CasADi's shell compiler writes its .c/.so files
+    there, at build and at load time (``multiple_shooting.JIT_DIRECTORY``)."""
     old = os.getcwd()
-    os.chdir(_SCRATCH[0])
+    os.chdir(scratch_dir())
     try:
         yield
     finally:
@@ -131,6 +146,21 @@ def is_cached(key: str, name: str) -> bool:
     return path in _LOADED or path.exists()
 
 
+def _save(f: ca.Function, path: Path) -> None:
+    """Write ``f`` to ``path`` atomically, in the scratch directory: serializing reads the
+    binaries back from there."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    os.close(fd)
+    try:
+        f.save(tmp)
+        os.replace(tmp, path)
+    except (OSError, RuntimeError) as e:  # not cached this time; the solver itself is fine
+        warnings.warn(f"compiled solver {path.stem} not cached: {e}", RuntimeWarning, stacklevel=3)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
 def load_or_build(key: str, name: str, build: Callable[[], ca.Function]) -> tuple[ca.Function, bool]:
     """The cached Function ``name`` under ``key`` for this CPU, or ``build()`` it and store it;
     (f, was_cached)."""
@@ -146,15 +176,6 @@ def load_or_build(key: str, name: str, build: Callable[[], ca.Function]) -> tupl
             return f, True
         with jit_scratch():
             f = build()
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        os.close(fd)
-        try:
-            f.save(tmp)
-            os.replace(tmp, path)
-        except (OSError, RuntimeError) as e:  # not cached this time; the solver itself is fine
-            warnings.warn(f"compiled solver {name} not cached: {e}", RuntimeWarning, stacklevel=2)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+            _save(f, path)
     _LOADED[path] = f
     return f, False

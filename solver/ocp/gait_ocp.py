@@ -160,7 +160,10 @@ class GaitOCP:
         N, X, U, H, b = o.n_intervals, self._X, self._U, self._H, self.theta_sym
 
         def c_(f: ca.Function) -> ca.Function:
-            return compiled(f) if compile else f
+            if not compile:
+                return f
+            with jit_scratch():
+                return compiled(f)
 
         xs, th = ca.SX.sym("x", NX), ca.SX.sym("theta", NTHETA)
         swing = [ca.Function(f"swing_height_{j}", [xs, th], [self.dyn.feet(xs, th)[SWING_Y[j]]]) for j in range(2)]

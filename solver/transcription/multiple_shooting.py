@@ -10,6 +10,7 @@ map is ``map``-ped over the intervals, so the compiler only ever sees that one s
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import TypeAlias
 
 import casadi as ca
@@ -30,14 +31,26 @@ it is compiled for (with contraction, the block Jacobian of block_derivatives.py
 thesis patient's cold solve went to another local minimum, φ 0.543 after 203 iterations)."""
 
 
+JIT_DIRECTORY = "/proc/self/cwd/" if Path("/proc/self/cwd").is_dir() else ""
+"""Where gcc's objects go, and where a loaded Function writes its embedded binary back before it
+opens it. CasADi records this directory in the serialized Function, made absolute: with the
+default (the working directory at compile time) every process that loads a cached solver writes
+its binaries to the same files, and one that loads while another runs truncates the other's
+mapped library (a bus error, seen when two workers started together). ``/proc/self/cwd`` is
+each process's own working directory, a private scratch one (``compiled_cache.jit_scratch``),
+which the process removes as it exits; CasADi's own clean-up would resolve the path later,
+against another directory, so it is off."""
+
+
 def compiled(f: ca.Function, name: str | None = None) -> ca.Function:
     """``f`` (SX) just-in-time compiled with gcc; derivatives inherit the option and are compiled
     as CasADi requests them, and serialization embeds the binaries."""
     opts: Options = {
         "jit": True,
         "compiler": "shell",
-        "jit_options": {"flags": JIT_FLAGS, "verbose": False},
+        "jit_options": {"flags": JIT_FLAGS, "verbose": False, "directory": JIT_DIRECTORY, "cleanup": False},
         "jit_serialize": "embed",
+        "jit_cleanup": False,
     }
     return ca.Function(name or f"{f.name()}_c", f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out(), opts)
 
