@@ -6,12 +6,14 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from solver.dynamics.mirror import is_symmetric
 from solver.dynamics.multibody import STANCE, Topology, biorbd_dynamics, build_dynamics, load_biorbd
 from solver.dynamics.planar_chain import foot_kinematics
 from solver.dynamics.torques import generalized_forces
 from solver.model.biomod import biomod
 from solver.model.kinematics import joint_points
 from solver.model.patient import PatientModel
+from solver.ocp.gait_ocp import PhaseFunctions
 from solver.problems.gait7 import thesis_patient
 
 
@@ -193,3 +195,32 @@ def test_projection_puts_the_stance_foot_back_and_is_the_identity_on_the_contact
         assert np.allclose(f[list(vel)], 0, atol=1e-12)
         twice = np.asarray(dyn.feet(np.asarray(ph.project(back, theta)).ravel(), theta)).ravel()
         assert abs(twice[foot[1]]) < 1e-7
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_left_stance_is_the_right_one_in_the_mirror(dyn, seed):
+    """Every function the OCP calls of phase 2, built as phase 1's through the legs' mirror
+    (mirror.py), equals phase 2's own at random asymmetric patients and states."""
+    model = random_patient(seed)
+    theta = model.theta()
+    rng = np.random.default_rng(seed + 20)
+    sw = [ca.Function(f"sw{j}", [xs := ca.SX.sym("x", 14), ts := ca.SX.sym("t", len(theta))],
+                      [dyn.feet(xs, ts)[1 + 2 * j]], ["x", "theta"], ["h"]) for j in range(2)]
+    own = [PhaseFunctions(ph.ode, sw[j], ph.project, ph.ground_reaction, ph.impact) for j, ph in enumerate(dyn.phases)]
+    mirror = own[0].mirrored("left")
+    for x in _random_states(5, seed):
+        u = rng.uniform(-1, 1, 4)
+        for name in ("ode", "ground_reaction"):
+            a, b = (np.asarray(getattr(f, name)(x, u, theta)).ravel() for f in (own[1], mirror))
+            assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(a).max()), name
+        for name in ("swing_height", "project", "impact"):
+            a, b = (np.asarray(getattr(f, name)(x, theta)).ravel() for f in (own[1], mirror))
+            assert np.allclose(a, b, rtol=1e-12, atol=1e-12), name
+    # Right and left differ, so the identity is not that of a symmetric state.
+    assert not np.allclose(np.asarray(own[0].ode(x, u, theta)), np.asarray(own[1].ode(x, u, theta)))
+
+
+def test_only_a_symmetric_topology_is_mirrored(model):
+    assert is_symmetric(Topology.of(model))
+    hl, kl, hr, kr = Topology.of(model).passive
+    assert not is_symmetric(Topology((hl, not kl, hr, kr)))

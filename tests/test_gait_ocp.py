@@ -9,6 +9,7 @@ import warnings
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -208,6 +209,32 @@ def test_every_patient_of_a_topology_shares_the_compiled_nlp(ocp):
     passive_hips = replace(ocp.model, hip_left=replace(ocp.model.hip_left, passive=True, lower=-1.0, upper=1.0))
     assert GaitOCP(passive_hips, OCPOptions(compile=False)).topology_family != \
         GaitOCP(ocp.model, OCPOptions(compile=False)).topology_family
+
+
+def test_the_mirrored_nlp_is_the_nlp():
+    """Phase 2 through the legs' mirror (mirror.py) is the same NLP: the constraints (7.17)–(7.32f)
+    and the objective (7.31) of the mirrored and the unmirrored transcription agree to rounding
+    for an asymmetric child, at its kinematic guess and around it. An asymmetric topology is
+    never mirrored."""
+    from dataclasses import replace
+
+    from solver.model.anthropometry import exam_for, patient_from_exam
+
+    model = patient_from_exam(exam_for(33.0, 1.36, (25.0, 5.0), age_years=8.0))
+    model = model.with_values({"thigh_left_length": model.value("thigh_left_length") * 1.04,
+                               "shank_right_mass": model.value("shank_right_mass") * 0.9})
+    ocps = [GaitOCP(model, OCPOptions(compile=False, mirror_phases=m)) for m in (True, False)]
+    assert [o.mirror for o in ocps] == [True, False]
+    fg = [ca.Function("fg", [o.w_sym, o.theta_sym], [o.graph(False).J, ca.vertcat(*o.graph(False).c.g)])
+          for o in ocps]
+    w0 = ocps[0].initial_guess(model.p())
+    rng = np.random.default_rng(3)
+    for w in (w0, w0 * (1 + 0.02 * rng.standard_normal(w0.size))):
+        (j1, g1), (j2, g2) = ((np.asarray(v).ravel() for v in f(w, model.theta())) for f in fg)
+        assert j1 == pytest.approx(j2, rel=1e-12)
+        np.testing.assert_allclose(g1, g2, rtol=1e-9, atol=1e-9 * np.abs(g2).max())
+    hips = replace(model, hip_left=replace(model.hip_left, passive=True, lower=-1.0, upper=1.0))
+    assert not GaitOCP(hips, OCPOptions(compile=False)).mirror
 
 
 @pytest.fixture(scope="module")

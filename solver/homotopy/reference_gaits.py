@@ -76,19 +76,31 @@ def nearest_reference(ocp: GaitOCP, path: Path = DATA) -> GaitSolution | None:
 
 
 def generate(path: Path = DATA) -> list[GaitSolution]:
-    """Solve every reference child (from the kinematic guess; by homotopy from the one before
-    where that fails) and write them to ``path``."""
+    """Solve every reference child and write them to ``path``. Each gait is the lowest φ of the
+    child's cold start from the kinematic guess and the homotopies in θ from its two neighbours
+    on the grid (a pass up the grid, then one down): a cold start alone can land in a worse
+    local minimum after a last-bit change of the NLP (56 kg once went from φ 0.4205 to 0.4552)."""
+    exams = reference_exams()
+    ocps = [GaitOCP(patient_from_exam(exam)) for exam in exams]
     out: list[GaitSolution] = []
-    for exam in reference_exams():
-        ocp = GaitOCP(patient_from_exam(exam))
-        sol = ocp.solve_from_guess(ocp.model.p())
-        if not sol.success and out:
-            sol = from_patient(ocp, out[-1])
-        if not sol.success:
-            raise RuntimeError(f"{exam.name}: {sol.reason}")
-        sol.start = exam.name
-        out.append(sol)
-        print(f"{exam.name}: φ {sol.objective:.4f}, {sol.iterations} iterations", file=sys.stderr)
+
+    def keep(i: int, sol: GaitSolution, how: str) -> None:
+        if sol.success and sol.checks.get("all_passed") and (i == len(out) or sol.objective < out[i].objective - 1e-9):
+            sol.start = exams[i].name
+            if i == len(out):
+                out.append(sol)
+            else:
+                out[i] = sol
+            print(f"{exams[i].name}: φ {sol.objective:.4f}, {sol.iterations} iterations ({how})", file=sys.stderr)
+
+    for i, ocp in enumerate(ocps):
+        keep(i, ocp.solve_from_guess(ocp.model.p()), "kinematic guess")
+        if i > 0:
+            keep(i, from_patient(ocp, out[i - 1]), "from the one below")
+        if len(out) <= i:
+            raise RuntimeError(f"{exams[i].name}: no start converged")
+    for i in range(len(ocps) - 2, -1, -1):
+        keep(i, from_patient(ocps[i], out[i + 1]), "from the one above")
     path.parent.mkdir(parents=True, exist_ok=True)
     blob = json.dumps([json_safe(s.to_dict()) for s in out], allow_nan=False).encode()
     with gzip.GzipFile(path, "wb", mtime=0) as f:

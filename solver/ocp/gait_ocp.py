@@ -17,6 +17,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..dynamics.mirror import X_MIRROR, is_symmetric, mirrored
 from ..dynamics.multibody import NTHETA, NX, STANCE, Topology, WalkerDynamics, biorbd_dynamics, build_dynamics
 from ..model.parameters import BOUND_NAMES, BY_NAME, SEGMENT_NAMES, THETA, THETA_INDEX
 from ..model.patient import PatientModel, check_p
@@ -51,6 +52,9 @@ class OCPOptions:
     give each thread one landing interval (block_derivatives.py); the cost per evaluation is
     ``benchmarks/parametric_ocp.py``'s ``landing_evaluation_ratio``. Not the default: with 8, two
     of the worst-case tests reached other local gaits (docs/patients.md)."""
+    mirror_phases: bool = True
+    """Phase 2's functions are phase 1's through the legs' mirror (mirror.py), where the topology
+    is symmetric and the dynamics are the chain's: half the compile, the same NLP up to rounding."""
     tol: float = 1e-6
     max_iter: int = 500
     warm_max_iter: int = 50
@@ -123,6 +127,25 @@ class OCPGraph:
     xend: ca.MX
 
 
+@dataclass(frozen=True)
+class PhaseFunctions:
+    """What the transcription calls of one phase's dynamics (``multibody.PhaseDynamics``)."""
+
+    ode: ca.Function
+    swing_height: ca.Function
+    project: ca.Function
+    ground_reaction: ca.Function
+    impact: ca.Function
+
+    def mirrored(self, side: str) -> PhaseFunctions:
+        """The other stance phase: these functions through the legs' mirror (mirror.py)."""
+        return PhaseFunctions(mirrored(self.ode, X_MIRROR, f"ode_{side}"),
+                              mirrored(self.swing_height, None, f"swing_height_{side}"),
+                              mirrored(self.project, X_MIRROR, f"project_{side}"),
+                              mirrored(self.ground_reaction, None, f"grf_{side}"),
+                              mirrored(self.impact, X_MIRROR, f"impact_{side}"))
+
+
 class GaitOCP:
     """(7.32) for one patient model; ``solve(p)`` for any p of its intervention parameters."""
 
@@ -136,6 +159,8 @@ class GaitOCP:
         self.model = model
         self.options = options or OCPOptions()
         self.topology = Topology.of(model)
+        self.mirror = self.options.mirror_phases and self.options.dynamics == "chain" and is_symmetric(self.topology)
+        """Whether phase 2's functions are phase 1's through the legs' mirror (``mirror_phases``)."""
         baked = [n for n in model.parameters if BY_NAME[n].path[0] in SEGMENT_NAMES]
         if self.options.dynamics == "biorbd" and baked:
             raise ValueError(f"parameters: {', '.join(baked)} are baked into the biorbd dynamics; use dynamics='chain'")
@@ -166,22 +191,26 @@ class GaitOCP:
                 return compiled(f)
 
         xs, th = ca.SX.sym("x", NX), ca.SX.sym("theta", NTHETA)
-        swing = [ca.Function(f"swing_height_{j}", [xs, th], [self.dyn.feet(xs, th)[SWING_Y[j]]]) for j in range(2)]
+        swing = [ca.Function(f"swing_height_{j}", [xs, th], [self.dyn.feet(xs, th)[SWING_Y[j]]], ["x", "theta"],
+                             ["height"]) for j in range(2)]
+        # The impact maps (7.32f) are compiled too: in the SX virtual machine their Hessians were
+        # 15 % of a homotopy's time.
+        fns = [PhaseFunctions(c_(ph.ode), c_(sw), c_(ph.project), c_(ph.ground_reaction), c_(ph.impact))
+               for ph, sw in zip(self.dyn.phases[:1 if self.mirror else 2], swing, strict=False)]
+        if self.mirror:
+            fns.append(fns[0].mirrored(STANCE[1]))
         landing = o.landing
         segments: list[list[Segment]] = []
-        for ph, s, sw in zip(self.dyn.phases, STANCE, swing, strict=True):
-            proj = c_(ph.project) if o.contact_projection else None
-            body = rk4_interval(c_(ph.ode), o.substeps, f"F_{s}", c_(sw), proj)
-            segments.append([(body, N)] if landing == o.substeps else
-                            [(body, N - 1), (rk4_interval(c_(ph.ode), landing, f"F_{s}_landing", c_(sw), proj), 1)])
-        grfs = [c_(ph.ground_reaction) for ph in self.dyn.phases]
+        for fn, s in zip(fns, STANCE, strict=True):
+            proj = fn.project if o.contact_projection else None
+            body = rk4_interval(fn.ode, o.substeps, f"F_{s}", fn.swing_height, proj)
+            last = rk4_interval(fn.ode, landing, f"F_{s}_landing", fn.swing_height, proj)
+            segments.append([(body, N)] if landing == o.substeps else [(body, N - 1), (last, 1)])
+        grfs = [fn.ground_reaction for fn in fns]
         F = [phase_map(seg, self._par) for seg in segments]
         grf = [g.map(N + 1, *self._par) for g in grfs]
-        # The feet and the impact maps (7.32f) too: in the SX virtual machine their Hessians
-        # were 15 % of a homotopy's time.
-        feet = c_(self.dyn.feet)
-        ph0, ph1 = (dataclasses.replace(ph, impact=c_(ph.impact)) for ph in self.dyn.phases)
-        node_dyn = dataclasses.replace(self.dyn, feet=feet, phases=(ph0, ph1))
+        ph0, ph1 = (dataclasses.replace(ph, impact=fn.impact) for ph, fn in zip(self.dyn.phases, fns, strict=True))
+        node_dyn = dataclasses.replace(self.dyn, feet=c_(self.dyn.feet), phases=(ph0, ph1))
         c = Constraints()
         J, effort, xend = add_gait_constraints(c, m, node_dyn, F, grf, X, U, H, b, N)
         self._graphs[compile] = OCPGraph(segments, grfs, F, grf, node_dyn, c, J, effort, xend)
@@ -305,6 +334,8 @@ class GaitOCP:
         }
         if o.landing != o.substeps:
             graph["m_landing"] = o.landing
+        if not self.mirror:
+            graph["unmirrored"] = True
         self.family = structure_key({"model": self.structure(), "options": {**graph, "threads": o.threads}})
         # The topology family: solutions of every patient of this graph (warm starts across patients).
         self.topology_family = structure_key({"model": self.structure(), "options": graph})
