@@ -5,7 +5,6 @@ import math
 import re
 import subprocess
 import sys
-import warnings
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -170,26 +169,23 @@ def _cold_start_in_a_process(label: str) -> tuple[dict, float] | str:
 
 
 @pytest.fixture(scope="module")
-def cold_starts(ocp) -> dict[str, tuple[GaitSolution, float]]:
-    """Every variation, two at a time in their own processes. All are one topology: ``ocp`` has
-    compiled its solvers, and each variation is only another θ (nothing is compiled here). A
-    process that dies is reported (exit code, trace) and its variation solved here instead."""
+def cold_starts(ocp) -> dict[str, tuple[GaitSolution, float] | str]:
+    """Every variation, two at a time in their own processes, as workers load and solve. All are
+    one topology: ``ocp`` has compiled its solvers, and each variation is only another θ (nothing
+    is compiled here). A process that died is its exit code and trace."""
     ocp.load_solvers("cold", "cold_monotone")
-    out: dict[str, tuple[dict, float]] = {}
     with ThreadPoolExecutor(2) as pool:
-        for label, got in zip(VARIATIONS, pool.map(_cold_start_in_a_process, VARIATIONS), strict=True):
-            if isinstance(got, str):
-                warnings.warn(f"{label}: the solving process died ({got}); solved in the test process",
-                              RuntimeWarning, stacklevel=1)
-                got = _cold_start(*VARIATIONS[label])
-            out[label] = got
-    return {k: (GaitSolution.from_dict(d), x_end) for k, (d, x_end) in out.items()}
+        got = dict(zip(VARIATIONS, pool.map(_cold_start_in_a_process, VARIATIONS), strict=True))
+    return {k: v if isinstance(v, str) else (GaitSolution.from_dict(v[0]), v[1]) for k, v in got.items()}
 
 
 @pytest.mark.parametrize("label", list(VARIATIONS))
 def test_cold_start_converges_for_variations(cold_starts, label):
-    """The kinematic guess converges with no stored solution for ±20 % patients and p_pre 0°–30°."""
-    sol, x_end = cold_starts[label]
+    """The kinematic guess converges with no stored solution for ±20 % patients and p_pre 0°–30°,
+    and no process dies loading the solvers while another does (compiled_cache.py)."""
+    got = cold_starts[label]
+    assert not isinstance(got, str), f"{label}: the solving process died ({got})"
+    sol, x_end = got
     assert sol.success, f"{label}: {sol.reason}"
     _assert_physical(sol)
     assert sol.phases[1].x[-1][0] >= x_end - 1e-6
