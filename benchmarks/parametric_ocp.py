@@ -12,7 +12,9 @@ iteration, and the transcriptions may reach other local minima), so every transc
 reports ``evaluation_ms``: IPOPT's Hessian of the Lagrangian, constraint Jacobian and
 constraints at one point (the kinematic guess, the same multipliers), the bulk of an iteration,
 the transcriptions taking turns; ``evaluation_ratio`` compares chain with biorbd,
-``landing_evaluation_ratio`` the finer landing with chain."""
+``landing_evaluation_ratio`` the finer landing with chain, ``mirror_evaluation_ratio`` chain
+(phase 2 through the legs' mirror, solver/dynamics/mirror.py) with ``chain, unmirrored`` (both
+phases compiled; evaluated only)."""
 
 from __future__ import annotations
 
@@ -105,7 +107,8 @@ def main() -> None:
         options = {"biorbd": OCPOptions(dynamics="biorbd", contact_projection=False), "chain": OCPOptions(),
                    "chain, finer landing interval": OCPOptions(landing_substeps=8)}
         rows = [transcription(label, o) for label, o in options.items()]
-        evaluation = evaluation_ms({label: GaitOCP(thesis_patient(), o) for label, o in options.items()})
+        evaluated = {**options, "chain, unmirrored": OCPOptions(mirror_phases=False)}
+        evaluation = evaluation_ms({label: GaitOCP(thesis_patient(), o) for label, o in evaluated.items()})
         new = [first_solve(k, v, Path(d)) for k, v in NEW_PATIENTS.items()]
     print(json.dumps({
         "transcriptions": rows,
@@ -115,6 +118,8 @@ def main() -> None:
         "evaluation_ratio": {k: round(v / evaluation["biorbd"][k], 3) for k, v in evaluation["chain"].items()},
         "landing_evaluation_ratio": {k: round(v / evaluation["chain"][k], 3)
                                      for k, v in evaluation["chain, finer landing interval"].items()},
+        "mirror_evaluation_ratio": {k: round(v / evaluation["chain, unmirrored"][k], 3)
+                                    for k, v in evaluation["chain"].items()},
         "new_patients": new,
         "max_first_solve_wall_s": max(r["first_solve_wall_s"] for r in new),  # type: ignore[type-var]
     }))

@@ -6,14 +6,13 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from solver.dynamics.mirror import is_symmetric
+from solver.dynamics.mirror import THETA_MIRROR, U_MIRROR, X_MIRROR, is_symmetric, mirrored
 from solver.dynamics.multibody import STANCE, Topology, biorbd_dynamics, build_dynamics, load_biorbd
 from solver.dynamics.planar_chain import foot_kinematics
 from solver.dynamics.torques import generalized_forces
 from solver.model.biomod import biomod
 from solver.model.kinematics import joint_points
 from solver.model.patient import PatientModel
-from solver.ocp.gait_ocp import PhaseFunctions
 from solver.problems.gait7 import thesis_patient
 
 
@@ -199,25 +198,26 @@ def test_projection_puts_the_stance_foot_back_and_is_the_identity_on_the_contact
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_left_stance_is_the_right_one_in_the_mirror(dyn, seed):
-    """Every function the OCP calls of phase 2, built as phase 1's through the legs' mirror
-    (mirror.py), equals phase 2's own at random asymmetric patients and states."""
-    model = random_patient(seed)
-    theta = model.theta()
+    """Phase 2's right-hand side, ground reaction, impact map, projection and swing height are
+    phase 1's through the legs' mirror (mirror.py), at random asymmetric patients and states."""
+    theta = random_patient(seed).theta()
     rng = np.random.default_rng(seed + 20)
-    sw = [ca.Function(f"sw{j}", [xs := ca.SX.sym("x", 14), ts := ca.SX.sym("t", len(theta))],
-                      [dyn.feet(xs, ts)[1 + 2 * j]], ["x", "theta"], ["h"]) for j in range(2)]
-    own = [PhaseFunctions(ph.ode, sw[j], ph.project, ph.ground_reaction, ph.impact) for j, ph in enumerate(dyn.phases)]
-    mirror = own[0].mirrored("left")
+    xs, ts = ca.SX.sym("x", 14), ca.SX.sym("t", len(theta))
+    swing = [ca.Function(f"sw{j}", [xs, ts], [dyn.feet(xs, ts)[1 + 2 * j]]) for j in range(2)]
+    right, left = dyn.phases
+    X, U, T = X_MIRROR, U_MIRROR, THETA_MIRROR
+    with_u = [(right.ode, left.ode, [X]), (right.ground_reaction, left.ground_reaction, [None])]
+    without_u = [(right.impact, left.impact, [X]), (right.project, left.project, [X]), (swing[0], swing[1], [None])]
     for x in _random_states(5, seed):
         u = rng.uniform(-1, 1, 4)
-        for name in ("ode", "ground_reaction"):
-            a, b = (np.asarray(getattr(f, name)(x, u, theta)).ravel() for f in (own[1], mirror))
-            assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(a).max()), name
-        for name in ("swing_height", "project", "impact"):
-            a, b = (np.asarray(getattr(f, name)(x, theta)).ravel() for f in (own[1], mirror))
-            assert np.allclose(a, b, rtol=1e-12, atol=1e-12), name
+        for f, own, out in with_u:
+            a, b = (np.asarray(g(x, u, theta)).ravel() for g in (own, mirrored(f, [X, U, T], out, "m")))
+            assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(a).max()), own.name()
+        for f, own, out in without_u:
+            a, b = (np.asarray(g(x, theta)).ravel() for g in (own, mirrored(f, [X, T], out, "m")))
+            assert np.allclose(a, b, rtol=1e-12, atol=1e-12), own.name()
     # Right and left differ, so the identity is not that of a symmetric state.
-    assert not np.allclose(np.asarray(own[0].ode(x, u, theta)), np.asarray(own[1].ode(x, u, theta)))
+    assert not np.allclose(np.asarray(right.ode(x, u, theta)), np.asarray(left.ode(x, u, theta)))
 
 
 def test_only_a_symmetric_topology_is_mirrored(model):

@@ -4,9 +4,12 @@ The planar chain hangs both legs alike from the pelvis (``planar_chain.chain``),
 the legs' coordinates, their torques and their sided constants maps phase 2 (left foot on the
 ground) onto phase 1: f_left(x, u, θ) = P f_right(P x, P u, P θ) for every function of a
 phase, where P swaps left and right. That holds wherever the topology is symmetric (the same
-passive reset forces (4.17) on both sides). The OCP then compiles phase 1's functions only and
-calls them through these permutations for phase 2: half the gcc work
-(``tests/test_dynamics.py`` checks the identity at random states and patients).
+passive reset forces (4.17) on both sides). The OCP then compiles phase 1's functions only:
+phase 2's shooting intervals (7.32e) are phase 1's with the permutations around each whole
+interval, its ground reactions (7.20)–(7.21) and impact map (7.32f) likewise. Half the gcc
+work, and an evaluation costs what the unmirrored one does (``benchmarks/parametric_ocp.py``'s
+``mirror_evaluation_ratio``; ``tests/test_dynamics.py`` checks the identity at random states
+and patients, ``tests/test_gait_ocp.py`` the whole NLP).
 """
 
 from __future__ import annotations
@@ -30,10 +33,8 @@ U_MIRROR = [2, 3, 0, 1]
 _NAMES = [p.name for p in THETA]
 THETA_MIRROR = [_NAMES.index(_swap_sides(n)) for n in _NAMES]
 """θ with every sided constant taken from the other side."""
-FEET_MIRROR = [2, 3, 0, 1, 6, 7, 4, 5]
-"""``WalkerDynamics.feet`` = (x_l, y_l, x_r, y_r, ẋ_l, ẏ_l, ẋ_r, ẏ_r) with the feet swapped."""
-
-_INPUT_MIRROR = {"x": X_MIRROR, "u": U_MIRROR, "theta": THETA_MIRROR}
+Permutation = list[int] | None
+"""Of one input or output of a function (None: it is not permuted)."""
 
 
 def is_symmetric(topology: Topology) -> bool:
@@ -42,9 +43,16 @@ def is_symmetric(topology: Topology) -> bool:
     return (hip_l, knee_l) == (hip_r, knee_r)
 
 
-def mirrored(f: ca.Function, out: list[int] | None, name: str) -> ca.Function:
-    """(inputs) → P_out f(P inputs): ``f``'s inputs, named ``x``, ``u`` or ``theta``, mirrored,
-    and its single output permuted by ``out`` (None: left as it is, e.g. a ground reaction)."""
+def mirrored(f: ca.Function, inputs: list[Permutation], outputs: list[Permutation], name: str) -> ca.Function:
+    """(inputs) → P f(P inputs): each input and output of ``f`` permuted as given."""
     args = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
-    y = f(*[a[_INPUT_MIRROR[f.name_in(i)]] for i, a in enumerate(args)])
-    return ca.Function(name, args, [y if out is None else y[out]], f.name_in(), f.name_out())
+    out = f(*[a if p is None else a[p] for a, p in zip(args, inputs, strict=True)])
+    ys = list(out) if isinstance(out, (list, tuple)) else [out]
+    return ca.Function(name, args, [y if p is None else y[p] for y, p in zip(ys, outputs, strict=True)],
+                       f.name_in(), f.name_out())
+
+
+def mirrored_interval(F: ca.Function, name: str) -> ca.Function:
+    """A shooting interval (x0, u0, u1, h, θ) → (x(h), swing heights) of the other stance phase
+    (``multiple_shooting.rk4_interval``): one permutation per interval, not per RK4 stage."""
+    return mirrored(F, [X_MIRROR, U_MIRROR, U_MIRROR, None, THETA_MIRROR], [X_MIRROR, None], name)

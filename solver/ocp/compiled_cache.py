@@ -24,7 +24,7 @@ from typing import Any
 
 import casadi as ca
 
-FORMAT_VERSION = "11"
+FORMAT_VERSION = "12"
 """Bump when the transcription changes in a way the key does not see."""
 
 

@@ -17,7 +17,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..dynamics.mirror import X_MIRROR, is_symmetric, mirrored
+from ..dynamics.mirror import THETA_MIRROR, U_MIRROR, X_MIRROR, is_symmetric, mirrored, mirrored_interval
 from ..dynamics.multibody import NTHETA, NX, STANCE, Topology, WalkerDynamics, biorbd_dynamics, build_dynamics
 from ..model.parameters import BOUND_NAMES, BY_NAME, SEGMENT_NAMES, THETA, THETA_INDEX
 from ..model.patient import PatientModel, check_p
@@ -137,14 +137,6 @@ class PhaseFunctions:
     ground_reaction: ca.Function
     impact: ca.Function
 
-    def mirrored(self, side: str) -> PhaseFunctions:
-        """The other stance phase: these functions through the legs' mirror (mirror.py)."""
-        return PhaseFunctions(mirrored(self.ode, X_MIRROR, f"ode_{side}"),
-                              mirrored(self.swing_height, None, f"swing_height_{side}"),
-                              mirrored(self.project, X_MIRROR, f"project_{side}"),
-                              mirrored(self.ground_reaction, None, f"grf_{side}"),
-                              mirrored(self.impact, X_MIRROR, f"impact_{side}"))
-
 
 class GaitOCP:
     """(7.32) for one patient model; ``solve(p)`` for any p of its intervention parameters."""
@@ -197,19 +189,23 @@ class GaitOCP:
         # 15 % of a homotopy's time.
         fns = [PhaseFunctions(c_(ph.ode), c_(sw), c_(ph.project), c_(ph.ground_reaction), c_(ph.impact))
                for ph, sw in zip(self.dyn.phases[:1 if self.mirror else 2], swing, strict=False)]
-        if self.mirror:
-            fns.append(fns[0].mirrored(STANCE[1]))
         landing = o.landing
         segments: list[list[Segment]] = []
-        for fn, s in zip(fns, STANCE, strict=True):
+        for fn, s in zip(fns, STANCE, strict=False):
             proj = fn.project if o.contact_projection else None
             body = rk4_interval(fn.ode, o.substeps, f"F_{s}", fn.swing_height, proj)
             last = rk4_interval(fn.ode, landing, f"F_{s}_landing", fn.swing_height, proj)
             segments.append([(body, N)] if landing == o.substeps else [(body, N - 1), (last, 1)])
         grfs = [fn.ground_reaction for fn in fns]
+        impacts = [fn.impact for fn in fns]
+        if self.mirror:
+            # Phase 2 through the legs' mirror: phase 1's intervals, ground reaction and impact.
+            segments.append([(mirrored_interval(F, F.name().replace(*STANCE)), n) for F, n in segments[0]])
+            grfs.append(mirrored(grfs[0], [X_MIRROR, U_MIRROR, THETA_MIRROR], [None], f"grf_{STANCE[1]}"))
+            impacts.append(mirrored(impacts[0], [X_MIRROR, THETA_MIRROR], [X_MIRROR], f"impact_{STANCE[1]}"))
         F = [phase_map(seg, self._par) for seg in segments]
         grf = [g.map(N + 1, *self._par) for g in grfs]
-        ph0, ph1 = (dataclasses.replace(ph, impact=fn.impact) for ph, fn in zip(self.dyn.phases, fns, strict=True))
+        ph0, ph1 = (dataclasses.replace(ph, impact=imp) for ph, imp in zip(self.dyn.phases, impacts, strict=True))
         node_dyn = dataclasses.replace(self.dyn, feet=c_(self.dyn.feet), phases=(ph0, ph1))
         c = Constraints()
         J, effort, xend = add_gait_constraints(c, m, node_dyn, F, grf, X, U, H, b, N)
