@@ -30,6 +30,7 @@ from sqlalchemy import and_, exists, or_, select, update
 from sqlalchemy.orm import Session
 
 from solver.ocp.solution import json_safe
+from solver.summaries import ProgressEvent
 
 from .models import Job, JobPart, now
 from .storage import rowcount, session_scope
@@ -261,7 +262,7 @@ class Lease:
         self.thread.join(5)
 
 
-def progress(url: str, job_id: str, event: dict[str, Any]) -> None:
+def progress(url: str, job_id: str, event: ProgressEvent) -> None:
     """The running job's progress (a finished job's last words stay)."""
     with session_scope(url) as s:
         s.execute(update(Job).where(Job.id == job_id, Job.state == JobState.running)

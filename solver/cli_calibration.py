@@ -48,7 +48,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     gait = read_gait_file(args.gait)
     t0 = time.perf_counter()
     ocp = build_ocp(patient.with_parameters(names), args)
-    progress: Callable[[dict[str, Any]], None] | None = progress_printer(args)
+    progress = progress_printer(args)
     preop = solve_preop(ocp, progress=progress)
     res = calibrate(ocp, gait, patient=patient, preop=preop, max_evals=args.max_evaluations, progress=progress)
     out: dict[str, Any] = {**res.summary(), "build_s": ocp.build_s, "wall_s": time.perf_counter() - t0,

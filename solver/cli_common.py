@@ -6,13 +6,13 @@ import argparse
 import json
 import math
 import sys
-from collections.abc import Callable
 from typing import Any, Literal, overload
 
 from .bilevel.box import Box, parse_box
 from .model.parameters import BY_NAME
 from .model.patient import PatientModel
 from .ocp.gait_ocp import GaitOCP, OCPOptions
+from .summaries import Progress
 
 
 def parse_deg(text: str, option: str) -> tuple[float, ...]:
@@ -139,7 +139,7 @@ def build_ocp(model: PatientModel, args: argparse.Namespace) -> GaitOCP:
     return ocp
 
 
-def progress_printer(args: argparse.Namespace) -> Callable[[dict[str, Any]], None] | None:
+def progress_printer(args: argparse.Namespace) -> Progress | None:
     if args.json:
         return None
     return lambda ev: print(f"  {ev.get('message', ev)}", file=sys.stderr, flush=True)

@@ -5,10 +5,43 @@ start is in solver units."""
 
 from __future__ import annotations
 
-from typing import Any, NotRequired, TypedDict
+from collections.abc import Callable
+from typing import Any, NotRequired, Required, TypedDict
 
 Checks = dict[str, float | bool]
 """A physical check's measured value or pass flag, by name (ocp/physics_checks.py)."""
+
+
+class ProgressEvent(TypedDict, total=False):
+    """One report of a long computation, as every ``progress`` callback gets it; a job's
+    ``progress`` field is the last one, with ``elapsed_s``."""
+
+    stage: Required[str]
+    """preop, patient_homotopy, homotopy, approach, bobyqa, gradient, sweep, classical,
+    calibration, switched, sensitivity or build."""
+    message: Required[str]
+    step: int
+    steps: int
+    fraction: float
+    """Of the way along a homotopy, 0 → 1."""
+    p_deg: list[float]
+    objective: float
+    point: int
+    index: int
+    points: int
+    p: list[float]
+    value: float
+    evaluation: int
+    start: int
+    best: float
+    iteration: int
+    of: int
+    gamma: float
+    elapsed_s: float
+
+
+Progress = Callable[[ProgressEvent], None]
+"""Where a long computation reports (a job's progress, the CLI's stderr)."""
 
 
 class AssessmentSummary(TypedDict):
@@ -279,7 +312,8 @@ class CalibrationSummary(TypedDict):
     rms_start_deg: dict[str, float]
     max_difference_deg: dict[str, float]
     at_range_edge: list[str]
-    step_times: dict[str, Any]
+    step_times: dict[str, dict[str, float | None]]
+    """Per side, the measured and the model's step time in s (calibration/misfit.py)."""
     misfit: float
     poor_fit: bool
     poor_fit_threshold_deg: float

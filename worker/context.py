@@ -6,16 +6,17 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from typing import Any
 
 from service import lifecycle
 from service.job_request import FrozenRequest
 from service.models import Job
 from service.settings import Settings
-from service.storage import link, session_scope, store_solution
+from service.storage import cached_solutions, link, session_scope, solution_at, store_solution
+from solver.bilevel.worst_case import usable
 from solver.model.patient import PatientModel
 from solver.ocp.gait_ocp import GaitOCP, OCPOptions
 from solver.ocp.solution import GaitSolution
+from solver.summaries import ProgressEvent
 
 EnqueuePart = Callable[[str, int], None]
 """(job id, part) → the part's task is on the queue."""
@@ -67,7 +68,7 @@ class JobContext:
     def over_time(self) -> bool:
         return time.perf_counter() - self.t0 > self.settings.max_job_s
 
-    def progress(self, event: dict[str, Any]) -> None:
+    def progress(self, event: ProgressEvent) -> None:
         t = time.perf_counter()
         if self.lease_lost():
             raise lifecycle.LeaseLost
@@ -78,6 +79,14 @@ class JobContext:
             lifecycle.progress(self.url, self.job_id, {**event, "elapsed_s": round(t - self.t0, 2)})
         if event.get("stage") != "bobyqa" and self.is_cancelled():
             raise JobCancelled
+
+    def stored_gaits(self, ocp: GaitOCP, model: PatientModel) -> list[GaitSolution]:
+        """This clinic's converged solutions of ``ocp``, nearest to where the job works first, and
+        g(p_pre) among them if it is stored."""
+        with session_scope(self.url) as s:
+            known = cached_solutions(s, self.tenant, ocp.solution_family, near=focus(self.request, model))
+            pre = solution_at(s, self.tenant, ocp.solution_family, list(model.p()))
+        return usable(ocp, known + ([pre] if pre is not None else []))
 
     def keep(self, sol: GaitSolution, role: str = "solve") -> None:
         if not sol.success:

@@ -7,15 +7,14 @@ The simplest walker of (7.13) with its own parameters (masses 1 kg, legs 1 m); t
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
-from typing import Any
 
 from service.job_results import SwitchedResult
 from service.job_types import SwitchedOptions
 from solver.problems.switched_walker import WALKER_OPTIONS, switched_summary, switched_trajectory, switched_walker
+from solver.summaries import Progress
 
 
-def run_switched(options: SwitchedOptions, progress: Callable[[dict[str, Any]], None]) -> SwitchedResult:
+def run_switched(options: SwitchedOptions, progress: Progress) -> SwitchedResult:
     opts = WALKER_OPTIONS
     if options.homotopy_iterations:
         k = options.homotopy_iterations

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..homotopy.continuation import ParametricOCP, Progress, homotopy
+from ..summaries import ProgressEvent
 
 SAME_P = 1e-12
 """Points closer than this are the same p (the homotopy's last step lands on p_nom up to rounding)."""
@@ -106,6 +107,6 @@ class SolvedPoints:
             attempts.append(f"homotopy in {n} steps: {h.reason}")
         raise LowerLevelFailure(p, "; ".join(attempts))
 
-    def _forward(self, event: dict[str, Any]) -> None:
+    def _forward(self, event: ProgressEvent) -> None:
         if self.progress:
             self.progress({**event, "stage": "approach", "message": "approaching p by " + event["message"]})

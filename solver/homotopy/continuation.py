@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -22,9 +21,7 @@ import numpy as np
 
 from ..ocp.sensitivity import supports, tangent
 from ..ocp.solution import GaitSolution
-from ..summaries import HomotopyStep, HomotopySummary
-
-Progress = Callable[[dict[str, Any]], None]
+from ..summaries import HomotopyStep, HomotopySummary, Progress
 
 
 class ParametricOCP(Protocol):

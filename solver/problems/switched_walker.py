@@ -8,13 +8,11 @@ objective (7.12), ε_c = 1/20, ε_p = 1/10 (Section 7.1.4); masses 1 kg, legs 1 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from ..summaries import SwitchedSummary, SwitchedTrajectory
+from ..summaries import Progress, SwitchedSummary, SwitchedTrajectory
 from ..switched.homotopy import solve_switched
 from ..switched.problem import Discretisation, HomotopyOptions, SwitchedProblem, SwitchedResult
 from ..transcription.radau import radau_points
@@ -158,7 +156,7 @@ def walker_checks(s: Discretisation, theta: np.ndarray, p: WalkerParameters | No
 
 
 def switched_walker(indicators: str = "omniscient", opts: HomotopyOptions | None = None,
-                    progress: Callable[[dict[str, Any]], None] | None = None, steps: int = 4) -> SwitchedResult:
+                    progress: Progress | None = None, steps: int = 4) -> SwitchedResult:
     """Section 7.1.6: the homotopy from γ₀ = 5e-3 on N = 20 intervals, from a kinematic guess of
     ``steps`` stance phases; the result carries ``walker_checks`` of its final iterate."""
     opts = opts or WALKER_OPTIONS

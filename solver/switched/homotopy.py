@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from ..summaries import Progress
 from ..transcription.radau import interpolate, radau_points
 from .nlp import SwitchedNLP, initial_indicators
 from .problem import Discretisation, HomotopyOptions, Iteration, SwitchedProblem, SwitchedResult, frac
-
-Progress = Callable[[dict[str, Any]], None]
 
 
 def marked_intervals(s: Discretisation, theta: np.ndarray, gamma: float) -> np.ndarray:
