@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, PlainValidator, create_model
 
 from solver.bilevel.gradient import Method
-from solver.bilevel.training import n_starts
+from solver.bilevel.training import STARTS_WORDS, n_starts
 from solver.calibration.fit import MAX_EVALUATIONS
 from solver.model.parameters import CALIBRATABLE, CALIBRATION_DEFAULT
 
@@ -37,9 +37,8 @@ class Options(BaseModel):
 
 
 def _starts(v: object) -> int | str:
-    """K ≥ 1 (a JSON number), 'corners', 'centre' or 'grid:K', as the solver reads them
-    (training.n_starts)."""
-    words = "expected a count (a number), 'corners', 'centre' or 'grid:K' (K ≥ 1)"
+    """What the solver reads (``training.StartSet``), a count as a JSON number."""
+    words = f"expected {STARTS_WORDS}, a count as a number"
     if isinstance(v, bool) or not isinstance(v, (int, str)) or (isinstance(v, str) and (len(v) > 16 or v.isdecimal())):
         raise ValueError(words)
     n_starts(1, v)

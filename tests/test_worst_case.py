@@ -6,7 +6,7 @@ import pytest
 
 from solver.bilevel.assessment import ASSESSMENT_NAMES, assessment_for
 from solver.bilevel.box import Box, parse_box_deg
-from solver.bilevel.training import start_points
+from solver.bilevel.training import join_starts, n_starts, start_points
 from solver.bilevel.worst_case import validate_analysis
 from solver.cli import main
 from solver.problems.gait7 import OMEGA_DEG, P_NOM_DEG, TABLE_7_6
@@ -55,6 +55,20 @@ def test_start_points_put_the_plan_first():
     assert len(start_points(OMEGA, OMEGA.centre(), "centre")) == 1
     with pytest.raises(ValueError, match="starts"):
         start_points(OMEGA, P_NOM, "everywhere")
+
+
+def test_what_the_api_counts_the_worker_can_start():
+    """One parser: every ``starts`` the API counts (``n_starts``, its limit check) the worker can
+    build, no more points than counted; every one it refuses, the worker refuses too."""
+    for spec in (1, 3, "5", 100, "corners", "centre", "grid:2", "grid:3"):
+        pts = start_points(OMEGA, P_NOM, spec)
+        assert pts[0] == P_NOM and 1 <= len(pts) <= n_starts(OMEGA.dim, spec), spec
+    assert len(start_points(OMEGA, P_NOM, "grid:3")) == 9  # p_nom is the grid's centre
+    for bad in ("grid:1", "grid:0", "grid:x", "grid:²", 0, "0", "everywhere"):
+        with pytest.raises(ValueError, match="^starts: "):
+            n_starts(OMEGA.dim, bad)
+        with pytest.raises(ValueError, match="^starts: "):
+            start_points(OMEGA, P_NOM, bad)
 
 
 def test_every_assessment_states_its_direction(patient):
@@ -138,3 +152,14 @@ def test_sweep_like_figure_7_13(ocp, preop, thesis_worst):
     # Largest at the upper corner, smallest at p = 0, and it agrees with BOBYQA's worst case.
     assert max(vals, key=vals.get) == (10, 10) and min(vals, key=vals.get) == (0, 0)
     assert vals[(10, 10)] == pytest.approx(thesis_worst.phi_result, rel=1e-3)
+
+
+def test_the_starts_join_picks_the_best_that_succeeded_and_agrees_only_when_all_did():
+    """One join for a search's starts and a fanned-out job's parts (training.join_starts)."""
+    assert join_starts([0.34, 0.3400001, 0.34], [True, True, True], maximise=True) == (1, True)
+    assert join_starts([0.30, 0.34], [True, True], maximise=False) == (0, False)
+    # A failed start neither wins nor lets the others agree; with none succeeded, the best of all.
+    assert join_starts([0.30, 0.99], [True, False], maximise=True) == (0, False)
+    assert join_starts([0.30, 0.99], [False, False], maximise=True) == (1, False)
+    with pytest.raises(ValueError, match="^starts: "):
+        join_starts([], [], maximise=True)

@@ -27,12 +27,12 @@ from service.job_types import JOB_TYPES, AnalysisOptions, JobType, SweepOptions
 from service.lifecycle import JobState, Lease, Unit
 from service.models import GridPoint, Job, JobPart
 from service.settings import Settings, get_settings
-from service.storage import cached_solutions, rowcount, session_scope, solution_at
+from service.storage import rowcount, session_scope
 from solver.bilevel.assessment import assessment_for
 from solver.bilevel.solved_points import SolvedPoints
 from solver.bilevel.sweep import SweepResult, in_units, sweep
-from solver.bilevel.training import starts_agree
-from solver.bilevel.worst_case import analyse, analysis_sensitivity, usable
+from solver.bilevel.training import join_starts
+from solver.bilevel.worst_case import analyse, analysis_sensitivity, at
 from solver.model.intervention import Intervention
 from solver.model.parameters import to_units
 from solver.model.patient import PatientModel
@@ -40,7 +40,7 @@ from solver.ocp.gait_ocp import GaitOCP
 from solver.ocp.solution import json_safe
 from solver.summaries import SweepPoint, SweepSummary
 
-from .context import EnqueuePart, JobCancelled, JobContext, OverTimeLimit, focus, ocp_for
+from .context import EnqueuePart, JobCancelled, JobContext, OverTimeLimit, ocp_for
 
 PartResult = AnalysisResult | SweepSummary | Failed
 """What a part stores in its row: its start's analysis, its share of the sweep, or why it failed."""
@@ -100,10 +100,7 @@ def _part(got: lifecycle.Started, k: int, settings: Settings,
             return _start_part(job, ctx, ocp, model, plan, opts, got.given or {}, k, parts)
         sweep_opts = ctx.request.options_for(job.type)
         assert isinstance(sweep_opts, SweepOptions)
-        with session_scope(url) as s:
-            known = usable(ocp, cached_solutions(s, ctx.tenant, ocp.solution_family,
-                                                    near=focus(ctx.request, model)))
-            stored_pre = solution_at(s, ctx.tenant, ocp.solution_family, list(model.p()))
+        known = ctx.stored_gaits(ocp, model)
         box = plan.box_internal()
         points = SolvedPoints(ocp, known, 1.0)
         ocp.on_solution = ctx.keep
@@ -117,7 +114,7 @@ def _part(got: lifecycle.Started, k: int, settings: Settings,
             ocp.on_solution = None
         for sol in res.solutions:  # cache hits too: the job lists every grid point's solution
             ctx.keep(sol, "solve")
-        for pre in usable(ocp, [stored_pre] if stored_pre is not None else []):  # the parent solved g(p_pre)
+        if (pre := at(known, model.p())) is not None:  # the parent solved g(p_pre)
             res.phi_preop = assessment_for(model, plan.assessment).value(pre)
         state = {"success": JobState.succeeded, "cancelled": JobState.cancelled}.get(res.status, JobState.failed)
         return state, res.summary(_units(model.parameters))
@@ -161,11 +158,7 @@ def answer(url: str, job_id: str, q: SweepPoint, names: tuple[str, ...]) -> None
 def _start_part(job: Job, ctx: JobContext, ocp: GaitOCP, model: PatientModel, plan: Intervention,
                 opts: AnalysisOptions, given: dict[str, Any], k: int, parts: int) -> tuple[JobState, PartResult | None]:
     """BOBYQA from this part's start, everything else from the cache (no solve is repeated)."""
-    with session_scope(ctx.url) as s:
-        known = usable(ocp, cached_solutions(s, ctx.tenant, ocp.solution_family,
-                                                    near=focus(ctx.request, model)))
-        pre = solution_at(s, ctx.tenant, ocp.solution_family, list(model.p()))
-    known += usable(ocp, [pre] if pre is not None else [])
+    known = ctx.stored_gaits(ocp, model)
     box = plan.box_internal()
     nominal = None if job.type == "best_treatment" else plan.nominal_internal()
     ocp.on_solution = ctx.keep
@@ -188,18 +181,20 @@ def _start_part(job: Job, ctx: JobContext, ocp: GaitOCP, model: PatientModel, pl
 def _join_analysis(kind: str, parts: list[JobPart]) -> AnalysisResult | Failed:
     """The best of the starts, whether they agree, and every evaluation of every start."""
     runs = [stored_as(AnalysisResult, p.result) for p in parts]
-    ok = [r for r in runs if r.get("status") == "success"]
-    if not ok:
+    done = [r.get("status") == "success" for r in runs]
+    if not any(done):
         return {"status": "failed", "reason": "; ".join(r.get("reason", "") for r in runs)}
+    ok = [r for r, d in zip(runs, done, strict=True) if d]
     higher = ok[0]["assessment"]["worse"] == "higher"
     maximise = higher if kind == "worst_case" else not higher
 
     def phi(r: AnalysisResult) -> float:
         return r["phi_worst"] if kind == "worst_case" else r["phi_best"]
 
-    best = AnalysisResult(**(max if maximise else min)(ok, key=phi))
+    i, agree = join_starts([phi(r) if d else math.nan for r, d in zip(runs, done, strict=True)], done, maximise)
+    best = AnalysisResult(**runs[i])
     best["starts"] = [st for r in runs for st in r.get("starts", [])]
-    best["starts_agree"] = len(ok) == len(runs) and starts_agree([phi(r) for r in ok], phi(best))
+    best["starts_agree"] = agree
     best["evaluations"] = [e for r in runs for e in r.get("evaluations", [])]
     best["lower_level_solves"] = sum(r.get("lower_level_solves", 0) for r in runs)
     best["upper_level_evaluations"] = sum(r.get("upper_level_evaluations", 0) for r in runs)
@@ -207,8 +202,8 @@ def _join_analysis(kind: str, parts: list[JobPart]) -> AnalysisResult | Failed:
     best["cache_hits"] = sum(1 for e in best["evaluations"] if e.get("route") == "memory")
     best["parts"] = len(parts)
     best["parts_wall_s"] = [r.get("wall_s") for r in runs]
-    if len(ok) < len(runs):
-        best["status"], best["reason"] = "failed", "; ".join(r.get("reason", "") for r in runs if r not in ok)
+    if failed := [r.get("reason", "") for r, d in zip(runs, done, strict=True) if not d]:
+        best["status"], best["reason"] = "failed", "; ".join(failed)
     return best
 
 

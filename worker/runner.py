@@ -41,22 +41,19 @@ from service.job_types import (
 from service.lifecycle import JobState, Lease, Unit
 from service.models import Job
 from service.settings import Settings, get_settings
-from service.storage import cached_solutions, other_patients_solutions, session_scope, solution_at
+from service.storage import other_patients_solutions, session_scope
 from solver.bilevel.box import Box
 from solver.bilevel.classical import classical
 from solver.bilevel.gradient import Method
 from solver.bilevel.training import Starts, start_points
-from solver.bilevel.worst_case import GaitAnalysis, analyse, analysis_sensitivity, at, gait_sweep, reach_nominal, usable
+from solver.bilevel.worst_case import GaitAnalysis, analyse, analysis_sensitivity, gait_sweep, preop_gait, reach_nominal
 from solver.calibration.fit import calibrate
-from solver.homotopy.between_patients import nearest_patient
-from solver.homotopy.patient_gait import solve_preop
-from solver.homotopy.reference_gaits import near_references
 from solver.model.intervention import Intervention
 from solver.model.parameters import to_units
 from solver.ocp.gait_ocp import GaitOCP
 from solver.ocp.solution import GaitSolution
 
-from .context import EnqueuePart, JobCancelled, JobContext, OverTimeLimit, focus, ocp_for
+from .context import EnqueuePart, JobCancelled, JobContext, OverTimeLimit, ocp_for
 from .fanout import start_parts
 from .switched import run_switched
 
@@ -166,26 +163,20 @@ def _run(job: Job, ctx: JobContext) -> Outcome:
     model = req.patient()
     ctx.progress({"stage": "build", "message": "loading the compiled gait OCP"})
     ocp = ocp_for(model, ctx.settings.solver_threads)
-    with session_scope(ctx.url) as s:
-        known = cached_solutions(s, ctx.tenant, ocp.solution_family, near=focus(req, model))
-        pre = solution_at(s, ctx.tenant, ocp.solution_family, list(model.p()))
-        known += [pre] if pre is not None else []
-        # A patient nobody has solved: start from the most similar patient of this clinic.
-        others = [] if known else other_patients_solutions(s, ctx.tenant, ocp.topology_family, ocp.solution_family,
-                                                           list(ocp.model.theta()))
-    stored = usable(ocp, known)
+    stored = ctx.stored_gaits(ocp, model)
+    others: list[GaitSolution] = []
+    if not stored:  # a patient nobody has solved: start from the most similar patient of this clinic
+        with session_scope(ctx.url) as s:
+            others = other_patients_solutions(s, ctx.tenant, ocp.topology_family, ocp.solution_family,
+                                              list(ocp.model.theta()))
     hits = {"n": 0}
     ocp.on_solution = ctx.keep
     t0 = time.perf_counter()
     try:
-        preop = at(stored, model.p())
-        start = "stored solution"
-        if preop is not None:
-            hits["n"] += 1
-        else:
-            neighbour = nearest_patient(ocp, others + near_references(ocp))
-            preop = solve_preop(ocp, progress=ctx.progress, neighbour=neighbour)
-            start = preop.start
+        preop = preop_gait(ocp, None, stored, ctx.progress, others)
+        was_stored = any(preop is g for g in stored)
+        hits["n"] += was_stored
+        start = "stored solution" if was_stored else preop.start
         ctx.keep(preop, "preop")
         out = RUNNERS[JobType(job.type)](Work(ocp, preop, stored, options, ctx, hits))
     finally:

@@ -12,7 +12,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import Any, Literal, cast
 
 import nlopt
 import numpy as np
@@ -84,11 +84,17 @@ AGREE_TOL = 1e-3
 """Starts agree when each ends within this (relative) of the best value."""
 
 
-def starts_agree(values: list[float], best: float, tol: float = AGREE_TOL) -> bool:
-    """Whether every start's value lies within ``tol`` (relative) of the best one: the join of a
-    multi-start search, in one process (``search``) or over the worker's parts (worker/fanout.py)."""
-    scale = max(abs(best), 1e-12)
-    return all(abs(v - best) <= tol * scale for v in values)
+def join_starts(values: list[float], succeeded: list[bool], maximise: bool,
+                tol: float = AGREE_TOL) -> tuple[int, bool]:
+    """The join of a multi-start search, in one process (``search``) or over a fanned-out job's
+    parts (worker/fanout.py): the index of the best start, among those that succeeded if any did,
+    and whether the starts agree, every one having succeeded within ``tol`` (relative) of the best."""
+    if not values:
+        raise ValueError("starts: no start to join")
+    chosen = [i for i, ok in enumerate(succeeded) if ok] or list(range(len(values)))
+    best = (max if maximise else min)(chosen, key=lambda i: values[i])
+    scale = max(abs(values[best]), 1e-12)
+    return best, all(succeeded) and all(abs(values[i] - values[best]) <= tol * scale for i in chosen)
 
 
 class SearchStopped(Exception):
@@ -147,62 +153,75 @@ class StartEvaluator:
 
 Starts = int | str | list[tuple[float, ...]]
 
+STARTS_WORDS = "a count K ≥ 1, 'corners', 'centre' or 'grid:K' (K ≥ 2 points per axis)"
+"""What ``starts`` may be, as errors say it."""
+
 
 def _is_count(text: str) -> bool:
     """ASCII digits (``str.isdigit`` also takes '²', which ``int`` refuses)."""
     return text.isascii() and text.isdecimal()
 
 
+@dataclass(frozen=True)
+class StartSet:
+    """A parsed ``starts``: the first ``k`` of (p_nom, the corners, the centre) for a count, the
+    named set, a K-per-axis grid, or explicit points."""
+
+    kind: Literal["count", "corners", "centre", "grid", "points"]
+    k: int
+    """The count, the grid's K, or the number of explicit points."""
+
+    @classmethod
+    def parse(cls, starts: Starts) -> StartSet:
+        """ValueError naming 'starts' if malformed."""
+        if isinstance(starts, list):
+            return cls("points", len(starts))
+        if isinstance(starts, int) or (isinstance(starts, str) and _is_count(starts)):
+            if int(starts) < 1:
+                raise ValueError(f"starts: must be at least 1, got {starts}")
+            return cls("count", int(starts))
+        if starts == "corners":
+            return cls("corners", 0)
+        if starts == "centre":
+            return cls("centre", 0)
+        if isinstance(starts, str) and starts.startswith("grid:") and _is_count(starts[5:]) and int(starts[5:]) >= 2:
+            return cls("grid", int(starts[5:]))
+        raise ValueError(f"starts: expected {STARTS_WORDS}, got {starts!r}")
+
+    def count(self, dim: int) -> int:
+        """How many starts in a ``dim``-dimensional box, at most (before duplicates are dropped)."""
+        return {"count": min(self.k, 2 + 2**dim), "corners": 1 + 2**dim, "centre": 2, "grid": 1 + self.k**dim,
+                "points": self.k}[self.kind]
+
+
 def n_starts(dim: int, starts: Starts) -> int:
-    """How many starts ``starts`` asks for in a ``dim``-dimensional box, at most (before
-    duplicates are dropped), without building them; ValueError naming 'starts' if malformed."""
-    if isinstance(starts, list):
-        return len(starts)
-    if isinstance(starts, int) or (isinstance(starts, str) and _is_count(starts)):
-        if int(starts) < 1:
-            raise ValueError(f"starts: must be at least 1, got {starts}")
-        return min(int(starts), 2 + 2**dim)
-    if starts == "corners":
-        return 1 + 2**dim
-    if starts == "centre":
-        return 2
-    if isinstance(starts, str) and starts.startswith("grid:") and _is_count(starts[5:]) and int(starts[5:]) >= 1:
-        return 1 + int(starts[5:]) ** dim
-    raise ValueError(f"starts: expected a count, 'corners', 'centre' or 'grid:K' (K ≥ 1), got {starts!r}")
+    """How many starts ``starts`` asks for in a ``dim``-dimensional box, at most, without
+    building them; ValueError naming 'starts' if malformed."""
+    return StartSet.parse(starts).count(dim)
 
 
 def start_points(box: Box, nominal: tuple[float, ...], starts: Starts) -> list[tuple[float, ...]]:
-    """The starts of the multi-start search: an int k takes the first k of (p_nom, the corners,
-    the centre); 'corners', 'centre' and 'grid:K' name the set; p_nom always comes first. A list
+    """The starts of the multi-start search (``StartSet``); p_nom always comes first. A list
     gives the points themselves (a worker running one start of a fanned-out search)."""
+    spec = StartSet.parse(starts)
     if isinstance(starts, list):
         pts = [tuple(float(v) for v in p) for p in starts]
         if not pts or not all(box.contains(p) for p in pts):
             raise ValueError("starts: explicit start points must be non-empty and lie in the box")
         return pts
-    if isinstance(starts, int) or (isinstance(starts, str) and _is_count(starts)):
-        k = int(starts)
-        if k < 1:
-            raise ValueError(f"starts: must be at least 1, got {k}")
-        pool = [nominal, *box.corners(), box.centre()]
-    elif starts == "corners":
-        pool, k = [nominal, *box.corners()], 1 + 2**box.dim
-    elif starts == "centre":
-        pool, k = [nominal, box.centre()], 2
-    elif isinstance(starts, str) and starts.startswith("grid:"):
-        try:
-            n = int(starts[5:])
-        except ValueError:
-            raise ValueError(f"starts: expected grid:K with an integer K, got {starts!r}") from None
-        pool = [nominal, *box.grid(n)]
-        k = len(pool)
+    if spec.kind == "grid":
+        pool = [nominal, *box.grid(spec.k)]
+    elif spec.kind == "corners":
+        pool = [nominal, *box.corners()]
+    elif spec.kind == "centre":
+        pool = [nominal, box.centre()]
     else:
-        raise ValueError(f"starts: expected a count, 'corners', 'centre' or 'grid:K', got {starts!r}")
+        pool = [nominal, *box.corners(), box.centre()]
     out: list[tuple[float, ...]] = []
     for p in pool:
         if not any(SolvedPoints.chebyshev(p, q) < 1e-12 for q in out):
             out.append(tuple(p))
-    return out[:k]
+    return out[:spec.count(box.dim)]
 
 
 def bobyqa(
@@ -319,11 +338,10 @@ def search(
         runs.append(run)
         if run["status"] != "success":
             break
-    ok = [r for r in runs if r["status"] == "success"]
-    pick = max if maximise else min
-    best = pick(runs, key=lambda r: r["value_best"]) if runs else None
+    i, agree = join_starts([r["value_best"] for r in runs], [r["status"] == "success" for r in runs], maximise,
+                           agree_tol) if runs else (-1, False)
+    best = runs[i] if runs else None
     failed = next((r for r in runs if r["status"] != "success"), None)
-    agree = best is not None and bool(ok) and starts_agree([r["value_best"] for r in ok], best["value_best"], agree_tol)
     return MultiStartResult(
         status="failed" if failed else "success",
         reason=failed["reason"] if failed else "",

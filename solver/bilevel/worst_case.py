@@ -16,8 +16,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..clinical.assess import measure_values, speed_group
+from ..homotopy.between_patients import nearest_patient
 from ..homotopy.continuation import Progress
 from ..homotopy.patient_gait import Prediction, gait_at, solve_preop
+from ..homotopy.reference_gaits import near_references
 from ..model.parameters import BY_NAME, describe, per_unit, to_units
 from ..model.patient import PatientModel, check_p
 from ..ocp.gait_ocp import GaitOCP
@@ -188,9 +190,7 @@ def analyse(
         )
 
     stored = usable(ocp, known)
-    preop = preop if preop is not None and preop.success else (at(stored, p_pre) or preop)
-    if preop is None or not preop.success:
-        preop = solve_preop(ocp, preop, progress)
+    preop = preop_gait(ocp, preop, stored, progress)
     if not preop.success:
         return failed(f"pre-operative solve failed: {preop.reason}", preop=preop)
     phi_preop = a.value(preop)
@@ -257,9 +257,7 @@ def gait_sweep(
     t0 = time.perf_counter()
     a, start = validate_analysis(ocp.model, box, "best_treatment", nominal, assessment)
     stored = usable(ocp, known)
-    preop = preop if preop is not None and preop.success else (at(stored, ocp.model.p()) or preop)
-    if preop is None or not preop.success:
-        preop = solve_preop(ocp, preop, progress)
+    preop = preop_gait(ocp, preop, stored, progress)
     if not preop.success:
         return SweepResult("failed", f"pre-operative solve failed: {preop.reason}", a.describe(), per_axis,
                            [], [], time.perf_counter() - t0)
@@ -285,6 +283,19 @@ def usable(ocp: GaitOCP, known: list[GaitSolution] | None) -> list[GaitSolution]
 def at(solutions: list[GaitSolution], p: tuple[float, ...]) -> GaitSolution | None:
     """A solution at exactly p (up to rounding), if there is one."""
     return next((s for s in solutions if SolvedPoints.chebyshev(s.p, p) <= SAME_P), None)
+
+
+def preop_gait(ocp: GaitOCP, given: GaitSolution | None = None, stored: list[GaitSolution] | None = None,
+               progress: Progress | None = None, others: list[GaitSolution] | None = None) -> GaitSolution:
+    """g(p_pre), the first of: ``given`` if it converged; a stored solution at p_pre; a solve
+    (``solve_preop``), warm from a failed ``given``, else by homotopy in θ from the nearest of
+    ``others`` (other patients' solutions) and the reference gaits, else from the kinematic guess."""
+    if given is not None and given.success:
+        return given
+    if (hit := at(stored or [], ocp.model.p())) is not None:
+        return hit
+    neighbour = nearest_patient(ocp, [*others, *near_references(ocp)]) if others and given is None else None
+    return solve_preop(ocp, given, progress, neighbour=neighbour)
 
 
 def reach_nominal(ocp: GaitOCP, p: tuple[float, ...], preop: GaitSolution, stored: list[GaitSolution],

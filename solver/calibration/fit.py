@@ -21,8 +21,9 @@ from ..bilevel.assessment import Assessment
 from ..bilevel.box import Box
 from ..bilevel.solved_points import SolvedPoints
 from ..bilevel.training import bobyqa
+from ..bilevel.worst_case import preop_gait
 from ..homotopy.continuation import Progress
-from ..homotopy.patient_gait import gait_at, solve_preop
+from ..homotopy.patient_gait import gait_at
 from ..measured.gait import MeasuredGait
 from ..model.parameters import BY_NAME, CALIBRATABLE, parameter, to_units
 from ..model.patient import PatientModel
@@ -145,8 +146,7 @@ def calibrate(
                                                                                    strict=True)}
     base = patient or model
     solved_here = preop is None or not preop.success
-    if preop is None or solved_here:
-        preop = solve_preop(ocp, preop, progress)
+    preop = preop_gait(ocp, preop, progress=progress)
 
     def done(status: str, reason: str, sol: GaitSolution | None, evals: list[Evaluation], solved: int,
              sols: list[GaitSolution]) -> Calibration:
