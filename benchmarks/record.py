@@ -22,6 +22,7 @@ HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
 HEADLINES = {
     "parametric_ocp": ["iteration_ratio", "evaluation_ratio", "landing_iteration_ratio", "landing_evaluation_ratio",
+                       "mirror_evaluation_ratio",
                        "max_first_solve_wall_s"],
     "population": ["succeeded", "total", "success_rate", "patient_homotopy_succeeded", "iterations_kinematic_guess",
                    "iterations_patient_homotopy", "worst_case_methods_agree", "worst_cases_compared",
@@ -73,12 +74,13 @@ def render() -> None:
     for name in sorted({r["benchmark"] for r in runs}):
         mine = sorted((r for r in runs if r["benchmark"] == name), key=lambda r: r["date"], reverse=True)
         keys = HEADLINES.get(name, [])
-        lines += [f"## {name}", "", "| " + " | ".join(["date", "commit", "args", *keys]) + " |",
-                  "|" + " --- |" * (3 + len(keys))]
+        lines += [f"## {name}", "", "| " + " | ".join(["date", "commit", "machine", "args", *keys]) + " |",
+                  "|" + " --- |" * (4 + len(keys))]
         for r in mine:
-            lines.append(f"| {r['date']} | {r['commit']} | {' '.join(r['args']) or '—'} | "
-                         + " | ".join(_cell(r["result"].get(k)) for k in keys) + " |")
-        lines += ["", f"Machine of the newest run: {mine[0]['machine']}.", "", "Newest run in full:", "", "```json",
+            cells = [r["date"], r["commit"], r["machine"], " ".join(r["args"]) or "—",
+                     *(_cell(r["result"].get(k)) for k in keys)]
+            lines.append("| " + " | ".join(cells) + " |")
+        lines += ["", "Newest run in full:", "", "```json",
                   json.dumps(mine[0]["result"], ensure_ascii=False)[:8000], "```", ""]
     (HERE / "RESULTS.md").write_text("\n".join(lines))
 
