@@ -1,8 +1,8 @@
 """One of ``gaitplan serve``'s API processes: uvicorn on a listening socket of its own.
 
 Several processes serve the API because one Python process under load spends much of its time
-handing the GIL between the event loop and its threads (benchmarks/load.py: p99 157 ms with one
-process, 30–62 ms with two). serve binds one socket per process with SO_REUSEPORT and passes it
+handing the GIL between the event loop and its threads (``benchmarks/load.py`` measures one
+process against two). serve binds one socket per process with SO_REUSEPORT and passes it
 down (``pass_fds``), so the kernel spreads new connections evenly over the processes; with one
 socket shared, as uvicorn's ``--workers`` does, the first process to wake accepts a whole burst
 of keep-alive connections and keeps them. A restarted process takes over its predecessor's

@@ -19,6 +19,8 @@ from solver.export.opensim_mot import COLUMNS, to_mot
 from solver.homotopy.patient_gait import gait_at
 from solver.measured.gait import MeasuredGait, model_cycles, solution_as_measured
 from solver.measured.read import read_gait
+from solver.model.parameters import to_units
+from solver.model.patient import PatientModel
 from solver.ocp.gait_ocp import GaitOCP
 
 from .gait_files import noisy, synthetic, write_c3d
@@ -90,7 +92,13 @@ def test_calibration_from_a_noisy_c3d_recovers_the_contractures(ocp, preop, trut
     _assert_recovered(res, {"knee_left_lower": 12.0, "knee_right_lower": 6.0})
     assert res.result["start"] == {"knee_left_lower": 20.0, "knee_right_lower": 20.0}
     assert res.result["rms_start_deg"]["knee_left"] > 5.0  # the patient before calibration did not fit
-    assert json.dumps(res.summary())  # the job's result and the CLI's --json
+    # The job's result and the CLI's --json: strict JSON, whose calibrated patient reads back
+    # with the fitted contractures.
+    back = json.loads(json.dumps(res.summary(), allow_nan=False))
+    fitted = PatientModel.from_dict(back["calibrated_patient"])
+    assert set(back["fitted"]) == {"knee_left_lower", "knee_right_lower"}
+    for name, value in back["fitted"].items():
+        assert to_units((name,), [fitted.value(name)])[0] == pytest.approx(value, abs=1e-9), name
 
 
 def test_calibration_fits_the_stride_length_too(ocp, preop):

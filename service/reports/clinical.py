@@ -19,7 +19,7 @@ from solver.model.parameters import SIDES
 from solver.model.patient import PatientModel
 
 from .content import OUTCOME_LABELS, ReportInput
-from .svg import STYLES, Band, Series, VLine, line_chart
+from .svg import NORMAL_MEAN, STYLES, Band, Series, VLine, line_chart
 
 ROLE_ORDER = ("measured", "preop", "calibrated", "nominal", "best", "worst")
 LABELS = OUTCOME_LABELS | {"measured": "measured (mean of the recorded cycles)"}
@@ -199,7 +199,7 @@ def clinical_charts(c: Clinical) -> list[str]:
             if not series:
                 continue
             fo = n.normal("foot_off_percent", c.group)
-            lines.append(VLine(fo.mean, f"normal foot off ({fo.mean:.0f} ± {fo.sd:.0f} %)", "#8c8c8c", "3 2"))
+            lines.append(VLine(fo.mean, f"normal foot off ({fo.mean:.0f} ± {fo.sd:.0f} %)", NORMAL_MEAN, "3 2"))
             bands = [] if curve == "trunk_tilt" else [
                 Band("normal ±1 SD", n.percent_cycle, n.band(curve, c.group).mean,
                      n.band(curve, c.group).sd)]

@@ -41,7 +41,7 @@ from .content import (
     unit_symbol,
 )
 from .context import SCOPE, context, print_css
-from .svg import LEG_COLOURS, OKABE_ITO, STYLES
+from .svg import CHANGE_COLOURS, LIMB_COLOURS, NORMAL_MEAN, OKABE_ITO, STYLES
 from .switched import mode_table, switched_charts, switched_verdict
 from .verdicts import criterion, extreme_words, verdict
 
@@ -72,7 +72,7 @@ def render_report(r: ReportInput, link_token: str | None = None) -> str:
         charts=charts, animation=Markup(anim) if anim else None, phi_map=Markup(phimap) if phimap else None,
         snapshots=Markup(shots) if shots else None,
         intervention_rows=intervention_rows(r), bound_names=BOUND_NAMES, exam_rows=exam_rows(r), styles=STYLES,
-        leg_colours=LEG_COLOURS, palette=OKABE_ITO,
+        limb_colours=LIMB_COLOURS, palette=OKABE_ITO, normal_mean=NORMAL_MEAN, change_colours=CHANGE_COLOURS,
         clinical=cl, labels=LABELS, measures=measure_rows(cl), timing=timing_rows(cl, r),
         clinical_charts=[Markup(c) for c in clinical_charts(cl)], outside=outside_corridor(cl),
         clinical_summary=clinical_summary(cl), criterion=criterion(r.intervention or {}),

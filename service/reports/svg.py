@@ -40,9 +40,14 @@ STYLES = {"preop": Style(OKABE_ITO["orange"], "6 3", 1.8, "today (model)"),
           "best": Style(OKABE_ITO["bluish_green"], "7 2 1.5 2", 1.8, "best treatment"),
           "calibrated": Style(OKABE_ITO["sky_blue"], "10 3", 1.8, "calibrated model"),
           "measured": Style(OKABE_ITO["black"], "", 2.4, "measured")}
-LEG_COLOURS = {"left": OKABE_ITO["vermillion"], "right": OKABE_ITO["bluish_green"]}
-"""The gait-lab habit: left red, right green."""
+LIMB_COLOURS = {"left": OKABE_ITO["vermillion"], "right": OKABE_ITO["bluish_green"], "trunk": "#444444"}
+"""The gait-lab habit: left red, right green; the trunk dark grey."""
 NORMAL_FILL = "#d4d4d4"
+NORMAL_MEAN = "#8c8c8c"
+"""The normal band's mean and the normal events (clinical.py), and the clinical verdict's edge."""
+CHANGE_COLOURS = {"improves": "#005a8c", "worsens": "#a33c00"}
+"""Table cells that move towards or away from normal: the palette's blue and vermillion darkened
+to a text contrast of at least 4.5 : 1 on white."""
 _VIRIDIS = ((0.0, (68, 1, 84)), (0.25, (59, 82, 139)), (0.5, (33, 145, 140)), (0.75, (94, 201, 98)),
             (1.0, (253, 231, 37)))
 
@@ -143,7 +148,8 @@ def line_chart(title: str, series: Sequence[Series], x_label: str, y_label: str,
         out.append(f'<polygon class="band" data-label="{escape(b.label)}" points="{" ".join(upper + lower[::-1])}" '
                    f'fill="{NORMAL_FILL}" stroke="none"/>')
         mean = " ".join(f"{_f(px(a))},{_f(py(v))}" for a, v in zip(b.x, m, strict=True))
-        out.append(f'<polyline class="band-mean" points="{mean}" fill="none" stroke="#8c8c8c" stroke-width="0.8"/>')
+        out.append(f'<polyline class="band-mean" points="{mean}" fill="none" stroke="{NORMAL_MEAN}" '
+                   'stroke-width="0.8"/>')
     for v in xt:
         out.append(f'<line x1="{_f(px(v))}" x2="{_f(px(v))}" y1="{top}" y2="{top + ph}" stroke="#eee"/>'
                    f'<text x="{_f(px(v))}" y="{top + ph + 13}" class="tk" text-anchor="middle">{_label(v)}</text>')
@@ -307,8 +313,8 @@ def _poly(pts: np.ndarray, x0: float, scale: float, ground: float) -> str:
     return " ".join(f"{_f((p[0] - x0) * scale)},{_f(ground - p[1] * scale)}" for p in pts)
 
 
-_LIMBS = (("trunk", (0, 5), "#444"), ("left", (0, 1, 2), LEG_COLOURS["left"]),
-          ("right", (0, 3, 4), LEG_COLOURS["right"]))
+_LIMBS = (("trunk", (0, 5), LIMB_COLOURS["trunk"]), ("left", (0, 1, 2), LIMB_COLOURS["left"]),
+          ("right", (0, 3, 4), LIMB_COLOURS["right"]))
 
 
 def _arrow(x: float, y: float, length: float) -> str:
