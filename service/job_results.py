@@ -5,7 +5,9 @@ the report reads them (``stored_as`` types a stored row's JSON). The leaves are
 
 from __future__ import annotations
 
-from typing import Any, TypedDict, TypeVar, cast, final
+from typing import Any, TypeVar, cast, final
+
+from typing_extensions import TypedDict
 
 from solver.summaries import (
     AnalysisSummary,
@@ -75,6 +77,14 @@ class Failed(JobExtras):
 
     status: str
     reason: str
+
+
+@final
+class PartInput(TypedDict):
+    """What one part of a fanned-out multi-start search is given: its upper-level start (solver
+    units), kept in the part's row."""
+
+    start: list[float]
 
 
 @final

@@ -24,7 +24,7 @@ import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Any
+from typing import Any, cast
 
 from sqlalchemy import and_, exists, or_, select, update
 from sqlalchemy.orm import Session
@@ -32,6 +32,7 @@ from sqlalchemy.orm import Session
 from solver.ocp.solution import json_safe
 from solver.summaries import ProgressEvent
 
+from .job_results import PartInput
 from .models import Job, JobPart, now
 from .storage import rowcount, session_scope
 
@@ -160,7 +161,7 @@ class Started:
     job: Job
     attempts: int
     parts: int = 1
-    given: dict[str, Any] | None = None
+    given: PartInput | None = None
 
 
 @dataclass(frozen=True)
@@ -218,7 +219,8 @@ def start(url: str, unit: Unit, lease_s: float, max_job_s: float | None = None) 
         s.flush()
         s.refresh(job)
         s.expunge(job)
-        return Started(job, attempts, part.parts if part else 1, (part.result or {}).get("input") if part else None)
+        given = cast(PartInput | None, (part.result or {}).get("input")) if part else None
+        return Started(job, attempts, part.parts if part else 1, given)
 
 
 class LeaseLost(Exception):
@@ -293,7 +295,7 @@ def fan_out(url: str, job_id: str, message: str) -> None:
                   .values(lease_owner=PARTS, progress={"message": message}))
 
 
-def new_part(job_id: str, k: int, parts: int, given: dict[str, Any] | None) -> JobPart:
+def new_part(job_id: str, k: int, parts: int, given: PartInput | None) -> JobPart:
     return JobPart(job_id=job_id, part=k, parts=parts, state=JobState.queued, heartbeat_at=now(),
                    result={"input": given} if given else None)
 

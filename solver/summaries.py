@@ -6,7 +6,9 @@ start is in solver units."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, NotRequired, Required, TypedDict
+from typing import Any, NotRequired, Required
+
+from typing_extensions import TypedDict
 
 Checks = dict[str, float | bool]
 """A physical check's measured value or pass flag, by name (ocp/physics_checks.py)."""
@@ -297,6 +299,34 @@ class SweepSummary(TypedDict):
     homotopy_solves: int
     worst: SweepWorst | None
     points: list[SweepPoint]
+
+
+class Spatiotemporal(TypedDict):
+    """Per side (left, right), s and % of the cycle; None where a recording does not show it."""
+
+    step_time_s: dict[str, float | None]
+    stride_time_s: dict[str, float | None]
+    stance_percent: dict[str, float | None]
+
+
+class MeasuredGaitSummary(Spatiotemporal):
+    """What a gait-lab recording holds (measured/gait.py), as the API lists it."""
+
+    source: str
+    duration_s: float
+    samples: int
+    channels: list[str]
+    cycles: dict[str, int]
+    cycles_with_gaps_left_out: int
+    events: int
+
+
+class GaitCyclesSummary(Spatiotemporal):
+    """Each side's mean curves on its own cycle (0–100 %), degrees with clinical signs."""
+
+    percent_of_cycle: list[float]
+    curves_deg: dict[str, list[float]]
+    cycles: dict[str, int]
 
 
 class CalibrationSummary(TypedDict):

@@ -16,13 +16,13 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable
-from typing import Any, cast
+from typing import cast
 
 from celery.exceptions import SoftTimeLimitExceeded
 from sqlalchemy import select, update
 
 from service import lifecycle
-from service.job_results import AnalysisResult, Failed, FannedOut, SweepJobResult, stored_as
+from service.job_results import AnalysisResult, Failed, FannedOut, PartInput, SweepJobResult, stored_as
 from service.job_types import JOB_TYPES, AnalysisOptions, JobType, SweepOptions
 from service.lifecycle import JobState, Lease, Unit
 from service.models import GridPoint, Job, JobPart
@@ -47,7 +47,7 @@ PartResult = AnalysisResult | SweepSummary | Failed
 
 
 def start_parts(job_id: str, parts: int, url: str, enqueue_part: EnqueuePart,
-                inputs: list[dict[str, Any]] | None = None, grid_points: int = 0) -> FannedOut:
+                inputs: list[PartInput] | None = None, grid_points: int = 0) -> FannedOut:
     """Create the parts (and a sweep's ``grid_points`` rows) once and enqueue the parts not
     started: a redelivered parent does not start a part twice (a running part's own message is
     redelivered if its worker dies)."""
@@ -97,7 +97,8 @@ def _part(got: lifecycle.Started, k: int, settings: Settings,
         if JOB_TYPES[JobType(job.type)].fans_out == "starts":
             opts = ctx.request.options_for(job.type)
             assert isinstance(opts, AnalysisOptions)
-            return _start_part(job, ctx, ocp, model, plan, opts, got.given or {}, k, parts)
+            assert got.given is not None, "a part of a multi-start search is given its start"
+            return _start_part(job, ctx, ocp, model, plan, opts, got.given, k, parts)
         sweep_opts = ctx.request.options_for(job.type)
         assert isinstance(sweep_opts, SweepOptions)
         known = ctx.stored_gaits(ocp, model)
@@ -156,7 +157,7 @@ def answer(url: str, job_id: str, q: SweepPoint, names: tuple[str, ...]) -> None
 
 
 def _start_part(job: Job, ctx: JobContext, ocp: GaitOCP, model: PatientModel, plan: Intervention,
-                opts: AnalysisOptions, given: dict[str, Any], k: int, parts: int) -> tuple[JobState, PartResult | None]:
+                opts: AnalysisOptions, given: PartInput, k: int, parts: int) -> tuple[JobState, PartResult | None]:
     """BOBYQA from this part's start, everything else from the cache (no solve is repeated)."""
     known = ctx.stored_gaits(ocp, model)
     box = plan.box_internal()

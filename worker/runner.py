@@ -24,6 +24,7 @@ from service.job_results import (
     Failed,
     FannedOut,
     JobResult,
+    PartInput,
     PredictResult,
     PreopResult,
     SweepJobResult,
@@ -230,7 +231,7 @@ def _analysis(kind: JobType) -> Runner:
                 w.ctx.keep(pred.nominal, "nominal")
                 assert w.ctx.enqueue_part is not None
                 return start_parts(w.ctx.job_id, len(pts), w.ctx.url, w.ctx.enqueue_part,
-                                   [{"start": list(p)} for p in pts])
+                                   [PartInput(start=list(p)) for p in pts])
         res = _bilevel(w, kind, opts.starts, opts.method)
         out = AnalysisResult(**res.summary())
         out["cache_hits"] = sum(1 for e in out["evaluations"] if e["route"] == "memory")

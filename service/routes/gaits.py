@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import hashlib
 import uuid
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, File, HTTPException, Response, UploadFile
 from sqlalchemy import select
 
 from solver.measured.gait import MeasuredGait
 from solver.measured.read import FORMATS, read_gait
+from solver.summaries import GaitCyclesSummary
 
 from ..auth import DB, Tenant
 from ..models import MeasuredGaitRow
@@ -72,13 +73,9 @@ def read_measured_gait(patient_id: PatientId, gait_id: Uuid, tenant: Tenant, s: 
 
 
 @router.get("/patients/{patient_id}/gaits/{gait_id}/cycles")
-def gait_cycles(patient_id: PatientId, gait_id: Uuid, tenant: Tenant, s: DB) -> dict[str, Any]:
+def gait_cycles(patient_id: PatientId, gait_id: Uuid, tenant: Tenant, s: DB) -> GaitCyclesSummary:
     """Each side's mean curves on its own cycle (0–100 % in 51 points, degrees, clinical signs)."""
-    c = MeasuredGait.from_dict(get_gait(s, tenant, patient_id, gait_id).data).cycles()
-    n = len(next(iter(c.curves.values())))
-    return {"percent_of_cycle": [round(100 * i / (n - 1), 4) for i in range(n)],
-            "curves_deg": {k: [round(float(x), 4) for x in v] for k, v in c.curves.items()},
-            "cycles": c.cycles, **c.spatiotemporal()}
+    return MeasuredGait.from_dict(get_gait(s, tenant, patient_id, gait_id).data).cycles().summary()
 
 
 @router.delete("/patients/{patient_id}/gaits/{gait_id}", status_code=204)

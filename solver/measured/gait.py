@@ -22,6 +22,7 @@ from ..model.kinematics import positions_at
 from ..model.parameters import SIDES
 from ..model.state import Q
 from ..ocp.solution import GaitSolution
+from ..summaries import GaitCyclesSummary, MeasuredGaitSummary, Spatiotemporal
 
 
 class Channel(StrEnum):
@@ -171,12 +172,12 @@ class MeasuredGait:
                    events=[Event(e["side"], EventKind(e["kind"]), float(e["time"])) for e in d["events"]],
                    source=d.get("source", ""))
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> MeasuredGaitSummary:
         c = self.cycles()
-        return {"source": self.source, "duration_s": round(float(self.t[-1] - self.t[0]), 4),
-                "samples": len(self.t), "channels": sorted(self.angles), "cycles": c.cycles,
-                "cycles_with_gaps_left_out": c.skipped,
-                "events": len(self.events), **c.spatiotemporal()}
+        return MeasuredGaitSummary(source=self.source, duration_s=round(float(self.t[-1] - self.t[0]), 4),
+                                   samples=len(self.t), channels=sorted(self.angles), cycles=c.cycles,
+                                   cycles_with_gaps_left_out=c.skipped, events=len(self.events),
+                                   **c.spatiotemporal())
 
 
 @dataclass
@@ -191,11 +192,19 @@ class GaitCycles:
     skipped: int = 0
     """Cycles left out because an angle had a gap in them."""
 
-    def spatiotemporal(self) -> dict[str, Any]:
-        r = (lambda v: None if v is None else round(v, 4))
-        return {"step_time_s": {k: r(v) for k, v in self.step_time_s.items()},
-                "stride_time_s": {k: r(v) for k, v in self.stride_time_s.items()},
-                "stance_percent": {k: r(v) for k, v in self.stance_percent.items()}}
+    def spatiotemporal(self) -> Spatiotemporal:
+        def r(v: float | None) -> float | None:
+            return None if v is None else round(v, 4)
+
+        return Spatiotemporal(step_time_s={k: r(v) for k, v in self.step_time_s.items()},
+                              stride_time_s={k: r(v) for k, v in self.stride_time_s.items()},
+                              stance_percent={k: r(v) for k, v in self.stance_percent.items()})
+
+    def summary(self) -> GaitCyclesSummary:
+        n = len(next(iter(self.curves.values())))
+        return GaitCyclesSummary(percent_of_cycle=[round(100 * i / (n - 1), 4) for i in range(n)],
+                                 curves_deg={k: [round(float(x), 4) for x in v] for k, v in self.curves.items()},
+                                 cycles=self.cycles, **self.spatiotemporal())
 
 
 def periodic(t: np.ndarray, angles: dict[str, np.ndarray], events: list[Event]
