@@ -10,6 +10,7 @@ import pytest
 
 from service.reports.links import sign, verify
 from service.reports.svg import (
+    INK,
     OKABE_ITO,
     STYLES,
     Band,
@@ -150,4 +151,4 @@ def test_snapshots_show_each_event_on_its_own_ground_line():
     svg = stick_snapshots([Snapshot("today (model)", ("initial contact", "mid-stance", "foot off", "mid-swing"), pts)])
     assert re.findall(r'<g class="frame" data-event="([^"]+)"', svg) == ["initial contact", "mid-stance", "foot off",
                                                                        "mid-swing"]
-    assert svg.count('stroke="#000"/>') >= 4 and "walking direction" in svg
+    assert svg.count(f'stroke="{INK}"/>') >= 4 and "walking direction" in svg  # the ground lines

@@ -24,7 +24,7 @@ from solver.summaries import AssessmentSummary
 
 from ..job_request import CalibratedTo
 from ..job_results import AnalysisResult, SweepJobResult, stored_as
-from .svg import STYLES, Marker, Series, Snapshot, Walker, line_chart, phi_map, stick_animation, stick_snapshots
+from .svg import PAPER, STYLES, Marker, Series, Snapshot, Walker, line_chart, phi_map, stick_animation, stick_snapshots
 
 OUTCOME_LABELS = {"preop": "today (model of the pre-operative gait)", "nominal": "as planned",
                   "worst": "worst case", "best": "best treatment", "calibrated": "calibrated model"}
@@ -262,7 +262,7 @@ def _map_markers(r: ReportInput, p_result: Any, result_label: str) -> list[Marke
     iv = intervention_of(r)
     ms = []
     if iv is not None:
-        ms.append(Marker("p_nom (the plan)", list(iv.p_nominal), "circle", "#ffffff"))
+        ms.append(Marker("p_nom (the plan)", list(iv.p_nominal), "circle", PAPER))
     if p_result is not None:
         ms.append(Marker(result_label, p_result, "cross", STYLES["worst"].colour))
     return ms

@@ -43,6 +43,12 @@ STYLES = {"preop": Style(OKABE_ITO["orange"], "6 3", 1.8, "today (model)"),
 LIMB_COLOURS = {"left": OKABE_ITO["vermillion"], "right": OKABE_ITO["bluish_green"], "trunk": "#444444"}
 """The gait-lab habit: left red, right green; the trunk dark grey."""
 NORMAL_FILL = "#d4d4d4"
+INK = OKABE_ITO["black"]
+"""Axes, ground lines, arrows, the markers' rims, dark labels."""
+PAPER = "#ffffff"
+"""A missing value's cell, light labels, the plan's marker."""
+GRID, FRAME, OUTLINE = "#eeeeee", "#bbbbbb", "#333333"
+"""The charts' grid lines, their frames, and the outlines on the heat map."""
 NORMAL_MEAN = "#8c8c8c"
 """The normal band's mean and the normal events (clinical.py), and the clinical verdict's edge."""
 CHANGE_COLOURS = {"improves": "#005a8c", "worsens": "#a33c00"}
@@ -140,7 +146,7 @@ def line_chart(title: str, series: Sequence[Series], x_label: str, y_label: str,
            f'role="img" aria-label="{escape(title)}">',
            f'<title>{escape(title)}</title>',
            f'<text x="{left}" y="15" class="ct">{escape(title)}</text>',
-           f'<rect x="{left}" y="{top}" width="{pw}" height="{ph}" fill="none" stroke="#bbb"/>']
+           f'<rect x="{left}" y="{top}" width="{pw}" height="{ph}" fill="none" stroke="{FRAME}"/>']
     for b in bands:
         m, sd = np.asarray(b.mean, float), np.asarray(b.sd, float)
         upper = [f"{_f(px(a))},{_f(py(v))}" for a, v in zip(b.x, m + sd, strict=True)]
@@ -151,10 +157,10 @@ def line_chart(title: str, series: Sequence[Series], x_label: str, y_label: str,
         out.append(f'<polyline class="band-mean" points="{mean}" fill="none" stroke="{NORMAL_MEAN}" '
                    'stroke-width="0.8"/>')
     for v in xt:
-        out.append(f'<line x1="{_f(px(v))}" x2="{_f(px(v))}" y1="{top}" y2="{top + ph}" stroke="#eee"/>'
+        out.append(f'<line x1="{_f(px(v))}" x2="{_f(px(v))}" y1="{top}" y2="{top + ph}" stroke="{GRID}"/>'
                    f'<text x="{_f(px(v))}" y="{top + ph + 13}" class="tk" text-anchor="middle">{_label(v)}</text>')
     for v in yt:
-        out.append(f'<line x1="{left}" x2="{left + pw}" y1="{_f(py(v))}" y2="{_f(py(v))}" stroke="#eee"/>'
+        out.append(f'<line x1="{left}" x2="{left + pw}" y1="{_f(py(v))}" y2="{_f(py(v))}" stroke="{GRID}"/>'
                    f'<text x="{left - 4}" y="{_f(py(v) + 3)}" class="tk" text-anchor="end">{_label(v)}</text>')
     out.append(f'<text x="{left + pw / 2}" y="{top + ph + 27}" class="al" '
                f'text-anchor="middle">{escape(x_label)}</text>')
@@ -189,7 +195,7 @@ def colour(t: float) -> str:
         if t <= b:
             w = (t - a) / (b - a)
             return "#" + "".join(f"{round(u + w * (v - u)):02x}" for u, v in zip(ca, cb, strict=True))
-    return "#fde725"
+    return "#" + "".join(f"{v:02x}" for v in _VIRIDIS[-1][1])
 
 
 @dataclass(frozen=True)
@@ -235,22 +241,22 @@ def phi_map(title: str, axes: tuple[str, str], box: Sequence[Sequence[float]], p
            f'aria-label="{escape(title)}"><title>{escape(title)}</title>',
            f'<text x="{left}" y="16" class="ct">{escape(title)}</text>']
     for p, v in zip(points, vals, strict=True):
-        fill = colour((v - vlo) / span) if math.isfinite(v) else "#fff"
+        fill = colour((v - vlo) / span) if math.isfinite(v) else PAPER
         if cells:
             w, h = cw / (ax1 - ax0) * pw, chh / (ay1 - ay0) * pw
             out.append(f'<rect class="cell" data-p="{_f(p[0])},{_f(p[1])}" data-value="{v:.6g}" '
                        f'x="{_f(px(p[0]) - w / 2)}" y="{_f(py(p[1]) - h / 2)}" width="{_f(w)}" height="{_f(h)}" '
                        f'fill="{fill}"/>')
-            text = "#fff" if math.isfinite(v) and (v - vlo) / span < 0.55 else "#000"
+            text = PAPER if math.isfinite(v) and (v - vlo) / span < 0.55 else INK
             out.append(f'<text x="{_f(px(p[0]))}" y="{_f(py(p[1]) + 4)}" class="tk" text-anchor="middle" '
                        f'fill="{text}">{v:.3g}</text>')
         else:
             out.append(f'<circle class="cell" data-p="{_f(p[0])},{_f(p[1])}" data-value="{v:.6g}" '
-                       f'cx="{_f(px(p[0]))}" cy="{_f(py(p[1]))}" r="6" fill="{fill}" stroke="#333"/>')
+                       f'cx="{_f(px(p[0]))}" cy="{_f(py(p[1]))}" r="6" fill="{fill}" stroke="{OUTLINE}"/>')
     (bx0, bx1), (by0, by1) = box
-    out.append(f'<rect class="frame" x="{left}" y="{top}" width="{pw}" height="{pw}" fill="none" stroke="#bbb"/>')
+    out.append(f'<rect class="frame" x="{left}" y="{top}" width="{pw}" height="{pw}" fill="none" stroke="{FRAME}"/>')
     out.append(f'<rect class="box" x="{_f(px(bx0))}" y="{_f(py(by1))}" width="{_f(px(bx1) - px(bx0))}" '
-               f'height="{_f(py(by0) - py(by1))}" fill="none" stroke="#333" stroke-dasharray="4"/>')
+               f'height="{_f(py(by0) - py(by1))}" fill="none" stroke="{OUTLINE}" stroke-dasharray="4"/>')
     for v in nice_ticks(ax0, ax1):
         if ax0 - 1e-9 <= v <= ax1 + 1e-9:
             out.append(f'<text x="{_f(px(v))}" y="{top + pw + 14}" class="tk" text-anchor="middle">{_label(v)}</text>')
@@ -269,7 +275,7 @@ def phi_map(title: str, axes: tuple[str, str], box: Sequence[Sequence[float]], p
             shape = f'<rect x="{_f(x - 6)}" y="{_f(y - 6)}" width="12" height="12" fill="none" ' \
                     f'stroke="{m.colour}" stroke-width="2.5"/>'
         else:
-            shape = (f'<circle cx="{_f(x)}" cy="{_f(y)}" r="7" fill="none" stroke="#000" stroke-width="4.5"/>'
+            shape = (f'<circle cx="{_f(x)}" cy="{_f(y)}" r="7" fill="none" stroke="{INK}" stroke-width="4.5"/>'
                      f'<circle cx="{_f(x)}" cy="{_f(y)}" r="7" fill="none" stroke="{m.colour}" stroke-width="2"/>')
         out.append(f'<g class="marker" data-label="{escape(m.label)}">{shape}</g>')
     # colour bar
@@ -284,7 +290,7 @@ def phi_map(title: str, axes: tuple[str, str], box: Sequence[Sequence[float]], p
     if reference is not None and math.isfinite(reference[1]):
         ry = top + pw * (1 - (reference[1] - vlo) / span)
         out.append(f'<g class="reference" data-value="{reference[1]:.6g}"><line x1="{bx - 4}" x2="{bx + 18}" '
-                   f'y1="{_f(ry)}" y2="{_f(ry)}" stroke="#000" stroke-width="2"/>'
+                   f'y1="{_f(ry)}" y2="{_f(ry)}" stroke="{INK}" stroke-width="2"/>'
                    f'<text x="{bx + 52}" y="{_f(ry + 3)}" class="tk">{escape(reference[0])}</text></g>')
     out.append("</svg>")
     return "".join(out)
@@ -318,8 +324,8 @@ _LIMBS = (("trunk", (0, 5), LIMB_COLOURS["trunk"]), ("left", (0, 1, 2), LIMB_COL
 
 
 def _arrow(x: float, y: float, length: float) -> str:
-    return (f'<g class="direction"><line x1="{_f(x)}" x2="{_f(x + length)}" y1="{_f(y)}" y2="{_f(y)}" stroke="#000" '
-            f'stroke-width="1.2"/><path d="M{_f(x + length)},{_f(y)}l-6,-3.5v7z" fill="#000"/>'
+    return (f'<g class="direction"><line x1="{_f(x)}" x2="{_f(x + length)}" y1="{_f(y)}" y2="{_f(y)}" stroke="{INK}" '
+            f'stroke-width="1.2"/><path d="M{_f(x + length)},{_f(y)}l-6,-3.5v7z" fill="{INK}"/>'
             f'<text x="{_f(x)}" y="{_f(y - 5)}" class="tk">walking direction</text></g>')
 
 
@@ -338,7 +344,7 @@ def stick_animation(walkers: Sequence[Walker], panel_m: float = 1.7, scale: floa
         x0 = float(w.points[0, 0, 0]) - 0.35
         out.append(f'<g class="walker" data-label="{escape(w.label)}" data-frames="{len(w.points)}" '
                    f'transform="translate({_f(i * pw)} 0)">')
-        out.append(f'<line x1="4" x2="{_f(pw - 4)}" y1="{_f(ground)}" y2="{_f(ground)}" stroke="#000" '
+        out.append(f'<line x1="4" x2="{_f(pw - 4)}" y1="{_f(ground)}" y2="{_f(ground)}" stroke="{INK}" '
                    f'stroke-width="1.5"/>')
         out.append(_arrow(10, 18, 60))
         out.append(f'<text x="{_f(pw / 2)}" y="{_f(h + 4)}" class="al" text-anchor="middle">{escape(w.label)}'
@@ -373,7 +379,7 @@ def stick_snapshots(shots: Sequence[Snapshot], scale: float = 80.0) -> str:
             pts = shot.points[k]
             x0 = float(pts[0, 0]) - 0.5 * cell_w / scale
             out.append(f'<g class="frame" data-event="{escape(event)}" transform="translate({_f(cx)} 0)">'
-                       f'<line x1="3" x2="{_f(cell_w - 3)}" y1="{_f(ground)}" y2="{_f(ground)}" stroke="#000"/>')
+                       f'<line x1="3" x2="{_f(cell_w - 3)}" y1="{_f(ground)}" y2="{_f(ground)}" stroke="{INK}"/>')
             for name, idx, c in _LIMBS:
                 out.append(f'<polyline class="limb-{name}" points="{_poly(pts[list(idx)], x0, scale, ground)}" '
                            f'fill="none" stroke="{c}" stroke-width="3" stroke-linecap="round" '
