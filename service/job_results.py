@@ -5,7 +5,7 @@ the report reads them (``stored_as`` types a stored row's JSON). The leaves are
 
 from __future__ import annotations
 
-from typing import Any, TypeVar, cast, final
+from typing import Any, NotRequired, TypeVar, cast, final
 
 from typing_extensions import TypedDict
 
@@ -77,6 +77,14 @@ class Failed(JobExtras):
 
     status: str
     reason: str
+
+
+@final
+class JobMessage(TypedDict):
+    """A finished job's last words in its ``progress`` field."""
+
+    message: str
+    elapsed_s: NotRequired[float]
 
 
 @final

@@ -21,7 +21,6 @@ import os
 import secrets
 import socket
 import threading
-from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any, cast
@@ -30,9 +29,9 @@ from sqlalchemy import and_, exists, or_, select, update
 from sqlalchemy.orm import Session
 
 from solver.ocp.solution import json_safe
-from solver.summaries import ProgressEvent
+from solver.summaries import ProgressEvent, SweepSummary
 
-from .job_results import PartInput
+from .job_results import Failed, JobMessage, JobResult, PartInput
 from .models import Job, JobPart, now
 from .storage import rowcount, session_scope
 
@@ -271,8 +270,8 @@ def progress(url: str, job_id: str, event: ProgressEvent) -> None:
                   .values(progress=json_safe(event)))
 
 
-def finish(url: str, unit: Unit, state: JobState, result: Mapping[str, Any] | None = None,
-           error: str | None = None, message: dict[str, Any] | None = None) -> bool:
+def finish(url: str, unit: Unit, state: JobState, result: JobResult | SweepSummary | Failed | None = None,
+           error: str | None = None, message: JobMessage | None = None) -> bool:
     """Running → ``state``, by the lease's holder only (a worker whose lease went stale and was
     taken over writes nothing). A part's result goes to its row; the caller joins the job."""
     values: dict[str, Any] = {"state": state, "finished_at": now(), "lease_owner": None}

@@ -23,8 +23,8 @@ LEASE_S = 6.0
 """The workers' lease here: a job left running on no worker is queued again after this, not after
 the minute of the default (the relay is cut for half of it)."""
 COLD_P_PRE_DEG = 26.0
-"""Both knees' p_pre of a patient nobody has solved: a cold solve of about 190 iterations (6 s on
-its own), long enough to restart something under it. Cold starts vary: 22° took 992 (31 s)."""
+"""Both knees' p_pre of a patient nobody has solved: a cold solve long enough to restart something
+under it, and measured so (docs/testing.md: cold starts vary tenfold between nearby p_pre)."""
 
 
 def test_jobs_survive_a_broker_restart(tmp_path_factory, own_redis, caplog):

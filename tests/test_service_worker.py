@@ -251,8 +251,8 @@ def test_a_failing_solve_is_a_failed_job_with_ipopts_reason(live):
 def test_cancel_a_running_job(live):
     client, _, env = live
     iid = setup_patient(client, "w-cancel", iv=intervention())
-    # A sweep long enough (81 points) that it is still running when the cancel arrives; the
-    # worst case alone now takes about 10 s.
+    # A sweep long enough (81 points) that it is still running when the cancel arrives (a worst
+    # case alone can finish first).
     body = {"type": "sweep", "patient_id": "w-cancel", "intervention_id": iid, "options": {"points_per_axis": 9}}
     jid = client.post("/jobs", json=body).json()["id"]
     wait(client, jid, until=("running",))
@@ -271,7 +271,7 @@ def test_a_killed_worker_process_loses_nothing(live):
     client, workers, env = live
     m = thesis_model()
     for knee in ("knee_left", "knee_right"):
-        m["joints"][knee]["lower_deg"] = 25.0  # a p_pre nobody has solved: a cold solve of ~10 s
+        m["joints"][knee]["lower_deg"] = 25.0  # a p_pre nobody has solved: a cold solve to kill
     setup_patient(client, "w-kill", model=m)
     jid = client.post("/jobs", json={"type": "preop", "patient_id": "w-kill"}).json()["id"]
     t0 = time.time()
