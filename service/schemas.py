@@ -138,6 +138,48 @@ class SolutionLink(BaseModel):
     href: str
 
 
+class JobSolutionOut(BaseModel):
+    """A solution a job produced or used: its role, p in the parameters' units, φ, and its exports."""
+
+    role: str
+    id: int
+    p_deg: list[float]
+    objective: float
+    links: dict[str, str]
+
+
+class ReportLinkOut(BaseModel):
+    url: str = Field(description="the report, readable without the API key until it expires")
+    expires_at: str
+
+
+class AuditEventOut(BaseModel):
+    id: int
+    key_id: int = Field(description="0: a signed report link")
+    action: str
+    route: str
+    resource_ids: dict[str, Any]
+    status: int
+    at: str
+
+
+class KeyOut(BaseModel):
+    id: int
+    prefix: str = Field(description="the key's first characters (never the key itself)")
+    admin: bool
+    revoked: bool
+    created_at: dt.datetime
+
+
+class NewKeyOut(BaseModel):
+    key: str = Field(description="shown once; stored only as its hash")
+
+
+class RevokedKeyOut(BaseModel):
+    id: int
+    revoked: bool
+
+
 class JobOut(BaseModel):
     id: str
     type: JobType

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Path, Query, Request
 from pydantic import BaseModel, ConfigDict, Field
@@ -14,6 +14,7 @@ from ..middleware import flush_audit
 from ..models import ApiKey, AuditEvent
 from ..models import Tenant as TenantRow
 from ..params import Limit
+from ..schemas import AuditEventOut, KeyOut, NewKeyOut, RevokedKeyOut
 from ..storage import create_key
 
 router = APIRouter(tags=["admin"])
@@ -27,40 +28,40 @@ class KeyCreate(BaseModel):
 @router.get("/audit")
 def audit_log(key: Admin, s: DB, request: Request, limit: Limit = 100,
               since: Annotated[dt.datetime | None, Query(description="only events at or after this time")] = None
-              ) -> list[dict[str, Any]]:
+              ) -> list[AuditEventOut]:
     """Who (key id; 0 is a signed report link) did what (action, route, ids, status) and when,
     newest first: every authenticated request of this tenant."""
     flush_audit(request.app.state.settings.db_url())
     q = select(AuditEvent).where(AuditEvent.tenant_id == key.tenant)
     if since is not None:
         q = q.where(AuditEvent.at >= since)
-    return [{"id": e.id, "key_id": e.key_id, "action": e.action, "route": e.route, "resource_ids": e.resource_ids,
-             "status": e.status, "at": e.at.isoformat()}
+    return [AuditEventOut(id=e.id, key_id=e.key_id, action=e.action, route=e.route, resource_ids=e.resource_ids,
+                          status=e.status, at=e.at.isoformat())
             for e in s.scalars(q.order_by(AuditEvent.id.desc()).limit(limit))]
 
 
 @router.get("/keys")
-def list_keys(key: Admin, s: DB) -> list[dict[str, Any]]:
+def list_keys(key: Admin, s: DB) -> list[KeyOut]:
     """This tenant's keys: id, first characters, admin, revoked, created (never the key itself)."""
-    return [{"id": k.id, "prefix": k.prefix, "admin": k.admin, "revoked": k.revoked, "created_at": k.created_at}
+    return [KeyOut(id=k.id, prefix=k.prefix, admin=k.admin, revoked=k.revoked, created_at=k.created_at)
             for k in s.scalars(select(ApiKey).where(ApiKey.tenant_id == key.tenant).order_by(ApiKey.id))]
 
 
 @router.post("/keys", status_code=201)
-def new_key(body: KeyCreate, key: Admin, request: Request) -> dict[str, Any]:
+def new_key(body: KeyCreate, key: Admin, request: Request) -> NewKeyOut:
     """A new key of this tenant; shown once, stored only as its hash."""
-    return {"key": create_key(request.app.state.settings.db_url(), key.tenant, admin=body.admin)}
+    return NewKeyOut(key=create_key(request.app.state.settings.db_url(), key.tenant, admin=body.admin))
 
 
 @router.delete("/keys/{key_id}")
-def revoke_key(key_id: Annotated[int, Path(ge=1, le=2**31 - 1)], key: Admin, s: DB) -> dict[str, Any]:
+def revoke_key(key_id: Annotated[int, Path(ge=1, le=2**31 - 1)], key: Admin, s: DB) -> RevokedKeyOut:
     """Revoke a key of this tenant: refused from the next request on."""
     k = s.get(ApiKey, key_id)
     if k is None or k.tenant_id != key.tenant:
         raise HTTPException(404, f"key {key_id} not found")
     k.revoked = True
     s.commit()
-    return {"id": k.id, "revoked": True}
+    return RevokedKeyOut(id=k.id, revoked=True)
 
 
 @router.get("/limits")

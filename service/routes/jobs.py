@@ -23,7 +23,7 @@ from ..lifecycle import ACTIVE, FINAL, JobState
 from ..models import Job, JobSolution, Patient, Solution
 from ..models import Tenant as TenantRow
 from ..params import Limit, StateFilter, Uuid
-from ..schemas import JobOut, SolutionLink
+from ..schemas import JobOut, JobSolutionOut, SolutionLink
 from ..storage import request_hash
 from ..validation import patient_model, unprocessable
 from .gaits import get_gait
@@ -193,12 +193,13 @@ def job_result(job_id: Uuid, tenant: Tenant, s: DB) -> dict[str, Any]:
 
 
 @router.get("/jobs/{job_id}/solutions")
-def job_solutions(job_id: Uuid, tenant: Tenant, s: DB) -> list[dict[str, Any]]:
+def job_solutions(job_id: Uuid, tenant: Tenant, s: DB) -> list[JobSolutionOut]:
     names = FrozenRequest.of(get_job(s, tenant, job_id)).parameters
     rows = s.execute(select(JobSolution.role, Solution.id, Solution.p, Solution.objective)
                      .join(Solution, Solution.id == JobSolution.solution_id)
                      .where(JobSolution.job_id == job_id).order_by(Solution.id)).all()
-    return [{"role": r.role, "id": r.id, "p_deg": to_units(names, r.p), "objective": r.objective,
-             "links": {"self": f"/solutions/{r.id}", "json": f"/solutions/{r.id}", "csv": f"/solutions/{r.id}.csv",
-                       "mot": f"/solutions/{r.id}/export.mot", "biomod": f"/solutions/{r.id}/model.bioMod"}}
+    return [JobSolutionOut(role=r.role, id=r.id, p_deg=to_units(names, r.p), objective=r.objective,
+                           links={"self": f"/solutions/{r.id}", "json": f"/solutions/{r.id}",
+                                  "csv": f"/solutions/{r.id}.csv", "mot": f"/solutions/{r.id}/export.mot",
+                                  "biomod": f"/solutions/{r.id}/model.bioMod"})
             for r in rows]

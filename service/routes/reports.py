@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, Depends, HTTPException, Request, Response
 from fastapi.responses import HTMLResponse
@@ -17,6 +17,7 @@ from ..reports.bundle import job_zip
 from ..reports.links import sign, verify
 from ..reports.load import job_solution_rows, report_input
 from ..reports.page import render_report
+from ..schemas import ReportLinkOut
 
 router = APIRouter(tags=["reports"])
 
@@ -52,15 +53,15 @@ def report(job_id: Uuid, request: Request, creds: Creds, s: DB,
 
 
 @router.post("/jobs/{job_id}/report-link")
-def report_link(job_id: Uuid, request: Request, who: Tenant, s: DB) -> dict[str, Any]:
+def report_link(job_id: Uuid, request: Request, who: Tenant, s: DB) -> ReportLinkOut:
     """A link to the report (and the ZIP) that works in a browser without the API key, until it expires."""
     j = s.get(Job, job_id)
     if j is None or j.tenant_id != who:
         raise HTTPException(404, f"job {job_id!r} not found")
     st = request.app.state.settings
     token, expires = sign(st.report_link_secret, job_id, who, st.report_link_ttl_s)
-    return {"url": f"/jobs/{job_id}/report?token={token}",
-            "expires_at": dt.datetime.fromtimestamp(expires, dt.UTC).isoformat()}
+    return ReportLinkOut(url=f"/jobs/{job_id}/report?token={token}",
+                         expires_at=dt.datetime.fromtimestamp(expires, dt.UTC).isoformat())
 
 
 @router.get("/jobs/{job_id}/export.zip")
