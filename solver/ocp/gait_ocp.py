@@ -194,8 +194,11 @@ class GaitOCP:
         for fn, s in zip(fns, STANCE, strict=False):
             proj = fn.project if o.contact_projection else None
             body = rk4_interval(fn.ode, o.substeps, f"F_{s}", fn.swing_height, proj)
-            last = rk4_interval(fn.ode, landing, f"F_{s}_landing", fn.swing_height, proj)
-            segments.append([(body, N)] if landing == o.substeps else [(body, N - 1), (last, 1)])
+            if landing == o.substeps:
+                segments.append([(body, N)])
+            else:
+                segments.append([(body, N - 1), (rk4_interval(fn.ode, landing, f"F_{s}_landing", fn.swing_height,
+                                                              proj), 1)])
         grfs = [fn.ground_reaction for fn in fns]
         impacts = [fn.impact for fn in fns]
         if self.mirror:
