@@ -16,10 +16,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..clinical.assess import measure_values, speed_group
-from ..homotopy.between_patients import nearest_patient
 from ..homotopy.continuation import Progress
 from ..homotopy.patient_gait import Prediction, gait_at, solve_preop
-from ..homotopy.reference_gaits import near_references
 from ..model.parameters import BY_NAME, describe, per_unit, to_units
 from ..model.patient import PatientModel, check_p
 from ..ocp.gait_ocp import GaitOCP
@@ -294,8 +292,7 @@ def preop_gait(ocp: GaitOCP, given: GaitSolution | None = None, stored: list[Gai
         return given
     if (hit := at(stored or [], ocp.model.p())) is not None:
         return hit
-    neighbour = nearest_patient(ocp, [*others, *near_references(ocp)]) if others and given is None else None
-    return solve_preop(ocp, given, progress, neighbour=neighbour)
+    return solve_preop(ocp, given, progress, others)
 
 
 def reach_nominal(ocp: GaitOCP, p: tuple[float, ...], preop: GaitSolution, stored: list[GaitSolution],

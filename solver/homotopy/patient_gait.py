@@ -15,22 +15,21 @@ from typing import cast
 from ..ocp.gait_ocp import GaitOCP
 from ..ocp.solution import GaitSolution
 from ..summaries import PredictionSummary
-from .between_patients import from_patient
+from .between_patients import from_patient, nearest_patient
 from .continuation import HomotopyResult, Progress, homotopy, steps_for
-from .reference_gaits import nearest_reference
+from .reference_gaits import near_references
 
 
 def solve_preop(ocp: GaitOCP, stored: GaitSolution | None = None, progress: Progress | None = None,
-                neighbour: GaitSolution | None = None) -> GaitSolution:
-    """g(p_pre): from ``stored`` if given (warm); else by homotopy in θ from ``neighbour``, a
-    similar patient's solution of this topology (``between_patients``), or from the nearest
-    reference gait (``reference_gaits``) if none is given; else, or if that fails, from the
-    kinematic guess. ``start`` of the result says which."""
+                others: list[GaitSolution] | None = None) -> GaitSolution:
+    """g(p_pre): from ``stored`` if given (warm); else by homotopy in θ (``between_patients``)
+    from the nearest of ``others`` (other patients' solutions of this topology) and the reference
+    gaits (``reference_gaits``); else, or if that fails, from the kinematic guess. ``start`` of
+    the result says which."""
     p_pre = ocp.model.p()
     if progress:
         progress({"stage": "preop", "message": "solving the pre-operative gait"})
-    if stored is None and neighbour is None:
-        neighbour = nearest_reference(ocp)
+    neighbour = None if stored is not None else nearest_patient(ocp, [*(others or []), *near_references(ocp)])
     if stored is not None:
         sol = ocp.solve(p_pre, stored)
     elif neighbour is not None:
