@@ -56,3 +56,13 @@ def mirrored_interval(F: ca.Function, name: str) -> ca.Function:
     """A shooting interval (x0, u0, u1, h, θ) → (x(h), swing heights) of the other stance phase
     (``multiple_shooting.rk4_interval``): one permutation per interval, not per RK4 stage."""
     return mirrored(F, [X_MIRROR, U_MIRROR, U_MIRROR, None, THETA_MIRROR], [X_MIRROR, None], name)
+
+
+def mirrored_ground_reaction(G: ca.Function, name: str) -> ca.Function:
+    """(x, u, θ) → λ (7.20)–(7.21) of the other stance foot; λ is in world axes, so not permuted."""
+    return mirrored(G, [X_MIRROR, U_MIRROR, THETA_MIRROR], [None], name)
+
+
+def mirrored_impact(f: ca.Function, name: str) -> ca.Function:
+    """(x⁻, θ) → x⁺ (7.32f) of the other foot's landing."""
+    return mirrored(f, [X_MIRROR, THETA_MIRROR], [X_MIRROR], name)

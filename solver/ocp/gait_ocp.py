@@ -17,7 +17,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..dynamics.mirror import THETA_MIRROR, U_MIRROR, X_MIRROR, is_symmetric, mirrored, mirrored_interval
+from ..dynamics.mirror import is_symmetric, mirrored_ground_reaction, mirrored_impact, mirrored_interval
 from ..dynamics.multibody import NTHETA, NX, STANCE, Topology, WalkerDynamics, biorbd_dynamics, build_dynamics
 from ..model.parameters import BOUND_NAMES, BY_NAME, SEGMENT_NAMES, THETA, THETA_INDEX
 from ..model.patient import PatientModel, check_p
@@ -204,8 +204,8 @@ class GaitOCP:
         if self.mirror:
             # Phase 2 through the legs' mirror: phase 1's intervals, ground reaction and impact.
             segments.append([(mirrored_interval(F, F.name().replace(*STANCE)), n) for F, n in segments[0]])
-            grfs.append(mirrored(grfs[0], [X_MIRROR, U_MIRROR, THETA_MIRROR], [None], f"grf_{STANCE[1]}"))
-            impacts.append(mirrored(impacts[0], [X_MIRROR, THETA_MIRROR], [X_MIRROR], f"impact_{STANCE[1]}"))
+            grfs.append(mirrored_ground_reaction(grfs[0], f"grf_{STANCE[1]}"))
+            impacts.append(mirrored_impact(impacts[0], f"impact_{STANCE[1]}"))
         F = [phase_map(seg, self._par) for seg in segments]
         grf = [g.map(N + 1, *self._par) for g in grfs]
         ph0, ph1 = (dataclasses.replace(ph, impact=imp) for ph, imp in zip(self.dyn.phases, impacts, strict=True))
