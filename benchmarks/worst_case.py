@@ -6,7 +6,10 @@ Per method and box: wall_s, the whole analysis from nothing (pre-op solve from t
 guess, homotopy p_pre → p_nom, the upper level; a fresh OCP object, the compiled solvers on disk);
 after_preop_s, from g(p_pre) on (homotopy and upper level); upper_level_s, the upper level alone
 (from its first evaluation); lower_level_solves; p and φ of
-the worst case. ``speedup`` is BOBYQA's time over the gradient's, whole and upper level alone.
+the worst case. ``speedup`` is BOBYQA's time over the gradient's, whole and upper level alone;
+``whole_bound`` is BOBYQA's whole time over the gradient run's time without its upper level (the
+pre-op solve and the homotopy to p_nom, which both methods do): the whole speedup an upper level
+that cost nothing would give in this run.
 build_cold_s (with --cold-build): compiling the solvers, once per model structure and machine.
 """
 
@@ -109,14 +112,17 @@ def main() -> None:
                 "agreement": {"p_deg": max(abs(x - y) for x, y in zip(g.p_worst_deg, b.p_worst_deg, strict=True)),
                               "phi_relative": abs(g.phi_worst - b.phi_worst) / abs(b.phi_worst)},
                 "speedup": {"whole": round(b.wall_s / g.wall_s, 2),
-                            "upper_level": round(b.upper_level_s / max(g.upper_level_s, 1e-3), 2)},
+                            "upper_level": round(b.upper_level_s / max(g.upper_level_s, 1e-3), 2),
+                            "whole_bound": round(b.wall_s / max(g.wall_s - g.upper_level_s, 1e-3), 2)},
             }
             if name == "7.2.5":
                 out |= {"wall_s": g.wall_s, "after_preop_s": g.after_preop_s, "upper_level_s": g.upper_level_s,
                         "preop_s": g.preop_s, "bobyqa_after_preop_s": b.after_preop_s,
                         "p_worst_deg": g.p_worst_deg, "phi_worst": g.phi_worst,
                         "lower_level_solves": g.lower_level_solves, "bobyqa_wall_s": b.wall_s,
-                        "bobyqa_upper_level_s": b.upper_level_s, "bobyqa_lower_level_solves": b.lower_level_solves}
+                        "bobyqa_upper_level_s": b.upper_level_s, "bobyqa_lower_level_solves": b.lower_level_solves,
+                        "speedup_whole": cases[name]["speedup"]["whole"],
+                        "speedup_whole_bound": cases[name]["speedup"]["whole_bound"]}
     out["cases"] = cases
     out["phi_worst_thesis"] = TABLE_7_6[10.0][2]
     print(json.dumps(out))
