@@ -6,13 +6,19 @@ import argparse
 import json
 import math
 import sys
+from pathlib import Path
 from typing import Any, Literal, overload
 
 from .bilevel.box import Box, parse_box
+from .model.anthropometry import patient_from_exam
+from .model.exam import Exam
 from .model.parameters import BY_NAME
 from .model.patient import PatientModel
 from .ocp.gait_ocp import GaitOCP, OCPOptions
 from .summaries import Progress
+
+EXAM_KEY = "knee_flexion_contracture_deg"
+"""The field that makes a patient file a physical exam (the model's JSON form has none)."""
 
 
 def parse_deg(text: str, option: str) -> tuple[float, ...]:
@@ -26,10 +32,13 @@ def parse_deg(text: str, option: str) -> tuple[float, ...]:
 
 
 def load_patient(path: str, args: argparse.Namespace | None = None) -> PatientModel:
-    """The patient file, with the intervention parameters of ``--parameters`` if given (exit 2
-    naming the field otherwise)."""
+    """The patient file — the model's JSON form, or a physical exam (``model/exam.py``), from which
+    the model is built as ``gaitplan patient --exam`` builds it — with the intervention parameters
+    of ``--parameters`` if given (exit 2 naming the field otherwise)."""
     try:
-        model = PatientModel.load(path)
+        data = json.loads(Path(path).read_text())
+        model = (patient_from_exam(Exam.parse(data)) if isinstance(data, dict) and EXAM_KEY in data
+                 and "segments" not in data else PatientModel.from_dict(data))
     except FileNotFoundError:
         raise ValueError(f"PATIENT: no such file {path!r}") from None
     except (ValueError, json.JSONDecodeError) as e:

@@ -47,6 +47,23 @@ def test_a_bad_exam_exits_2_naming_the_field(tmp_path, exam, words):
     assert r.returncode == 2 and words in r.stderr, r.stderr
 
 
+def test_the_solver_commands_take_an_exam_where_they_take_a_patient(tmp_path):
+    """PATIENT.json may be the physical exam itself: the same model as ``patient --exam`` builds;
+    a bad exam exits 2 naming its field before anything is solved."""
+    from solver.cli_common import load_patient
+    from solver.model.anthropometry import patient_from_exam
+    from solver.model.exam import Exam
+
+    exam = tmp_path / "exam.json"
+    exam.write_text(json.dumps(EXAM))
+    assert load_patient(str(exam)) == patient_from_exam(Exam.parse(EXAM))
+    r = gaitplan("worst-case", str(exam), "--nominal-deg", "5,5", timeout=120)
+    assert r.returncode == 2 and "--box: required" in r.stderr, r.stderr
+    exam.write_text(json.dumps({**EXAM, "height_m": 3.0}))
+    r = gaitplan("worst-case", str(exam), "--nominal-deg", "5,5", "--box-deg", "0:10,0:10", timeout=120)
+    assert r.returncode == 2 and "height_m: " in r.stderr, r.stderr
+
+
 def test_calibrate_refuses_bad_input_before_solving(tmp_path):
     exam = tmp_path / "exam.json"
     exam.write_text(json.dumps(EXAM))
