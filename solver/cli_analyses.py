@@ -69,7 +69,8 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
         *(f"  at the {role} ({_fmt_deg(sens['p_deg'], out['parameters'])}): "
           + ", ".join(f"dφ/d {n} = {v:+.4g}/{'°' if BY_NAME[n].angle else BY_NAME[n].unit}"
                       for n, v in sens["per_unit"]["objective"].items())
-          + "; walking speed " + ", ".join(f"{v:+.3g} m/s" for v in sens["per_unit"]["walking_speed"].values())
+          + "; walking speed " + ", ".join(f"{v:+.3g} m/s per {'°' if BY_NAME[n].angle else BY_NAME[n].unit} of {n}"
+                                           for n, v in sens["per_unit"]["walking_speed"].items())
           for role, sens in out["sensitivity"].items()),
     ]
     _emit(args, out, text)
