@@ -270,3 +270,24 @@ def test_a_strength_intervention_in_newton_metres(ocp, preop):
     assert pred.homotopy is not None and pred.homotopy.solves >= 2
     assert pred.nominal.p == [80.0]
     _assert_physical(pred.nominal)
+
+
+def test_the_compiled_dense_integrators_reintegrate_exactly_as_the_virtual_machine():
+    """The physical checks' fine re-integration, compiled and cached beside the solvers, gives
+    CasADi's virtual machine's states to the last bit, on a child's stored gait: the same checks."""
+    from solver.homotopy import reference_gaits as ref
+    from solver.model.anthropometry import patient_from_exam
+    from solver.ocp.physics_checks import CheckTolerances, check_solution, dense_integrators, dense_states
+
+    exam, gait = ref.reference_exams()[3], ref.load()[3]
+    ocp = GaitOCP(patient_from_exam(exam))
+    o, samples = ocp.options, CheckTolerances().samples_per_interval
+    plain = dense_integrators(ocp.dyn, [ph.ode for ph in ocp.dyn.phases], o.n_intervals, o.substeps, samples)
+    compiled = ocp.dense_integrators()
+    assert [f.name() for f in compiled] == [f"{f.name()}_c" for f in plain]
+    for a, b in zip(dense_states(ocp.dyn, gait, o.substeps, samples, plain),
+                    dense_states(ocp.dyn, gait, o.substeps, samples, compiled), strict=True):
+        np.testing.assert_array_equal(a, b)
+    friction = ocp.model.value("friction")
+    assert (check_solution(ocp.dyn, gait, friction, o.substeps, integrators=compiled)
+            == check_solution(ocp.dyn, gait, friction, o.substeps, integrators=plain))

@@ -8,6 +8,7 @@ neither a new p nor a new patient rebuilds or recompiles a graph.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -258,9 +259,7 @@ class GaitOCP:
         self._derivs = None
         plain = self.graph(False)
         c, J, effort, xend = plain.c, plain.J, plain.effort, plain.xend
-        # The physical checks re-integrate in CasADi's SX virtual machine: no gcc for a new process.
-        odes = [ph.ode for ph in self.dyn.phases]
-        self._dense = dense_integrators(self.dyn, odes, N, o.substeps, CheckTolerances().samples_per_interval)
+        self._dense: list[ca.Function] | None = None
 
         # Simple bounds: (7.29), (7.30), (7.32b), (7.32c), (7.18a).
         lbw = np.full(L.size, -np.inf)
@@ -355,11 +354,30 @@ class GaitOCP:
         four by default): before processes that share the cache start solving."""
         for kind in kinds or tuple(self.solver_options):
             self.nlp_solver(kind)
+        self.dense_integrators()
 
     def solvers_cached(self) -> bool:
         """Whether every IPOPT solver of this OCP is compiled and on disk (nothing to compile)."""
-        return not self.options.compile or all(is_cached(self.family, self._solver_name(kind))
-                                               for kind in self.solver_options)
+        return not self.options.compile or all(
+            is_cached(self.family, name) for name in
+            (*(self._solver_name(kind) for kind in self.solver_options), *self._dense_names()))
+
+    def _dense_names(self) -> tuple[str, ...]:
+        """The compiled dense integrators' names in the cache; none where they run in CasADi's
+        virtual machine (``compile`` off, or biorbd's dynamics)."""
+        return ("dense_0", "dense_1") if self.options.compile and self.options.dynamics == "chain" else ()
+
+    def dense_integrators(self) -> list[ca.Function]:
+        """The physical checks' fine re-integration of each phase (physics_checks.dense_integrators),
+        compiled and cached beside the solvers for the chain's dynamics (an order of magnitude
+        faster than CasADi's virtual machine, the same numbers), built on first use."""
+        if self._dense is None:
+            o = self.options
+            plain = dense_integrators(self.dyn, [ph.ode for ph in self.dyn.phases], o.n_intervals, o.substeps,
+                                      CheckTolerances().samples_per_interval)
+            self._dense = [load_or_build(self.family, name, functools.partial(compiled, f))[0]
+                           for name, f in zip(self._dense_names(), plain, strict=True)] or plain
+        return self._dense
 
     def _solver_name(self, kind: str) -> str:
         """File name of a solver: its kind and a hash of its IPOPT options."""
@@ -452,7 +470,7 @@ class GaitOCP:
         sol = self._solution(p, b, res, stats, wall)
         if np.all(np.isfinite(sol.w)):
             sol.checks = check_solution(self.dyn, sol, float(b[THETA_INDEX["friction"]]), self.options.substeps,
-                                        integrators=self._dense)
+                                        integrators=self.dense_integrators())
             if sol.success and not sol.checks["all_passed"]:
                 failed = [k for k, v in sol.checks.items() if v is False]
                 sol.status = "failed"

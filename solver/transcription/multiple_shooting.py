@@ -43,8 +43,8 @@ against another directory, so it is off."""
 
 
 def compiled(f: ca.Function, name: str | None = None) -> ca.Function:
-    """``f`` (SX) just-in-time compiled with gcc; derivatives inherit the option and are compiled
-    as CasADi requests them, and serialization embeds the binaries."""
+    """``f`` (SX, or MX over SX functions) just-in-time compiled with gcc; derivatives inherit the
+    option and are compiled as CasADi requests them, and serialization embeds the binaries."""
     opts: Options = {
         "jit": True,
         "compiler": "shell",
@@ -52,7 +52,12 @@ def compiled(f: ca.Function, name: str | None = None) -> ca.Function:
         "jit_serialize": "embed",
         "jit_cleanup": False,
     }
-    return ca.Function(name or f"{f.name()}_c", f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out(), opts)
+    label = name or f"{f.name()}_c"
+    if f.is_a("SXFunction"):
+        sx = f.sx_in()
+        return ca.Function(label, sx, f.call(sx), f.name_in(), f.name_out(), opts)
+    mx = f.mx_in()
+    return ca.Function(label, mx, f.call(mx), f.name_in(), f.name_out(), opts)
 
 
 def rk4_interval(
