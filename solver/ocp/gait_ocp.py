@@ -375,8 +375,9 @@ class GaitOCP:
             o = self.options
             plain = dense_integrators(self.dyn, [ph.ode for ph in self.dyn.phases], o.n_intervals, o.substeps,
                                       CheckTolerances().samples_per_interval)
+            names = self._dense_names()
             self._dense = [load_or_build(self.family, name, functools.partial(compiled, f))[0]
-                           for name, f in zip(self._dense_names(), plain, strict=True)] or plain
+                           for name, f in zip(names, plain, strict=True)] if names else plain
         return self._dense
 
     def _solver_name(self, kind: str) -> str:
