@@ -34,6 +34,7 @@ HEADLINES = {
     "worst_case": ["wall_s", "after_preop_s", "upper_level_s", "p_worst_deg", "phi_worst", "lower_level_solves",
                    "bobyqa_wall_s", "bobyqa_after_preop_s",
                    "bobyqa_upper_level_s", "bobyqa_lower_level_solves", "speedup_whole", "speedup_whole_bound"],
+    "cold_start_orders": ["best_for_every_patient", "thesis_default_iterations", "thesis_fewest_passing"],
     "gait_ocp": ["build_s", "build_cached_s", "cold_solve_s", "cold_iterations", "homotopy_s", "warm_solve_median_s",
                  "s_per_iteration_warm"],
 }

@@ -8,8 +8,9 @@ after_preop_s, from g(p_pre) on (homotopy and upper level); upper_level_s, the u
 (from its first evaluation); lower_level_solves; p and φ of
 the worst case. ``speedup`` is BOBYQA's time over the gradient's, whole and upper level alone;
 ``whole_bound`` is BOBYQA's whole time over the gradient run's time without its upper level (the
-pre-op solve and the homotopy to p_nom, which both methods do): the whole speedup an upper level
-that cost nothing would give in this run.
+pre-op solve and the homotopy to p_nom, which both methods do, and the first evaluation at p_nom,
+whose objective gradient costs milliseconds): the whole speedup an upper level that cost nothing
+would give in this run.
 build_cold_s (with --cold-build): compiling the solvers, once per model structure and machine.
 """
 

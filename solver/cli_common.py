@@ -17,9 +17,6 @@ from .model.patient import PatientModel
 from .ocp.gait_ocp import GaitOCP, OCPOptions
 from .summaries import Progress
 
-EXAM_KEY = "knee_flexion_contracture_deg"
-"""The field that makes a patient file a physical exam (the model's JSON form has none)."""
-
 
 def parse_deg(text: str, option: str) -> tuple[float, ...]:
     try:
@@ -32,13 +29,14 @@ def parse_deg(text: str, option: str) -> tuple[float, ...]:
 
 
 def load_patient(path: str, args: argparse.Namespace | None = None) -> PatientModel:
-    """The patient file — the model's JSON form, or a physical exam (``model/exam.py``), from which
-    the model is built as ``gaitplan patient --exam`` builds it — with the intervention parameters
+    """The patient file — the model's JSON form (it has ``segments``), or a physical exam
+    (``model/exam.py``; any of its fields and no ``segments``), from which the model is built as
+    ``gaitplan patient --exam`` builds it — with the intervention parameters
     of ``--parameters`` if given (exit 2 naming the field otherwise)."""
     try:
         data = json.loads(Path(path).read_text())
-        model = (patient_from_exam(Exam.parse(data)) if isinstance(data, dict) and EXAM_KEY in data
-                 and "segments" not in data else PatientModel.from_dict(data))
+        is_exam = isinstance(data, dict) and "segments" not in data and not data.keys().isdisjoint(Exam.model_fields)
+        model = patient_from_exam(Exam.parse(data)) if is_exam else PatientModel.from_dict(data)
     except FileNotFoundError:
         raise ValueError(f"PATIENT: no such file {path!r}") from None
     except (ValueError, json.JSONDecodeError) as e:

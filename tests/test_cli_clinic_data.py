@@ -59,9 +59,12 @@ def test_the_solver_commands_take_an_exam_where_they_take_a_patient(tmp_path):
     assert load_patient(str(exam)) == patient_from_exam(Exam.parse(EXAM))
     r = gaitplan("worst-case", str(exam), "--nominal-deg", "5,5", timeout=120)
     assert r.returncode == 2 and "--box: required" in r.stderr, r.stderr
-    exam.write_text(json.dumps({**EXAM, "height_m": 3.0}))
-    r = gaitplan("worst-case", str(exam), "--nominal-deg", "5,5", "--box-deg", "0:10,0:10", timeout=120)
-    assert r.returncode == 2 and "height_m: " in r.stderr, r.stderr
+    for bad, field in (({**EXAM, "height_m": 3.0}, "height_m: "),
+                       ({k: v for k, v in EXAM.items() if k != "knee_flexion_contracture_deg"},
+                        "knee_flexion_contracture_deg: ")):
+        exam.write_text(json.dumps(bad))
+        r = gaitplan("worst-case", str(exam), "--nominal-deg", "5,5", "--box-deg", "0:10,0:10", timeout=120)
+        assert r.returncode == 2 and field in r.stderr, r.stderr
 
 
 def test_calibrate_refuses_bad_input_before_solving(tmp_path):

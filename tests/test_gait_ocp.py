@@ -285,6 +285,8 @@ def test_the_compiled_dense_integrators_reintegrate_exactly_as_the_virtual_machi
     plain = dense_integrators(ocp.dyn, [ph.ode for ph in ocp.dyn.phases], o.n_intervals, o.substeps, samples)
     compiled = ocp.dense_integrators()
     assert [f.name() for f in compiled] == [f"{f.name()}_c" for f in plain]
+    assert [f.name() for f in GaitOCP(ocp.model, OCPOptions(compile=False)).dense_integrators()] == [
+        f.name() for f in plain]
     for a, b in zip(dense_states(ocp.dyn, gait, o.substeps, samples, plain),
                     dense_states(ocp.dyn, gait, o.substeps, samples, compiled), strict=True):
         np.testing.assert_array_equal(a, b)

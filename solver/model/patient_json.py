@@ -1,6 +1,6 @@
 """The patient's JSON form as a pydantic model, generated from the parameter registry.
 
-The CLI's ``PatientModel.load``, the API's request body and its OpenAPI schema all use this one
+The CLI's patient files (``cli_common.load_patient``), the API's request body and its OpenAPI schema all use this one
 declaration: every number is a strict, finite float inside its registry range, unknown fields
 are rejected, and an error names the field.
 """

@@ -357,7 +357,8 @@ class GaitOCP:
         self.dense_integrators()
 
     def solvers_cached(self) -> bool:
-        """Whether every IPOPT solver of this OCP is compiled and on disk (nothing to compile)."""
+        """Whether every IPOPT solver of this OCP, and the checks' dense integrators, are compiled
+        and on disk (nothing to compile)."""
         return not self.options.compile or all(
             is_cached(self.family, name) for name in
             (*(self._solver_name(kind) for kind in self.solver_options), *self._dense_names()))
@@ -365,7 +366,9 @@ class GaitOCP:
     def _dense_names(self) -> tuple[str, ...]:
         """The compiled dense integrators' names in the cache; none where they run in CasADi's
         virtual machine (``compile`` off, or biorbd's dynamics)."""
-        return ("dense_0", "dense_1") if self.options.compile and self.options.dynamics == "chain" else ()
+        samples = CheckTolerances().samples_per_interval
+        return ((f"dense_0_s{samples}", f"dense_1_s{samples}") if self.options.compile
+                and self.options.dynamics == "chain" else ())
 
     def dense_integrators(self) -> list[ca.Function]:
         """The physical checks' fine re-integration of each phase (physics_checks.dense_integrators),
