@@ -1,5 +1,5 @@
 """Every cold start ``solve_from_guess`` could begin with, on the thesis patient, its six ±20 %
-variations of ``tests/test_gait_ocp.py`` and four children of 19–60 kg; prints one JSON object.
+variations (``gait7.VARIATIONS``) and four children of 19–60 kg; prints one JSON object.
 
 A start is one guess of ``initial_guess.VARIANTS`` and three more (duration × 0.9, 1.1, lift
 × 1.5) with the adaptive or the monotone barrier (``GaitOCP.solver_options`` 'cold' and
@@ -13,7 +13,6 @@ is today's order for the thesis patient (what ``solve_from_guess`` takes), and
 from __future__ import annotations
 
 import json
-import math
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -24,11 +23,8 @@ from solver.model.anthropometry import exam_for, patient_from_exam  # noqa: E402
 from solver.model.patient import PatientModel  # noqa: E402
 from solver.ocp.gait_ocp import GaitOCP  # noqa: E402
 from solver.ocp.initial_guess import VARIANTS  # noqa: E402
-from solver.problems.gait7 import thesis_patient  # noqa: E402
+from solver.problems.gait7 import VARIATIONS, thesis_patient, varied  # noqa: E402
 
-VARIATIONS = {"heavier": (1.2, 1.0, 20.0), "lighter": (0.8, 1.0, 20.0), "longer": (1.0, 1.2, 20.0),
-              "shorter": (1.0, 0.8, 20.0), "no crouch": (1.0, 1.0, 0.0), "deep crouch": (1.0, 1.0, 30.0)}
-"""(mass scale, length scale, both knees' p_pre in degrees), as ``tests/test_gait_ocp.py``."""
 CHILDREN = ((24.0, 1.2, (10.0, 25.0)), (43.0, 1.5, (20.0, 5.0)), (60.0, 1.8, (28.0, 28.0)), (19.0, 1.1, (0.0, 12.0)))
 """(body mass kg, height m, knee contractures left/right °)."""
 GUESSES = (*VARIANTS, (1.0, 1.5), (0.9, 1.0), (1.1, 1.0))
@@ -45,8 +41,7 @@ class Attempt:
 
 def patients() -> dict[str, PatientModel]:
     out = {"thesis": thesis_patient()}
-    for name, (mass, length, knee) in VARIATIONS.items():
-        out[name] = thesis_patient().scaled(mass=mass, length=length).with_p((math.radians(knee),) * 2)
+    out |= {label: varied(label) for label in VARIATIONS}
     for mass, height, knees in CHILDREN:
         out[f"{mass:g} kg"] = patient_from_exam(exam_for(mass, height, knees, age_years=1 + (height - 0.75) / 0.06,
                                                          name=f"{mass:g} kg"))

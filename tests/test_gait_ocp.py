@@ -16,7 +16,7 @@ from solver.homotopy.continuation import homotopy
 from solver.homotopy.patient_gait import gait_at
 from solver.ocp.gait_ocp import GaitOCP, OCPOptions
 from solver.ocp.solution import GaitSolution
-from solver.problems.gait7 import TABLE_7_6, thesis_patient
+from solver.problems.gait7 import TABLE_7_6, VARIATIONS, varied
 
 from .service_helpers import rad
 
@@ -139,19 +139,9 @@ def test_past_a_fold_without_a_way_on_the_branch_a_cold_start_finds(ocp, preop):
     _assert_physical(sol)
 
 
-VARIATIONS = {
-    "heavier": (1.2, 1.0, 20.0),
-    "lighter": (0.8, 1.0, 20.0),
-    "longer": (1.0, 1.2, 20.0),
-    "shorter": (1.0, 0.8, 20.0),
-    "no crouch": (1.0, 1.0, 0.0),
-    "deep crouch": (1.0, 1.0, 30.0),
-}
-
-
-def _cold_start(mass: float, length: float, p_pre_deg: float) -> tuple[dict, float]:
+def _cold_start(label: str) -> tuple[dict, float]:
     """Build the varied patient's OCP and solve it from the kinematic guess alone."""
-    model = thesis_patient().scaled(mass=mass, length=length).with_p(rad(p_pre_deg, p_pre_deg))
+    model = varied(label)
     return GaitOCP(model).solve_from_guess(model.p()).to_dict(), model.gait.x_end
 
 
@@ -159,8 +149,8 @@ def _cold_start_in_a_process(label: str) -> tuple[dict, float] | str:
     """``_cold_start`` in a fresh interpreter: its answer, or why the process ended without one
     (its exit code and the end of its stderr, where faulthandler writes a crash's trace)."""
     run = subprocess.run([sys.executable, "-X", "faulthandler", "-c",
-                          "import json, sys; from tests.test_gait_ocp import VARIATIONS, _cold_start; "
-                          "print('\\n' + json.dumps(_cold_start(*VARIATIONS[sys.argv[1]])))", label],
+                          "import json, sys; from tests.test_gait_ocp import _cold_start; "
+                          "print('\\n' + json.dumps(_cold_start(sys.argv[1])))", label],
                          capture_output=True, text=True, cwd=Path(__file__).resolve().parent.parent, timeout=1200)
     if run.returncode == 0:
         d, x_end = json.loads(run.stdout.strip().splitlines()[-1])

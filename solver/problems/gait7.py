@@ -13,6 +13,17 @@ P_NOM_DEG = (5.0, 5.0)
 OMEGA_DEG = ((0.0, 10.0), (0.0, 10.0))
 """Ω_p = [0, π/18]²."""
 
+VARIATIONS = {
+    "heavier": (1.2, 1.0, 20.0),
+    "lighter": (0.8, 1.0, 20.0),
+    "longer": (1.0, 1.2, 20.0),
+    "shorter": (1.0, 0.8, 20.0),
+    "no crouch": (1.0, 1.0, 0.0),
+    "deep crouch": (1.0, 1.0, 30.0),
+}
+"""Patients the thesis never solves, for the cold starts: (mass scale, length scale, both knees'
+p_pre in degrees) of ``thesis_patient().scaled(...)`` (``varied``)."""
+
 TABLE_7_6 = {
     # p in degrees: (T1, T2 − T1, φ(g(p)))
     0.0: (0.604, 0.614, 0.2216),
@@ -48,3 +59,9 @@ def thesis_patient() -> PatientModel:
         parameters=("knee_left_lower", "knee_right_lower"),
         name="thesis-7.2-crouch",
     )
+
+
+def varied(label: str) -> PatientModel:
+    """The thesis patient varied as ``VARIATIONS[label]`` says, at its own p_pre."""
+    mass, length, knee = VARIATIONS[label]
+    return thesis_patient().scaled(mass=mass, length=length).with_p((math.radians(knee),) * 2)
