@@ -20,7 +20,7 @@ from .cli_common import (
     load_patient,
     progress_printer,
 )
-from .model.parameters import BY_NAME, to_units
+from .model.parameters import to_units, unit_symbol
 from .ocp.solution import json_safe
 from .problems.rocket_car_robust import APPROACHES, analyse_rocket_car
 
@@ -36,7 +36,7 @@ def _fmt_deg(p: list[float] | None, names: list[str] | None = None) -> str:
     """p in its parameters' units (results' ``*_deg`` fields); degrees when ``names`` is None."""
     if p is None:
         return "—"
-    units = ["°" if n not in BY_NAME or BY_NAME[n].angle else f" {BY_NAME[n].unit}" for n in names or []]
+    units = [unit_symbol(n) for n in names or []]
     return ", ".join(f"{v:.4g}{units[i] if names else '°'}" for i, v in enumerate(p))
 
 
@@ -67,9 +67,9 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
         f"  {out['method']}: {out['lower_level_solves']} lower-level solves, {out['homotopy_solves']} homotopy "
         f"solves; starts agree: {out['starts_agree']}; wall {out['wall_s']:.1f} s",
         *(f"  at the {role} ({_fmt_deg(sens['p_deg'], out['parameters'])}): "
-          + ", ".join(f"dφ/d {n} = {v:+.4g}/{'°' if BY_NAME[n].angle else BY_NAME[n].unit}"
+          + ", ".join(f"dφ/d {n} = {v:+.4g}/{unit_symbol(n).strip()}"
                       for n, v in sens["per_unit"]["objective"].items())
-          + "; walking speed " + ", ".join(f"{v:+.3g} m/s per {'°' if BY_NAME[n].angle else BY_NAME[n].unit} of {n}"
+          + "; walking speed " + ", ".join(f"{v:+.3g} m/s per {unit_symbol(n).strip()} of {n}"
                                            for n, v in sens["per_unit"]["walking_speed"].items())
           for role, sens in out["sensitivity"].items()),
     ]

@@ -16,7 +16,7 @@ from solver.bilevel.assessment import ASSESSMENT_NAMES, assessment_for, knee_con
 from solver.measured.gait import MeasuredGait
 from solver.model.intervention import Intervention
 from solver.model.kinematics import joint_points, positions_at, resample_cycle
-from solver.model.parameters import BY_NAME, REGISTRY, to_units
+from solver.model.parameters import REGISTRY, to_units, unit_symbol
 from solver.model.patient import PatientModel
 from solver.model.state import Q, qdot
 from solver.ocp.solution import GaitSolution
@@ -32,10 +32,6 @@ OUTCOME_ORDER = ("preop", "calibrated", "nominal", "best", "worst")
 PARAMETER_WORDS = {p.name: p.words for p in REGISTRY}
 """What the report calls each patient parameter: the registry's words."""
 
-
-def unit_symbol(name: str) -> str:
-    par = BY_NAME.get(name)
-    return "°" if par is None or par.angle else f" {par.unit}"
 
 
 def intervention_of(r: ReportInput) -> Intervention | None:

@@ -10,7 +10,7 @@ from jinja2 import Environment, FileSystemLoader, select_autoescape
 from markupsafe import Markup
 
 from solver.measured.gait import PELVIS_FORWARD_OF_TRUNK_DEG
-from solver.model.parameters import BOUND_NAMES
+from solver.model.parameters import BOUND_NAMES, unit_symbol
 
 from ..job_results import SwitchedResult, stored_as
 from .certainty import how_sure, sensitivity_lines
@@ -38,7 +38,6 @@ from .content import (
     snapshots,
     table_rows,
     trajectory_charts,
-    unit_symbol,
 )
 from .context import SCOPE, context, print_css
 from .svg import CHANGE_COLOURS, LIMB_COLOURS, NORMAL_MEAN, OKABE_ITO, STYLES

@@ -182,6 +182,13 @@ def to_units(names: tuple[str, ...] | list[str], values: tuple[float, ...] | lis
     return [round(BY_NAME[n].to_unit(v), 6) for n, v in zip(names, values, strict=True)]
 
 
+def unit_symbol(name: str) -> str:
+    """How a value of parameter ``name`` is written after its number: "°" for angles (and for a
+    name outside the registry, an angle of the examples), else a space and the unit."""
+    par = BY_NAME.get(name)
+    return "°" if par is None or par.angle else f" {par.unit}"
+
+
 def per_unit(names: tuple[str, ...] | list[str], derivative: Iterable[float]) -> dict[str, float]:
     """A derivative with respect to the solver's values (per rad, per SI unit) as name → per unit
     of each parameter (per degree for angles)."""
