@@ -118,6 +118,28 @@ def test_the_tangent_predicts_the_next_homotopy_step(ocp, point):
     assert h.status == "success" and h.final.objective == pytest.approx(solved.objective, rel=1e-6)
 
 
+@pytest.mark.slow
+def test_sensitivities_at_the_edge_of_a_parameters_range(ocp, preop):
+    """At knee damping 0.01 s/rad, half its homotopy step above its range's end 0: the exact
+    derivatives of φ and of walking speed against central differences of re-solved gaits
+    (before, dθ/dp was a difference of ±one homotopy step and failed there: "must be between 0
+    and 1 s/rad, got -0.01")."""
+    from solver.ocp.gait_ocp import GaitOCP
+    from solver.ocp.sensitivity import sensitivity
+
+    d = GaitOCP(ocp.model.with_parameters(("knee_left_damping",)))
+    sol = d.solve((0.01,), preop)
+    assert sol.success, sol.reason
+    s = sensitivity(d, sol)
+    speed = assessment_for(d.model, "walking_speed")
+    h = 0.0025
+    plus, minus = (d.solve((0.01 + sg * h,), sol) for sg in (1, -1))
+    assert plus.success and minus.success
+    # measured: φ −0.2182 exact against −0.2177, speed 0.1256 against 0.1254 per s/rad
+    assert s.objective[0] == pytest.approx((plus.objective - minus.objective) / (2 * h), rel=1e-2)
+    assert s.of(d, sol, speed.value)[0] == pytest.approx((speed.value(plus) - speed.value(minus)) / (2 * h), rel=1e-2)
+
+
 @pytest.fixture(scope="module")
 def both_methods(ocp, preop):
     """Section 7.2.5 by each upper level, from the same g(p_pre)."""

@@ -28,7 +28,7 @@ from typing import Any, TypeGuard
 import casadi as ca
 import numpy as np
 
-from ..model.parameters import BY_NAME, per_unit, to_units
+from ..model.parameters import THETA_INDEX, per_unit, to_units
 from ..summaries import SensitivitySummary
 from .gait_ocp import GaitOCP
 from .solution import GaitSolution
@@ -86,16 +86,13 @@ def functions(ocp: GaitOCP) -> _Functions:
     return _FUNCTIONS[ocp.topology_family]
 
 
-def theta_jacobian(ocp: GaitOCP, p: list[float] | tuple[float, ...]) -> np.ndarray:
-    """dθ/dp (NTHETA × len(p)), central differences of ``theta_for`` (exact: θ is linear in p)."""
-    pv = np.asarray(p, dtype=float)
-    cols = []
+def theta_jacobian(ocp: GaitOCP) -> np.ndarray:
+    """dθ/dp (NTHETA × len(p)): every OCP parameter is itself an entry of θ, so a selection
+    matrix, exact at any p, also at the edge of a parameter's range."""
+    T = np.zeros((len(THETA_INDEX), len(ocp.model.parameters)))
     for i, name in enumerate(ocp.model.parameters):
-        h = max(BY_NAME[name].step_internal, 1e-3)
-        e = np.zeros(len(pv))
-        e[i] = h
-        cols.append((ocp.model.theta_for(tuple(pv + e)) - ocp.model.theta_for(tuple(pv - e))) / (2 * h))
-    return np.column_stack(cols) if cols else np.zeros((len(ocp.model.theta()), 0))
+        T[THETA_INDEX[name], i] = 1.0
+    return T
 
 
 @dataclass
@@ -150,7 +147,8 @@ def linearised(ocp: GaitOCP, sol: GaitSolution, s: Sensitivity, dp: np.ndarray) 
     """The first-order solution at p + dp: w* + dw*·dp (for derivatives, not a gait to report)."""
     p = np.asarray(sol.p, dtype=float) + dp
     w = np.asarray(sol.w) + s.dw @ dp
-    b = ocp.model.theta_for(tuple(p))
+    # Not theta_for: p ± a small step may leave a parameter's range, where no gait is solved.
+    b = np.asarray(sol.theta) + theta_jacobian(ocp) @ dp
     g = np.asarray(functions(ocp).g(w, b)).ravel()
     res: dict[str, Any] = {"x": w, "g": g, "lam_g": sol.lam_g, "lam_x": sol.lam_x}
     return ocp.solution_from(tuple(p), b, res)
@@ -175,7 +173,7 @@ def objective_gradient(ocp: GaitOCP, sol: GaitSolution) -> np.ndarray:
     if not sol.success:
         raise ValueError("solution: sensitivities need a converged solution")
     g = functions(ocp).grad_theta(np.asarray(sol.w), np.asarray(sol.theta), np.asarray(sol.lam_g))
-    return np.asarray(g).ravel() @ theta_jacobian(ocp, sol.p)
+    return np.asarray(g).ravel() @ theta_jacobian(ocp)
 
 
 def sensitivity(ocp: GaitOCP, sol: GaitSolution) -> Sensitivity:
@@ -187,7 +185,7 @@ def sensitivity(ocp: GaitOCP, sol: GaitSolution) -> Sensitivity:
     f = functions(ocp)
     w, b, lam = np.asarray(sol.w), np.asarray(sol.theta), np.asarray(sol.lam_g)
     lam_x = np.asarray(sol.lam_x)
-    T = theta_jacobian(ocp, sol.p)
+    T = theta_jacobian(ocp)
 
     g = np.asarray(f.g(w, b)).ravel()
     eq, fixed = ocp.lbg == ocp.ubg, ocp.lbw == ocp.ubw
