@@ -35,6 +35,8 @@ HEADLINES = {
                    "bobyqa_wall_s", "bobyqa_after_preop_s",
                    "bobyqa_upper_level_s", "bobyqa_lower_level_solves", "speedup_whole", "speedup_whole_bound"],
     "cold_start_orders": ["best_for_every_patient", "thesis_default_iterations", "thesis_fewest_passing"],
+    "coarse_to_fine": ["thesis_fine_cold_iterations", "thesis_coarse_1_total_iterations",
+                       "thesis_coarse_2_total_iterations"],
     "gait_ocp": ["build_s", "build_cached_s", "cold_solve_s", "cold_iterations", "homotopy_s", "warm_solve_median_s",
                  "s_per_iteration_warm"],
 }
