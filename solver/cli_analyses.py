@@ -66,9 +66,9 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
         f"  verdict: {out['verdict']} (margin {out['margin']:+.4f})",
         f"  {out['method']}: {out['lower_level_solves']} lower-level solves, {out['homotopy_solves']} homotopy "
         f"solves; starts agree: {out['starts_agree']}; wall {out['wall_s']:.1f} s",
-        *(f"  at the {role} ({_fmt_deg(sens['p_deg'], out['parameters'])}): "
-          + ", ".join(f"dφ/d {n} = {v:+.4g}/{unit_symbol(n).strip()}"
-                      for n, v in sens["per_unit"]["objective"].items())
+        *(f"  at the {'start' if role == 'nominal' else role} ({_fmt_deg(sens['p_deg'], out['parameters'])}): "
+          + ", ".join(f"dφ/d {n} = {v:+.4g} {a['unit']}/{unit_symbol(n).strip()}".replace(" 1/", "/")
+                      for n, v in sens["phi"].items())
           + "; walking speed " + ", ".join(f"{v:+.3g} m/s per {unit_symbol(n).strip()} of {n}"
                                            for n, v in sens["per_unit"]["walking_speed"].items())
           for role, sens in out["sensitivity"].items()),

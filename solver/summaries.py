@@ -183,10 +183,12 @@ class AnalysisStart(_StartOutcome):
 
 class SensitivitySummary(TypedDict):
     """d/dp at one solution, per unit of each parameter (ocp/sensitivity.py ``summarise``):
-    ``per_unit`` maps 'objective' and every clinical measure to parameter → derivative."""
+    ``per_unit`` maps 'objective' and every clinical measure to parameter → derivative; ``phi``
+    is dφ/dp of the analysis's assessment φ (the objective's when φ is the objective)."""
 
     p_deg: list[float]
     per_unit: dict[str, dict[str, float]]
+    phi: dict[str, float]
     nearly_active: int
     kkt_residual: float
 

@@ -129,6 +129,9 @@ def test_the_report_of_each_job_type(finished, kind):
         sens = re.search(r'<ul id="sensitivity">(.*?)</ul>', html, re.S).group(1)
         d = res["sensitivity"]["nominal"]["per_unit"]["walking_speed"]["knee_left_lower"]
         assert "each degree of under-correction of the left knee" in sens and f"{d:+.3g} m/s" in sens
+        # a best treatment has no plan: its sensitivities are at the search's start
+        assert ("At the plan" in sens) == (kind == "worst_case")
+        assert ("At the search" in sens) == (kind == "best_treatment")
     else:
         assert not cells
     if kind == "classical":
@@ -368,3 +371,22 @@ def test_the_report_of_a_switched_gait_job(tmp_path):
     bad = client.post("/jobs", json={"type": "switched_gait", "patient_id": "sw-1",
                                      "options": {"indicators": "involved"}})
     assert bad.status_code == 422 and "indicators" in bad.text
+
+
+def test_the_sensitivity_sentence_names_the_assessed_measure():
+    """With an assessment other than the objective, the sentence gives dφ/dp of that assessment
+    (the result's ``phi``), and the model's cost separately."""
+    from service.reports.certainty import sensitivity_lines
+    from service.reports.content import ReportInput
+
+    sens = {"p_deg": [5.0], "per_unit": {"objective": {"knee_left_lower": 0.00505}},
+            "phi": {"knee_left_lower": 0.199}, "nearly_active": 0, "kkt_residual": 1e-15}
+    result = {"assessment": {"name": "peak_knee_torque", "unit": "N·m", "description": "", "worse": "higher"},
+              "sensitivity": {"nominal": sens, "worst": sens | {"p_deg": [8.0]}}}
+    r = ReportInput(job_id="j", type="worst_case", state="succeeded", patient_id="p",
+                    model={"parameters": ["knee_left_lower"]}, intervention=None, result=result, error=None,
+                    finished_at=None)
+    lines = sensitivity_lines(r)
+    assert len(lines) == 2 and lines[0].startswith("At the plan") and lines[1].startswith("At the worst case")
+    assert all("the assessed peak knee torque by +0.199 N·m" in x and "the model's cost φ by +0.00505" in x
+               for x in lines)

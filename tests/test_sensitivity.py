@@ -100,6 +100,26 @@ def test_the_solutions_sensitivity_matches_resolved_gaits(ocp, point):
 
 
 @pytest.mark.slow
+def test_the_summary_gives_dphi_of_the_analysis_assessment(ocp, point):
+    """``summarise``'s ``phi`` is the derivative of the assessment the analysis asks about — here
+    the stance knee's crouch, against central differences of re-solved gaits — and the
+    objective's own when it asks about the objective."""
+    from solver.ocp.sensitivity import summarise
+
+    crouch = assessment_for(ocp.model, "mean_stance_knee_flexion")
+    s, plain = summarise(ocp, point, None, crouch.value), summarise(ocp, point)
+    assert plain["phi"] == plain["per_unit"]["objective"] == s["per_unit"]["objective"]
+    h = math.radians(0.05)
+    for i, name in enumerate(ocp.model.parameters):
+        e = np.zeros(2)
+        e[i] = h
+        plus, minus = (ocp.solve(tuple(np.array(point.p) + sg * e), point) for sg in (1, -1))
+        fd_per_degree = (crouch.value(plus) - crouch.value(minus)) / (2 * h) * math.radians(1.0)
+        assert s["phi"][name] == pytest.approx(fd_per_degree, rel=0.10), name
+        assert abs(s["phi"][name] - s["per_unit"]["objective"][name]) > 0.1 * abs(s["phi"][name])
+
+
+@pytest.mark.slow
 def test_the_tangent_predicts_the_next_homotopy_step(ocp, point):
     """The homotopy's first predictor w* + dw*/dp·Δp lies ten times nearer g(p + Δp), re-solved,
     than g(p) itself (measured: 24×; a wrong sign or term is farther than g(p)); and the homotopy

@@ -81,8 +81,12 @@ def _change_words(name: str) -> str:
 
 def sensitivity_lines(r: ReportInput) -> list[str]:
     """The result's sensitivities (solver/ocp/sensitivity.py) in words, at the plan and at the answer."""
-    sens = stored_as(AnalysisResult, r.result).get("sensitivity") or {}
-    where = {"nominal": "At the plan", "worst": "At the worst case", "best": "At the best treatment"}
+    res = stored_as(AnalysisResult, r.result)
+    sens = res.get("sensitivity") or {}
+    assessed = res.get("assessment")
+    # A best treatment has no plan: its search starts at the box's centre unless given one.
+    where = {"nominal": "At the plan" if r.type == "worst_case" else "At the search's start",
+             "worst": "At the worst case", "best": "At the best treatment"}
     out = []
     for role, s in sens.items():
         per = s["per_unit"]
@@ -94,6 +98,11 @@ def sensitivity_lines(r: ReportInput) -> list[str]:
                 d = per.get(key.format(side=side), {}).get(name)
                 if d is not None:
                     parts.append(f"{words.format(side=side)} by {d:+.{digits}g} {unit}".replace(" °", "°"))
+            if assessed is not None and assessed["name"] != "objective" and assessed["name"] not in per:
+                d = s.get("phi", {}).get(name)
+                if d is not None:
+                    unit = "" if assessed["unit"] == "1" else f" {assessed['unit']}"
+                    parts.append(f"the assessed {assessed['name'].replace('_', ' ')} by {d:+.3g}{unit}")
             phi = per.get("objective", {}).get(name)
             if phi is not None:
                 parts.append(f"the model's cost φ by {phi:+.3g}")

@@ -229,13 +229,17 @@ def analyse(
 
 def analysis_sensitivity(ocp: GaitOCP, res: GaitAnalysis) -> dict[str, SensitivitySummary]:
     """role → sensitivity.summarise at the plan ('nominal') and at the answer ('worst' or 'best'):
-    dφ/dp and d/dp of every clinical measure (against the speed group of today's gait), per unit
-    of each parameter. Empty when the analysis failed or the lower level has no sensitivities."""
+    dφ/dp of the assessment, of the OCP objective and of every clinical measure (against the speed
+    group of today's gait), per unit of each parameter; 'nominal' is the search's start (a best
+    treatment's is the box's centre unless given). Empty when the analysis failed or the lower
+    level has no sensitivities."""
     if res.status != "success" or res.preop is None or not supports(ocp):
         return {}
     values = measure_values(ocp.model, speed_group(res.preop, ocp.model))
+    a = assessment_for(ocp.model, res.assessment["name"])
+    phi = None if a.name == "objective" else a.value
     key = "worst" if res.kind == "worst_case" else "best"
-    return {role: summarise(ocp, sol, values) for role, sol in (("nominal", res.nominal), (key, res.result))
+    return {role: summarise(ocp, sol, values, phi) for role, sol in (("nominal", res.nominal), (key, res.result))
             if sol is not None and sol.success}
 
 

@@ -129,18 +129,24 @@ class Sensitivity:
                 for k in names}
 
 
-def summarise(ocp: GaitOCP, sol: GaitSolution, measures: Callable[[GaitSolution], dict[str, float]] | None = None
-              ) -> SensitivitySummary:
+def summarise(ocp: GaitOCP, sol: GaitSolution, measures: Callable[[GaitSolution], dict[str, float]] | None = None,
+              phi: Callable[[GaitSolution], float] | None = None) -> SensitivitySummary:
     """name → {parameter → derivative per unit of the parameter (per degree for angles)}: the
-    objective φ and every measure of ``measures``, with the KKT solve's diagnostics."""
+    OCP objective and every measure of ``measures``; ``phi``, the analysis's assessment φ (None:
+    the objective); and the KKT solve's diagnostics."""
     names = list(ocp.model.parameters)
     s = sensitivity(ocp, sol)
     out: dict[str, dict[str, float]] = {"objective": per_unit(names, s.objective)}
-    if measures is not None:
-        out |= {k: per_unit(names, d) for k, d in s.of_many(ocp, sol, measures).items()}
-    return {"p_deg": to_units(names, sol.p), "per_unit": out, "nearly_active": s.degenerate,
-            "kkt_residual": s.residual}
+    phi_key = " φ"  # not a measure's name
 
+    def values(x: GaitSolution) -> dict[str, float]:
+        return (measures(x) if measures is not None else {}) | ({phi_key: phi(x)} if phi is not None else {})
+
+    derivatives = s.of_many(ocp, sol, values) if measures is not None or phi is not None else {}
+    d_phi = derivatives.pop(phi_key, s.objective)
+    out |= {k: per_unit(names, d) for k, d in derivatives.items()}
+    return {"p_deg": to_units(names, sol.p), "per_unit": out, "phi": per_unit(names, d_phi),
+            "nearly_active": s.degenerate, "kkt_residual": s.residual}
 
 
 def linearised(ocp: GaitOCP, sol: GaitSolution, s: Sensitivity, dp: np.ndarray) -> GaitSolution:
