@@ -137,7 +137,7 @@ class _StartOutcome(TypedDict):
     status: str
     reason: str
     method: str
-    """Which upper level found it: 'gradient', 'bobyqa', or 'gradient, then bobyqa' (non-smooth)."""
+    """Which upper level found it (``bilevel.training.UpperLevel``)."""
     method_note: str
 
 

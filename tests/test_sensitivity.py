@@ -32,7 +32,40 @@ def test_a_kink_shows_as_gradients_that_disagree_with_the_values():
     kink = [(np.array([-1.0]), 1.0, np.array([-1.0])), (np.array([2.0]), 2.0, np.array([1.0]))]
     ok, why = consistent(kink)
     assert not ok and "not smooth" in why
+
+
+def test_a_long_smooth_step_is_halved_before_it_counts_as_a_kink():
+    """sin on [0, 3]: the trapezoid predicts 0.015 for a change of 0.141, but on the halves it
+    agrees (one midpoint solve); |p| disagrees on every halving that keeps its kink."""
+    calls = []
+
+    def at(f, df):
+        def point(p):
+            calls.append(float(p[0]))
+            return p, f(float(p[0])), np.array([df(float(p[0]))])
+        return point
+
+    sine = at(math.sin, math.cos)
+    assert not consistent([sine(np.array([0.0])), sine(np.array([3.0]))])[0]
+    calls.clear()
+    assert consistent([sine(np.array([0.0])), sine(np.array([3.0]))], sine) == (True, "")
+    assert calls == [0.0, 3.0, 1.5]
+    absolute = at(abs, lambda x: math.copysign(1.0, x))
+    ok, why = consistent([absolute(np.array([-1.0])), absolute(np.array([2.0]))], absolute)
+    assert not ok and "not smooth" in why
     assert [m.value for m in Method] == ["auto", "gradient", "bobyqa"]
+
+
+def test_the_method_over_several_starts_is_one_the_report_knows():
+    """Starts that differ (one fell back to BOBYQA) give 'gradient, then bobyqa', never a list
+    the report cannot read; every label has the report's words."""
+    from service.reports.certainty import METHOD_WORDS
+    from solver.bilevel.training import UpperLevel
+
+    assert UpperLevel.over(["gradient", "gradient"]) == "gradient"
+    assert UpperLevel.over(["gradient", "gradient, then bobyqa", "gradient"]) == "gradient, then bobyqa"
+    assert UpperLevel.over(["bobyqa"]) == "bobyqa"
+    assert set(METHOD_WORDS) == set(UpperLevel)
 
 
 # -- against re-solved gaits (slow) -----------------------------------------------------------
@@ -198,6 +231,34 @@ def test_the_methods_agree_on_boxes_the_thesis_never_prints(ocp, preop, kind, bo
     assert g.p_result_deg == pytest.approx(b.p_result_deg, abs=0.5)
     assert g.phi_result == pytest.approx(b.phi_result, rel=1e-3)
     assert g.summary()["lower_level_solves"] < b.summary()["lower_level_solves"]
+
+
+@pytest.mark.slow
+def test_auto_keeps_the_gradient_where_a_long_first_step_is_smooth():
+    """The example child's best left knee on [−20°, 10°] from −5°: the first step crosses the
+    box, and on it the trapezoid misses by more than its tolerance although φ is smooth (its
+    curvature halves within 2°). Halving the step tells the two apart: 'auto' keeps the gradient,
+    ends where BOBYQA does, and solves no more gaits than BOBYQA (before: 'gradient, then bobyqa',
+    29 solves against 14)."""
+    import json
+    from pathlib import Path
+
+    from solver.bilevel.worst_case import analyse
+    from solver.model.anthropometry import patient_from_exam
+    from solver.model.exam import Exam
+    from solver.ocp.gait_ocp import GaitOCP
+
+    exam = Exam(**json.loads((Path(__file__).parent.parent / "examples" / "child_exam.json").read_text()))
+    child = GaitOCP(patient_from_exam(exam).with_parameters(("knee_left_lower",)))
+    box = box_from_deg(((-20.0, 10.0),))
+    a = analyse(child, box, "best_treatment", None, method="auto")
+    b = analyse(child, box, "best_treatment", None, preop=a.preop, method="bobyqa")
+    assert a.status == b.status == "success", (a.reason, b.reason)
+    sa, sb = a.summary(), b.summary()
+    assert sa["method"] == "gradient", sa["starts"][0]["method_note"]
+    assert a.p_result_deg == pytest.approx(b.p_result_deg, abs=0.5)
+    assert a.phi_result == pytest.approx(b.phi_result, rel=1e-3)
+    assert sa["lower_level_solves"] <= sb["lower_level_solves"]
 
 
 NOT_SMOOTH_CANDIDATES = [

@@ -6,16 +6,19 @@ from __future__ import annotations
 
 import math
 
+from solver.bilevel.training import UpperLevel
 from solver.model.intervention import Intervention
 from solver.model.parameters import BY_NAME
 
 from ..job_results import AnalysisResult, stored_as
 from .content import PARAMETER_WORDS, ReportInput, deg, named, num
 
-METHOD_WORDS = {"gradient": "a gradient search (exact sensitivities of the gait, projected quasi-Newton)",
-                "bobyqa": "BOBYQA (derivative-free)",
-                "gradient, then bobyqa": "a gradient search, continued by BOBYQA where the gradients disagreed with "
-                                         "the values (the gait's constraints switch there)"}
+METHOD_WORDS: dict[str, str] = {
+    UpperLevel.gradient: "a gradient search (exact sensitivities of the gait, projected quasi-Newton)",
+    UpperLevel.bobyqa: "BOBYQA (derivative-free)",
+    UpperLevel.gradient_then_bobyqa: "a gradient search, continued by BOBYQA where the gradients disagreed with the "
+                                     "values (the gait's constraints switch there)",
+}
 EDGE_TOLERANCE = 1e-3
 """A coordinate within this (in its unit) of a bound of Ω_p lies on the edge."""
 

@@ -4,12 +4,14 @@ level's solution (ocp/sensitivity.py), and a check that the gradients agree with
 
 Where an active-set change makes φ(g(·)) non-smooth the gradients and the values disagree; the
 check compares, between consecutive evaluations, the change of φ with the trapezoidal prediction
-½(∇φ_a + ∇φ_b)·(p_b − p_a) (exact for a quadratic). ``Method.auto`` then continues with BOBYQA
-from the best point, reusing every solved p.
+½(∇φ_a + ∇φ_b)·(p_b − p_a) (exact for a quadratic); a step that disagrees is halved, with a
+solve at its midpoint, so that a smooth φ on a long step is not taken for a kink. ``Method.auto``
+then continues with BOBYQA from the best point, reusing every solved p.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from enum import StrEnum
 from typing import Any
 
@@ -21,7 +23,7 @@ from ..ocp.sensitivity import objective_gradient, sensitivity, supports
 from ..summaries import Start
 from .assessment import Assessment
 from .box import Box
-from .training import SearchStopped, StartEvaluator, start_result
+from .training import DEFAULT_ABS_TOL, DEFAULT_REL_TOL, SearchStopped, StartEvaluator, start_result
 
 
 class Method(StrEnum):
@@ -35,10 +37,22 @@ class Method(StrEnum):
 
 CONSISTENCY = 0.25
 """Largest relative mismatch between a step's change of φ and its gradient prediction."""
-CONSISTENCY_ABS = 1e-7
-"""…plus this much, relative to |φ| (IPOPT's tolerance on the values)."""
+CONSISTENCY_ABS = 1e-6
+"""…plus this much, relative to |φ|: IPOPT's tolerance (``OCPOptions.tol``); two solves at one p
+differ by some 1e-7."""
+REFINE_DEPTH = 4
+"""Halvings of a step whose gradients disagree with its values before it counts as non-smooth.
+A smooth φ's trapezoid error shrinks with the step's cube, so it passes on the halves; a kink stays
+in one half, with the same mismatch (see ``smooth_between``). Four: a best treatment of a child's
+left knee on [−20°, 10°] from −5° took three, down to a 1.9° step, where φ's curvature halves
+within 2° (``tests/test_sensitivity.py``)."""
+REFINE_BUDGET = 8
+"""Midpoint solves one search may spend on halving; past them a disagreement stands."""
 GRADIENT_TOL = 1e-7
 """L-BFGS-B stops when the projected gradient (per solver unit of p, times the box width) is below this."""
+
+Point = tuple[np.ndarray, float, np.ndarray]
+"""(p, φ, ∇φ) of one evaluation."""
 
 
 def value_gradient(ocp: GaitOCP, assessment: Assessment, sol: Any) -> np.ndarray:
@@ -50,24 +64,54 @@ def value_gradient(ocp: GaitOCP, assessment: Assessment, sol: Any) -> np.ndarray
     return s.of(ocp, sol, assessment.value)
 
 
-def consistent(trace: list[tuple[np.ndarray, float, np.ndarray]]) -> tuple[bool, str]:
-    """Whether consecutive (p, φ, ∇φ) agree; else the first disagreement in words."""
-    for (pa, va, ga), (pb, vb, gb) in zip(trace[:-1], trace[1:], strict=True):
-        step = pb - pa
-        if not np.any(step):
-            continue
-        pred, actual = 0.5 * float((ga + gb) @ step), vb - va
-        tol = CONSISTENCY * max(abs(pred), abs(actual)) + CONSISTENCY_ABS * max(abs(va), 1.0)
-        if abs(actual - pred) > tol:
-            return False, (f"the gradient predicts a change of {pred:.4g} between two evaluations, the values "
-                           f"change by {actual:.4g}: φ(g(p)) is not smooth there (an active-set change)")
+def disagreement(a: Point, b: Point) -> str:
+    """'' if φ's change from a to b is the trapezoidal prediction ½(∇φ_a + ∇φ_b)·(p_b − p_a)
+    within ``CONSISTENCY``; else the mismatch in words."""
+    (pa, va, ga), (pb, vb, gb) = a, b
+    step = pb - pa
+    if not np.any(step):
+        return ""
+    pred, actual = 0.5 * float((ga + gb) @ step), vb - va
+    tol = CONSISTENCY * max(abs(pred), abs(actual)) + CONSISTENCY_ABS * max(abs(va), 1.0)
+    if abs(actual - pred) <= tol:
+        return ""
+    return (f"the gradient predicts a change of {pred:.4g} between two evaluations, the values "
+            f"change by {actual:.4g}: φ(g(p)) is not smooth there (an active-set change)")
+
+
+def smooth_between(a: Point, b: Point, at: Callable[[np.ndarray], Point | None], depth: int = REFINE_DEPTH) -> str:
+    """'' if φ is smooth from a to b as far as ``depth`` halvings tell: where the step disagrees,
+    its midpoint is evaluated (``at``, a lower-level solve; None when the budget is spent) and
+    each half checked; else why not."""
+    why = disagreement(a, b)
+    if not why or depth == 0:
+        return why
+    m = at(0.5 * (a[0] + b[0]))
+    if m is None:
+        return why
+    return smooth_between(a, m, at, depth - 1) or smooth_between(m, b, at, depth - 1)
+
+
+def consistent(trace: list[Point], at: Callable[[np.ndarray], Point | None] | None = None) -> tuple[bool, str]:
+    """Whether consecutive evaluations agree with their gradients (``smooth_between`` each step
+    when ``at`` can evaluate midpoints, else the steps alone); else the first disagreement in words."""
+    for a, b in zip(trace[:-1], trace[1:], strict=True):
+        why = smooth_between(a, b, at) if at is not None else disagreement(a, b)
+        if why:
+            return False, why
     return True, ""
 
 
-def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_evals: int = 30
-                    ) -> tuple[Start, bool, str]:
-    """L-BFGS-B from ``start`` over the box, evaluating through ``ev`` (stage 'gradient');
-    (result, gradients consistent, why not)."""
+class _StepBelowTolerance(Exception):
+    """L-BFGS-B asked for a point within BOBYQA's tolerance on p of one it has: φ is flat there
+    to the lower level's accuracy, and its line search would go on solving near-copies."""
+
+
+def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_evals: int = 30,
+                    rel_tol: float = DEFAULT_REL_TOL) -> tuple[Start, bool, str]:
+    """L-BFGS-B from ``start`` over the box, evaluating through ``ev`` (stage 'gradient'), until
+    its own tests or a step below BOBYQA's tolerance on p (``rel_tol``, ``DEFAULT_ABS_TOL``) stop
+    it; (result, gradients consistent, why not)."""
     free = [i for i, w in enumerate(box.width) if w > 0]
     width = np.array([box.width[i] for i in free])
     best, failure, evaluations = ev.best, ev.failure, ev.evaluations
@@ -75,7 +119,7 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
     ocp = points.ocp
     if not supports(ocp):  # as _one_start checks before: only the gait OCP has sensitivities
         raise ValueError("method: this lower level has no exact sensitivities; use 'bobyqa' or 'auto'")
-    trace: list[tuple[np.ndarray, float, np.ndarray]] = []
+    trace: list[Point] = []
     sign = -1.0 if ev.maximise else 1.0
     seen: dict[tuple[float, ...], tuple[float, np.ndarray]] = {}
 
@@ -85,13 +129,19 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
             p[i] = float(box.lower[i] + z[k] * box.width[i])
         return box.clip(p)
 
+    evaluated: dict[tuple[float, ...], Point] = {}
+
     def evaluate(z: np.ndarray) -> tuple[float, np.ndarray]:
         key = tuple(np.round(z, 12))
         if key not in seen:
             p = full(z)
+            pv = np.asarray(p)
+            if any(np.all(np.abs(pv - q) <= np.maximum(rel_tol * np.abs(q), DEFAULT_ABS_TOL)) for q, _, _ in trace):
+                raise _StepBelowTolerance
             v, grad = ev(p, lambda sol: value_gradient(ocp, assessment, sol))
             assert grad is not None
             trace.append((np.asarray(p, dtype=float), v, grad))
+            evaluated[key] = trace[-1]
             # In box-normalised coordinates z ∈ [0, 1]: dφ/dz = dφ/dp · width.
             seen[key] = (sign * v, sign * grad[free] * width)
         return seen[key]
@@ -117,8 +167,27 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
         code = str(res.message)
     except SearchStopped:
         code = "stopped"
+    except _StepBelowTolerance:
+        code = "step below the tolerance on p"
+    path = list(trace)
+
+    budget = [REFINE_BUDGET]
+
+    def at(p: np.ndarray) -> Point | None:
+        z = np.array([(p[i] - box.lower[i]) / box.width[i] for i in free])
+        key = tuple(np.round(z, 12))
+        if key not in evaluated:
+            if budget[0] == 0:
+                return None
+            budget[0] -= 1
+            evaluate(z)
+        return evaluated[key]
+
+    try:
+        ok, why = consistent(path, at)
+    except SearchStopped:
+        ok, why = consistent(path)
     n = len(evaluations) - n_before
-    ok, why = consistent(trace)
     status = "failed" if failure else "success"
     return (start_result(list(start), list(best["p"]), best["v"], n, code, status, failure[0] if failure else "",
                          best["sol"]), ok, why)

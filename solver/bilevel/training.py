@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import Any, Literal, cast
 
 import nlopt
@@ -33,8 +34,24 @@ DEFAULT_INITIAL_STEP = 0.1
 keep each lower-level solve a warm start near the last (benchmarks/worst_case.py, docs/speed.md)."""
 
 
+class UpperLevel(StrEnum):
+    """Which upper level produced an answer (a start's ``method``, an analysis's, a job's)."""
+
+    gradient = "gradient"
+    bobyqa = "bobyqa"
+    gradient_then_bobyqa = "gradient, then bobyqa"
+    """The gradients disagreed with the values (φ(g(·)) not smooth); BOBYQA went on from the best point."""
+
+    @classmethod
+    def over(cls, methods: Iterable[str]) -> UpperLevel:
+        """Over several starts or job parts: their method if they share it; else some went on with
+        BOBYQA after the gradient (one search runs one ``gradient.Method``)."""
+        found = {cls(m) for m in methods}
+        return found.pop() if len(found) == 1 else cls.gradient_then_bobyqa
+
+
 def start_result(start: list[float], p_best: list[float], value_best: float, evaluations: int, nlopt_result: str,
-                 status: str, reason: str, solution: Any = None, method: str = "bobyqa",
+                 status: str, reason: str, solution: Any = None, method: str = UpperLevel.bobyqa,
                  method_note: str = "") -> Start:
     """One start's answer (``Start``: BOBYQA's or the gradient method's from one start point)."""
     return Start(start=start, p_best=p_best, value_best=value_best, evaluations=evaluations,
@@ -59,9 +76,8 @@ class MultiStartResult:
 
     @property
     def method(self) -> str:
-        """The upper level's method, over the starts ('bobyqa' when BOBYQA ran in any of them)."""
-        methods = {s["method"] for s in self.starts}
-        return methods.pop() if len(methods) == 1 else ", ".join(sorted(methods))
+        """The upper level's method over the starts (``UpperLevel.over``)."""
+        return UpperLevel.over(s["method"] for s in self.starts) if self.starts else UpperLevel.bobyqa
 
     @property
     def lower_level_solves(self) -> int:
@@ -292,8 +308,8 @@ def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tu
     if not supports(points.ocp):
         raise ValueError("method: this lower level has no exact sensitivities; use 'bobyqa' or 'auto'")
     ev = StartEvaluator(points, assessment, maximise, evaluations, k, start, "gradient", progress, cancelled)
-    run, ok, why = gradient_search(ev, box, start, max_evals)
-    run["method"] = "gradient"
+    run, ok, why = gradient_search(ev, box, start, max_evals, rel_tol)
+    run["method"] = UpperLevel.gradient
     if ok or run["status"] != "success":
         return run
     if m == Method.gradient:
@@ -304,7 +320,8 @@ def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tu
     pick = (then["value_best"] >= run["value_best"]) if maximise else (then["value_best"] <= run["value_best"])
     best = then if pick else run
     return start_result(list(start), best["p_best"], best["value_best"], run["evaluations"] + then["evaluations"],
-                        then["nlopt_result"], then["status"], then["reason"], best["solution"], "gradient, then bobyqa",
+                        then["nlopt_result"], then["status"], then["reason"], best["solution"],
+                        UpperLevel.gradient_then_bobyqa,
                         why)
 
 
