@@ -118,8 +118,22 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def attach_negative_values(argv: list[str]) -> list[str]:
+    """``--box-deg -20:10`` as ``--box-deg=-20:10``: argparse takes a value that starts with '-'
+    and is not a plain number (``-20:10``, ``-5,-5``) for an option and stops with "expected one
+    argument". No option of ours is a dash and a digit, and no positional (a file) starts so."""
+    out: list[str] = []
+    for tok in argv:
+        prev = out[-1] if out else ""
+        if prev.startswith("--") and "=" not in prev and len(tok) > 1 and tok[0] == "-" and tok[1].isdigit():
+            out[-1] = f"{prev}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(attach_negative_values(sys.argv[1:] if argv is None else argv))
     try:
         return args.func(args)
     except ValueError as e:

@@ -11,6 +11,7 @@ from typing import Any
 from .bilevel.assessment import ASSESSMENT_NAMES
 from .bilevel.classical import classical
 from .bilevel.gradient import Method
+from .bilevel.training import DEFAULT_REL_TOL, check_rel_tol
 from .bilevel.worst_case import analyse, analysis_sensitivity, gait_sweep, validate_analysis
 from .cli_common import (
     add_intervention_options,
@@ -18,6 +19,7 @@ from .cli_common import (
     intervention_box,
     intervention_values,
     load_patient,
+    parse_checked,
     progress_printer,
 )
 from .model.parameters import to_units, unit_symbol
@@ -135,7 +137,8 @@ def add_commands(sub: Any, common: Any, parse_deg: Any) -> None:
         p.add_argument("--assessment", default="objective", choices=ASSESSMENT_NAMES,
                        help="what φ(g(p)) assesses (objective)")
         p.add_argument("--starts", default="1", help="upper-level starts: K, corners, centre or grid:K (1 = p_nom)")
-        p.add_argument("--rel-tol", type=float, default=1e-5, help="BOBYQA's relative tolerance (1e-5)")
+        p.add_argument("--rel-tol", type=parse_checked(check_rel_tol, "--rel-tol"), default=DEFAULT_REL_TOL,
+                       help=f"BOBYQA's relative tolerance ({DEFAULT_REL_TOL:g})")
         p.add_argument("--method", default=Method.auto.value, choices=[m.value for m in Method],
                        help="the upper level: gradient (exact sensitivities, projected quasi-Newton), bobyqa, or "
                             "auto (the gradient, continued by BOBYQA where it disagrees with the values)")

@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal, overload
 
@@ -26,6 +27,17 @@ def parse_deg(text: str, option: str) -> tuple[float, ...]:
     if not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"{option}: values must be finite, got {text!r}")
     return values
+
+
+def parse_checked(check: Callable[[float, str], float], option: str) -> Callable[[str], float]:
+    """An argparse ``type``: the number ``check(value, option)`` accepts, else exit 2 with its words."""
+    def parse(text: str) -> float:
+        try:
+            return check(float(text), option)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e) if option in str(e) else f"{option}: expected a number, "
+                                             f"got {text!r}") from None
+    return parse
 
 
 def load_patient(path: str, args: argparse.Namespace | None = None) -> PatientModel:

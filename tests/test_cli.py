@@ -110,8 +110,23 @@ def test_switched_walker_bad_input(args, field):
     (("worst-case", EXAMPLE, "--nominal-deg", "5,5"), "--box: required"),
     (("worst-case", EXAMPLE, "--nominal", "5,5", "--nominal-deg", "5,5", "--box-deg", "0:10,0:10"), "not both"),
     (("sweep", EXAMPLE, "--parameters", "thigh_left_mass", "--box", "9:x"), "--box[0]: expected LO:HI"),
+    (("worst-case", EXAMPLE, "--nominal-deg", "5,5", "--box-deg", "0:10,0:10", "--rel-tol", "nan"),
+     "--rel-tol: must be a number between 0 and 1"),
+    (("best-treatment", EXAMPLE, "--box-deg", "0:10,0:10", "--rel-tol", "-1"), "--rel-tol: must be a number"),
+    # a negative value after its option is the option's value, as with '=': here it is checked
+    (("worst-case", EXAMPLE, "--nominal-deg", "-1,5", "--box-deg", "-180:-2,0:10"),
+     "--box-deg.knee_left_lower: -180° is outside"),
 ])
 def test_bad_intervention_flags_exit_2_naming_the_flag(args, words):
     r = run(*args, "--json")
     assert r.returncode == 2, r.stderr
     assert words in r.stderr, r.stderr
+
+
+def test_negative_values_after_their_option_are_values():
+    from solver.cli import attach_negative_values
+
+    assert attach_negative_values(["best-treatment", "f.json", "--box-deg", "-20:10", "--nominal-deg", "-5,-5",
+                                   "--json"]) == ["best-treatment", "f.json", "--box-deg=-20:10",
+                                                  "--nominal-deg=-5,-5", "--json"]
+    assert attach_negative_values(["solve", "f.json", "--p-deg=-5,5", "-h"]) == ["solve", "f.json", "--p-deg=-5,5", "-h"]

@@ -26,6 +26,16 @@ from .solved_points import LowerLevelFailure, SolvedPoints
 
 DEFAULT_REL_TOL = 1e-5
 """Section 7.2.4: BOBYQA's relative tolerance (on p)."""
+
+
+def check_rel_tol(rel_tol: float, field_name: str = "rel_tol") -> float:
+    """``rel_tol`` if it is a relative tolerance BOBYQA can stop at (0 < rel_tol < 1); else a
+    ValueError naming ``field_name`` (NaN made BOBYQA stop after a few evaluations)."""
+    if not (isinstance(rel_tol, (int, float)) and 0 < rel_tol < 1):
+        raise ValueError(f"{field_name}: must be a number between 0 and 1, got {rel_tol!r}")
+    return float(rel_tol)
+
+
 DEFAULT_ABS_TOL = 1e-7
 """Stops BOBYQA near p = 0, where a relative tolerance alone never does."""
 DEFAULT_MAX_EVALS = 60

@@ -35,7 +35,15 @@ from .assessment import Assessment, assessment_for
 from .box import Box
 from .solved_points import SAME_P, SolvedPoints
 from .sweep import SweepResult, sweep
-from .training import DEFAULT_INITIAL_STEP, DEFAULT_MAX_EVALS, DEFAULT_REL_TOL, MultiStartResult, Starts, search
+from .training import (
+    DEFAULT_INITIAL_STEP,
+    DEFAULT_MAX_EVALS,
+    DEFAULT_REL_TOL,
+    MultiStartResult,
+    Starts,
+    check_rel_tol,
+    search,
+)
 
 
 def check_box(model: PatientModel, box: Box, field_name: str = "box_deg") -> None:
@@ -172,6 +180,7 @@ def analyse(
     answers where p coincides. ``method``: the upper level (gradient.Method)."""
     t0 = time.perf_counter()
     a, nominal = validate_analysis(ocp.model, box, kind, nominal, assessment)
+    check_rel_tol(rel_tol)
     p_pre = ocp.model.p()
     names = ocp.model.parameters
     u = functools.partial(to_units, names)
