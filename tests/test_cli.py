@@ -129,4 +129,5 @@ def test_negative_values_after_their_option_are_values():
     assert attach_negative_values(["best-treatment", "f.json", "--box-deg", "-20:10", "--nominal-deg", "-5,-5",
                                    "--json"]) == ["best-treatment", "f.json", "--box-deg=-20:10",
                                                   "--nominal-deg=-5,-5", "--json"]
-    assert attach_negative_values(["solve", "f.json", "--p-deg=-5,5", "-h"]) == ["solve", "f.json", "--p-deg=-5,5", "-h"]
+    kept = ["solve", "f.json", "--p-deg=-5,5", "-h"]
+    assert attach_negative_values(kept) == kept

@@ -41,13 +41,16 @@ CONSISTENCY_ABS = 1e-6
 """…plus this much, relative to |φ|: IPOPT's tolerance (``OCPOptions.tol``); two solves at one p
 differ by some 1e-7."""
 REFINE_DEPTH = 4
-"""Halvings of a step whose gradients disagree with its values before it counts as non-smooth.
-A smooth φ's trapezoid error shrinks with the step's cube, so it passes on the halves; a kink stays
-in one half, with the same mismatch (see ``smooth_between``). Four: a best treatment of a child's
-left knee on [−20°, 10°] from −5° took three, down to a 1.9° step, where φ's curvature halves
-within 2° (``tests/test_sensitivity.py``)."""
+"""Halvings of a step whose gradients disagree with its values before it counts as non-smooth
+(``smooth_between``). Four: a best treatment of a child's left knee on [−20°, 10°] from −5° took
+three, down to a 1.9° step, where φ's curvature halves within 2° (``tests/test_sensitivity.py``)."""
 REFINE_BUDGET = 8
-"""Midpoint solves one search may spend on halving; past them a disagreement stands."""
+"""Midpoint solves one start may spend on halving; past them a disagreement stands."""
+HALVES_RATIO = (0.1, 0.5)
+"""Where the halves' summed mismatch must lie, as a fraction of the step's: a smooth φ's
+trapezoid error goes with the cube of the step, so two halves miss by about a quarter of the whole
+(0.18–0.31 on the child's smooth φ above). A kink at the centre of a half hides in it (fraction 0),
+one nearer the step's centre than a quarter sends the halves' mismatch against the step's."""
 GRADIENT_TOL = 1e-7
 """L-BFGS-B stops when the projected gradient (per solver unit of p, times the box width) is below this."""
 
@@ -64,31 +67,48 @@ def value_gradient(ocp: GaitOCP, assessment: Assessment, sol: Any) -> np.ndarray
     return s.of(ocp, sol, assessment.value)
 
 
-def disagreement(a: Point, b: Point) -> str:
-    """'' if φ's change from a to b is the trapezoidal prediction ½(∇φ_a + ∇φ_b)·(p_b − p_a)
-    within ``CONSISTENCY``; else the mismatch in words."""
+def mismatch(a: Point, b: Point) -> tuple[float, float, float]:
+    """(φ_b − φ_a minus its trapezoidal prediction ½(∇φ_a + ∇φ_b)·(p_b − p_a), the prediction, the change)."""
     (pa, va, ga), (pb, vb, gb) = a, b
-    step = pb - pa
-    if not np.any(step):
+    pred, actual = 0.5 * float((ga + gb) @ (pb - pa)), vb - va
+    return actual - pred, pred, actual
+
+
+def _noise(a: Point) -> float:
+    return CONSISTENCY_ABS * max(abs(a[1]), 1.0)
+
+
+def disagreement(a: Point, b: Point) -> str:
+    """'' if φ's change from a to b is its trapezoidal prediction within ``CONSISTENCY`` (and the
+    lower level's accuracy); else the mismatch in words."""
+    if not np.any(b[0] - a[0]):
         return ""
-    pred, actual = 0.5 * float((ga + gb) @ step), vb - va
-    tol = CONSISTENCY * max(abs(pred), abs(actual)) + CONSISTENCY_ABS * max(abs(va), 1.0)
-    if abs(actual - pred) <= tol:
+    e, pred, actual = mismatch(a, b)
+    if abs(e) <= CONSISTENCY * max(abs(pred), abs(actual)) + _noise(a):
         return ""
     return (f"the gradient predicts a change of {pred:.4g} between two evaluations, the values "
             f"change by {actual:.4g}: φ(g(p)) is not smooth there (an active-set change)")
 
 
 def smooth_between(a: Point, b: Point, at: Callable[[np.ndarray], Point | None], depth: int = REFINE_DEPTH) -> str:
-    """'' if φ is smooth from a to b as far as ``depth`` halvings tell: where the step disagrees,
-    its midpoint is evaluated (``at``, a lower-level solve; None when the budget is spent) and
-    each half checked; else why not."""
+    """'' if φ is smooth from a to b as far as ``depth`` halvings tell, else why not. Where the
+    step disagrees, its midpoint is evaluated (``at``, a lower-level solve; None when that is not
+    to be had) and: the halves' summed mismatch must be the fraction ``HALVES_RATIO`` of the
+    step's that a smooth φ gives, and each half that still disagrees is halved in turn. A kink
+    whose gradient jump is small beside the step's change of φ can still pass, as with any finite
+    test."""
     why = disagreement(a, b)
     if not why or depth == 0:
         return why
     m = at(0.5 * (a[0] + b[0]))
     if m is None:
         return why
+    e = mismatch(a, b)[0]
+    halves = mismatch(a, m)[0] + mismatch(m, b)[0]
+    lo, hi = HALVES_RATIO
+    if abs(e) > 10 * _noise(a) and not lo <= halves / e <= hi:  # else the ratio is the values' noise
+        return (f"{why}; its halves miss by {halves:.3g} together, where a smooth φ would miss by about a "
+                f"quarter of {e:.3g}")
     return smooth_between(a, m, at, depth - 1) or smooth_between(m, b, at, depth - 1)
 
 
@@ -130,13 +150,16 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
         return box.clip(p)
 
     evaluated: dict[tuple[float, ...], Point] = {}
+    checking = [False]
+    """Whether the search is over and the evaluations are the smoothness check's midpoints."""
 
     def evaluate(z: np.ndarray) -> tuple[float, np.ndarray]:
         key = tuple(np.round(z, 12))
         if key not in seen:
             p = full(z)
             pv = np.asarray(p)
-            if any(np.all(np.abs(pv - q) <= np.maximum(rel_tol * np.abs(q), DEFAULT_ABS_TOL)) for q, _, _ in trace):
+            if not checking[0] and len(trace) > 1 and any(
+                    np.all(np.abs(pv - q) <= np.maximum(rel_tol * np.abs(q), DEFAULT_ABS_TOL)) for q, _, _ in trace):
                 raise _StepBelowTolerance
             v, grad = ev(p, lambda sol: value_gradient(ocp, assessment, sol))
             assert grad is not None
@@ -153,10 +176,12 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
         return start_result(list(start), list(best["p"]), best["v"], 1, "fixed point", "success", "",
                             best["sol"]), True, ""
     try:
-        # Scaled so that the first gradient has unit length: L-BFGS-B's first step (the gradient
-        # itself) then crosses the box instead of creeping (its curvature is not known yet).
+        # Scaled so that the first projected gradient (the components that may move inward) has
+        # unit length: L-BFGS-B's first step then crosses the box instead of creeping (its
+        # curvature is not known yet).
         _, g0 = evaluate(z0)
-        scale = 1.0 / max(float(np.linalg.norm(g0)), 1e-12)
+        inward = np.where(((z0 <= 0.0) & (g0 > 0)) | ((z0 >= 1.0) & (g0 < 0)), 0.0, g0)
+        scale = 1.0 / max(float(np.linalg.norm(inward)), 1e-12)
 
         def scaled(z: np.ndarray) -> tuple[float, np.ndarray]:
             f, g = evaluate(z)
@@ -170,23 +195,35 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
     except _StepBelowTolerance:
         code = "step below the tolerance on p"
     path = list(trace)
-
     budget = [REFINE_BUDGET]
+    checking[0] = True
 
     def at(p: np.ndarray) -> Point | None:
+        """The midpoint's evaluation; None when the budget is spent or its lower level fails
+        (then the disagreement stands; a check solve never fails the search)."""
         z = np.array([(p[i] - box.lower[i]) / box.width[i] for i in free])
         key = tuple(np.round(z, 12))
         if key not in evaluated:
             if budget[0] == 0:
                 return None
             budget[0] -= 1
-            evaluate(z)
+            failed_before = len(failure)
+            try:
+                evaluate(z)
+            except SearchStopped:
+                if failure[failed_before:] == ["cancelled"]:
+                    raise
+                del failure[failed_before:]
+                return None
         return evaluated[key]
 
-    try:
-        ok, why = consistent(path, at)
-    except SearchStopped:
+    if failure:
         ok, why = consistent(path)
+    else:
+        try:
+            ok, why = consistent(path, at)
+        except SearchStopped:
+            ok, why = consistent(path)
     n = len(evaluations) - n_before
     status = "failed" if failure else "success"
     return (start_result(list(start), list(best["p"]), best["v"], n, code, status, failure[0] if failure else "",

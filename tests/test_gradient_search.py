@@ -1,0 +1,129 @@
+"""The gradient upper level (solver/bilevel/gradient.py) on analytic functions: its own logic
+— the smoothness check and its halving, the stop at BOBYQA's tolerance on p, the first step's
+scaling — where the answer is known. The gait's lower level is tested in test_sensitivity.py;
+here a closed-form φ(p) and its gradient stand in for it."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+
+from solver.bilevel import gradient
+from solver.bilevel.box import Box
+from solver.bilevel.solved_points import LowerLevelFailure, Reached
+from solver.bilevel.training import StartEvaluator
+
+Phi = Callable[[np.ndarray], float]
+Grad = Callable[[np.ndarray], np.ndarray]
+
+
+class _Solution:
+    def __init__(self, p: np.ndarray, value: float, grad: np.ndarray) -> None:
+        self.p, self.value, self.grad = p, value, grad
+        self.success, self.status, self.reason, self.iterations, self.objective = True, "success", "", 0, value
+
+
+class _ClosedForm:
+    """A lower level whose answer at p is φ(p) (``SolvedPoints``' ``reach``), failing where ``fails``."""
+
+    ocp = None
+
+    def __init__(self, f: Phi, df: Grad, fails: Callable[[np.ndarray], bool] = lambda p: False) -> None:
+        self.f, self.df, self.fails, self.solved = f, df, fails, []
+
+    def reach(self, p: tuple[float, ...]) -> Reached:
+        q = np.asarray(p, dtype=float)
+        self.solved.append(q)
+        if self.fails(q):
+            raise LowerLevelFailure(tuple(p), "no gait there")
+        return Reached(_Solution(q, self.f(q), self.df(q)), "warm", 0, [])
+
+
+class _Value:
+    name = "phi"
+
+    @staticmethod
+    def value(sol: Any) -> float:
+        return float(sol.value)
+
+
+@pytest.fixture
+def closed_form(monkeypatch: pytest.MonkeyPatch) -> Callable[..., tuple[dict, bool, str, _ClosedForm]]:
+    monkeypatch.setattr(gradient, "supports", lambda ocp: True)
+    monkeypatch.setattr(gradient, "value_gradient", lambda ocp, a, sol: np.asarray(sol.grad, dtype=float))
+
+    def run(f: Phi, df: Grad, box: Box, start: tuple[float, ...], maximise: bool = False, rel_tol: float = 1e-5,
+            fails: Callable[[np.ndarray], bool] = lambda p: False) -> tuple[dict, bool, str, _ClosedForm]:
+        lower = _ClosedForm(f, df, fails)
+        ev = StartEvaluator(lower, _Value(), maximise, [], 0, start, "gradient", None, None)  # type: ignore[arg-type]
+        res, ok, why = gradient.gradient_search(ev, box, start, 30, rel_tol)
+        return dict(res), ok, why, lower
+    return run
+
+
+def test_a_check_solve_that_fails_does_not_fail_a_converged_search(closed_form):
+    """min cos on [0, 3.5] from 0.5 converges to π, and the smoothness check then asks for the
+    midpoint 2.0 of the first step; a lower level that fails there leaves the answer and its
+    status as they were (before, the search reported that failure)."""
+    f, df = (lambda p: float(np.cos(p[0]))), (lambda p: np.array([-np.sin(p[0])]))
+    res, _, _, lower = closed_form(f, df, Box((0.0,), (3.5,)), (0.5,), fails=lambda p: abs(p[0] - 2.0) < 1e-9)
+    assert any(abs(q[0] - 2.0) < 1e-9 for q in lower.solved)
+    assert res["status"] == "success", res["reason"]
+    assert res["p_best"][0] == pytest.approx(math.pi, abs=1e-6)
+
+
+def test_midpoints_near_the_answer_do_not_end_the_check(closed_form):
+    """φ = the larger of two quadratics (a kink) in 2-D with a coarse tolerance on p: the check's
+    midpoints land near L-BFGS-B's last points, which must not stop it (they once raised out of
+    the search)."""
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        c, k = rng.uniform(0.2, 0.8, 2), rng.uniform(1.0, 5.0, 2)
+
+        def f(p: np.ndarray, c: np.ndarray = c, k: np.ndarray = k) -> float:
+            return float(max(k[0] * (p[0] - c[0]) ** 2 + 0.3 * p[1], k[1] * (p[1] - c[1]) ** 2 + 0.3 * p[0]))
+
+        def df(p: np.ndarray, c: np.ndarray = c, k: np.ndarray = k) -> np.ndarray:
+            a, b = k[0] * (p[0] - c[0]) ** 2 + 0.3 * p[1], k[1] * (p[1] - c[1]) ** 2 + 0.3 * p[0]
+            return np.array([2 * k[0] * (p[0] - c[0]), 0.3]) if a >= b else np.array([0.3, 2 * k[1] * (p[1] - c[1])])
+
+        start = tuple(rng.uniform(0.1, 1.0, 2))
+        res, _, _, _ = closed_form(f, df, Box((0.1, 0.1), (1.0, 1.0)), start, rel_tol=1e-2)
+        assert res["status"] == "success", res["reason"]
+
+
+def test_a_corner_start_with_a_held_component_still_crosses_the_box(closed_form):
+    """From the corner (0.1 rad, 80 N·m), φ falls fastest along the angle, which its bound holds;
+    along the strength it falls slowly at first and faster later. The first step is scaled by the
+    components that can move, so the search reaches 120 N·m (scaled by the whole gradient, its
+    first step moved the strength by 4e-4 N·m, and the stop at the tolerance on p ended it there)."""
+    f = (lambda p: float(5 * p[0] - 5e-7 * (p[1] - 80) - 0.01 * ((p[1] - 80) / 40) ** 2))
+    df = (lambda p: np.array([5.0, -5e-7 - 0.02 * (p[1] - 80) / 1600]))
+    res, ok, _, _ = closed_form(f, df, Box((0.1, 80.0), (0.5, 120.0)), (0.1, 80.0))
+    assert res["status"] == "success" and ok
+    assert res["p_best"] == pytest.approx([0.1, 120.0])
+
+
+@pytest.mark.parametrize(("lo", "hi", "smooth"), [
+    (0.0, 3.0, True),     # sin: fails on the whole step, agrees on the halves
+    (-1.0, 3.0, False),   # |x|, the kink at a quarter of the step: the centre of a half, where it hides
+    (-1.0, 2.0, False),   # |x|, the kink at a third
+])
+def test_halving_tells_a_long_smooth_step_from_a_kink(lo, hi, smooth):
+    f, df = (math.sin, math.cos) if smooth else (abs, lambda x: math.copysign(1.0, x))
+    midpoints = []
+
+    def at(p: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        midpoints.append(float(p[0]))
+        return p, f(float(p[0])), np.array([df(float(p[0]))])
+
+    ends = [at(np.array([lo])), at(np.array([hi]))]
+    assert not gradient.consistent(ends)[0]
+    midpoints.clear()
+    ok, why = gradient.consistent(ends, at)
+    assert ok == smooth, why
+    assert midpoints and midpoints[0] == (lo + hi) / 2
