@@ -188,7 +188,8 @@ class SensitivitySummary(TypedDict):
 
     p_deg: list[float]
     per_unit: dict[str, dict[str, float]]
-    phi: dict[str, float]
+    phi: NotRequired[dict[str, float]]
+    """Absent from results stored before 2026-12-24."""
     nearly_active: int
     kkt_residual: float
 

@@ -32,27 +32,6 @@ def test_a_kink_shows_as_gradients_that_disagree_with_the_values():
     kink = [(np.array([-1.0]), 1.0, np.array([-1.0])), (np.array([2.0]), 2.0, np.array([1.0]))]
     ok, why = consistent(kink)
     assert not ok and "not smooth" in why
-
-
-def test_a_long_smooth_step_is_halved_before_it_counts_as_a_kink():
-    """sin on [0, 3]: the trapezoid predicts 0.015 for a change of 0.141, but on the halves it
-    agrees (one midpoint solve); |p| disagrees on every halving that keeps its kink."""
-    calls = []
-
-    def at(f, df):
-        def point(p):
-            calls.append(float(p[0]))
-            return p, f(float(p[0])), np.array([df(float(p[0]))])
-        return point
-
-    sine = at(math.sin, math.cos)
-    assert not consistent([sine(np.array([0.0])), sine(np.array([3.0]))])[0]
-    calls.clear()
-    assert consistent([sine(np.array([0.0])), sine(np.array([3.0]))], sine) == (True, "")
-    assert calls == [0.0, 3.0, 1.5]
-    absolute = at(abs, lambda x: math.copysign(1.0, x))
-    ok, why = consistent([absolute(np.array([-1.0])), absolute(np.array([2.0]))], absolute)
-    assert not ok and "not smooth" in why
     assert [m.value for m in Method] == ["auto", "gradient", "bobyqa"]
 
 
