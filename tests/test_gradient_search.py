@@ -127,3 +127,25 @@ def test_halving_tells_a_long_smooth_step_from_a_kink(lo, hi, smooth):
     ok, why = gradient.consistent(ends, at)
     assert ok == smooth, why
     assert midpoints and midpoints[0] == (lo + hi) / 2
+
+
+def test_auto_goes_on_with_bobyqa_where_a_gradient_step_reaches_no_gait(monkeypatch):
+    """min cos on [0, 5] from 0.5, no gait beyond 4.5: L-BFGS-B's first step (to 5) fails,
+    'auto' continues with BOBYQA from the best point and finds π; 'gradient' reports the failure."""
+    from solver.bilevel.training import UpperLevel, _one_start
+
+    monkeypatch.setattr(gradient, "supports", lambda ocp: True)
+    monkeypatch.setattr(gradient, "value_gradient", lambda ocp, a, sol: np.asarray(sol.grad, dtype=float))
+    import solver.ocp.sensitivity as sensitivity
+    monkeypatch.setattr(sensitivity, "supports", lambda ocp: True)
+    f, df = (lambda p: float(np.cos(p[0]))), (lambda p: np.array([-np.sin(p[0])]))
+    box = Box((0.0,), (5.0,))
+    for method, status in (("auto", "success"), ("gradient", "failed")):
+        lower = _ClosedForm(f, df, fails=lambda p: p[0] > 4.5)
+        run = _one_start(lower, _Value(), box, (0.5,), False, [], 0, 1e-5, 60, 0.1, None, None,  # type: ignore[arg-type]
+                         method)
+        assert run["status"] == status, (method, run["reason"])
+        if method == "auto":
+            assert run["method"] == UpperLevel.gradient_then_bobyqa and "could not be solved" in run["method_note"]
+            assert run["p_best"][0] == pytest.approx(math.pi, abs=1e-3)
+    assert run["method"] == UpperLevel.gradient and "could not be solved" in run["reason"]

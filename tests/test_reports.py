@@ -128,7 +128,9 @@ def test_the_report_of_each_job_type(finished, kind):
         # the sensitivities in words, with the result's numbers
         sens = re.search(r'<ul id="sensitivity">(.*?)</ul>', html, re.S).group(1)
         d = res["sensitivity"]["nominal"]["per_unit"]["walking_speed"]["knee_left_lower"]
-        assert "each degree of under-correction of the left knee" in sens and f"{d:+.3g} m/s" in sens
+        change = ("each degree of under-correction of the left knee" if kind == "worst_case" else
+                  "each degree more of residual contracture of the left knee")
+        assert change in sens and f"{d:+.3g} m/s" in sens
         # a best treatment has no plan: its sensitivities are at the search's start
         assert ("At the plan" in sens) == (kind == "worst_case")
         assert ("At the search" in sens) == (kind == "best_treatment")
@@ -390,3 +392,22 @@ def test_the_sensitivity_sentence_names_the_assessed_measure():
     assert len(lines) == 2 and lines[0].startswith("At the plan") and lines[1].startswith("At the worst case")
     assert all("the assessed peak knee torque by +0.199 N·m" in x and "the model's cost φ by +0.00505" in x
                for x in lines)
+
+
+def test_the_sensitivity_sentence_speaks_of_a_parameters_own_step():
+    """A stiffness is no contracture, and a strength changes by 10 N·m, not by 1: the sentence
+    takes the parameter's homotopy step (the registry's) and scales the derivative with it."""
+    from service.reports.certainty import sensitivity_lines
+    from service.reports.content import ReportInput
+
+    def lines(name: str, d: float) -> list[str]:
+        sens = {"p_deg": [40.0], "per_unit": {"objective": {name: d}, "walking_speed": {name: d}},
+                "nearly_active": 0, "kkt_residual": 1e-15}
+        return sensitivity_lines(ReportInput(
+            job_id="j", type="worst_case", state="succeeded", patient_id="p", model={"parameters": [name]},
+            intervention=None, result={"sensitivity": {"nominal": sens}}, error=None, finished_at=None))
+
+    strength = lines("knee_left_tau_max", 0.001)[0]
+    assert "each 10 N·m more of" in strength and "walking speed by +0.01 m/s" in strength
+    stiffness = lines("knee_left_c_lower", 0.001)[0]
+    assert "contracture" not in stiffness and "under-correction" not in stiffness and "each 5 1/rad more" in stiffness

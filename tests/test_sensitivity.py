@@ -35,16 +35,13 @@ def test_a_kink_shows_as_gradients_that_disagree_with_the_values():
     assert [m.value for m in Method] == ["auto", "gradient", "bobyqa"]
 
 
-def test_the_method_over_several_starts_is_one_the_report_knows():
-    """Starts that differ (one fell back to BOBYQA) give 'gradient, then bobyqa', never a list
-    the report cannot read; every label has the report's words."""
-    from service.reports.certainty import METHOD_WORDS
+def test_every_method_label_has_the_reports_words():
+    """Including the joined labels that results stored before ``UpperLevel`` carry."""
+    from service.reports.certainty import METHOD_WORDS, method_words
     from solver.bilevel.training import UpperLevel
 
-    assert UpperLevel.over(["gradient", "gradient"]) == "gradient"
-    assert UpperLevel.over(["gradient", "gradient, then bobyqa", "gradient"]) == "gradient, then bobyqa"
-    assert UpperLevel.over(["bobyqa"]) == "bobyqa"
     assert set(METHOD_WORDS) == set(UpperLevel)
+    assert method_words("gradient, gradient, then bobyqa") == METHOD_WORDS[UpperLevel.gradient_then_bobyqa]
 
 
 # -- against re-solved gaits (slow) -----------------------------------------------------------

@@ -31,7 +31,7 @@ from service.storage import rowcount, session_scope
 from solver.bilevel.assessment import assessment_for
 from solver.bilevel.solved_points import SolvedPoints
 from solver.bilevel.sweep import SweepResult, in_units, sweep
-from solver.bilevel.training import UpperLevel, join_starts
+from solver.bilevel.training import join_starts
 from solver.bilevel.worst_case import analyse, analysis_sensitivity, at
 from solver.model.intervention import Intervention
 from solver.model.parameters import to_units
@@ -196,8 +196,6 @@ def _join_analysis(kind: str, parts: list[JobPart]) -> AnalysisResult | Failed:
     best = AnalysisResult(**runs[i])
     best["starts"] = [st for r in runs for st in r.get("starts", [])]
     best["starts_agree"] = agree
-    if methods := [m for r in ok if (m := r.get("method"))]:
-        best["method"] = UpperLevel.over(methods)
     best["evaluations"] = [e for r in runs for e in r.get("evaluations", [])]
     best["lower_level_solves"] = sum(r.get("lower_level_solves", 0) for r in runs)
     best["upper_level_evaluations"] = sum(r.get("upper_level_evaluations", 0) for r in runs)

@@ -19,6 +19,16 @@ METHOD_WORDS: dict[str, str] = {
     UpperLevel.gradient_then_bobyqa: "a gradient search, continued by BOBYQA where the gradients disagreed with the "
                                      "values (the gait's constraints switch there)",
 }
+
+
+def method_words(label: str) -> str:
+    """``METHOD_WORDS`` of an upper level's label; results stored before ``UpperLevel`` joined the
+    starts' labels ("gradient, gradient, then bobyqa")."""
+    if label in METHOD_WORDS:
+        return METHOD_WORDS[label]
+    return METHOD_WORDS[UpperLevel.gradient_then_bobyqa if "then bobyqa" in label else UpperLevel.gradient]
+
+
 EDGE_TOLERANCE = 1e-3
 """A coordinate within this (in its unit) of a bound of Ω_p lies on the edge."""
 
@@ -42,13 +52,23 @@ def how_sure(r: ReportInput) -> list[str]:
     starts = res.get("starts") or []
     values = [s["value_best"] for s in starts if isinstance(s.get("value_best"), (int, float))
               and math.isfinite(s["value_best"])]
-    method = METHOD_WORDS.get(str(res.get("method", "bobyqa")), str(res.get("method")))
-    out = [f"{len(starts)} start{'s' if len(starts) != 1 else ''} of {method} searched Ω_p "
+    method = method_words(str(res.get("method") or UpperLevel.bobyqa))
+    space = "the uncertainty set Ω_p" if worst else "the range of treatments"
+    out = [f"{len(starts)} start{'s' if len(starts) != 1 else ''} searched {space} "
            f"({res.get('lower_level_solves', 0)} gaits solved, {res.get('upper_level_evaluations', 0)} points "
-           f"assessed)" + ("." if len(starts) < 2 else
-                           "; they agree on the answer." if res.get("starts_agree") else
-                           f"; they found different local answers, from {num(min(values))} to {num(max(values))}: "
-                           "the search may not have found the global one.")]
+           f"assessed); the answer came from {method}" + (
+               "." if len(starts) < 2 else
+               "; they agree on it." if res.get("starts_agree") else
+               f"; they found different local answers, from {num(min(values))} to {num(max(values))}: "
+               "the search may not have found the global one.")]
+    for kink, words in ((True, "the gradients disagreed with the values (the gait's constraints switch there)"),
+                        (False, "a step of the gradient search reached no gait")):
+        notes = [s for s in starts if s.get("method_note") and ("not smooth" in s["method_note"]) == kink]
+        if notes:
+            on = any(s.get("method") == UpperLevel.gradient_then_bobyqa for s in notes)
+            out.append(f"At {'one start' if len(notes) == 1 else f'{len(notes)} starts'} {words}"
+                       + (", and BOBYQA went on from the best point." if on else
+                          "; the gradient's answer was kept (option method 'gradient')."))
     if len(starts) < 2:
         out.append("One start finds a local answer; more starts (option starts) would show whether others exist.")
     p = res.get("p_worst_deg") if worst else res.get("p_best_deg")
@@ -73,13 +93,30 @@ _SENSITIVE = (("walking_speed", "walking speed", "m/s", 3), ("gps", "the hip–k
               ("knee_flexion_at_initial_contact_{side}", "{side} knee flexion at initial contact", "°", 2))
 
 
-def _change_words(name: str) -> str:
-    """What one unit more of a parameter means for the surgery."""
+def _residual_contracture(name: str) -> bool:
+    """Whether the parameter is a knee's lower virtual bound b, the residual flexion contracture."""
+    par = BY_NAME[name]
+    return par.angle and par.path[1] == "lower" and str(par.path[0]).startswith("knee")
+
+
+def _step(name: str) -> float:
+    """The change of a parameter a sentence speaks of, in its unit: a degree, else its homotopy
+    step (10 N·m of strength, 0.02 s/rad of damping, 2 cm of length), not one whole unit."""
+    par = BY_NAME[name]
+    return 1.0 if par.angle else par.step_internal
+
+
+def _change_words(name: str, planned: bool) -> str:
+    """What ``_step`` more of a parameter means for the surgery (``planned``: against a plan)."""
     par = BY_NAME[name]
     words = PARAMETER_WORDS.get(name, name).split(" (")[0]
-    if name.endswith("_lower") and "knee" in name:
-        return f"each degree of under-correction of the {words.split(' flexion')[0]} (1° more residual contracture)"
-    return f"each {par.unit if not par.angle else 'degree'} more of {words}"
+    if _residual_contracture(name):
+        knee = words.split(" flexion")[0]
+        return (f"each degree of under-correction of the {knee} (1° more residual contracture)" if planned else
+                f"each degree more of residual contracture of the {knee}")
+    if par.angle:
+        return f"each degree more of {words}"
+    return f"each {_step(name):g} {par.unit} more of {words}"
 
 
 def sensitivity_lines(r: ReportInput) -> list[str]:
@@ -97,18 +134,23 @@ def sensitivity_lines(r: ReportInput) -> list[str]:
         for name in r.model.get("parameters", []):
             side = "left" if "left" in name else "right" if "right" in name else ""
             parts = []
+            step = _step(name)
             for key, words, unit, digits in _SENSITIVE:
                 d = per.get(key.format(side=side), {}).get(name)
                 if d is not None:
-                    parts.append(f"{words.format(side=side)} by {d:+.{digits}g} {unit}".replace(" °", "°"))
+                    parts.append(f"{words.format(side=side)} by {d * step:+.{digits}g} {unit}".replace(" °", "°"))
             if assessed is not None and assessed["name"] != "objective" and assessed["name"] not in per:
                 d = s.get("phi", {}).get(name)
                 if d is not None:
-                    unit = "" if assessed["unit"] == "1" else f" {assessed['unit']}"
-                    parts.append(f"the assessed {assessed['name'].replace('_', ' ')} by {d:+.3g}{unit}")
+                    unit = {"1": "", "deg": "°"}.get(assessed["unit"], f" {assessed['unit']}")
+                    parts.append(f"the assessed {assessed['name'].replace('_', ' ')} by {d * step:+.3g}{unit}")
             phi = per.get("objective", {}).get(name)
             if phi is not None:
-                parts.append(f"the model's cost φ by {phi:+.3g}")
+                parts.append(f"the model's cost φ by {phi * step:+.3g}")
             if parts:
-                out.append(f"{where.get(role, role)} ({at}), {_change_words(name)} changes " + ", ".join(parts) + ".")
+                out.append(f"{where.get(role, role)} ({at}), {_change_words(name, r.type == 'worst_case')} changes "
+                           + ", ".join(parts) + ".")
+    if out and any("not smooth" in (st.get("method_note") or "") for st in res.get("starts") or []):
+        out.append("The search found a place where the gait's constraints switch (the gradients disagreed with the "
+                   "values): near it these derivatives hold on one side only.")
     return out

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any, Literal, cast
@@ -52,12 +52,6 @@ class UpperLevel(StrEnum):
     gradient_then_bobyqa = "gradient, then bobyqa"
     """The gradients disagreed with the values (φ(g(·)) not smooth); BOBYQA went on from the best point."""
 
-    @classmethod
-    def over(cls, methods: Iterable[str]) -> UpperLevel:
-        """Over several starts or job parts: their method if they share it; else some went on with
-        BOBYQA after the gradient (one search runs one ``gradient.Method``)."""
-        found = {cls(m) for m in methods}
-        return found.pop() if len(found) == 1 else cls.gradient_then_bobyqa
 
 
 def start_result(start: list[float], p_best: list[float], value_best: float, evaluations: int, nlopt_result: str,
@@ -83,11 +77,14 @@ class MultiStartResult:
     evaluations: list[Evaluation]
     homotopy_solves: int
     wall_s: float
+    best_start: int = -1
+    """Index in ``starts`` of the start whose answer is the result."""
 
     @property
     def method(self) -> str:
-        """The upper level's method over the starts (``UpperLevel.over``)."""
-        return UpperLevel.over(s["method"] for s in self.starts) if self.starts else UpperLevel.bobyqa
+        """The upper level that found the answer: the best start's (each start's is in ``starts``)."""
+        i = self.best_start
+        return self.starts[i]["method"] if 0 <= i < len(self.starts) else UpperLevel.bobyqa
 
     @property
     def lower_level_solves(self) -> int:
@@ -320,9 +317,15 @@ def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tu
     ev = StartEvaluator(points, assessment, maximise, evaluations, k, start, "gradient", progress, cancelled)
     run, ok, why = gradient_search(ev, box, start, max_evals, rel_tol)
     run["method"] = UpperLevel.gradient
-    if ok or run["status"] != "success":
+    if run["status"] != "success":
+        # A step L-BFGS-B took (its first crosses the box) that the lower level cannot reach:
+        # 'auto' goes on with BOBYQA, whose steps are a tenth of the box.
+        if m == Method.gradient or run["reason"] == "cancelled":
+            return run
+        why = f"the gradient search stopped: {run['reason']}"
+    elif ok:
         return run
-    if m == Method.gradient:
+    elif m == Method.gradient:
         run["method_note"] = why
         return run
     then = bobyqa(points, assessment, box, tuple(run["p_best"]), maximise, evaluations, k, rel_tol, max_evals,
@@ -382,4 +385,5 @@ def search(
         evaluations=evaluations,
         homotopy_solves=sum(e["homotopy_solves"] for e in evaluations),
         wall_s=time.perf_counter() - t0,
+        best_start=i,
     )
