@@ -52,16 +52,21 @@ class NoOptions(Options):
     """This type has no options."""
 
 
-class AnalysisOptions(Options):
-    starts: Starts = Field(default=1, description="upper-level starts: K, 'corners', 'centre' or 'grid:K'")
-    parallel: bool = Field(default=True, description="one start per worker task")
+class UpperLevelOptions(Options):
+    """What every job with an upper level (gradient.Method) takes."""
+
     method: Method = Field(default=Method.auto, strict=False, description=(
         "the upper level: 'gradient' (projected quasi-Newton with exact sensitivities), 'bobyqa', or 'auto' (the "
         "gradient, continued by BOBYQA where the gradients disagree with the values)"))
 
 
-class ClassicalOptions(Options):
-    starts: Starts = Field(default=1, description="BOBYQA starts of the Training Approach it is compared with")
+class AnalysisOptions(UpperLevelOptions):
+    starts: Starts = Field(default=1, description="upper-level starts: K, 'corners', 'centre' or 'grid:K'")
+    parallel: bool = Field(default=True, description="one start per worker task")
+
+
+class ClassicalOptions(UpperLevelOptions):
+    starts: Starts = Field(default=1, description="upper-level starts of the Training Approach it is compared with")
     samples: int = Field(default=0, ge=0, le=20, description="interior scenarios")
 
 

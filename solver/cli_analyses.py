@@ -107,7 +107,7 @@ def cmd_classical(args: argparse.Namespace) -> int:
     validate_analysis(model, box, "worst_case", nominal, "objective")
     t0 = time.perf_counter()
     ocp = build_ocp(model, args)
-    out = classical(ocp, box, nominal, samples=args.samples, progress=progress_printer(args))
+    out = classical(ocp, box, nominal, samples=args.samples, progress=progress_printer(args), method=args.method)
     out["wall_s"] = time.perf_counter() - t0
     tr = out["training"]
     text = [
@@ -132,6 +132,12 @@ def cmd_rocket_car(args: argparse.Namespace) -> int:
     return 0 if out["status"] in ("success", "infeasible") else 1
 
 
+def method_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--method", default=Method.auto.value, choices=[m.value for m in Method],
+                   help="the upper level: gradient (exact sensitivities, projected quasi-Newton), bobyqa, or "
+                        "auto (the gradient, continued by BOBYQA where it disagrees with the values)")
+
+
 def add_commands(sub: Any, common: Any, parse_deg: Any) -> None:
     def bilevel_options(p: argparse.ArgumentParser) -> None:
         p.add_argument("--assessment", default="objective", choices=ASSESSMENT_NAMES,
@@ -139,9 +145,7 @@ def add_commands(sub: Any, common: Any, parse_deg: Any) -> None:
         p.add_argument("--starts", default="1", help="upper-level starts: K, corners, centre or grid:K (1 = p_nom)")
         p.add_argument("--rel-tol", type=parse_checked(check_rel_tol, "--rel-tol"), default=DEFAULT_REL_TOL,
                        help=f"BOBYQA's relative tolerance ({DEFAULT_REL_TOL:g})")
-        p.add_argument("--method", default=Method.auto.value, choices=[m.value for m in Method],
-                       help="the upper level: gradient (exact sensitivities, projected quasi-Newton), bobyqa, or "
-                            "auto (the gradient, continued by BOBYQA where it disagrees with the values)")
+        method_option(p)
 
     w = sub.add_parser("worst-case", help="worst outcome over Ω_p (Training Approach)")
     common(w)
@@ -166,6 +170,7 @@ def add_commands(sub: Any, common: Any, parse_deg: Any) -> None:
     common(c)
     add_intervention_options(c)
     c.add_argument("--samples", type=int, default=0, help="interior scenarios besides the vertices (0)")
+    method_option(c)
     c.set_defaults(func=cmd_classical)
 
     r = sub.add_parser("rocket-car", help="the rocket car (6.9) benchmark against its closed forms")

@@ -242,6 +242,8 @@ class TrainingSummary(TypedDict):
     lower_level_solves: int
     homotopy_solves: int
     verdict: str
+    method: NotRequired[str | None]
+    """The upper level that found the worst case (``bilevel.training.UpperLevel``)."""
 
 
 class ClassicalSummary(TypedDict):

@@ -159,6 +159,13 @@ def test_interventions_and_jobs(service):
     r = client.post("/jobs", json={"type": "best_treatment", "patient_id": "job-1", "intervention_id": iid,
                                    "options": {"method": "bobyqa"}}, headers=h(k))
     assert r.status_code == 202
+    # …and the classical approach's Training Approach takes it too.
+    r = client.post("/jobs", json={"type": "classical", "patient_id": "job-1", "intervention_id": iid,
+                                   "options": {"method": "newton"}}, headers=h(k))
+    assert r.status_code == 422 and "method" in r.text
+    r = client.post("/jobs", json={"type": "classical", "patient_id": "job-1", "intervention_id": iid,
+                                   "options": {"method": "gradient"}}, headers=h(k))
+    assert r.status_code == 202
     # Cancelling a queued job cancels it at once; deleting a patient with an active job is refused.
     r2 = client.post("/jobs", json={"type": "preop", "patient_id": "job-1"}, headers=h(k)).json()
     assert client.delete("/patients/job-1", headers=h(k)).status_code == 409

@@ -244,7 +244,7 @@ def _analysis(kind: JobType) -> Runner:
 
 def run_classical(w: Work) -> ClassicalResult:
     opts = w.options_as(ClassicalOptions)
-    res = _bilevel(w, JobType.worst_case, opts.starts)
+    res = _bilevel(w, JobType.worst_case, opts.starts, opts.method)
     return ClassicalResult(**classical(w.ocp, w.box, w.p_nom, opts.samples, preop=w.preop, training=res,
                                        progress=w.ctx.progress))
 

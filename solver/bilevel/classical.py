@@ -45,12 +45,14 @@ def classical(
     training: GaitAnalysis | None = None,
     progress: Progress | None = None,
     shared_initial_state: bool = False,
+    method: str = "auto",
 ) -> ClassicalSummary:
-    """(6.7) over Ω_p = ``box`` and the gap to the Training Approach's worst case; JSON-ready."""
+    """(6.7) over Ω_p = ``box`` and the gap to the Training Approach's worst case (found by the
+    upper level ``method`` unless ``training`` is given); JSON-ready."""
     t0 = time.perf_counter()
     scen = scenarios_for(box, samples)
     if training is None:
-        training = analyse(ocp, box, "worst_case", nominal, preop=preop, progress=progress)
+        training = analyse(ocp, box, "worst_case", nominal, preop=preop, progress=progress, method=method)
     t = training.summary()
     out: ClassicalSummary = {
         "analysis": "classical", "status": "failed", "reason": f"Training Approach failed: {training.reason}",
@@ -59,7 +61,7 @@ def classical(
         "training": cast(TrainingSummary, {k: v for k, v in t.items()
                                            if k in ("status", "reason", "p_worst_deg", "phi_worst", "phi_preop",
                                                     "phi_nominal", "lower_level_solves", "homotopy_solves",
-                                                    "verdict")}),
+                                                    "verdict", "method")}),
         "feasible": None, "wall_s": 0.0,
     }
     if training.status != "success" or training.result is None:
