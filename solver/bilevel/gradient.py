@@ -141,7 +141,9 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
         raise ValueError("method: this lower level has no exact sensitivities; use 'bobyqa' or 'auto'")
     trace: list[Point] = []
     sign = -1.0 if ev.maximise else 1.0
-    seen: dict[tuple[float, ...], tuple[float, np.ndarray]] = {}
+    evaluated: dict[tuple[float, ...], Point] = {}
+    checking = False
+    """Whether the search is over and the evaluations are the smoothness check's midpoints."""
 
     def full(z: np.ndarray) -> tuple[float, ...]:
         p = list(start)
@@ -149,25 +151,21 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
             p[i] = float(box.lower[i] + z[k] * box.width[i])
         return box.clip(p)
 
-    evaluated: dict[tuple[float, ...], Point] = {}
-    checking = [False]
-    """Whether the search is over and the evaluations are the smoothness check's midpoints."""
-
     def evaluate(z: np.ndarray) -> tuple[float, np.ndarray]:
         key = tuple(np.round(z, 12))
-        if key not in seen:
+        if key not in evaluated:
             p = full(z)
             pv = np.asarray(p)
-            if not checking[0] and len(trace) > 1 and any(
+            if not checking and len(trace) > 1 and any(
                     np.all(np.abs(pv - q) <= np.maximum(rel_tol * np.abs(q), DEFAULT_ABS_TOL)) for q, _, _ in trace):
                 raise _StepBelowTolerance
             v, grad = ev(p, lambda sol: value_gradient(ocp, assessment, sol))
             assert grad is not None
             trace.append((np.asarray(p, dtype=float), v, grad))
             evaluated[key] = trace[-1]
-            # In box-normalised coordinates z ∈ [0, 1]: dφ/dz = dφ/dp · width.
-            seen[key] = (sign * v, sign * grad[free] * width)
-        return seen[key]
+        _, v, grad = evaluated[key]
+        # In box-normalised coordinates z ∈ [0, 1]: dφ/dz = dφ/dp · width.
+        return sign * v, sign * grad[free] * width
 
     z0 = np.array([(start[i] - box.lower[i]) / box.width[i] for i in free])
     n_before = len(evaluations)
@@ -195,18 +193,19 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
     except _StepBelowTolerance:
         code = "step below the tolerance on p"
     path = list(trace)
-    budget = [REFINE_BUDGET]
-    checking[0] = True
+    budget = REFINE_BUDGET
+    checking = True
 
     def at(p: np.ndarray) -> Point | None:
         """The midpoint's evaluation; None when the budget is spent or its lower level fails
         (then the disagreement stands; a check solve never fails the search)."""
+        nonlocal budget
         z = np.array([(p[i] - box.lower[i]) / box.width[i] for i in free])
         key = tuple(np.round(z, 12))
         if key not in evaluated:
-            if budget[0] == 0:
+            if budget == 0:
                 return None
-            budget[0] -= 1
+            budget -= 1
             failed_before = len(failure)
             try:
                 evaluate(z)
