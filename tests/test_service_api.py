@@ -42,8 +42,15 @@ def test_health_and_docs(service):
     client, _, _ = service
     assert client.get("/health").json() == {"status": "ok"}
     assert client.get("/docs").status_code == 200
-    paths = client.get("/openapi.json").json()["paths"]
+    schema = client.get("/openapi.json").json()
+    paths = schema["paths"]
     assert {"/patients", "/jobs", "/jobs/{job_id}", "/jobs/{job_id}/result"} <= set(paths)
+    # A result's schema is declared, by job type: an analysis carries its method, solves and sensitivities.
+    result = paths["/jobs/{job_id}/result"]["get"]["responses"]["200"]["content"]["application/json"]["schema"]
+    assert {"$ref": "#/components/schemas/AnalysisResult"} in result["anyOf"]
+    analysis = schema["components"]["schemas"]["AnalysisResult"]["properties"]
+    assert {"method", "lower_level_solves", "sensitivity"} <= set(analysis)
+    assert {"phi", "per_unit", "p_deg"} <= set(schema["components"]["schemas"]["SensitivitySummary"]["properties"])
 
 
 def test_patient_crud(service):

@@ -18,6 +18,7 @@ from solver.model.parameters import to_units
 from .. import lifecycle
 from ..auth import DB, Tenant
 from ..job_request import FrozenRequest
+from ..job_results import JobResult
 from ..job_types import JOB_TYPES, AnalysisOptions, CalibrateOptions, ClassicalOptions, JobCreate, JobType, SweepOptions
 from ..lifecycle import ACTIVE, FINAL, JobState
 from ..models import Job, JobSolution, Patient, Solution
@@ -184,8 +185,11 @@ def cancel_job(job_id: Uuid, tenant: Tenant, s: DB) -> JobOut:
     return job_out(lifecycle.cancel(s, get_job(s, tenant, job_id)))
 
 
-@router.get("/jobs/{job_id}/result")
+@router.get("/jobs/{job_id}/result", response_model=None, responses={200: {
+    "model": JobResult, "description": "the job's result, by job type (service/job_results.py)"}})
 def job_result(job_id: Uuid, tenant: Tenant, s: DB) -> dict[str, Any]:
+    """The result as the worker stored it, declared (not re-validated) by ``JobResult``: results
+    stored by earlier versions may lack newer fields."""
     j = get_job(s, tenant, job_id)
     if j.state != JobState.succeeded or j.result is None:
         raise HTTPException(409, f"job {job_id} is {j.state}; no result" + (f": {j.error}" if j.error else ""))
