@@ -57,7 +57,7 @@ class UpperLevelOptions(Options):
 
     method: Method = Field(default=Method.auto, strict=False, description=(
         "the upper level: 'gradient' (projected quasi-Newton with exact sensitivities), 'bobyqa', or 'auto' (the "
-        "gradient, continued by BOBYQA where the gradients disagree with the values)"))
+        "gradient, continued by BOBYQA where the gradients disagree with the values or a step reaches no gait)"))
 
 
 class AnalysisOptions(UpperLevelOptions):

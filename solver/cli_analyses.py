@@ -135,7 +135,8 @@ def cmd_rocket_car(args: argparse.Namespace) -> int:
 def method_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", default=Method.auto.value, choices=[m.value for m in Method],
                    help="the upper level: gradient (exact sensitivities, projected quasi-Newton), bobyqa, or "
-                        "auto (the gradient, continued by BOBYQA where it disagrees with the values)")
+                        "auto (the gradient, continued by BOBYQA where it disagrees with the values or a "
+                        "step reaches no gait)")
 
 
 def add_commands(sub: Any, common: Any, parse_deg: Any) -> None:

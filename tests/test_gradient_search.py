@@ -149,3 +149,18 @@ def test_auto_goes_on_with_bobyqa_where_a_gradient_step_reaches_no_gait(monkeypa
             assert run["method"] == UpperLevel.gradient_then_bobyqa and "could not be solved" in run["method_note"]
             assert run["p_best"][0] == pytest.approx(math.pi, abs=1e-3)
     assert run["method"] == UpperLevel.gradient and "could not be solved" in run["reason"]
+
+
+def test_auto_does_not_try_again_where_the_start_itself_has_no_gait(monkeypatch):
+    """No gait at the start: the gradient search fails at its first point, and 'auto' does not
+    start BOBYQA there again (it would solve the same start twice and call it a failed step)."""
+    from solver.bilevel.training import UpperLevel, _one_start
+
+    monkeypatch.setattr(gradient, "supports", lambda ocp: True)
+    import solver.ocp.sensitivity as sensitivity
+    monkeypatch.setattr(sensitivity, "supports", lambda ocp: True)
+    lower = _ClosedForm(lambda p: float(np.cos(p[0])), lambda p: np.array([-np.sin(p[0])]), fails=lambda p: p[0] < 0.6)
+    run = _one_start(lower, _Value(), Box((0.0,), (5.0,)), (0.5,), False, [], 0, 1e-5, 60, 0.1, None, None,  # type: ignore[arg-type]
+                     "auto")
+    assert run["status"] == "failed" and run["method"] == UpperLevel.gradient
+    assert len(lower.solved) == 1

@@ -411,3 +411,30 @@ def test_the_sensitivity_sentence_speaks_of_a_parameters_own_step():
     assert "each 10 N·m more of" in strength and "walking speed by +0.01 m/s" in strength
     stiffness = lines("knee_left_c_lower", 0.001)[0]
     assert "contracture" not in stiffness and "under-correction" not in stiffness and "each 5 1/rad more" in stiffness
+
+
+@pytest.mark.parametrize(("note", "words"), [
+    ("the gradient search stopped: lower level at p = [0.2, 0.2] could not be solved: no gait",
+     "At one start a step of the gradient search reached no gait, and BOBYQA went on from the best point."),
+    ("the gradient predicts a change of 0.01 between two evaluations, the values change by 0.002: φ(g(p)) is not "
+     "smooth there (an active-set change)",
+     "At one start the gradients disagreed with the values (the gait's constraints switch there), and BOBYQA went "
+     "on from the best point."),
+])
+def test_how_sure_says_why_bobyqa_took_over(note, words):
+    """The method sentence names the method that found the answer; the reason BOBYQA took over is
+    the start's own, not one the label implies."""
+    from service.reports.certainty import how_sure
+    from service.reports.content import ReportInput
+
+    start = {"method": "gradient, then bobyqa", "method_note": note, "value_best": 0.3, "status": "success"}
+    result = {"method": "gradient, then bobyqa", "starts": [start], "lower_level_solves": 12,
+              "upper_level_evaluations": 14, "p_worst_deg": [10.0, 10.0]}
+    r = ReportInput(job_id="j", type="worst_case", state="succeeded", patient_id="p",
+                    model={"parameters": ["knee_left_lower", "knee_right_lower"]}, intervention=intervention(),
+                    result=result, error=None, finished_at=None)
+    lines = how_sure(r)
+    assert lines[0].startswith("1 start searched the uncertainty set Ω_p (12 gaits solved, 14 points assessed); "
+                               "the answer came from a gradient search, continued by BOBYQA."), lines[0]
+    assert words in lines
+    assert sum("constraints switch" in x for x in lines) == ("not smooth" in note)

@@ -16,8 +16,7 @@ from .content import PARAMETER_WORDS, ReportInput, deg, named, num
 METHOD_WORDS: dict[str, str] = {
     UpperLevel.gradient: "a gradient search (exact sensitivities of the gait, projected quasi-Newton)",
     UpperLevel.bobyqa: "BOBYQA (derivative-free)",
-    UpperLevel.gradient_then_bobyqa: "a gradient search, continued by BOBYQA where the gradients disagreed with the "
-                                     "values (the gait's constraints switch there)",
+    UpperLevel.gradient_then_bobyqa: "a gradient search, continued by BOBYQA",
 }
 
 

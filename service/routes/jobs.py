@@ -186,7 +186,8 @@ def cancel_job(job_id: Uuid, tenant: Tenant, s: DB) -> JobOut:
 
 
 @router.get("/jobs/{job_id}/result", response_model=None, responses={200: {
-    "model": JobResult, "description": "the job's result, by job type (service/job_results.py)"}})
+    "model": JobResult, "description": "the job's result, by job type (service/job_results.py); results stored by "
+    "earlier versions may lack fields added since"}})
 def job_result(job_id: Uuid, tenant: Tenant, s: DB) -> dict[str, Any]:
     """The result as the worker stored it, declared (not re-validated) by ``JobResult``: results
     stored by earlier versions may lack newer fields."""

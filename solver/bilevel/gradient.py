@@ -30,7 +30,8 @@ class Method(StrEnum):
     """The upper level's method (``--method``, the jobs' ``method`` option)."""
 
     auto = "auto"
-    """Gradient where the lower level has exact sensitivities and they agree with the values, else BOBYQA."""
+    """Gradient where the lower level has exact sensitivities, continued by BOBYQA where they disagree
+    with the values or a gradient step reaches no gait; BOBYQA where there are none."""
     gradient = "gradient"
     bobyqa = "bobyqa"
 

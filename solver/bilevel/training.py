@@ -50,7 +50,8 @@ class UpperLevel(StrEnum):
     gradient = "gradient"
     bobyqa = "bobyqa"
     gradient_then_bobyqa = "gradient, then bobyqa"
-    """The gradients disagreed with the values (φ(g(·)) not smooth); BOBYQA went on from the best point."""
+    """The gradients disagreed with the values (φ(g(·)) not smooth) or a gradient step reached no gait;
+    BOBYQA went on from the best point (the start's ``method_note`` says which)."""
 
 
 
@@ -319,8 +320,9 @@ def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tu
     run["method"] = UpperLevel.gradient
     if run["status"] != "success":
         # A step L-BFGS-B took (its first crosses the box) that the lower level cannot reach:
-        # 'auto' goes on with BOBYQA, whose steps are a tenth of the box.
-        if m == Method.gradient or run["reason"] == "cancelled":
+        # 'auto' goes on with BOBYQA, whose steps are a tenth of the box. Not when the start
+        # itself has no gait (nothing was solved): BOBYQA would begin there too.
+        if m == Method.gradient or run["reason"] == "cancelled" or run["solution"] is None:
             return run
         why = f"the gradient search stopped: {run['reason']}"
     elif ok:
