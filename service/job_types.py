@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PlainValidator, create_model
 
-from solver.bilevel.gradient import Method
+from solver.bilevel.gradient import METHOD_HELP, Method
 from solver.bilevel.training import STARTS_WORDS, n_starts
 from solver.calibration.fit import MAX_EVALUATIONS
 from solver.model.parameters import CALIBRATABLE, CALIBRATION_DEFAULT
@@ -55,9 +55,7 @@ class NoOptions(Options):
 class UpperLevelOptions(Options):
     """What every job with an upper level (gradient.Method) takes."""
 
-    method: Method = Field(default=Method.auto, strict=False, description=(
-        "the upper level: 'gradient' (projected quasi-Newton with exact sensitivities), 'bobyqa', or 'auto' (the "
-        "gradient, continued by BOBYQA where the gradients disagree with the values or a step reaches no gait)"))
+    method: Method = Field(default=Method.auto, strict=False, description=METHOD_HELP)
 
 
 class AnalysisOptions(UpperLevelOptions):

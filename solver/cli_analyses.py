@@ -10,7 +10,7 @@ from typing import Any
 
 from .bilevel.assessment import ASSESSMENT_NAMES
 from .bilevel.classical import classical
-from .bilevel.gradient import Method
+from .bilevel.gradient import METHOD_HELP, Method
 from .bilevel.training import DEFAULT_REL_TOL, check_rel_tol
 from .bilevel.worst_case import analyse, analysis_sensitivity, gait_sweep, validate_analysis
 from .cli_common import (
@@ -133,10 +133,7 @@ def cmd_rocket_car(args: argparse.Namespace) -> int:
 
 
 def method_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", default=Method.auto.value, choices=[m.value for m in Method],
-                   help="the upper level: gradient (exact sensitivities, projected quasi-Newton), bobyqa, or "
-                        "auto (the gradient, continued by BOBYQA where it disagrees with the values or a "
-                        "step reaches no gait)")
+    p.add_argument("--method", default=Method.auto.value, choices=[m.value for m in Method], help=METHOD_HELP)
 
 
 def add_commands(sub: Any, common: Any, parse_deg: Any) -> None:

@@ -36,6 +36,12 @@ class Method(StrEnum):
     bobyqa = "bobyqa"
 
 
+METHOD_HELP = ("the upper level: 'gradient' (projected quasi-Newton with exact sensitivities), 'bobyqa', or 'auto' "
+               "(the gradient, continued by BOBYQA where the gradients disagree with the values or a step reaches no "
+               "gait)")
+"""``Method`` in words, for ``--method`` and the jobs' ``method`` option."""
+
+
 CONSISTENCY = 0.25
 """Largest relative mismatch between a step's change of φ and its gradient prediction."""
 CONSISTENCY_ABS = 1e-6

@@ -26,6 +26,12 @@ from .solved_points import LowerLevelFailure, SolvedPoints
 
 DEFAULT_REL_TOL = 1e-5
 """Section 7.2.4: BOBYQA's relative tolerance (on p)."""
+DEFAULT_ABS_TOL = 1e-7
+"""Stops BOBYQA near p = 0, where a relative tolerance alone never does."""
+DEFAULT_MAX_EVALS = 60
+DEFAULT_INITIAL_STEP = 0.1
+"""BOBYQA's first trust radius as a fraction of the box width (1° on Ω_p = [0°, 10°]²): small steps
+keep each lower-level solve a warm start near the last (benchmarks/worst_case.py, docs/speed.md)."""
 
 
 def check_rel_tol(rel_tol: float, field_name: str = "rel_tol") -> float:
@@ -36,14 +42,6 @@ def check_rel_tol(rel_tol: float, field_name: str = "rel_tol") -> float:
     return float(rel_tol)
 
 
-DEFAULT_ABS_TOL = 1e-7
-"""Stops BOBYQA near p = 0, where a relative tolerance alone never does."""
-DEFAULT_MAX_EVALS = 60
-DEFAULT_INITIAL_STEP = 0.1
-"""BOBYQA's first trust radius as a fraction of the box width (1° on Ω_p = [0°, 10°]²): small steps
-keep each lower-level solve a warm start near the last (benchmarks/worst_case.py, docs/speed.md)."""
-
-
 class UpperLevel(StrEnum):
     """Which upper level produced an answer (a start's ``method``, an analysis's, a job's)."""
 
@@ -52,7 +50,6 @@ class UpperLevel(StrEnum):
     gradient_then_bobyqa = "gradient, then bobyqa"
     """The gradients disagreed with the values (φ(g(·)) not smooth) or a gradient step reached no gait;
     BOBYQA went on from the best point (the start's ``method_note`` says which)."""
-
 
 
 def start_result(start: list[float], p_best: list[float], value_best: float, evaluations: int, nlopt_result: str,
