@@ -66,8 +66,10 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
         f"  start p = {_fmt_deg(out['p_nominal_deg'], out['parameters'])}: φ = {out['phi_nominal']:.4f}",
         f"  {key} p = {_fmt_deg(out[f'p_{key}_deg'], out['parameters'])}: φ = {out[f'phi_{key}']:.4f}",
         f"  verdict: {out['verdict']} (margin {out['margin']:+.4f})",
-        f"  {out['method']}: {out['lower_level_solves']} lower-level solves, {out['homotopy_solves']} homotopy "
-        f"solves; starts agree: {out['starts_agree']}; wall {out['wall_s']:.1f} s",
+        f"  {out['method']}: {out['lower_level_solves']} lower-level solves"
+        + (f" ({out['lower_level_failures']} found no gait)" if out.get("lower_level_failures") else "")
+        + f", {out['homotopy_solves']} homotopy solves; starts agree: {out['starts_agree']}; "
+        f"wall {out['wall_s']:.1f} s",
         *(f"  at the {'start' if role == 'nominal' else role} ({_fmt_deg(sens['p_deg'], out['parameters'])}): "
           + ", ".join(f"dφ/d {n} = {v:+.4g} {a['unit']}/{unit_symbol(n).strip()}".replace(" 1/", "/")
                       for n, v in sens["phi"].items())

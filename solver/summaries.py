@@ -163,6 +163,8 @@ class SearchSummary(TypedDict):
     starts: list[Start]
     evaluations: list[Evaluation]
     lower_level_solves: int
+    lower_level_failures: int
+    """Of ``lower_level_solves``, those whose lower level could not be solved (no evaluation records them)."""
     upper_level_evaluations: int
     homotopy_solves: int
     wall_s: float
@@ -221,6 +223,8 @@ class AnalysisSummary(TypedDict):
     starts: list[AnalysisStart]
     method: str | None
     lower_level_solves: int
+    lower_level_failures: NotRequired[int]
+    """Of ``lower_level_solves``, those that found no gait (absent in results before 2026-12-24)."""
     upper_level_evaluations: int
     approach_solves: int
     homotopy_solves: int

@@ -50,6 +50,10 @@ class _Value:
     def value(sol: Any) -> float:
         return float(sol.value)
 
+    @staticmethod
+    def describe() -> dict[str, str]:
+        return {"name": "phi"}
+
 
 @pytest.fixture
 def closed_form(monkeypatch: pytest.MonkeyPatch) -> Callable[..., tuple[dict, bool, str, _ClosedForm]]:
@@ -164,3 +168,45 @@ def test_auto_does_not_try_again_where_the_start_itself_has_no_gait(monkeypatch)
                      "auto")
     assert run["status"] == "failed" and run["method"] == UpperLevel.gradient
     assert len(lower.solved) == 1
+
+
+class _ClosedFormOCP:
+    """A ``ParametricOCP`` whose solution at p is φ(p), none where ``fails``: the real
+    ``SolvedPoints`` (warm start, homotopy) over it."""
+
+    def __init__(self, f: Phi, df: Grad, fails: Callable[[np.ndarray], bool]) -> None:
+        self.f, self.df, self.fails = f, df, fails
+
+    def check_p(self, p: tuple[float, ...]) -> None:
+        pass
+
+    def solve(self, p: tuple[float, ...], guess: Any) -> _Solution:
+        q = np.asarray(p, dtype=float)
+        sol = _Solution(q, self.f(q), self.df(q))
+        sol.p, sol.p_deg, sol.wall_s = list(p), [math.degrees(v) for v in p], 0.0
+        if self.fails(q):
+            sol.success, sol.status, sol.reason = False, "failed", "no gait there"
+        return sol
+
+
+def test_lower_level_solves_count_the_ones_that_found_no_gait(monkeypatch):
+    """min cos on [0, 5] from 0.5, no gait beyond 4.5, through ``search`` and the real
+    ``SolvedPoints``: 'auto''s first gradient step (to 5) finds no gait and BOBYQA finds π. That
+    attempt makes no evaluation, yet it is a lower-level solve (before, the count left it out)."""
+    from solver.bilevel.solved_points import SolvedPoints
+    from solver.bilevel.training import search
+
+    monkeypatch.setattr(gradient, "value_gradient", lambda ocp, a, sol: np.asarray(sol.grad, dtype=float))
+    import solver.ocp.sensitivity as sensitivity
+    monkeypatch.setattr(sensitivity, "supports", lambda ocp: True)
+    monkeypatch.setattr(gradient, "supports", lambda ocp: True)
+    f, df = (lambda p: float(np.cos(p[0]))), (lambda p: np.array([-np.sin(p[0])]))
+    ocp = _ClosedFormOCP(f, df, fails=lambda p: p[0] > 4.5)
+    start = ocp.solve((0.5,), None)
+    points = SolvedPoints(ocp, [start], None)  # type: ignore[arg-type]
+    res = search(points, _Value(), Box((0.0,), (5.0,)), (0.5,), maximise=False, method="auto")  # type: ignore[arg-type]
+    s = res.summary()
+    assert s["status"] == "success" and s["p_best"][0] == pytest.approx(math.pi, abs=1e-3)
+    assert points.unreached == [(5.0,)]
+    solved = sum(1 for e in s["evaluations"] if e["route"] != "memory")
+    assert s["lower_level_failures"] == 1 and s["lower_level_solves"] == solved + 1

@@ -3,6 +3,7 @@ the worker's own ``run_job`` on SQLite), and the report in a real browser (headl
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -438,3 +439,5 @@ def test_how_sure_says_why_bobyqa_took_over(note, words):
                                "the answer came from a gradient search, continued by BOBYQA."), lines[0]
     assert words in lines
     assert sum("constraints switch" in x for x in lines) == ("not smooth" in note)
+    failed = dataclasses.replace(r, result={**result, "lower_level_failures": 1})
+    assert "(11 gaits solved, 1 more found no gait, 14 points assessed)" in how_sure(failed)[0]

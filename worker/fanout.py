@@ -198,6 +198,7 @@ def _join_analysis(kind: str, parts: list[JobPart]) -> AnalysisResult | Failed:
     best["starts_agree"] = agree
     best["evaluations"] = [e for r in runs for e in r.get("evaluations", [])]
     best["lower_level_solves"] = sum(r.get("lower_level_solves", 0) for r in runs)
+    best["lower_level_failures"] = sum(r.get("lower_level_failures", 0) for r in runs)
     best["upper_level_evaluations"] = sum(r.get("upper_level_evaluations", 0) for r in runs)
     best["approach_solves"] = sum(r.get("approach_solves", 0) for r in runs)
     best["cache_hits"] = sum(1 for e in best["evaluations"] if e.get("route") == "memory")

@@ -53,8 +53,11 @@ def how_sure(r: ReportInput) -> list[str]:
               and math.isfinite(s["value_best"])]
     method = method_words(str(res.get("method") or UpperLevel.bobyqa))
     space = "the uncertainty set Ω_p" if worst else "the range of treatments"
+    failures = res.get("lower_level_failures", 0)
+    solved = f"{res.get('lower_level_solves', 0) - failures} gaits solved" + (
+        f", {failures} more found no gait" if failures else "")
     out = [f"{len(starts)} start{'s' if len(starts) != 1 else ''} searched {space} "
-           f"({res.get('lower_level_solves', 0)} gaits solved, {res.get('upper_level_evaluations', 0)} points "
+           f"({solved}, {res.get('upper_level_evaluations', 0)} points "
            f"assessed); the answer came from {method}" + (
                "." if len(starts) < 2 else
                "; they agree on it." if res.get("starts_agree") else

@@ -56,6 +56,9 @@ class SolvedPoints:
         self.max_step = max_step
         self.progress = progress
         self.max_halvings = max_halvings
+        self.unreached: list[tuple[float, ...]] = []
+        """Every p whose lower level could not be solved (``reach`` raised): attempted solves that
+        made no evaluation."""
         self.scale = np.asarray(getattr(ocp, "p_step", None) or np.ones(len(known[0].p)), dtype=float)
 
     @staticmethod
@@ -105,6 +108,7 @@ class SolvedPoints:
                 self.solutions.append(h.final)
                 return Reached(h.final, "homotopy", homotopy_solves, attempts)
             attempts.append(f"homotopy in {n} steps: {h.reason}")
+        self.unreached.append(tuple(p))
         raise LowerLevelFailure(p, "; ".join(attempts))
 
     def _forward(self, event: ProgressEvent) -> None:

@@ -77,6 +77,8 @@ class MultiStartResult:
     wall_s: float
     best_start: int = -1
     """Index in ``starts`` of the start whose answer is the result."""
+    unreached: int = 0
+    """Evaluations whose lower level could not be solved (no ``Evaluation`` records them)."""
 
     @property
     def method(self) -> str:
@@ -86,8 +88,9 @@ class MultiStartResult:
 
     @property
     def lower_level_solves(self) -> int:
-        """Upper-level evaluations that needed a lower-level solve (not answered from memory)."""
-        return sum(1 for e in self.evaluations if e["route"] != "memory")
+        """Upper-level evaluations that needed a lower-level solve (not answered from memory),
+        those that failed included."""
+        return sum(1 for e in self.evaluations if e["route"] != "memory") + self.unreached
 
     def summary(self) -> SearchSummary:
         return {
@@ -96,7 +99,8 @@ class MultiStartResult:
             "p_best": self.p_best, "value_best": self.value_best, "agree": self.agree,
             "starts": [cast(Start, {k: v for k, v in s.items() if k != "solution"}) for s in self.starts],
             "evaluations": list(self.evaluations),
-            "lower_level_solves": self.lower_level_solves, "upper_level_evaluations": len(self.evaluations),
+            "lower_level_solves": self.lower_level_solves, "lower_level_failures": self.unreached,
+            "upper_level_evaluations": len(self.evaluations),
             "homotopy_solves": self.homotopy_solves, "wall_s": self.wall_s, "method": self.method,
         }
 
@@ -361,6 +365,7 @@ def search(
         raise ValueError(f"nominal: p_nom = {list(nominal)} lies outside the box")
     evaluations: list[Evaluation] = []
     runs: list[Start] = []
+    unreached_before = len(points.unreached)
     for k, s in enumerate(start_points(box, nominal, starts)):
         run = _one_start(points, assessment, box, s, maximise, evaluations, k, rel_tol, max_evals, initial_step,
                          progress, cancelled, method)
@@ -385,4 +390,5 @@ def search(
         homotopy_solves=sum(e["homotopy_solves"] for e in evaluations),
         wall_s=time.perf_counter() - t0,
         best_start=i,
+        unreached=len(points.unreached) - unreached_before,
     )

@@ -136,6 +136,7 @@ class GaitAnalysis:
             "verdict": self.verdict, "margin": self.margin,
             "starts_agree": s["agree"] if s else None, "starts": starts, "method": s["method"] if s else None,
             "lower_level_solves": s["lower_level_solves"] if s else 0,
+            "lower_level_failures": s["lower_level_failures"] if s else 0,
             "upper_level_evaluations": s["upper_level_evaluations"] if s else 0,
             "approach_solves": s["homotopy_solves"] if s else 0,
             "homotopy_solves": self.homotopy_solves,
