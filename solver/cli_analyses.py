@@ -55,7 +55,7 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
                   rel_tol=args.rel_tol, method=args.method)
     out: dict[str, Any] = {**res.summary(), "build_s": build_s, "wall_s": time.perf_counter() - t0}
     t1 = time.perf_counter()
-    out["sensitivity"] = analysis_sensitivity(ocp, res)
+    out |= analysis_sensitivity(ocp, res)
     out["sensitivity_s"] = time.perf_counter() - t1
     key = "worst" if kind == "worst_case" else "best"
     a = out["assessment"]
@@ -76,6 +76,8 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
           + "; walking speed " + ", ".join(f"{v:+.3g} m/s per {unit_symbol(n).strip()} of {n}"
                                            for n, v in sens["per_unit"]["walking_speed"].items())
           for role, sens in out["sensitivity"].items()),
+        *(f"  at the {'start' if role == 'nominal' else role}: no sensitivities ({why})"
+          for role, why in out.get("sensitivity_errors", {}).items()),
     ]
     _emit(args, out, text)
     return 0 if res.status == "success" else 1

@@ -196,6 +196,13 @@ class SensitivitySummary(TypedDict):
     kkt_residual: float
 
 
+class AnalysisSensitivity(TypedDict):
+    """What ``bilevel.worst_case.analysis_sensitivity`` adds to an analysis's result."""
+
+    sensitivity: dict[str, SensitivitySummary]
+    sensitivity_errors: NotRequired[dict[str, str]]
+
+
 class AnalysisSummary(TypedDict):
     """A worst case (``p_worst_deg``, ``phi_worst``, ``worst_solution``) or a best treatment
     (``p_best_deg``, ``phi_best``, ``best_solution``) (bilevel/worst_case.py)."""
@@ -232,6 +239,8 @@ class AnalysisSummary(TypedDict):
     wall_s: float
     sensitivity: NotRequired[dict[str, SensitivitySummary]]
     """Role ('nominal', 'worst' or 'best') → the sensitivities there; added by the worker and the CLI."""
+    sensitivity_errors: NotRequired[dict[str, str]]
+    """Role → why its sensitivities could not be computed (the answer stands without them)."""
 
 
 class TrainingSummary(TypedDict):

@@ -395,6 +395,22 @@ def test_the_sensitivity_sentence_names_the_assessed_measure():
                for x in lines)
 
 
+def test_a_sensitivity_that_could_not_be_computed_is_said_so():
+    """Where the worst case's sensitivities failed, the plan's sentence stays and one line says why."""
+    from service.reports.certainty import sensitivity_lines
+    from service.reports.content import ReportInput
+
+    sens = {"p_deg": [5.0], "per_unit": {"objective": {"knee_left_lower": 0.005}}, "nearly_active": 0,
+            "kkt_residual": 1e-15}
+    result = {"sensitivity": {"nominal": sens}, "sensitivity_errors": {"worst": "RuntimeError: NaN detected"}}
+    lines = sensitivity_lines(ReportInput(
+        job_id="j", type="worst_case", state="succeeded", patient_id="p", model={"parameters": ["knee_left_lower"]},
+        intervention=None, result=result, error=None, finished_at=None))
+    assert lines[0].startswith("At the plan")
+    assert lines[1] == ("At the worst case, the sensitivities could not be computed (RuntimeError: NaN detected); "
+                        "the answer does not depend on them.")
+
+
 def test_the_sensitivity_sentence_speaks_of_a_parameters_own_step():
     """A stiffness is no contracture, and a strength changes by 10 N·m, not by 1: the sentence
     takes the parameter's homotopy step (the registry's) and scales the derivative with it."""

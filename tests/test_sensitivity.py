@@ -276,8 +276,9 @@ def test_sensitivities_at_the_plan_and_the_worst_case(ocp, both_methods):
     knee's flexion at initial contact on its own side by about a degree (the knee rests at its bound)."""
     from solver.bilevel.worst_case import analysis_sensitivity
 
-    sens = analysis_sensitivity(ocp, both_methods["gradient"])
-    assert set(sens) == {"nominal", "worst"}
+    out = analysis_sensitivity(ocp, both_methods["gradient"])
+    sens = out["sensitivity"]
+    assert set(sens) == {"nominal", "worst"} and "sensitivity_errors" not in out
     for role in sens:
         per = sens[role]["per_unit"]
         assert per["objective"]["knee_left_lower"] > 0 and per["objective"]["knee_right_lower"] > 0
@@ -287,3 +288,24 @@ def test_sensitivities_at_the_plan_and_the_worst_case(ocp, both_methods):
     g = both_methods["gradient"].summary()
     there = next(e for e in g["evaluations"] if e["p_deg"] == g["p_worst_deg"])
     assert sens["worst"]["per_unit"]["objective"] == pytest.approx(there["gradient_per_unit"], rel=1e-9)
+
+
+@pytest.mark.slow
+def test_a_sensitivity_that_raises_leaves_the_answer_and_says_why(ocp, both_methods, monkeypatch):
+    """A CasADi evaluation error in the sensitivities at the worst case (injected): the plan's are
+    still there, the worst case's reason is recorded, and the analysis's answer is untouched."""
+    from solver.bilevel import worst_case
+
+    res = both_methods["gradient"]
+    real = worst_case.summarise
+
+    def failing(o, sol, *args):
+        if sol is res.result:
+            raise RuntimeError("Error in Function::call for 'cross': NaN detected")
+        return real(o, sol, *args)
+
+    monkeypatch.setattr(worst_case, "summarise", failing)
+    out = worst_case.analysis_sensitivity(ocp, res)
+    assert set(out["sensitivity"]) == {"nominal"}
+    assert out["sensitivity_errors"] == {"worst": "RuntimeError: Error in Function::call for 'cross': NaN detected"}
+    assert res.status == "success" and res.summary()["p_worst_deg"] == pytest.approx([10.0, 10.0], abs=1e-6)

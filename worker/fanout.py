@@ -175,7 +175,7 @@ def _start_part(job: Job, ctx: JobContext, ocp: GaitOCP, model: PatientModel, pl
     if res.result is not None:
         ctx.keep(res.result, "worst" if job.type == "worst_case" else "best")
     out = AnalysisResult(**res.summary())
-    out["sensitivity"] = analysis_sensitivity(ocp, res)
+    out.update(analysis_sensitivity(ocp, res))
     return (JobState.succeeded if res.status == "success" else JobState.failed), out
 
 

@@ -236,7 +236,7 @@ def _analysis(kind: JobType) -> Runner:
         out = AnalysisResult(**res.summary())
         out["cache_hits"] = sum(1 for e in out["evaluations"] if e["route"] == "memory")
         w.ctx.progress({"stage": "sensitivity", "message": "sensitivities at the plan and at the answer"})
-        out["sensitivity"] = analysis_sensitivity(w.ocp, res)
+        out.update(analysis_sensitivity(w.ocp, res))
         return out
 
     return run

@@ -152,6 +152,9 @@ def sensitivity_lines(r: ReportInput) -> list[str]:
             if parts:
                 out.append(f"{where.get(role, role)} ({at}), {_change_words(name, r.type == 'worst_case')} changes "
                            + ", ".join(parts) + ".")
+    for role, why in (res.get("sensitivity_errors") or {}).items():
+        out.append(f"{where.get(role, role)}, the sensitivities could not be computed ({why}); the answer does not "
+                   "depend on them.")
     if out and any("not smooth" in (st.get("method_note") or "") for st in res.get("starts") or []):
         out.append("The search found a place where the gait's constraints switch (the gradients disagreed with the "
                    "values): near it these derivatives hold on one side only.")

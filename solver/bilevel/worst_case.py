@@ -15,6 +15,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from ..clinical.assess import measure_values, speed_group
 from ..homotopy.continuation import Progress
 from ..homotopy.patient_gait import Prediction, gait_at, solve_preop
@@ -25,11 +27,11 @@ from ..ocp.sensitivity import summarise, supports
 from ..ocp.solution import GaitSolution
 from ..summaries import (
     AnalysisEvaluation,
+    AnalysisSensitivity,
     AnalysisStart,
     AnalysisSummary,
     AssessmentSummary,
     SearchSummary,
-    SensitivitySummary,
 )
 from .assessment import Assessment, assessment_for
 from .box import Box
@@ -237,20 +239,32 @@ def analyse(
     )
 
 
-def analysis_sensitivity(ocp: GaitOCP, res: GaitAnalysis) -> dict[str, SensitivitySummary]:
-    """role → sensitivity.summarise at the plan ('nominal') and at the answer ('worst' or 'best'):
-    dφ/dp of the assessment, of the OCP objective and of every clinical measure (against the speed
-    group of today's gait), per unit of each parameter; 'nominal' is the search's start (a best
-    treatment's is the box's centre unless given). Empty when the analysis failed or the lower
-    level has no sensitivities."""
+SENSITIVITY_ERRORS = (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError)
+"""What a sensitivity may raise (a CasADi evaluation, a singular system): the analysis's answer stands without it."""
+
+
+def analysis_sensitivity(ocp: GaitOCP, res: GaitAnalysis) -> AnalysisSensitivity:
+    """``sensitivity``: role → sensitivity.summarise at the plan ('nominal') and at the answer
+    ('worst' or 'best'): dφ/dp of the assessment, of the OCP objective and of every clinical
+    measure (against the speed group of today's gait), per unit of each parameter; 'nominal' is
+    the search's start (a best treatment's is the box's centre unless given). Empty when the
+    analysis failed or the lower level has no sensitivities. ``sensitivity_errors``: role → why,
+    where one could not be computed (the answer is kept)."""
     if res.status != "success" or res.preop is None or not supports(ocp):
-        return {}
+        return {"sensitivity": {}}
     values = measure_values(ocp.model, speed_group(res.preop, ocp.model))
     a = assessment_for(ocp.model, res.assessment["name"])
     phi = None if a.name == "objective" else a.value
     key = "worst" if res.kind == "worst_case" else "best"
-    return {role: summarise(ocp, sol, values, phi) for role, sol in (("nominal", res.nominal), (key, res.result))
-            if sol is not None and sol.success}
+    out: AnalysisSensitivity = {"sensitivity": {}}
+    for role, sol in (("nominal", res.nominal), (key, res.result)):
+        if sol is None or not sol.success:
+            continue
+        try:
+            out["sensitivity"][role] = summarise(ocp, sol, values, phi)
+        except SENSITIVITY_ERRORS as e:
+            out.setdefault("sensitivity_errors", {})[role] = f"{type(e).__name__}: {e}"[:500]
+    return out
 
 
 def gait_sweep(
