@@ -253,6 +253,7 @@ class TrainingSummary(TypedDict):
     phi_preop: float
     phi_nominal: float
     lower_level_solves: int
+    lower_level_failures: NotRequired[int]
     homotopy_solves: int
     verdict: str
     method: NotRequired[str | None]

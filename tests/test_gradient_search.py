@@ -192,7 +192,8 @@ class _ClosedFormOCP:
 def test_lower_level_solves_count_the_ones_that_found_no_gait(monkeypatch):
     """min cos on [0, 5] from 0.5, no gait beyond 4.5, through ``search`` and the real
     ``SolvedPoints``: 'auto''s first gradient step (to 5) finds no gait and BOBYQA finds π. That
-    attempt makes no evaluation, yet it is a lower-level solve (before, the count left it out)."""
+    attempt makes no evaluation, yet it is a lower-level solve, and its homotopy steps are
+    homotopy solves (before, both counts left them out)."""
     from solver.bilevel.solved_points import SolvedPoints
     from solver.bilevel.training import search
 
@@ -208,5 +209,8 @@ def test_lower_level_solves_count_the_ones_that_found_no_gait(monkeypatch):
     s = res.summary()
     assert s["status"] == "success" and s["p_best"][0] == pytest.approx(math.pi, abs=1e-3)
     assert points.unreached == [(5.0,)]
-    solved = sum(1 for e in s["evaluations"] if e["route"] != "memory")
-    assert s["lower_level_failures"] == 1 and s["lower_level_solves"] == solved + 1
+    # 20 evaluations, 2 of them the start from memory, and the one that found no gait
+    assert len(s["evaluations"]) == 20 and sum(e["route"] == "memory" for e in s["evaluations"]) == 2
+    assert s["lower_level_failures"] == 1 and s["lower_level_solves"] == 19
+    # every homotopy step was on the way to 5 (two homotopies of two steps, halved), none evaluated
+    assert all(e["homotopy_solves"] == 0 for e in s["evaluations"]) and s["homotopy_solves"] == 8

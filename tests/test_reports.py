@@ -407,8 +407,16 @@ def test_a_sensitivity_that_could_not_be_computed_is_said_so():
         job_id="j", type="worst_case", state="succeeded", patient_id="p", model={"parameters": ["knee_left_lower"]},
         intervention=None, result=result, error=None, finished_at=None))
     assert lines[0].startswith("At the plan")
-    assert lines[1] == ("At the worst case, the sensitivities could not be computed (RuntimeError: NaN detected); "
-                        "the answer does not depend on them.")
+    assert lines[1] == ("At the worst case, how the outcome changes with each degree could not be computed; the "
+                        "worst case itself is unaffected.")
+    assert all("RuntimeError" not in x for x in lines)
+    # with no sensitivity left, no sentence about where "these derivatives" hold
+    none = {"sensitivity": {}, "sensitivity_errors": {"nominal": "x", "worst": "y"},
+            "starts": [{"method_note": "φ(g(p)) is not smooth there"}]}
+    lines = sensitivity_lines(ReportInput(
+        job_id="j", type="worst_case", state="succeeded", patient_id="p", model={"parameters": ["knee_left_lower"]},
+        intervention=None, result=none, error=None, finished_at=None))
+    assert len(lines) == 2 and not any("these derivatives" in x for x in lines)
 
 
 def test_the_sensitivity_sentence_speaks_of_a_parameters_own_step():
@@ -456,4 +464,5 @@ def test_how_sure_says_why_bobyqa_took_over(note, words):
     assert words in lines
     assert sum("constraints switch" in x for x in lines) == ("not smooth" in note)
     failed = dataclasses.replace(r, result={**result, "lower_level_failures": 1})
-    assert "(11 gaits solved, 1 more found no gait, 14 points assessed)" in how_sure(failed)[0]
+    assert "(11 gaits solved, 14 points assessed)" in how_sure(failed)[0]
+    assert "At 1 more point the solver found no gait; the answer is taken over the gaits it found." in how_sure(failed)

@@ -54,15 +54,16 @@ def how_sure(r: ReportInput) -> list[str]:
     method = method_words(str(res.get("method") or UpperLevel.bobyqa))
     space = "the uncertainty set Ω_p" if worst else "the range of treatments"
     failures = res.get("lower_level_failures", 0)
-    solved = f"{res.get('lower_level_solves', 0) - failures} gaits solved" + (
-        f", {failures} more found no gait" if failures else "")
     out = [f"{len(starts)} start{'s' if len(starts) != 1 else ''} searched {space} "
-           f"({solved}, {res.get('upper_level_evaluations', 0)} points "
-           f"assessed); the answer came from {method}" + (
+           f"({res.get('lower_level_solves', 0) - failures} gaits solved, "
+           f"{res.get('upper_level_evaluations', 0)} points assessed); the answer came from {method}" + (
                "." if len(starts) < 2 else
                "; they agree on it." if res.get("starts_agree") else
                f"; they found different local answers, from {num(min(values))} to {num(max(values))}: "
                "the search may not have found the global one.")]
+    if failures:
+        out.append(f"At {failures} more point{'s' if failures != 1 else ''} the solver found no gait; the answer is "
+                   "taken over the gaits it found.")
     for kink, words in ((True, "the gradients disagreed with the values (the gait's constraints switch there)"),
                         (False, "a step of the gradient search reached no gait")):
         notes = [s for s in starts if s.get("method_note") and ("not smooth" in s["method_note"]) == kink]
@@ -152,10 +153,10 @@ def sensitivity_lines(r: ReportInput) -> list[str]:
             if parts:
                 out.append(f"{where.get(role, role)} ({at}), {_change_words(name, r.type == 'worst_case')} changes "
                            + ", ".join(parts) + ".")
-    for role, why in (res.get("sensitivity_errors") or {}).items():
-        out.append(f"{where.get(role, role)}, the sensitivities could not be computed ({why}); the answer does not "
-                   "depend on them.")
-    if out and any("not smooth" in (st.get("method_note") or "") for st in res.get("starts") or []):
+    for role in res.get("sensitivity_errors") or {}:
+        out.append(f"{where.get(role, role)}, how the outcome changes with each degree could not be computed; "
+                   f"{'the worst case' if r.type == 'worst_case' else 'the best treatment'} itself is unaffected.")
+    if sens and any("not smooth" in (st.get("method_note") or "") for st in res.get("starts") or []):
         out.append("The search found a place where the gait's constraints switch (the gradients disagreed with the "
                    "values): near it these derivatives hold on one side only.")
     return out

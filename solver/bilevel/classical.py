@@ -60,7 +60,8 @@ def classical(
         "box_deg": box_units(ocp.model.parameters, box), "p_nominal_deg": to_units(ocp.model.parameters, nominal),
         "training": cast(TrainingSummary, {k: v for k, v in t.items()
                                            if k in ("status", "reason", "p_worst_deg", "phi_worst", "phi_preop",
-                                                    "phi_nominal", "lower_level_solves", "homotopy_solves",
+                                                    "phi_nominal", "lower_level_solves", "lower_level_failures",
+                                                    "homotopy_solves",
                                                     "verdict", "method")}),
         "feasible": None, "wall_s": 0.0,
     }

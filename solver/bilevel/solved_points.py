@@ -59,6 +59,8 @@ class SolvedPoints:
         self.unreached: list[tuple[float, ...]] = []
         """Every p whose lower level could not be solved (``reach`` raised): attempted solves that
         made no evaluation."""
+        self.unreached_homotopy_solves = 0
+        """The homotopy steps taken on the way to those p."""
         self.scale = np.asarray(getattr(ocp, "p_step", None) or np.ones(len(known[0].p)), dtype=float)
 
     @staticmethod
@@ -109,6 +111,7 @@ class SolvedPoints:
                 return Reached(h.final, "homotopy", homotopy_solves, attempts)
             attempts.append(f"homotopy in {n} steps: {h.reason}")
         self.unreached.append(tuple(p))
+        self.unreached_homotopy_solves += homotopy_solves
         raise LowerLevelFailure(p, "; ".join(attempts))
 
     def _forward(self, event: ProgressEvent) -> None:

@@ -365,7 +365,7 @@ def search(
         raise ValueError(f"nominal: p_nom = {list(nominal)} lies outside the box")
     evaluations: list[Evaluation] = []
     runs: list[Start] = []
-    unreached_before = len(points.unreached)
+    unreached_before, unreached_steps_before = len(points.unreached), points.unreached_homotopy_solves
     for k, s in enumerate(start_points(box, nominal, starts)):
         run = _one_start(points, assessment, box, s, maximise, evaluations, k, rel_tol, max_evals, initial_step,
                          progress, cancelled, method)
@@ -387,7 +387,8 @@ def search(
         starts=runs,
         agree=agree,
         evaluations=evaluations,
-        homotopy_solves=sum(e["homotopy_solves"] for e in evaluations),
+        homotopy_solves=sum(e["homotopy_solves"] for e in evaluations)
+        + points.unreached_homotopy_solves - unreached_steps_before,
         wall_s=time.perf_counter() - t0,
         best_start=i,
         unreached=len(points.unreached) - unreached_before,

@@ -10,6 +10,7 @@ minimising over the admissible interventions I_p.
 from __future__ import annotations
 
 import functools
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -46,6 +47,8 @@ from .training import (
     check_rel_tol,
     search,
 )
+
+log = logging.getLogger(__name__)
 
 
 def check_box(model: PatientModel, box: Box, field_name: str = "box_deg") -> None:
@@ -239,8 +242,9 @@ def analyse(
     )
 
 
-SENSITIVITY_ERRORS = (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError)
-"""What a sensitivity may raise (a CasADi evaluation, a singular system): the analysis's answer stands without it."""
+SENSITIVITY_ERRORS = (RuntimeError, ArithmeticError, np.linalg.LinAlgError)
+"""What a sensitivity may raise from its numbers (a CasADi evaluation, a singular system): the
+analysis's answer stands without it. A ValueError or TypeError is a bug and is not caught."""
 
 
 def analysis_sensitivity(ocp: GaitOCP, res: GaitAnalysis) -> AnalysisSensitivity:
@@ -263,6 +267,7 @@ def analysis_sensitivity(ocp: GaitOCP, res: GaitAnalysis) -> AnalysisSensitivity
         try:
             out["sensitivity"][role] = summarise(ocp, sol, values, phi)
         except SENSITIVITY_ERRORS as e:
+            log.warning("sensitivities at the %s could not be computed", role, exc_info=True)
             out.setdefault("sensitivity_errors", {})[role] = f"{type(e).__name__}: {e}"[:500]
     return out
 

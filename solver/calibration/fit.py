@@ -198,6 +198,7 @@ def calibrate(
         run = bobyqa(points, upper, box, p0, False, evaluations, rel_tol=REL_TOL, max_evals=max_evals,
                      initial_step=step, progress=progress, cancelled=cancelled)
         solved += sum((e["route"] != "memory") + e["homotopy_solves"] for e in evaluations[n0:])
+        solved += len(points.unreached) + points.unreached_homotopy_solves
         sols += [s for s in points.solutions if s.success and s not in sols]
         if run["solution"] is not None and (best is None or misfit.value(run["solution"]) < misfit.value(best)):
             best = run["solution"]

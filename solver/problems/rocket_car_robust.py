@@ -46,7 +46,8 @@ def analyse_rocket_car(
         car = RocketCar(n_intervals)
         start = car.solve(p_nom)
         if not start.success:
-            out |= {"feasible": False, "T": None, "p_worst": None, "status": "failed", "reason": start.reason}
+            out |= {"feasible": False, "T": None, "p_worst": None, "status": "failed", "reason": start.reason,
+                    "lower_level_solves": 1, "lower_level_failures": 1}
         else:
             points = SolvedPoints(car, [start], max_step=None)
             res = search(points, OBJECTIVE, Box((p_lower,), (p_upper,)), (p_nom,), maximise=True)
@@ -55,6 +56,7 @@ def analyse_rocket_car(
                 "p_worst": res.p_best[0], "T_closed_form": t_training(p_lower, p_upper),
                 "p_worst_closed_form": p_upper, "status": res.status, "reason": res.reason,
                 "lower_level_solves": res.lower_level_solves + 1,
+                "lower_level_failures": res.unreached,
                 "evaluations": [{"p": e["p"][0], "T": e["value"], "status": e["status"]} for e in res.evaluations],
             }
     else:
