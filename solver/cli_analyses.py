@@ -11,7 +11,7 @@ from typing import Any
 from .bilevel.assessment import ASSESSMENT_NAMES
 from .bilevel.classical import classical
 from .bilevel.gradient import METHOD_HELP, Method
-from .bilevel.training import DEFAULT_REL_TOL, check_rel_tol
+from .bilevel.training import AT_EVALUATION_LIMIT, DEFAULT_REL_TOL, check_rel_tol
 from .bilevel.worst_case import analyse, analysis_sensitivity, gait_sweep, validate_analysis
 from .cli_common import (
     add_intervention_options,
@@ -60,7 +60,7 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
     key = "worst" if kind == "worst_case" else "best"
     a = out["assessment"]
     text = [
-        f"{kind.replace('_', ' ')}: {out['status']} {out['reason']}",
+        f"{kind.replace('_', ' ')}: {out['status']}" + (f" {out['reason']}" if out["reason"] else ""),
         f"  assessment: {a['name']} ({a['unit']}; {a['worse']} is worse)",
         f"  p_pre = {_fmt_deg(out['p_preop_deg'], out['parameters'])}: φ = {out['phi_preop']:.4f}",
         f"  start p = {_fmt_deg(out['p_nominal_deg'], out['parameters'])}: φ = {out['phi_nominal']:.4f}",
@@ -78,9 +78,24 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
           for role, sens in out["sensitivity"].items()),
         *(f"  at the {'start' if role == 'nominal' else role}: no sensitivities ({why})"
           for role, why in out.get("sensitivity_errors", {}).items()),
+        *_start_notes(out),
     ]
     _emit(args, out, text)
     return 0 if res.status == "success" else 1
+
+
+def _start_notes(out: dict[str, Any]) -> list[str]:
+    """A line per start whose answer needs a caveat: why the gradients were doubted (its
+    ``method_note``), and a stop at the limit of evaluations."""
+    lines = []
+    for k, st in enumerate(out["starts"]):
+        head = f"  start {k + 1} ({_fmt_deg(st['start_deg'], out['parameters'])}), {st['method']}: "
+        if st["method_note"]:
+            lines.append(head + st["method_note"])
+        if st["nlopt_result"] == AT_EVALUATION_LIMIT:
+            lines.append(head + "stopped at its limit of evaluations before it converged; the answer is the best "
+                         "point so far")
+    return lines
 
 
 def cmd_best_treatment(args: argparse.Namespace) -> int:

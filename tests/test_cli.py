@@ -131,3 +131,20 @@ def test_negative_values_after_their_option_are_values():
                                                   "--nominal-deg=-5,-5", "--json"]
     kept = ["solve", "f.json", "--p-deg=-5,5", "-h"]
     assert attach_negative_values(kept) == kept
+
+
+def test_the_text_output_names_each_starts_caveat():
+    """A start whose gradients were doubted, or that stopped at its limit of evaluations, gets a
+    line in the text output (before, only the JSON said so)."""
+    from solver.cli_analyses import _start_notes
+
+    out = {"parameters": ["knee_right_lower"], "starts": [
+        {"start_deg": [-5.0], "method": "gradient", "method_note": "φ(g(p)) is not smooth there",
+         "nlopt_result": "CONVERGENCE"},
+        {"start_deg": [-3.0], "method": "bobyqa", "method_note": "", "nlopt_result": "xtol reached"},
+        {"start_deg": [-6.0], "method": "gradient, then bobyqa", "method_note": "",
+         "nlopt_result": "maximum evaluations reached"}]}
+    lines = _start_notes(out)
+    assert len(lines) == 2
+    assert lines[0].startswith("  start 1 (") and lines[0].endswith("gradient: φ(g(p)) is not smooth there")
+    assert lines[1].startswith("  start 3 (") and "stopped at its limit of evaluations" in lines[1]

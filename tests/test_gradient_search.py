@@ -214,3 +214,18 @@ def test_lower_level_solves_count_the_ones_that_found_no_gait(monkeypatch):
     assert s["lower_level_failures"] == 1 and s["lower_level_solves"] == 19
     # every homotopy step was on the way to 5 (two homotopies of two steps, halved), none evaluated
     assert all(e["homotopy_solves"] == 0 for e in s["evaluations"]) and s["homotopy_solves"] == 8
+
+
+def test_a_search_stopped_by_its_evaluation_limit_says_so(monkeypatch):
+    """L-BFGS-B stopped by max_evals reports the same words as BOBYQA's limit (the report and the
+    CLI warn on them), not scipy's message."""
+    from solver.bilevel.training import AT_EVALUATION_LIMIT
+
+    monkeypatch.setattr(gradient, "supports", lambda ocp: True)
+    monkeypatch.setattr(gradient, "value_gradient", lambda ocp, a, sol: np.asarray(sol.grad, dtype=float))
+    f = (lambda p: float(np.sum((p - 0.3) ** 4 + np.sin(3 * p))))
+    df = (lambda p: 4 * (p - 0.3) ** 3 + 3 * np.cos(3 * p))
+    lower = _ClosedForm(f, df)
+    ev = StartEvaluator(lower, _Value(), False, [], 0, (2.0, 2.0), "gradient", None, None)  # type: ignore[arg-type]
+    res, _, _ = gradient.gradient_search(ev, Box((-2.0, -2.0), (2.0, 2.0)), (2.0, 2.0), 2)
+    assert res["nlopt_result"] == AT_EVALUATION_LIMIT and res["status"] == "success"

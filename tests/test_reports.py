@@ -466,3 +466,10 @@ def test_how_sure_says_why_bobyqa_took_over(note, words):
     failed = dataclasses.replace(r, result={**result, "lower_level_failures": 1})
     assert "(11 gaits solved, 14 points assessed)" in how_sure(failed)[0]
     assert "At 1 more point the solver found no gait; the answer is taken over the gaits it found." in how_sure(failed)
+    kept = dataclasses.replace(r, result={**result, "method": "gradient", "starts": [start | {"method": "gradient"}]})
+    assert any(x.endswith("the gradient's answer was kept (option method 'gradient'), and it may not be the worst "
+                          "case: method 'auto' or 'bobyqa' would search on.") for x in how_sure(kept))
+    at_limit = start | {"nlopt_result": "maximum evaluations reached"}
+    limited = dataclasses.replace(r, result={**result, "starts": [at_limit]})
+    assert ("The search from one start stopped at its limit of evaluations before it converged: the answer is the "
+            "worst gait found so far, and the true worst case may be worse.") in how_sure(limited)

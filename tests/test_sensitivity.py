@@ -279,6 +279,10 @@ def test_sensitivities_at_the_plan_and_the_worst_case(ocp, both_methods):
     out = analysis_sensitivity(ocp, both_methods["gradient"])
     sens = out["sensitivity"]
     assert set(sens) == {"nominal", "worst"} and "sensitivity_errors" not in out
+    from solver.bilevel.assessment import ASSESSMENT_NAMES
+
+    assert all(set(ASSESSMENT_NAMES) <= set(s["per_unit"]) for s in sens.values())
+    assert all(s["per_unit"]["objective"] == s["phi"] for s in sens.values())
     for role in sens:
         per = sens[role]["per_unit"]
         assert per["objective"]["knee_left_lower"] > 0 and per["objective"]["knee_right_lower"] > 0

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 
-from solver.bilevel.training import UpperLevel
+from solver.bilevel.training import AT_EVALUATION_LIMIT, UpperLevel
 from solver.model.intervention import Intervention
 from solver.model.parameters import BY_NAME
 
@@ -71,7 +71,14 @@ def how_sure(r: ReportInput) -> list[str]:
             on = any(s.get("method") == UpperLevel.gradient_then_bobyqa for s in notes)
             out.append(f"At {'one start' if len(notes) == 1 else f'{len(notes)} starts'} {words}"
                        + (", and BOBYQA went on from the best point." if on else
-                          "; the gradient's answer was kept (option method 'gradient')."))
+                          "; the gradient's answer was kept (option method 'gradient'), and it may not be the "
+                          f"{'worst case' if worst else 'best treatment'}: method 'auto' or 'bobyqa' would search on."))
+    limited = [st for st in starts if st.get("nlopt_result") == AT_EVALUATION_LIMIT]
+    if limited:
+        out.append(f"The search from {'one start' if len(limited) == 1 else f'{len(limited)} starts'} stopped at its "
+                   "limit of evaluations before it converged: the answer is the "
+                   + ("worst gait found so far, and the true worst case may be worse."
+                      if worst else "best gait found so far, and a better treatment may exist."))
     if len(starts) < 2:
         out.append("One start finds a local answer; more starts (option starts) would show whether others exist.")
     p = res.get("p_worst_deg") if worst else res.get("p_best_deg")

@@ -23,7 +23,14 @@ from ..ocp.sensitivity import objective_gradient, sensitivity, supports
 from ..summaries import Start
 from .assessment import Assessment
 from .box import Box
-from .training import DEFAULT_ABS_TOL, DEFAULT_REL_TOL, SearchStopped, StartEvaluator, start_result
+from .training import (
+    AT_EVALUATION_LIMIT,
+    DEFAULT_ABS_TOL,
+    DEFAULT_REL_TOL,
+    SearchStopped,
+    StartEvaluator,
+    start_result,
+)
 
 
 class Method(StrEnum):
@@ -194,7 +201,8 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
 
         res = minimize(scaled, z0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(free),
                        options={"maxfun": max_evals, "gtol": GRADIENT_TOL, "ftol": 1e-10})
-        code = str(res.message)
+        # status 1: L-BFGS-B's limit on evaluations (or iterations) stopped it
+        code = AT_EVALUATION_LIMIT if res.status == 1 else str(res.message)
     except SearchStopped:
         code = "stopped"
     except _StepBelowTolerance:

@@ -29,6 +29,9 @@ DEFAULT_REL_TOL = 1e-5
 DEFAULT_ABS_TOL = 1e-7
 """Stops BOBYQA near p = 0, where a relative tolerance alone never does."""
 DEFAULT_MAX_EVALS = 60
+AT_EVALUATION_LIMIT = "maximum evaluations reached"
+"""A start's ``nlopt_result`` when its method stopped at ``max_evals`` before converging (BOBYQA's
+or L-BFGS-B's): its answer is the best point so far, not a converged one."""
 DEFAULT_INITIAL_STEP = 0.1
 """BOBYQA's first trust radius as a fraction of the box width (1° on Ω_p = [0°, 10°]²): small steps
 keep each lower-level solve a warm start near the last (benchmarks/worst_case.py, docs/speed.md)."""
@@ -292,7 +295,7 @@ def bobyqa(
     n_before = len(evaluations)
     try:
         opt.optimize([start[i] for i in free])
-        code = {4: "xtol reached", 3: "ftol reached", 5: "maximum evaluations reached"}.get(
+        code = {4: "xtol reached", 3: "ftol reached", 5: AT_EVALUATION_LIMIT}.get(
             opt.last_optimize_result(), f"nlopt result {opt.last_optimize_result()}")
     except SearchStopped:
         code = "stopped"

@@ -34,7 +34,7 @@ from ..summaries import (
     AssessmentSummary,
     SearchSummary,
 )
-from .assessment import Assessment, assessment_for
+from .assessment import ASSESSMENT_NAMES, Assessment, assessment_for
 from .box import Box
 from .solved_points import SAME_P, SolvedPoints
 from .sweep import SweepResult, sweep
@@ -249,14 +249,20 @@ analysis's answer stands without it. A ValueError or TypeError is a bug and is n
 
 def analysis_sensitivity(ocp: GaitOCP, res: GaitAnalysis) -> AnalysisSensitivity:
     """``sensitivity``: role → sensitivity.summarise at the plan ('nominal') and at the answer
-    ('worst' or 'best'): dφ/dp of the assessment, of the OCP objective and of every clinical
-    measure (against the speed group of today's gait), per unit of each parameter; 'nominal' is
+    ('worst' or 'best'): dφ/dp of the analysis's assessment, of every assessment and of every
+    clinical measure (against the speed group of today's gait), per unit of each parameter; 'nominal' is
     the search's start (a best treatment's is the box's centre unless given). Empty when the
     analysis failed or the lower level has no sensitivities. ``sensitivity_errors``: role → why,
     where one could not be computed (the answer is kept)."""
     if res.status != "success" or res.preop is None or not supports(ocp):
         return {"sensitivity": {}}
-    values = measure_values(ocp.model, speed_group(res.preop, ocp.model))
+    measures = measure_values(ocp.model, speed_group(res.preop, ocp.model))
+    every = [assessment_for(ocp.model, n) for n in ASSESSMENT_NAMES if n != "objective"]
+
+    def values(sol: GaitSolution) -> dict[str, float]:
+        v = measures(sol)
+        return v | {e.name: e.value(sol) for e in every if e.name not in v}
+
     a = assessment_for(ocp.model, res.assessment["name"])
     phi = None if a.name == "objective" else a.value
     key = "worst" if res.kind == "worst_case" else "best"
