@@ -133,20 +133,28 @@ def test_halving_tells_a_long_smooth_step_from_a_kink(lo, hi, smooth):
     assert midpoints and midpoints[0] == (lo + hi) / 2
 
 
-def test_auto_goes_on_with_bobyqa_where_a_gradient_step_reaches_no_gait(monkeypatch):
-    """min cos on [0, 5] from 0.5, no gait beyond 4.5: L-BFGS-B's first step (to 5) fails,
-    'auto' continues with BOBYQA from the best point and finds π; 'gradient' reports the failure."""
-    from solver.bilevel.training import UpperLevel, _one_start
+def _sensitivities_everywhere(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The closed-form lower level stands in for the gait OCP: its gradient is the solution's own."""
+    import solver.ocp.sensitivity as sensitivity
 
     monkeypatch.setattr(gradient, "supports", lambda ocp: True)
     monkeypatch.setattr(gradient, "value_gradient", lambda ocp, a, sol: np.asarray(sol.grad, dtype=float))
-    import solver.ocp.sensitivity as sensitivity
     monkeypatch.setattr(sensitivity, "supports", lambda ocp: True)
+
+
+def test_auto_goes_on_with_bobyqa_where_a_gradient_step_reaches_no_gait(monkeypatch):
+    """min cos on [0, 5] from 0.5, no gait beyond 4.5: L-BFGS-B's first step (to 5) fails,
+    'auto' runs BOBYQA from the start and finds π; 'gradient' reports the failure."""
+    from solver.bilevel.solved_points import SolvedPoints
+    from solver.bilevel.training import UpperLevel, _one_start
+
+    _sensitivities_everywhere(monkeypatch)
     f, df = (lambda p: float(np.cos(p[0]))), (lambda p: np.array([-np.sin(p[0])]))
     box = Box((0.0,), (5.0,))
     for method, status in (("auto", "success"), ("gradient", "failed")):
-        lower = _ClosedForm(f, df, fails=lambda p: p[0] > 4.5)
-        run = _one_start(lower, _Value(), box, (0.5,), False, [], 0, 1e-5, 60, 0.1, None, None,  # type: ignore[arg-type]
+        ocp = _ClosedFormOCP(f, df, fails=lambda p: p[0] > 4.5)
+        points = SolvedPoints(ocp, [ocp.solve((0.5,), None)], None)  # type: ignore[arg-type]
+        run = _one_start(points, _Value(), box, (0.5,), False, [], 0, 1e-5, 60, 0.1, None, None,  # type: ignore[arg-type]
                          method)
         assert run["status"] == status, (method, run["reason"])
         if method == "auto":
@@ -158,16 +166,48 @@ def test_auto_goes_on_with_bobyqa_where_a_gradient_step_reaches_no_gait(monkeypa
 def test_auto_does_not_try_again_where_the_start_itself_has_no_gait(monkeypatch):
     """No gait at the start: the gradient search fails at its first point, and 'auto' does not
     start BOBYQA there again (it would solve the same start twice and call it a failed step)."""
+    from solver.bilevel.solved_points import SolvedPoints
     from solver.bilevel.training import UpperLevel, _one_start
 
-    monkeypatch.setattr(gradient, "supports", lambda ocp: True)
-    import solver.ocp.sensitivity as sensitivity
-    monkeypatch.setattr(sensitivity, "supports", lambda ocp: True)
-    lower = _ClosedForm(lambda p: float(np.cos(p[0])), lambda p: np.array([-np.sin(p[0])]), fails=lambda p: p[0] < 0.6)
-    run = _one_start(lower, _Value(), Box((0.0,), (5.0,)), (0.5,), False, [], 0, 1e-5, 60, 0.1, None, None,  # type: ignore[arg-type]
-                     "auto")
+    _sensitivities_everywhere(monkeypatch)
+    ocp = _ClosedFormOCP(lambda p: float(np.cos(p[0])), lambda p: np.array([-np.sin(p[0])]), fails=lambda p: p[0] < 0.6)
+    points = SolvedPoints(ocp, [ocp.solve((1.0,), None)], None)  # type: ignore[arg-type]
+    evaluations: list = []
+    run = _one_start(points, _Value(), Box((0.0,), (5.0,)), (0.5,), False, evaluations, 0, 1e-5, 60, 0.1,  # type: ignore[arg-type]
+                     None, None, "auto")
     assert run["status"] == "failed" and run["method"] == UpperLevel.gradient
-    assert len(lower.solved) == 1
+    assert points.unreached == [(0.5,)] and evaluations == []
+
+
+def test_auto_runs_bobyqa_as_alone_where_the_gradients_step_onto_another_branch(monkeypatch):
+    """max of φ on [0, 3] from 0: two branches of the lower level, φ = p on the lower one and
+    p − 1.5 past 1 on the upper one, which only a warm start from a gait on it, or a jump of more
+    than 2.5 from the lower one, reaches: the gradient's first step (to 3) lands on it, BOBYQA's
+    short steps never do. The values disagree with the gradients, and 'auto' runs
+    BOBYQA as it would alone (it used to go on from the best point with every solved gait, so
+    warm starts from the upper branch kept it there): BOBYQA's answer, 3 on the lower branch."""
+    from solver.bilevel.solved_points import SolvedPoints
+    from solver.bilevel.training import UpperLevel, _one_start
+
+    _sensitivities_everywhere(monkeypatch)
+
+    class _TwoBranches(_ClosedFormOCP):
+        def solve(self, p: tuple[float, ...], guess: Any) -> _Solution:
+            upper = p[0] > 1.0 and guess is not None and (getattr(guess, "upper", False) or p[0] - guess.p[0] > 2.5)
+            sol = super().solve(p, guess)
+            if upper:
+                sol.value = sol.objective = p[0] - 1.5
+            sol.upper = upper  # type: ignore[attr-defined]
+            return sol
+
+    ocp = _TwoBranches(lambda p: float(p[0]), lambda p: np.array([1.0]), fails=lambda p: False)
+    alone = _one_start(SolvedPoints(ocp, [ocp.solve((0.0,), None)], None), _Value(), Box((0.0,), (3.0,)),  # type: ignore[arg-type]
+                       (0.0,), True, [], 0, 1e-5, 60, 0.1, None, None, "bobyqa")
+    assert alone["p_best"][0] == pytest.approx(3.0) and alone["value_best"] == pytest.approx(3.0)
+    run = _one_start(SolvedPoints(ocp, [ocp.solve((0.0,), None)], None), _Value(), Box((0.0,), (3.0,)),  # type: ignore[arg-type]
+                     (0.0,), True, [], 0, 1e-5, 60, 0.1, None, None, "auto")
+    assert run["method"] == UpperLevel.gradient_then_bobyqa and "not smooth" in run["method_note"]
+    assert run["p_best"][0] == pytest.approx(3.0) and run["value_best"] == pytest.approx(3.0)
 
 
 class _ClosedFormOCP:

@@ -440,11 +440,13 @@ def test_the_sensitivity_sentence_speaks_of_a_parameters_own_step():
 
 @pytest.mark.parametrize(("note", "words"), [
     ("the gradient search stopped: lower level at p = [0.2, 0.2] could not be solved: no gait",
-     "At one start a step of the gradient search reached no gait, and BOBYQA went on from the best point."),
+     "At one start a step of the gradient search reached no gait, and BOBYQA searched again as it would alone; the "
+     "worse of the two outcomes is reported."),
     ("the gradient predicts a change of 0.01 between two evaluations, the values change by 0.002: φ(g(p)) is not "
-     "smooth there (an active-set change)",
-     "At one start the gradients disagreed with the values (the gait's constraints switch there), and BOBYQA went "
-     "on from the best point."),
+     "smooth there (an active-set change, or another branch of local gaits)",
+     "At one start the gradients disagreed with the values (the gait's constraints switch there, or the gait changes "
+     "to another of its possible forms), and BOBYQA searched again as it would alone; the worse of the two outcomes "
+     "is reported."),
 ])
 def test_how_sure_says_why_bobyqa_took_over(note, words):
     """The method sentence names the method that found the answer; the reason BOBYQA took over is

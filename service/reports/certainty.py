@@ -64,15 +64,17 @@ def how_sure(r: ReportInput) -> list[str]:
     if failures:
         out.append(f"At {failures} more point{'s' if failures != 1 else ''} the solver found no gait; the answer is "
                    "taken over the gaits it found.")
-    for kink, words in ((True, "the gradients disagreed with the values (the gait's constraints switch there)"),
+    for kink, words in ((True, "the gradients disagreed with the values (the gait's constraints switch there, or "
+                               "the gait changes to another of its possible forms)"),
                         (False, "a step of the gradient search reached no gait")):
         notes = [s for s in starts if s.get("method_note") and ("not smooth" in s["method_note"]) == kink]
         if notes:
             on = any(s.get("method") == UpperLevel.gradient_then_bobyqa for s in notes)
-            out.append(f"At {'one start' if len(notes) == 1 else f'{len(notes)} starts'} {words}"
-                       + (", and BOBYQA went on from the best point." if on else
-                          "; the gradient's answer was kept (option method 'gradient'), and it may not be the "
-                          f"{'worst case' if worst else 'best treatment'}: method 'auto' or 'bobyqa' would search on."))
+            tail = (f", and BOBYQA searched again as it would alone; the {'worse' if worst else 'better'} of the "
+                    "two outcomes is reported." if on else
+                    "; the gradient's answer was kept (option method 'gradient'), and it may not be the "
+                    f"{'worst case' if worst else 'best treatment'}: method 'auto' or 'bobyqa' would search on.")
+            out.append(f"At {'one start' if len(notes) == 1 else f'{len(notes)} starts'} {words}{tail}")
     limited = [st for st in starts if st.get("nlopt_result") == AT_EVALUATION_LIMIT]
     if limited:
         out.append(f"The search from {'one start' if len(limited) == 1 else f'{len(limited)} starts'} stopped at its "

@@ -6,7 +6,8 @@ Where an active-set change makes φ(g(·)) non-smooth the gradients and the valu
 check compares, between consecutive evaluations, the change of φ with the trapezoidal prediction
 ½(∇φ_a + ∇φ_b)·(p_b − p_a) (exact for a quadratic); a step that disagrees is halved, with a
 solve at its midpoint, so that a smooth φ on a long step is not taken for a kink. ``Method.auto``
-then continues with BOBYQA from the best point, reusing every solved p.
+then runs BOBYQA as it would alone (from the start, on the gaits known before the gradient
+search) and keeps the better answer.
 """
 
 from __future__ import annotations
@@ -101,7 +102,8 @@ def disagreement(a: Point, b: Point) -> str:
     if abs(e) <= CONSISTENCY * max(abs(pred), abs(actual)) + _noise(a):
         return ""
     return (f"the gradient predicts a change of {pred:.4g} between two evaluations, the values "
-            f"change by {actual:.4g}: φ(g(p)) is not smooth there (an active-set change)")
+            f"change by {actual:.4g}: φ(g(p)) is not smooth there (an active-set change, or another branch of "
+            "local gaits)")
 
 
 def smooth_between(a: Point, b: Point, at: Callable[[np.ndarray], Point | None], depth: int = REFINE_DEPTH) -> str:

@@ -63,6 +63,17 @@ class SolvedPoints:
         """The homotopy steps taken on the way to those p."""
         self.scale = np.asarray(getattr(ocp, "p_step", None) or np.ones(len(known[0].p)), dtype=float)
 
+    def before(self, n: int) -> SolvedPoints:
+        """A new store of the first ``n`` solutions only (what was known at some earlier moment):
+        its reaches do not warm-start from anything solved since."""
+        return SolvedPoints(self.ocp, self.solutions[:n], self.max_step, self.progress, self.max_halvings)
+
+    def absorb(self, other: SolvedPoints) -> None:
+        """Take what ``other`` (a store made by ``before``) solved or failed to since."""
+        self.solutions += [s for s in other.solutions if all(s is not t for t in self.solutions)]
+        self.unreached += other.unreached
+        self.unreached_homotopy_solves += other.unreached_homotopy_solves
+
     @staticmethod
     def chebyshev(a: tuple[float, ...] | list[float], b: tuple[float, ...] | list[float]) -> float:
         """Largest change of any component, in the solver's units."""

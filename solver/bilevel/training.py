@@ -51,8 +51,9 @@ class UpperLevel(StrEnum):
     gradient = "gradient"
     bobyqa = "bobyqa"
     gradient_then_bobyqa = "gradient, then bobyqa"
-    """The gradients disagreed with the values (φ(g(·)) not smooth) or a gradient step reached no gait;
-    BOBYQA went on from the best point (the start's ``method_note`` says which)."""
+    """The gradients disagreed with the values (φ(g(·)) not smooth) or a gradient step reached no gait
+    (the start's ``method_note`` says which); BOBYQA then ran as it would alone, and the better
+    answer was kept."""
 
 
 def start_result(start: list[float], p_best: list[float], value_best: float, evaluations: int, nlopt_result: str,
@@ -319,6 +320,7 @@ def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tu
                       progress, cancelled)
     if not supports(points.ocp):
         raise ValueError("method: this lower level has no exact sensitivities; use 'bobyqa' or 'auto'")
+    known = len(points.solutions)
     ev = StartEvaluator(points, assessment, maximise, evaluations, k, start, "gradient", progress, cancelled)
     run, ok, why = gradient_search(ev, box, start, max_evals, rel_tol)
     run["method"] = UpperLevel.gradient
@@ -334,8 +336,15 @@ def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tu
     elif m == Method.gradient:
         run["method_note"] = why
         return run
-    then = bobyqa(points, assessment, box, tuple(run["p_best"]), maximise, evaluations, k, rel_tol, max_evals,
-                  initial_step, progress, cancelled)
+    # BOBYQA as it would run alone: from the start, on what was known before the gradient search.
+    # Where the values disagreed with the gradients the gradient's long steps may have reached
+    # another branch of local gaits, and warm starts from those would keep BOBYQA on it.
+    alone = points.before(known)
+    try:
+        then = bobyqa(alone, assessment, box, start, maximise, evaluations, k, rel_tol, max_evals, initial_step,
+                      progress, cancelled)
+    finally:
+        points.absorb(alone)
     pick = (then["value_best"] >= run["value_best"]) if maximise else (then["value_best"] <= run["value_best"])
     best = then if pick else run
     return start_result(list(start), best["p_best"], best["value_best"], run["evaluations"] + then["evaluations"],
