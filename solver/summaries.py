@@ -6,12 +6,25 @@ start is in solver units."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, NotRequired, Required
+from enum import StrEnum
+from typing import Annotated, Any, NotRequired, Required
 
+from pydantic import Field
 from typing_extensions import TypedDict
 
 Checks = dict[str, float | bool]
 """A physical check's measured value or pass flag, by name (ocp/physics_checks.py)."""
+
+
+class UpperLevel(StrEnum):
+    """Which upper level produced an answer (a start's ``method``, an analysis's, a job's)."""
+
+    gradient = "gradient"
+    bobyqa = "bobyqa"
+    gradient_then_bobyqa = "gradient, then bobyqa"
+    """The gradients disagreed with the values (φ(g(·)) not smooth) or a gradient step reached no gait
+    (the start's ``method_note`` says which); BOBYQA then ran as it would alone, and the better
+    answer was kept."""
 
 
 class ProgressEvent(TypedDict, total=False):
@@ -136,9 +149,9 @@ class _StartOutcome(TypedDict):
     nlopt_result: str
     status: str
     reason: str
-    method: str
-    """Which upper level found it (``bilevel.training.UpperLevel``)."""
-    method_note: str
+    method: Annotated[UpperLevel, Field(description="The upper level that found this start's answer.")]
+    method_note: Annotated[str, Field(description="Why the gradient's answer was doubted (its gradients disagreed "
+                                                  "with the values, or a step reached no gait); '' if it was not.")]
 
 
 class Start(_StartOutcome):
@@ -168,7 +181,7 @@ class SearchSummary(TypedDict):
     upper_level_evaluations: int
     homotopy_solves: int
     wall_s: float
-    method: str
+    method: UpperLevel
 
 
 class AnalysisEvaluation(_EvaluationOutcome):
@@ -188,12 +201,16 @@ class SensitivitySummary(TypedDict):
     ``per_unit`` maps 'objective' and every clinical measure to parameter → derivative; ``phi``
     is dφ/dp of the analysis's assessment φ (the objective's when φ is the objective)."""
 
-    p_deg: list[float]
-    per_unit: dict[str, dict[str, float]]
-    phi: NotRequired[dict[str, float]]
-    """Absent from results stored before 2026-12-24."""
-    nearly_active: int
-    kkt_residual: float
+    p_deg: Annotated[list[float], Field(description="Where: p in each parameter's unit (degrees for angles).")]
+    per_unit: Annotated[dict[str, dict[str, float]], Field(
+        description="Every assessment ('objective' among them) and clinical measure → parameter → its derivative "
+                    "per unit of the parameter (per degree for angles).")]
+    phi: NotRequired[Annotated[dict[str, float], Field(
+        description="Parameter → dφ/dp of the analysis's own assessment φ (absent before 2026-12-24).")]]
+    nearly_active: Annotated[int, Field(
+        description="Inequalities neither clearly active nor clearly inactive: where nonzero, the active set may "
+                    "change near p and the derivatives may hold on one side only.")]
+    kkt_residual: Annotated[float, Field(description="Relative residual of the linear solve behind the derivatives.")]
 
 
 class AnalysisSensitivity(TypedDict):
@@ -228,19 +245,25 @@ class AnalysisSummary(TypedDict):
     margin: float
     starts_agree: bool | None
     starts: list[AnalysisStart]
-    method: str | None
-    lower_level_solves: int
-    lower_level_failures: NotRequired[int]
-    """Of ``lower_level_solves``, those that found no gait (absent in results before 2026-12-24)."""
+    method: Annotated[UpperLevel | None, Field(
+        description="The upper level that found the answer (the best start's; each start's is in 'starts'). "
+                    "Results stored before 2026-12-24 may join the starts' labels.")]
+    lower_level_solves: Annotated[int, Field(
+        description="Upper-level evaluations that needed a solve of the gait OCP, those that found no gait "
+                    "included (the others came from memory).")]
+    lower_level_failures: NotRequired[Annotated[int, Field(
+        description="Of lower_level_solves, those that found no gait (absent before 2026-12-24).")]]
     upper_level_evaluations: int
     approach_solves: int
     homotopy_solves: int
     evaluations: list[AnalysisEvaluation]
     wall_s: float
-    sensitivity: NotRequired[dict[str, SensitivitySummary]]
-    """Role ('nominal', 'worst' or 'best') → the sensitivities there; added by the worker and the CLI."""
-    sensitivity_errors: NotRequired[dict[str, str]]
-    """Role → why its sensitivities could not be computed (the answer stands without them)."""
+    sensitivity: NotRequired[Annotated[dict[str, SensitivitySummary], Field(
+        description="Role → the sensitivities there: 'nominal' (the search's start: the plan, or a best "
+                    "treatment's box centre) and 'worst' or 'best' (the answer).")]]
+    sensitivity_errors: NotRequired[Annotated[dict[str, str], Field(
+        description="Role → why its sensitivities could not be computed; only where one failed (the answer "
+                    "does not depend on them).")]]
 
 
 class TrainingSummary(TypedDict):
@@ -256,8 +279,8 @@ class TrainingSummary(TypedDict):
     lower_level_failures: NotRequired[int]
     homotopy_solves: int
     verdict: str
-    method: NotRequired[str | None]
-    """The upper level that found the worst case (``bilevel.training.UpperLevel``)."""
+    method: NotRequired[UpperLevel | None]
+    """The upper level that found the worst case."""
 
 
 class ClassicalSummary(TypedDict):

@@ -146,7 +146,8 @@ def test_auto_goes_on_with_bobyqa_where_a_gradient_step_reaches_no_gait(monkeypa
     """min cos on [0, 5] from 0.5, no gait beyond 4.5: L-BFGS-B's first step (to 5) fails,
     'auto' runs BOBYQA from the start and finds π; 'gradient' reports the failure."""
     from solver.bilevel.solved_points import SolvedPoints
-    from solver.bilevel.training import UpperLevel, _one_start
+    from solver.bilevel.training import _one_start
+    from solver.summaries import UpperLevel
 
     _sensitivities_everywhere(monkeypatch)
     f, df = (lambda p: float(np.cos(p[0]))), (lambda p: np.array([-np.sin(p[0])]))
@@ -167,7 +168,8 @@ def test_auto_does_not_try_again_where_the_start_itself_has_no_gait(monkeypatch)
     """No gait at the start: the gradient search fails at its first point, and 'auto' does not
     start BOBYQA there again (it would solve the same start twice and call it a failed step)."""
     from solver.bilevel.solved_points import SolvedPoints
-    from solver.bilevel.training import UpperLevel, _one_start
+    from solver.bilevel.training import _one_start
+    from solver.summaries import UpperLevel
 
     _sensitivities_everywhere(monkeypatch)
     ocp = _ClosedFormOCP(lambda p: float(np.cos(p[0])), lambda p: np.array([-np.sin(p[0])]), fails=lambda p: p[0] < 0.6)
@@ -187,7 +189,8 @@ def test_auto_runs_bobyqa_as_alone_where_the_gradients_step_onto_another_branch(
     BOBYQA as it would alone (it used to go on from the best point with every solved gait, so
     warm starts from the upper branch kept it there): BOBYQA's answer, 3 on the lower branch."""
     from solver.bilevel.solved_points import SolvedPoints
-    from solver.bilevel.training import UpperLevel, _one_start
+    from solver.bilevel.training import _one_start
+    from solver.summaries import UpperLevel
 
     _sensitivities_everywhere(monkeypatch)
 

@@ -395,6 +395,36 @@ def test_the_sensitivity_sentence_names_the_assessed_measure():
                for x in lines)
 
 
+def test_the_sensitivity_sentence_says_better_or_worse():
+    """Each clinical change is said to be better or worse by the measure's direction: speed is
+    better higher; knee angles are better nearer normal, which depends on the gait at that point
+    (swing flexion 16° against a normal 60°: more is towards normal; 30° at initial contact
+    against 5°: more is away from it)."""
+    from service.reports.certainty import sensitivity_lines
+    from service.reports.clinical import Clinical
+    from service.reports.content import ReportInput
+    from solver.clinical.assess import ClinicalPicture
+    from solver.clinical.measures import MEASURES, Value
+    from solver.clinical.normative import Normal
+
+    m = {x.name: x for x in MEASURES}
+    name = "knee_left_lower"
+    sens = {"p_deg": [5.0], "nearly_active": 0, "kkt_residual": 1e-15, "per_unit": {
+        "walking_speed": {name: -0.0096}, "knee_flexion_peak_swing_left": {name: 0.694},
+        "knee_flexion_at_initial_contact_left": {name: 0.996}}}
+    values = {"knee_flexion_peak_swing_left": Value(m["knee_flexion_peak_swing"], "left", 16.0, Normal(60.0, 5.0)),
+              "knee_flexion_at_initial_contact_left": Value(m["knee_flexion_at_initial_contact"], "left", 30.0,
+                                                            Normal(5.0, 5.0))}
+    pic = ClinicalPicture(cycles={}, timing=None, profile=None, values=values, group=None)  # type: ignore[arg-type]
+    r = ReportInput(job_id="j", type="worst_case", state="succeeded", patient_id="p", model={"parameters": [name]},
+                    intervention=None, result={"sensitivity": {"nominal": sens}}, error=None, finished_at=None)
+    line = sensitivity_lines(r, Clinical({"nominal": pic}))[0]
+    assert "walking speed by -0.0096 m/s (worse)" in line
+    assert "peak left knee flexion in swing by +0.69° (towards normal)" in line
+    assert "left knee flexion at initial contact by +1.00° (away from normal)" in line
+    assert "(better)" not in sensitivity_lines(r)[0].replace("(worse)", "") and "normal)" not in sensitivity_lines(r)[0]
+
+
 def test_a_sensitivity_that_could_not_be_computed_is_said_so():
     """Where the worst case's sensitivities failed, the plan's sentence stays and one line says why."""
     from service.reports.certainty import sensitivity_lines
@@ -461,12 +491,17 @@ def test_how_sure_says_why_bobyqa_took_over(note, words):
                     model={"parameters": ["knee_left_lower", "knee_right_lower"]}, intervention=intervention(),
                     result=result, error=None, finished_at=None)
     lines = how_sure(r)
-    assert lines[0].startswith("1 start searched the uncertainty set Ω_p (12 gaits solved, 14 points assessed); "
-                               "the answer came from a gradient search, continued by BOBYQA."), lines[0]
+    assert lines[0] == ("1 start searched the range of outcomes the operation may have (14 points assessed, 12 gaits "
+                        "solved for them); the answer came from a search guided by how the gait changes with each "
+                        "parameter (the gradient method), then one by trial points alone (BOBYQA)."), lines[0]
     assert words in lines
     assert sum("constraints switch" in x for x in lines) == ("not smooth" in note)
     failed = dataclasses.replace(r, result={**result, "lower_level_failures": 1})
-    assert "(11 gaits solved, 14 points assessed)" in how_sure(failed)[0]
+    assert "(14 points assessed, 11 gaits solved for them)" in how_sure(failed)[0]
+    one = dataclasses.replace(r, result={**result, "lower_level_solves": 1, "upper_level_evaluations": 1})
+    assert "(1 point assessed, 1 gait solved for it)" in how_sure(one)[0]
+    cached = dataclasses.replace(r, result={**result, "lower_level_solves": 0, "upper_level_evaluations": 2})
+    assert "(2 points assessed, every one from gaits solved before)" in how_sure(cached)[0]
     assert "At 1 more point the solver found no gait; the answer is taken over the gaits it found." in how_sure(failed)
     kept = dataclasses.replace(r, result={**result, "method": "gradient", "starts": [start | {"method": "gradient"}]})
     assert any(x.endswith("the gradient's answer was kept (option method 'gradient'), and it may not be the worst "
@@ -475,3 +510,27 @@ def test_how_sure_says_why_bobyqa_took_over(note, words):
     limited = dataclasses.replace(r, result={**result, "starts": [at_limit]})
     assert ("The search from one start stopped at its limit of evaluations before it converged: the answer is the "
             "worst gait found so far, and the true worst case may be worse.") in how_sure(limited)
+
+
+def test_the_verdict_names_its_measure_with_its_unit():
+    """A best treatment judged by walking speed gives m/s, and says when even the best found is
+    worse than today; a worst case judged by it is 'by the model's walking speed', not 'by the cost'."""
+    from service.reports.content import ReportInput
+    from service.reports.verdicts import verdict
+
+    spec = {"parameters": ["knee_left_lower"], "p_nominal": [5.0], "box": [[0.0, 12.0]],
+            "assessment": "walking_speed"}
+
+    def said(kind: str, result: dict) -> str:
+        return verdict(ReportInput(job_id="j", type=kind, state="succeeded", patient_id="p",
+                                   model={"parameters": ["knee_left_lower"]}, intervention=spec, result=result,
+                                   error=None, finished_at=None))
+
+    best = said("best_treatment", {"p_best_deg": [12.0], "phi_best": 0.798, "phi_preop": 0.83, "margin": -0.032})
+    assert "walking speed = 0.798 m/s, against today's model gait's 0.83 m/s" in best
+    assert "Even this one is worse than today's gait by the model's walking speed" in best
+    better = said("best_treatment", {"p_best_deg": [0.0], "phi_best": 0.9, "phi_preop": 0.83, "margin": 0.07})
+    assert "Even this one" not in better
+    worst = said("worst_case", {"p_worst_deg": [9.0], "phi_worst": 0.85, "phi_preop": 0.83, "verdict": "recommended",
+                                "starts": [{}]})
+    assert worst.startswith("Recommended by the model's walking speed, despite uncertainty") and "0.85 m/s" in worst

@@ -38,7 +38,7 @@ def test_a_kink_shows_as_gradients_that_disagree_with_the_values():
 def test_every_method_label_has_the_reports_words():
     """Including the joined labels that results stored before ``UpperLevel`` carry."""
     from service.reports.certainty import METHOD_WORDS, method_words
-    from solver.bilevel.training import UpperLevel
+    from solver.summaries import UpperLevel
 
     assert set(METHOD_WORDS) == set(UpperLevel)
     assert method_words("gradient, gradient, then bobyqa") == METHOD_WORDS[UpperLevel.gradient_then_bobyqa]

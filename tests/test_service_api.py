@@ -49,8 +49,16 @@ def test_health_and_docs(service):
     result = paths["/jobs/{job_id}/result"]["get"]["responses"]["200"]["content"]["application/json"]["schema"]
     assert {"$ref": "#/components/schemas/AnalysisResult"} in result["anyOf"]
     analysis = schema["components"]["schemas"]["AnalysisResult"]["properties"]
-    assert {"method", "lower_level_solves", "sensitivity"} <= set(analysis)
-    assert {"phi", "per_unit", "p_deg"} <= set(schema["components"]["schemas"]["SensitivitySummary"]["properties"])
+    assert {"method", "lower_level_solves", "lower_level_failures", "sensitivity",
+            "sensitivity_errors"} <= set(analysis)
+    assert all(analysis[k].get("description") for k in ("method", "lower_level_solves", "sensitivity"))
+    sens = schema["components"]["schemas"]["SensitivitySummary"]["properties"]
+    assert {"phi", "per_unit", "p_deg"} <= set(sens) and all(v.get("description") for v in sens.values())
+    # the method is the upper levels' enumeration, declared once (solver.summaries.UpperLevel)
+    from solver.summaries import UpperLevel
+
+    methods = schema["components"]["schemas"]["UpperLevel"]["enum"]
+    assert methods == [m.value for m in UpperLevel]
 
 
 def test_patient_crud(service):

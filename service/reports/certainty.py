@@ -6,17 +6,22 @@ from __future__ import annotations
 
 import math
 
-from solver.bilevel.training import AT_EVALUATION_LIMIT, UpperLevel
+from solver.bilevel.training import AT_EVALUATION_LIMIT
+from solver.clinical.assess import ClinicalPicture
+from solver.clinical.measures import MEASURES, Better
 from solver.model.intervention import Intervention
 from solver.model.parameters import BY_NAME
+from solver.summaries import UpperLevel
 
 from ..job_results import AnalysisResult, stored_as
+from .clinical import Clinical
 from .content import PARAMETER_WORDS, ReportInput, deg, named, num
 
 METHOD_WORDS: dict[str, str] = {
-    UpperLevel.gradient: "a gradient search (exact sensitivities of the gait, projected quasi-Newton)",
-    UpperLevel.bobyqa: "BOBYQA (derivative-free)",
-    UpperLevel.gradient_then_bobyqa: "a gradient search, continued by BOBYQA",
+    UpperLevel.gradient: "a search guided by how the gait changes with each parameter (the gradient method)",
+    UpperLevel.bobyqa: "a search by trial points alone (BOBYQA, the thesis's method)",
+    UpperLevel.gradient_then_bobyqa: "a search guided by how the gait changes with each parameter (the gradient "
+                                     "method), then one by trial points alone (BOBYQA)",
 }
 
 
@@ -52,11 +57,14 @@ def how_sure(r: ReportInput) -> list[str]:
     values = [s["value_best"] for s in starts if isinstance(s.get("value_best"), (int, float))
               and math.isfinite(s["value_best"])]
     method = method_words(str(res.get("method") or UpperLevel.bobyqa))
-    space = "the uncertainty set Ω_p" if worst else "the range of treatments"
+    space = "the range of outcomes the operation may have" if worst else "the range of treatments"
     failures = res.get("lower_level_failures", 0)
+    solved, assessed = res.get("lower_level_solves", 0) - failures, res.get("upper_level_evaluations", 0)
+    counts = (f"{assessed} point{'s' if assessed != 1 else ''} assessed, "
+              + (f"{solved} gait{'s' if solved != 1 else ''} solved for {'them' if assessed != 1 else 'it'}"
+                 if solved else "every one from gaits solved before"))
     out = [f"{len(starts)} start{'s' if len(starts) != 1 else ''} searched {space} "
-           f"({res.get('lower_level_solves', 0) - failures} gaits solved, "
-           f"{res.get('upper_level_evaluations', 0)} points assessed); the answer came from {method}" + (
+           f"({counts}); the answer came from {method}" + (
                "." if len(starts) < 2 else
                "; they agree on it." if res.get("starts_agree") else
                f"; they found different local answers, from {num(min(values))} to {num(max(values))}: "
@@ -94,15 +102,33 @@ def how_sure(r: ReportInput) -> list[str]:
                        "range might hold a better one.")
         else:
             out.append("The answer lies inside the uncertainty set, not on its edge.")
-    out.append("The lower level (7.32) can have more than one local gait near an answer; each is reached by "
-               "continuation from the plan's gait, the thesis's model of how the patient adapts (Section 6.2): it is "
-               "the gait the solver reaches, one of possibly several.")
+    out.append("The model can have more than one gait near an answer. Each is reached by changing the planned gait "
+               "in small steps, the thesis's model of how the patient adapts (Section 6.2): it is the gait the model "
+               "reaches, one of possibly several.")
     return out
 
 
-_SENSITIVE = (("walking_speed", "walking speed", "m/s", 3), ("gps", "the hip–knee GPS", "°", 2),
-              ("knee_flexion_peak_swing_{side}", "peak {side} knee flexion in swing", "°", 2),
-              ("knee_flexion_at_initial_contact_{side}", "{side} knee flexion at initial contact", "°", 2))
+_SENSITIVE = (("walking_speed", "walking speed", "m/s", "+.3g"), ("gps", "the hip–knee GPS", "°", "+.2f"),
+              ("knee_flexion_peak_swing_{side}", "peak {side} knee flexion in swing", "°", "+.2f"),
+              ("knee_flexion_at_initial_contact_{side}", "{side} knee flexion at initial contact", "°", "+.2f"))
+"""(measure key, words, unit, format) of the measures a sensitivity sentence names; angles to
+hundredths of a degree, so that neighbouring numbers read alike (+1° beside +0.99° did not)."""
+_MEASURE = {m.name: m for m in MEASURES}
+
+
+def _direction(key: str, change: float, picture: ClinicalPicture | None) -> str:
+    """' (better)', ' (worse)', ' (towards normal)' or ' (away from normal)' for a change of the
+    measure ``key`` by ``change``, by its direction of better (solver/clinical/measures.py) and,
+    for a measure best near normal, its value in ``picture``; '' where that is not known."""
+    m = _MEASURE.get(key) or _MEASURE.get(key.rsplit("_", 1)[0])
+    if m is None or change == 0:
+        return ""
+    if m.better == Better.toward_normal:
+        v = picture.values.get(key) if picture is not None else None
+        if v is None or v.normal is None or v.value == v.normal.mean:
+            return ""
+        return " (towards normal)" if (change > 0) == (v.value < v.normal.mean) else " (away from normal)"
+    return " (better)" if (change > 0) == (m.better == Better.higher) else " (worse)"
 
 
 def _residual_contracture(name: str) -> bool:
@@ -131,8 +157,10 @@ def _change_words(name: str, planned: bool) -> str:
     return f"each {_step(name):g} {par.unit} more of {words}"
 
 
-def sensitivity_lines(r: ReportInput) -> list[str]:
-    """The result's sensitivities (solver/ocp/sensitivity.py) in words, at the plan and at the answer."""
+def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[str]:
+    """The result's sensitivities (solver/ocp/sensitivity.py) in words, at the plan and at the
+    answer, each clinical change said to be better or worse (towards or away from normal, by the
+    gait at that point in ``clinical``)."""
     res = stored_as(AnalysisResult, r.result)
     sens = res.get("sensitivity") or {}
     assessed = res.get("assessment")
@@ -147,10 +175,12 @@ def sensitivity_lines(r: ReportInput) -> list[str]:
             side = "left" if "left" in name else "right" if "right" in name else ""
             parts = []
             step = _step(name)
-            for key, words, unit, digits in _SENSITIVE:
+            picture = clinical.pictures.get(role) if clinical is not None else None
+            for key, words, unit, spec in _SENSITIVE:
                 d = per.get(key.format(side=side), {}).get(name)
                 if d is not None:
-                    parts.append(f"{words.format(side=side)} by {d * step:+.{digits}g} {unit}".replace(" °", "°"))
+                    parts.append(f"{words.format(side=side)} by {d * step:{spec}} {unit}".replace(" °", "°")
+                                 + _direction(key.format(side=side), d * step, picture))
             if assessed is not None and assessed["name"] != "objective" and assessed["name"] not in per:
                 d = s.get("phi", {}).get(name)
                 if d is not None:

@@ -75,7 +75,7 @@ def render_report(r: ReportInput, link_token: str | None = None) -> str:
         clinical=cl, labels=LABELS, measures=measure_rows(cl), timing=timing_rows(cl, r),
         clinical_charts=[Markup(c) for c in clinical_charts(cl)], outside=outside_corridor(cl),
         clinical_summary=clinical_summary(cl), criterion=criterion(r.intervention or {}),
-        extreme=extreme_words(r.intervention or {}), how_sure=how_sure(r), sensitivities=sensitivity_lines(r),
+        extreme=extreme_words(r.intervention or {}), how_sure=how_sure(r), sensitivities=sensitivity_lines(r, cl),
         scope=SCOPE if not switched else (), pelvis_offset=PELVIS_FORWARD_OF_TRUNK_DEG, context=ctx,
         print_css=print_css(ctx, generated),
         measured_words=measured_words(r), anthropometry=anthropometry_words(r),

@@ -20,6 +20,19 @@ def _phi(spec: dict[str, Any]) -> str:
     return "φ" if what == "objective" else what.replace("_", " ")
 
 
+def _value(spec: dict[str, Any], v: Any) -> str:
+    """An assessment's value with its unit: '0.276' (φ), '0.798 m/s', '31.2°'."""
+    what = spec.get("assessment", "objective")
+    unit = next((c["unit"] for c in _ASSESSMENTS if c["name"] == what), "1")
+    return num(v) + {"1": "", "deg": "°"}.get(unit, f" {unit}")
+
+
+def _by(spec: dict[str, Any]) -> str:
+    """What a verdict is 'by': the model's cost, or the model's walking speed, …"""
+    what = spec.get("assessment", "objective")
+    return "the model's cost" if what == "objective" else f"the model's {what.replace('_', ' ')}"
+
+
 def extreme_words(spec: dict[str, Any]) -> dict[str, str]:
     """What makes the worst case worst and the best treatment best: 'highest φ', 'lowest walking speed'."""
     what = spec.get("assessment", "objective")
@@ -39,24 +52,28 @@ def criterion(spec: dict[str, Any]) -> str:
 def _worst_case(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
     res = stored_as(AnalysisResult, r.result)
     phi, v, pre = _phi(spec), res.get("phi_worst"), res.get("phi_preop")
-    where = f"within {box_words(spec)} (at {named(res.get('p_worst_deg'), names)}: {phi} = {num(v)})"
+    where = f"within {box_words(spec)} (at {named(res.get('p_worst_deg'), names)}: {phi} = {_value(spec, v)})"
     by, starts = criterion(spec), len(res.get("starts") or [])
     caveat = (" This is the model's judgement, not a clinical one: see the clinical measures below."
               + (" One search start only (see How sure)." if starts < 2 else ""))
     if res.get("verdict") == "recommended":
-        return (f"Recommended by the model's cost, despite uncertainty: judged by {by}, the worst outcome {where} "
-                f"is still better than today's model gait ({phi} = {num(pre)}).{caveat}")
+        return (f"Recommended by {_by(spec)}, despite uncertainty: judged by {by}, the worst outcome {where} "
+                f"is still better than today's model gait ({phi} = {_value(spec, pre)}).{caveat}")
     if res.get("verdict") == "not recommended":
-        return (f"Not recommended by the model's cost: judged by {by}, the worst outcome {where} is not better "
-                f"than today's model gait ({phi} = {num(pre)}).{caveat}")
+        return (f"Not recommended by {_by(spec)}: judged by {by}, the worst outcome {where} is not better "
+                f"than today's model gait ({phi} = {_value(spec, pre)}).{caveat}")
     return f"Undetermined: the worst outcome {where} could not be compared with today's model gait."
 
 
 def _best_treatment(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
     res = stored_as(AnalysisResult, r.result)
+    margin = res.get("margin")
+    worse = isinstance(margin, (int, float)) and margin < 0
     return (f"The best intervention within {box_words(spec)}, judged by {criterion(spec)}, is "
-            f"{named(res.get('p_best_deg'), names)}: {_phi(spec)} = {num(res.get('phi_best'))}, against today's "
-            f"model gait's {num(res.get('phi_preop'))}.")
+            f"{named(res.get('p_best_deg'), names)}: {_phi(spec)} = {_value(spec, res.get('phi_best'))}, against "
+            f"today's model gait's {_value(spec, res.get('phi_preop'))}."
+            + (f" Even this one is worse than today's gait by {_by(spec)}: the search found nothing in the range "
+               "that improves on it." if worse else ""))
 
 
 def _predict(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:

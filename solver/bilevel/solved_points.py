@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..homotopy.continuation import ParametricOCP, Progress, homotopy
+from ..model.parameters import to_units
 from ..summaries import ProgressEvent
 
 SAME_P = 1e-12
@@ -73,6 +74,12 @@ class SolvedPoints:
         self.solutions += [s for s in other.solutions if all(s is not t for t in self.solutions)]
         self.unreached += other.unreached
         self.unreached_homotopy_solves += other.unreached_homotopy_solves
+
+    def p_deg(self, p: tuple[float, ...] | list[float]) -> list[float] | None:
+        """p in each parameter's unit (degrees for angles), for a progress event, where the OCP
+        names its parameters (the gait OCP; not the rocket car)."""
+        names = getattr(getattr(self.ocp, "model", None), "parameters", None)
+        return to_units(names, p) if names else None
 
     @staticmethod
     def chebyshev(a: tuple[float, ...] | list[float], b: tuple[float, ...] | list[float]) -> float:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..homotopy.continuation import Progress
-from ..summaries import AssessmentSummary, SweepPoint, SweepSummary
+from ..summaries import AssessmentSummary, ProgressEvent, SweepPoint, SweepSummary
 from .assessment import Assessment
 from .box import Box
 from .solved_points import LowerLevelFailure, SolvedPoints
@@ -134,10 +134,13 @@ def sweep(
         if progress:
             where = (f"sweep point {len(out)}/{len(grid)}" if part[1] == 1
                      else f"grid point {i + 1}/{len(grid)} ({len(out)} in this part)")
-            progress({
+            event: ProgressEvent = {
                 "stage": "sweep", "point": len(out), "index": i, "points": len(grid), "p": list(p),
                 "value": q["value"], "message": f"{where}: {assessment.name} = {q['value']:.5g}",
-            })
+            }
+            if (p_deg := points.p_deg(p)) is not None:
+                event["p_deg"] = p_deg
+            progress(event)
     if stopped:  # a point was left because of the cancel (one that finished all of them is not cancelled)
         return SweepResult("cancelled", "cancelled", assessment.describe(), per_axis, out, sols,
                            time.perf_counter() - t0)

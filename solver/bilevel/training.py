@@ -12,14 +12,13 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from enum import StrEnum
 from typing import Any, Literal, cast
 
 import nlopt
 import numpy as np
 
 from ..homotopy.continuation import Progress
-from ..summaries import AssessmentSummary, Evaluation, SearchSummary, Start
+from ..summaries import AssessmentSummary, Evaluation, ProgressEvent, SearchSummary, Start, UpperLevel
 from .assessment import Assessment
 from .box import Box
 from .solved_points import LowerLevelFailure, SolvedPoints
@@ -45,19 +44,8 @@ def check_rel_tol(rel_tol: float, field_name: str = "rel_tol") -> float:
     return float(rel_tol)
 
 
-class UpperLevel(StrEnum):
-    """Which upper level produced an answer (a start's ``method``, an analysis's, a job's)."""
-
-    gradient = "gradient"
-    bobyqa = "bobyqa"
-    gradient_then_bobyqa = "gradient, then bobyqa"
-    """The gradients disagreed with the values (φ(g(·)) not smooth) or a gradient step reached no gait
-    (the start's ``method_note`` says which); BOBYQA then ran as it would alone, and the better
-    answer was kept."""
-
-
 def start_result(start: list[float], p_best: list[float], value_best: float, evaluations: int, nlopt_result: str,
-                 status: str, reason: str, solution: Any = None, method: str = UpperLevel.bobyqa,
+                 status: str, reason: str, solution: Any = None, method: UpperLevel = UpperLevel.bobyqa,
                  method_note: str = "") -> Start:
     """One start's answer (``Start``: BOBYQA's or the gradient method's from one start point)."""
     return Start(start=start, p_best=p_best, value_best=value_best, evaluations=evaluations,
@@ -85,7 +73,7 @@ class MultiStartResult:
     """Evaluations whose lower level could not be solved (no ``Evaluation`` records them)."""
 
     @property
-    def method(self) -> str:
+    def method(self) -> UpperLevel:
         """The upper level that found the answer: the best start's (each start's is in ``starts``)."""
         i = self.best_start
         return self.starts[i]["method"] if 0 <= i < len(self.starts) else UpperLevel.bobyqa
@@ -172,11 +160,14 @@ class StartEvaluator:
             best.update(p=p, v=v, sol=sol)
         if self.progress:
             n = len(self.evaluations)
-            self.progress({
+            event: ProgressEvent = {
                 "stage": self.stage, "evaluation": n, "start": self.start_index + 1, "p": list(p), "value": v,
                 "best": best["v"], "message": f"{STAGE_WORDS[self.stage]} evaluation {n}: {self.assessment.name} = "
                 f"{v:.5g} (best {best['v']:.5g})",
-            })
+            }
+            if (p_deg := self.points.p_deg(p)) is not None:
+                event["p_deg"] = p_deg
+            self.progress(event)
         return v, grad
 
 
