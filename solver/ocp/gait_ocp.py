@@ -291,6 +291,9 @@ class GaitOCP:
             "ipopt.sb": "yes",
             "ipopt.max_wall_time": o.max_wall_s,
             "print_time": False,
+            # IPOPT meets points where an evaluation gives NaN (a leg folded through itself) and cuts
+            # its step; CasADi's warning for each went to stderr and the workers' logs as noise.
+            "show_eval_warnings": False,
             "ipopt.linear_solver": "mumps",
         }
         # From the kinematic guess the adaptive barrier update converges more often (it solved
