@@ -142,6 +142,20 @@ def test_bad_interventions_are_422_naming_the_field(service, body, field):
     r = client.post("/patients/iv-bad/interventions", json=body, headers=h(k))
     assert r.status_code == 422, r.text
     assert any(field in ".".join(map(str, d["loc"])) for d in r.json()["detail"]), r.json()
+    if body.get("box_deg") == [[10.0, 0.0], [0.0, 10.0]]:
+        # in the unit the user wrote, not the solver's radians, at the interval's place
+        assert "lower bound 10° above upper bound 0°" in r.text, r.text
+        assert [d["loc"] for d in r.json()["detail"]] == [["body", "box_deg", 0]]
+
+
+def test_a_repeated_parameter_is_a_422_at_parameters(service):
+    client, keys, _ = service
+    k = keys["clinic-a"]
+    make_patient(client, k, "iv-dup")
+    body = {"parameters": ["knee_left_lower", "knee_left_lower"], "p_nominal": [5, 5], "box": [[2, 9], [2, 9]]}
+    r = client.post("/patients/iv-dup/interventions", json=body, headers=h(k))
+    assert r.status_code == 422 and [d["loc"][:2] for d in r.json()["detail"]] == [["body", "parameters"]], r.text
+    assert client.get("/patients/iv-dup/interventions", headers=h(k)).json() == []
 
 
 def test_interventions_and_jobs(service):

@@ -13,6 +13,7 @@ from solver.bilevel.worst_case import validate_analysis
 from solver.model.anthropometry import patient_from_exam
 from solver.model.intervention import Intervention as SolverIntervention
 from solver.model.parameters import to_units
+from solver.model.patient import PatientModel
 
 from ..auth import DB, Tenant
 from ..erasure import erase_patient
@@ -191,10 +192,13 @@ def check_intervention(model_data: dict, body: dict) -> dict:
     try:
         iv = SolverIntervention.from_spec(body, model_data.get("parameters", []))
     except ValueError as e:
-        field = str(e).split(":", 1)[0]
+        field = str(e).split(":", 1)[0].split("[", 1)[0]
         unprocessable(({"p_nominal": "p_nominal", "box": "box", "p_nominal_deg": "p_nominal_deg",
                         "box_deg": "box_deg"}.get(field, "parameters"),), e)
-    m = patient_model({**model_data, "parameters": list(iv.parameters)})
+    try:
+        m = PatientModel.from_dict({**model_data, "parameters": list(iv.parameters)})
+    except ValueError as e:  # the intervention's parameters, which the body gives (a duplicate, say)
+        unprocessable(("parameters",), e)
     try:
         box = iv.box_internal()
     except ValueError as e:

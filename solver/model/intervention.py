@@ -34,6 +34,11 @@ class Intervention:
         if len(self.p_nominal) != len(self.parameters):
             raise ValueError(f"p_nominal: expected {len(self.parameters)} values ({', '.join(self.parameters)}), "
                              f"got {len(self.p_nominal)}")
+        for i, (name, (lo, hi)) in enumerate(zip(self.parameters, self.box, strict=True)):
+            if lo > hi:
+                unit = "°" if BY_NAME[name].angle else f" {BY_NAME[name].unit}"
+                raise ValueError(f"box[{i}]: lower bound {lo:g}{unit} above upper bound {hi:g}{unit} of {name} "
+                                 "(inverted box)")
 
     @property
     def units(self) -> tuple[str, ...]:
@@ -81,7 +86,9 @@ class Intervention:
                        assessment=spec.get("assessment", "objective"))
         except ValueError as e:
             field, _, msg = str(e).partition(": ")
-            raise ValueError(f"{field}_deg: {msg}" if deg and field in ("p_nominal", "box") else str(e)) from None
+            name, index = field.split("[", 1) if "[" in field else (field, "")
+            renamed = f"{name}_deg" + (f"[{index}" if index else "")
+            raise ValueError(f"{renamed}: {msg}" if deg and name in ("p_nominal", "box") else str(e)) from None
 
     def to_spec(self) -> dict[str, Any]:
         """The stored form: units beside the values; the angle-only form keeps its ``_deg`` names too."""
