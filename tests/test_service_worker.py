@@ -146,7 +146,7 @@ def test_an_exam_built_child_calibrates_predicts_and_runs_a_worst_case(live):
     assert f"calibration job\n{cal['id']}" in page or f"calibration job {cal['id']}" in page
     kin = re.search(r'<section id="kinematics">.*?</section>', page, re.S).group(0)
     assert kin.count('data-label="measured"') == 4  # hip and knee, each side
-    assert 'id="how-sure"' in page and "the answer came from a gradient search" in page
+    assert 'id="how-sure"' in page and "the answer came from a search guided by how the gait changes" in page
 
 
 def test_a_switched_gait_job_runs_on_the_worker_with_progress(live):
