@@ -419,10 +419,19 @@ def test_the_sensitivity_sentence_says_better_or_worse():
     r = ReportInput(job_id="j", type="worst_case", state="succeeded", patient_id="p", model={"parameters": [name]},
                     intervention=None, result={"sensitivity": {"nominal": sens}}, error=None, finished_at=None)
     line = sensitivity_lines(r, Clinical({"nominal": pic}))[0]
-    assert "walking speed by -0.0096 m/s (worse)" in line
+    assert "walking speed by −0.0096 m/s (worse)" in line
     assert "peak left knee flexion in swing by +0.69° (towards normal)" in line
     assert "left knee flexion at initial contact by +1.00° (away from normal)" in line
     assert "(better)" not in sensitivity_lines(r)[0].replace("(worse)", "") and "normal)" not in sensitivity_lines(r)[0]
+    # Over a searched range of [2°, 9°] (7 degrees): 0.0096 m/s per degree stays below the 0.1 m/s that counts,
+    # 0.69° of swing flexion below the 5° of angle measurement error; 1.00° at initial contact does not
+    spec = {"parameters": [name], "p_nominal_deg": [5.0], "box_deg": [[2.0, 9.0]]}
+    ranged = dataclasses.replace(r, intervention=spec)
+    lines = sensitivity_lines(ranged, Clinical({"nominal": pic}))
+    assert "walking speed by −0.0096 m/s (negligible)" in lines[0]
+    assert "peak left knee flexion in swing by +0.69° (negligible)" in lines[0]
+    assert "left knee flexion at initial contact by +1.00° (away from normal)" in lines[0]
+    assert lines[-1].startswith("A change marked negligible stays below the smallest change that counts clinically")
 
 
 def test_a_sensitivity_that_could_not_be_computed_is_said_so():
@@ -491,7 +500,7 @@ def test_how_sure_says_why_bobyqa_took_over(note, words):
                     model={"parameters": ["knee_left_lower", "knee_right_lower"]}, intervention=intervention(),
                     result=result, error=None, finished_at=None)
     lines = how_sure(r)
-    assert lines[0] == ("1 start searched the range of outcomes the operation may have (14 points assessed, 12 gaits "
+    assert lines[0] == ("One search covered the range of outcomes the operation may have (14 points assessed, 12 gaits "
                         "solved for them); the answer came from a search guided by how the gait changes with each "
                         "parameter (the gradient method), then one by trial points alone (BOBYQA)."), lines[0]
     assert words in lines

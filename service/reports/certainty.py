@@ -63,8 +63,8 @@ def how_sure(r: ReportInput) -> list[str]:
     counts = (f"{assessed} point{'s' if assessed != 1 else ''} assessed, "
               + (f"{solved} gait{'s' if solved != 1 else ''} solved for {'them' if assessed != 1 else 'it'}"
                  if solved else "every one from gaits solved before"))
-    out = [f"{len(starts)} start{'s' if len(starts) != 1 else ''} searched {space} "
-           f"({counts}); the answer came from {method}" + (
+    searches = "One search" if len(starts) == 1 else f"{len(starts)} searches from different starting points"
+    out = [f"{searches} covered {space} ({counts}); the answer came from {method}" + (
                "." if len(starts) < 2 else
                "; they agree on it." if res.get("starts_agree") else
                f"; they found different local answers, from {num(min(values))} to {num(max(values))}: "
@@ -90,7 +90,8 @@ def how_sure(r: ReportInput) -> list[str]:
                    + ("worst gait found so far, and the true worst case may be worse."
                       if worst else "best gait found so far, and a better treatment may exist."))
     if len(starts) < 2:
-        out.append("One start finds a local answer; more starts (option starts) would show whether others exist.")
+        out.append("A single search finds a local answer; searches from more starting points (option starts) "
+                   f"would show whether the range holds a {'worse' if worst else 'better'} one.")
     p = res.get("p_worst_deg") if worst else res.get("p_best_deg")
     if p is not None:
         edge = _edge_words(iv, p)
@@ -102,9 +103,9 @@ def how_sure(r: ReportInput) -> list[str]:
                        "range might hold a better one.")
         else:
             out.append("The answer lies inside the uncertainty set, not on its edge.")
-    out.append("The model can have more than one gait near an answer. Each is reached by changing the planned gait "
-               "in small steps, the thesis's model of how the patient adapts (Section 6.2): it is the gait the model "
-               "reaches, one of possibly several.")
+    out.append("After surgery the model could settle into more than one walking pattern near an answer. Shown is the "
+               "one reached by adapting gradually from the planned gait (the thesis's model of how the patient "
+               "adapts, Section 6.2); another is possible.")
     return out
 
 
@@ -116,19 +117,39 @@ hundredths of a degree, so that neighbouring numbers read alike (+1° beside +0.
 _MEASURE = {m.name: m for m in MEASURES}
 
 
-def _direction(key: str, change: float, picture: ClinicalPicture | None) -> str:
+def _direction(key: str, change: float, picture: ClinicalPicture | None, span: float | None) -> str:
     """' (better)', ' (worse)', ' (towards normal)' or ' (away from normal)' for a change of the
-    measure ``key`` by ``change``, by its direction of better (solver/clinical/measures.py) and,
-    for a measure best near normal, its value in ``picture``; '' where that is not known."""
+    measure ``key`` by ``change`` per step of a parameter, by its direction of better
+    (solver/clinical/measures.py) and, for a measure best near normal, its value in ``picture``;
+    ' (negligible)' where ``span`` such steps (the whole range searched) stay below the change that
+    counts (the measure's threshold); '' where that is not known."""
     m = _MEASURE.get(key) or _MEASURE.get(key.rsplit("_", 1)[0])
     if m is None or change == 0:
         return ""
+    if span is not None and abs(change) * span < m.threshold:
+        return NEGLIGIBLE
     if m.better == Better.toward_normal:
         v = picture.values.get(key) if picture is not None else None
         if v is None or v.normal is None or v.value == v.normal.mean:
             return ""
         return " (towards normal)" if (change > 0) == (v.value < v.normal.mean) else " (away from normal)"
     return " (better)" if (change > 0) == (m.better == Better.higher) else " (worse)"
+
+
+NEGLIGIBLE = " (negligible)"
+
+
+def _signed(v: float, spec: str) -> str:
+    """A signed number with a true minus sign."""
+    return f"{v:{spec}}".replace("-", "−")
+
+
+def _spans(r: ReportInput) -> dict[str, float]:
+    """Parameter → how many of its steps (``_step``) the searched range spans."""
+    if not r.intervention:
+        return {}
+    iv = Intervention.from_spec(r.intervention, r.model.get("parameters", []))
+    return {n: (hi - lo) / _step(n) for n, (lo, hi) in zip(iv.parameters, iv.box, strict=True)}
 
 
 def _residual_contracture(name: str) -> bool:
@@ -168,6 +189,7 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
     where = {"nominal": "At the plan" if r.type == "worst_case" else "At the search's start",
              "worst": "At the worst case", "best": "At the best treatment"}
     out = []
+    spans = _spans(r)
     for role, s in sens.items():
         per = s["per_unit"]
         at = named(s["p_deg"], r.model.get("parameters"))
@@ -179,22 +201,26 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
             for key, words, unit, spec in _SENSITIVE:
                 d = per.get(key.format(side=side), {}).get(name)
                 if d is not None:
-                    parts.append(f"{words.format(side=side)} by {d * step:{spec}} {unit}".replace(" °", "°")
-                                 + _direction(key.format(side=side), d * step, picture))
+                    parts.append(f"{words.format(side=side)} by {_signed(d * step, spec)} {unit}".replace(" °", "°")
+                                 + _direction(key.format(side=side), d * step, picture, spans.get(name)))
             if assessed is not None and assessed["name"] != "objective" and assessed["name"] not in per:
                 d = s.get("phi", {}).get(name)
                 if d is not None:
                     unit = {"1": "", "deg": "°"}.get(assessed["unit"], f" {assessed['unit']}")
-                    parts.append(f"the assessed {assessed['name'].replace('_', ' ')} by {d * step:+.3g}{unit}")
+                    parts.append(f"the assessed {assessed['name'].replace('_', ' ')} by {_signed(d * step, '+.3g')}"
+                                 f"{unit}")
             phi = per.get("objective", {}).get(name)
             if phi is not None:
-                parts.append(f"the model's cost φ by {phi * step:+.3g}")
+                parts.append(f"the model's cost φ by {_signed(phi * step, '+.3g')}")
             if parts:
                 out.append(f"{where.get(role, role)} ({at}), {_change_words(name, r.type == 'worst_case')} changes "
                            + ", ".join(parts) + ".")
     for role in res.get("sensitivity_errors") or {}:
         out.append(f"{where.get(role, role)}, how the outcome changes with each degree could not be computed; "
                    f"{'the worst case' if r.type == 'worst_case' else 'the best treatment'} itself is unaffected.")
+    if any(NEGLIGIBLE in line for line in out):
+        out.append("A change marked negligible stays below the smallest change that counts clinically (the clinical "
+                   "table's thresholds) even across the whole range searched.")
     if sens and any("not smooth" in (st.get("method_note") or "") for st in res.get("starts") or []):
         out.append("The search found a place where the gait's constraints switch (the gradients disagreed with the "
                    "values): near it these derivatives hold on one side only.")

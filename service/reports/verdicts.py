@@ -61,7 +61,8 @@ def _worst_case(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
                 f"is still better than today's model gait ({phi} = {_value(spec, pre)}).{caveat}")
     if res.get("verdict") == "not recommended":
         return (f"Not recommended by {_by(spec)}: judged by {by}, the worst outcome {where} is not better "
-                f"than today's model gait ({phi} = {_value(spec, pre)}).{caveat}")
+                f"than today's model gait ({phi} = {_value(spec, pre)}).{caveat} A best-treatment analysis or a "
+                "sweep over the range shows which outcomes would still improve on today.")
     return f"Undetermined: the worst outcome {where} could not be compared with today's model gait."
 
 
@@ -72,8 +73,8 @@ def _best_treatment(r: ReportInput, spec: dict[str, Any], names: Any) -> str | N
     return (f"The best intervention within {box_words(spec)}, judged by {criterion(spec)}, is "
             f"{named(res.get('p_best_deg'), names)}: {_phi(spec)} = {_value(spec, res.get('phi_best'))}, against "
             f"today's model gait's {_value(spec, res.get('phi_preop'))}."
-            + (f" Even this one is worse than today's gait by {_by(spec)}: the search found nothing in the range "
-               "that improves on it." if worse else ""))
+            + (f" Even this one is worse than today's gait by {_by(spec)}: the search found no treatment in the "
+               "range that improves on today by this measure." if worse else ""))
 
 
 def _predict(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
