@@ -25,6 +25,7 @@ from .cli_common import (
 from .model.parameters import to_units, unit_symbol
 from .ocp.solution import json_safe
 from .problems.rocket_car_robust import APPROACHES, analyse_rocket_car
+from .summaries import UpperLevel
 
 
 def _emit(args: argparse.Namespace, out: Mapping[str, Any], text: list[str]) -> None:
@@ -91,7 +92,9 @@ def _start_notes(out: dict[str, Any]) -> list[str]:
     for k, st in enumerate(out["starts"]):
         head = f"  start {k + 1} ({_fmt_deg(st['start_deg'], out['parameters'])}), {st['method']}: "
         if st["method_note"]:
-            lines.append(head + st["method_note"])
+            kept = st["method"] == UpperLevel.gradient
+            lines.append(head + st["method_note"] + ("; the gradient's answer was kept, and --method auto or bobyqa "
+                                                     "would search on" if kept else ""))
         if st["nlopt_result"] == AT_EVALUATION_LIMIT:
             lines.append(head + "stopped at its limit of evaluations before it converged; the answer is the best "
                          "point so far")

@@ -23,8 +23,8 @@ class UpperLevel(StrEnum):
     bobyqa = "bobyqa"
     gradient_then_bobyqa = "gradient, then bobyqa"
     """The gradients disagreed with the values (φ(g(·)) not smooth) or a gradient step reached no gait
-    (the start's ``method_note`` says which); BOBYQA then ran as it would alone, and the better
-    answer was kept."""
+    (the start's ``method_note`` says which); BOBYQA then ran as it would alone, and its answer is
+    the start's."""
 
 
 class ProgressEvent(TypedDict, total=False):

@@ -146,5 +146,7 @@ def test_the_text_output_names_each_starts_caveat():
          "nlopt_result": "maximum evaluations reached"}]}
     lines = _start_notes(out)
     assert len(lines) == 2
-    assert lines[0].startswith("  start 1 (") and lines[0].endswith("gradient: φ(g(p)) is not smooth there")
+    assert lines[0].startswith("  start 1 (") and lines[0].endswith(
+        "gradient: φ(g(p)) is not smooth there; the gradient's answer was kept, and --method auto or bobyqa would "
+        "search on")
     assert lines[1].startswith("  start 3 (") and "stopped at its limit of evaluations" in lines[1]

@@ -479,12 +479,12 @@ def test_the_sensitivity_sentence_speaks_of_a_parameters_own_step():
 
 @pytest.mark.parametrize(("note", "words"), [
     ("the gradient search stopped: lower level at p = [0.2, 0.2] could not be solved: no gait",
-     "At one start a step of the gradient search reached no gait, and BOBYQA searched again as it would alone; the "
-     "worse of the two outcomes is reported."),
+     "In one search a step of the gradient search reached no gait, and the search by trial points alone (BOBYQA) was "
+     "run instead; its answer is reported."),
     ("the gradient predicts a change of 0.01 between two evaluations, the values change by 0.002: φ(g(p)) is not "
      "smooth there (an active-set change, or another branch of local gaits)",
-     "At one start the gradients disagreed with the values (the gait's constraints switch there, or the gait changes "
-     "to another of its possible forms), and BOBYQA searched again as it would alone; the worse of the two outcomes "
+     "In one search the gradients disagreed with the values (the gait's constraints switch there, or the gait changes "
+     "to another of its possible forms), and the search by trial points alone (BOBYQA) was run instead; its answer "
      "is reported."),
 ])
 def test_how_sure_says_why_bobyqa_took_over(note, words):
@@ -517,7 +517,7 @@ def test_how_sure_says_why_bobyqa_took_over(note, words):
                           "case: method 'auto' or 'bobyqa' would search on.") for x in how_sure(kept))
     at_limit = start | {"nlopt_result": "maximum evaluations reached"}
     limited = dataclasses.replace(r, result={**result, "starts": [at_limit]})
-    assert ("The search from one start stopped at its limit of evaluations before it converged: the answer is the "
+    assert ("One search stopped at its limit of evaluations before it converged: the answer is the "
             "worst gait found so far, and the true worst case may be worse.") in how_sure(limited)
 
 

@@ -266,6 +266,7 @@ def test_auto_continues_with_bobyqa_where_the_assessment_is_not_smooth(ocp, preo
     s = a.summary()
     assert s["method"] == "gradient, then bobyqa"
     assert "not smooth" in s["starts"][0]["method_note"]
+    assert "from knee_left_lower = " in s["starts"][0]["method_note"]  # where, in degrees
     assert a.p_result_deg == pytest.approx(b.p_result_deg, abs=0.5)
     assert a.phi_result == pytest.approx(b.phi_result, rel=1e-3)
 

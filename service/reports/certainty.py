@@ -78,14 +78,14 @@ def how_sure(r: ReportInput) -> list[str]:
         notes = [s for s in starts if s.get("method_note") and ("not smooth" in s["method_note"]) == kink]
         if notes:
             on = any(s.get("method") == UpperLevel.gradient_then_bobyqa for s in notes)
-            tail = (f", and BOBYQA searched again as it would alone; the {'worse' if worst else 'better'} of the "
-                    "two outcomes is reported." if on else
+            tail = (", and the search by trial points alone (BOBYQA) was run instead; its answer is reported."
+                    if on else
                     "; the gradient's answer was kept (option method 'gradient'), and it may not be the "
                     f"{'worst case' if worst else 'best treatment'}: method 'auto' or 'bobyqa' would search on.")
-            out.append(f"At {'one start' if len(notes) == 1 else f'{len(notes)} starts'} {words}{tail}")
+            out.append(f"In {'one search' if len(notes) == 1 else f'{len(notes)} searches'} {words}{tail}")
     limited = [st for st in starts if st.get("nlopt_result") == AT_EVALUATION_LIMIT]
     if limited:
-        out.append(f"The search from {'one start' if len(limited) == 1 else f'{len(limited)} starts'} stopped at its "
+        out.append(f"{'One search' if len(limited) == 1 else f'{len(limited)} searches'} stopped at its "
                    "limit of evaluations before it converged: the answer is the "
                    + ("worst gait found so far, and the true worst case may be worse."
                       if worst else "best gait found so far, and a better treatment may exist."))

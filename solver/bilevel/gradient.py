@@ -7,7 +7,7 @@ check compares, between consecutive evaluations, the change of φ with the trape
 ½(∇φ_a + ∇φ_b)·(p_b − p_a) (exact for a quadratic); a step that disagrees is halved, with a
 solve at its midpoint, so that a smooth φ on a long step is not taken for a kink. ``Method.auto``
 then runs BOBYQA as it would alone (from the start, on the gaits known before the gradient
-search) and keeps the better answer.
+search), and BOBYQA's answer is the start's.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
+from ..model.parameters import describe
 from ..ocp.gait_ocp import GaitOCP
 from ..ocp.sensitivity import objective_gradient, sensitivity, supports
 from ..summaries import Start
@@ -93,7 +94,11 @@ def _noise(a: Point) -> float:
     return CONSISTENCY_ABS * max(abs(a[1]), 1.0)
 
 
-def disagreement(a: Point, b: Point) -> str:
+Where = Callable[[np.ndarray], str] | None
+"""How a note names a p (in the parameters' units); None: 'two evaluations'."""
+
+
+def disagreement(a: Point, b: Point, where: Where = None) -> str:
     """'' if φ's change from a to b is its trapezoidal prediction within ``CONSISTENCY`` (and the
     lower level's accuracy); else the mismatch in words."""
     if not np.any(b[0] - a[0]):
@@ -101,19 +106,21 @@ def disagreement(a: Point, b: Point) -> str:
     e, pred, actual = mismatch(a, b)
     if abs(e) <= CONSISTENCY * max(abs(pred), abs(actual)) + _noise(a):
         return ""
-    return (f"the gradient predicts a change of {pred:.4g} between two evaluations, the values "
+    between = f"from {where(a[0])} to {where(b[0])}" if where is not None else "between two evaluations"
+    return (f"the gradient predicts a change of {pred:.4g} {between}, the values "
             f"change by {actual:.4g}: φ(g(p)) is not smooth there (an active-set change, or another branch of "
             "local gaits)")
 
 
-def smooth_between(a: Point, b: Point, at: Callable[[np.ndarray], Point | None], depth: int = REFINE_DEPTH) -> str:
+def smooth_between(a: Point, b: Point, at: Callable[[np.ndarray], Point | None], depth: int = REFINE_DEPTH,
+                   where: Where = None) -> str:
     """'' if φ is smooth from a to b as far as ``depth`` halvings tell, else why not. Where the
     step disagrees, its midpoint is evaluated (``at``, a lower-level solve; None when that is not
     to be had) and: the halves' summed mismatch must be the fraction ``HALVES_RATIO`` of the
     step's that a smooth φ gives, and each half that still disagrees is halved in turn. A kink
     whose gradient jump is small beside the step's change of φ can still pass, as with any finite
     test."""
-    why = disagreement(a, b)
+    why = disagreement(a, b, where)
     if not why or depth == 0:
         return why
     m = at(0.5 * (a[0] + b[0]))
@@ -125,14 +132,15 @@ def smooth_between(a: Point, b: Point, at: Callable[[np.ndarray], Point | None],
     if abs(e) > 10 * _noise(a) and not lo <= halves / e <= hi:  # else the ratio is the values' noise
         return (f"{why}; its halves miss by {halves:.3g} together, where a smooth φ would miss by about a "
                 f"quarter of {e:.3g}")
-    return smooth_between(a, m, at, depth - 1) or smooth_between(m, b, at, depth - 1)
+    return smooth_between(a, m, at, depth - 1, where) or smooth_between(m, b, at, depth - 1, where)
 
 
-def consistent(trace: list[Point], at: Callable[[np.ndarray], Point | None] | None = None) -> tuple[bool, str]:
+def consistent(trace: list[Point], at: Callable[[np.ndarray], Point | None] | None = None,
+               where: Where = None) -> tuple[bool, str]:
     """Whether consecutive evaluations agree with their gradients (``smooth_between`` each step
     when ``at`` can evaluate midpoints, else the steps alone); else the first disagreement in words."""
     for a, b in zip(trace[:-1], trace[1:], strict=True):
-        why = smooth_between(a, b, at) if at is not None else disagreement(a, b)
+        why = smooth_between(a, b, at, where=where) if at is not None else disagreement(a, b, where)
         if why:
             return False, why
     return True, ""
@@ -233,13 +241,15 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
                 return None
         return evaluated[key]
 
+    names = getattr(getattr(ocp, "model", None), "parameters", None)
+    where: Where = (lambda p: describe(names, [float(v) for v in p])) if names else None
     if failure:
-        ok, why = consistent(path)
+        ok, why = consistent(path, where=where)
     else:
         try:
-            ok, why = consistent(path, at)
+            ok, why = consistent(path, at, where)
         except SearchStopped:
-            ok, why = consistent(path)
+            ok, why = consistent(path, where=where)
     n = len(evaluations) - n_before
     status = "failed" if failure else "success"
     return (start_result(list(start), list(best["p"]), best["v"], n, code, status, failure[0] if failure else "",

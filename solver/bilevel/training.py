@@ -336,12 +336,12 @@ def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tu
                       progress, cancelled)
     finally:
         points.absorb(alone)
-    pick = (then["value_best"] >= run["value_best"]) if maximise else (then["value_best"] <= run["value_best"])
-    best = then if pick else run
-    return start_result(list(start), best["p_best"], best["value_best"], run["evaluations"] + then["evaluations"],
-                        then["nlopt_result"], then["status"], then["reason"], best["solution"],
-                        UpperLevel.gradient_then_bobyqa,
-                        why)
+    # BOBYQA's answer, not the better of the two: the gradient's was doubted, and where the lower
+    # level has several gaits at one p (a 47 kg child at (15°, 3°): φ 0.32779 by the gradient's
+    # path, 0.32733 by BOBYQA's), keeping the higher one made 'auto' differ from BOBYQA alone.
+    return start_result(list(start), then["p_best"], then["value_best"], run["evaluations"] + then["evaluations"],
+                        then["nlopt_result"], then["status"], then["reason"], then["solution"],
+                        UpperLevel.gradient_then_bobyqa, why)
 
 
 def search(
