@@ -136,13 +136,21 @@ def p_key(p: list[float]) -> str:
     return json.dumps([round(v, 12) for v in p])
 
 
-def store_solution(s: Session, tenant: str, patient_id: str, sol: GaitSolution) -> int:
-    """Store a converged solution of the patient under its family and p (once); its id."""
+def store_solution(s: Session, tenant: str, patient_id: str, sol: GaitSolution, replace: bool = False) -> int:
+    """Store a converged solution of the patient under its family and p (once); its id. One gait
+    per p: with ``replace`` (an analysis's answer), a stored gait at p that differs from ``sol``
+    (another local gait, reached by another path) gives way to it, so that the answer's row holds
+    the answer's gait."""
     key = p_key(sol.p)
     where = (Solution.tenant_id == tenant, Solution.patient_id == patient_id, Solution.family == sol.family,
              Solution.p_key == key)
     existing = s.scalar(select(Solution.id).where(*where))
     if existing is not None:
+        if replace:
+            row = s.get(Solution, existing)
+            if row is not None and abs(row.objective - sol.objective) > 1e-12 * max(1.0, abs(sol.objective)):
+                row.objective, row.data = sol.objective, sol.to_json()
+                row.theta = list(sol.theta) or None
         return existing
     row = Solution(tenant_id=tenant, patient_id=patient_id, family=sol.family, p=list(sol.p), p_key=key,
                    objective=sol.objective, data=sol.to_json(), topology=sol.topology or None,

@@ -211,6 +211,7 @@ def test_auto_runs_bobyqa_as_alone_where_the_gradients_step_onto_another_branch(
                      (0.0,), True, [], 0, 1e-5, 60, 0.1, None, None, "auto")
     assert run["method"] == UpperLevel.gradient_then_bobyqa and "not smooth" in run["method_note"]
     assert run["p_best"][0] == pytest.approx(3.0) and run["value_best"] == pytest.approx(3.0)
+    assert "had reached" not in run["method_note"]  # the gradient's 1.5 is not beyond BOBYQA's 3
 
 
 class _ClosedFormOCP:
@@ -272,3 +273,57 @@ def test_a_search_stopped_by_its_evaluation_limit_says_so(monkeypatch):
     ev = StartEvaluator(lower, _Value(), False, [], 0, (2.0, 2.0), "gradient", None, None)  # type: ignore[arg-type]
     res, _, _ = gradient.gradient_search(ev, Box((-2.0, -2.0), (2.0, 2.0)), (2.0, 2.0), 2)
     assert res["nlopt_result"] == AT_EVALUATION_LIMIT and res["status"] == "success"
+
+
+
+class _TwoBranchOCP(_ClosedFormOCP):
+    """φ = p on the lower branch; p + ``offset`` past 1 on the upper one (−1.5: below), reached only
+    from a gait on it or by a jump of more than 2.5 from the lower one (the gradient's first step
+    across [0, 3])."""
+
+    def __init__(self, offset: float = -1.5) -> None:
+        super().__init__(lambda p: float(p[0]), lambda p: np.array([1.0]), fails=lambda p: False)
+        self.offset = offset
+
+    def solve(self, p: tuple[float, ...], guess: Any) -> _Solution:
+        upper = p[0] > 1.0 and guess is not None and (getattr(guess, "upper", False) or p[0] - guess.p[0] > 2.5)
+        sol = super().solve(p, guess)
+        if upper:
+            sol.value = sol.objective = p[0] + self.offset
+        sol.upper = upper  # type: ignore[attr-defined]
+        return sol
+
+
+def test_after_autos_fallback_later_starts_find_bobyqas_gait(monkeypatch):
+    """Two starts, 0 and 3, on the two-branch lower level: the first's gradient lands on the upper
+    branch at 3 and falls back to BOBYQA, which solves the lower branch's gait at 3. The second
+    start, at 3, must find BOBYQA's gait there, not the gradient's (both are in memory at one p),
+    so both starts agree on 3, as BOBYQA's do."""
+    from solver.bilevel.solved_points import SolvedPoints
+    from solver.bilevel.training import search
+
+    _sensitivities_everywhere(monkeypatch)
+    results = {}
+    for method in ("bobyqa", "auto"):
+        ocp = _TwoBranchOCP()
+        points = SolvedPoints(ocp, [ocp.solve((0.0,), None)], None)  # type: ignore[arg-type]
+        res = search(points, _Value(), Box((0.0,), (3.0,)), (0.0,), True, [(0.0,), (3.0,)],  # type: ignore[arg-type]
+                     method=method)
+        results[method] = res
+        assert [st["value_best"] for st in res.starts] == pytest.approx([3.0, 3.0]), (method, res.starts)
+        assert res.agree
+    assert results["auto"].value_best == pytest.approx(results["bobyqa"].value_best)
+
+
+def test_autos_note_says_where_the_gradients_path_found_more(monkeypatch):
+    """The other branch above (φ = p + 2 past 1): the gradient reaches 5 at 3, BOBYQA alone 3 on the
+    lower branch. 'auto' reports BOBYQA's answer, and its note says what the gradient's path found."""
+    from solver.bilevel.solved_points import SolvedPoints
+    from solver.bilevel.training import _one_start
+
+    _sensitivities_everywhere(monkeypatch)
+    ocp = _TwoBranchOCP(offset=2.0)
+    run = _one_start(SolvedPoints(ocp, [ocp.solve((0.0,), None)], None), _Value(), Box((0.0,), (3.0,)),  # type: ignore[arg-type]
+                     (0.0,), True, [], 0, 1e-5, 60, 0.1, None, None, "auto")
+    assert run["value_best"] == pytest.approx(3.0)
+    assert "the gradient's path had reached phi = 5 at p = [3.0], beyond BOBYQA's 3" in run["method_note"]

@@ -432,6 +432,8 @@ def test_the_sensitivity_sentence_says_better_or_worse():
     assert "peak left knee flexion in swing by +0.69° (negligible)" in lines[0]
     assert "left knee flexion at initial contact by +1.00° (away from normal)" in lines[0]
     assert lines[-1].startswith("A change marked negligible stays below the smallest change that counts clinically")
+    fixed = dataclasses.replace(r, intervention={**spec, "box_deg": [[5.0, 5.0]]})  # nothing varies: no label
+    assert "(negligible)" not in sensitivity_lines(fixed, Clinical({"nominal": pic}))[0]
 
 
 def test_a_sensitivity_that_could_not_be_computed_is_said_so():

@@ -108,6 +108,22 @@ def test_another_tenants_data_is_404_everywhere(svc):
         assert store_solution(s, "clinic-b", "iso-1", tiny_solution([0.1])) != sid
 
 
+def test_an_answer_replaces_another_gait_stored_at_its_p(svc):
+    """One gait per p in the cache: a solve along the way keeps the first stored; an analysis's
+    answer (``replace``) replaces a different gait at its p, so its row holds the answer's gait."""
+    import dataclasses
+
+    _, keys, url, _ = svc
+    first = tiny_solution([0.2])
+    other = dataclasses.replace(first, objective=0.31)
+    with session_scope(url) as s:
+        sid = store_solution(s, "clinic-a", "ans-1", first)
+        assert store_solution(s, "clinic-a", "ans-1", other) == sid
+        assert solution_at(s, "clinic-a", "fam-1", [0.2]).objective == pytest.approx(0.3)
+        assert store_solution(s, "clinic-a", "ans-1", other, replace=True) == sid
+        assert solution_at(s, "clinic-a", "fam-1", [0.2]).objective == pytest.approx(0.31)
+
+
 def test_keys_are_stored_hashed(svc):
     _, keys, url, _ = svc
     eng = create_engine(url)

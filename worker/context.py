@@ -18,6 +18,10 @@ from solver.ocp.gait_ocp import GaitOCP, OCPOptions
 from solver.ocp.solution import GaitSolution
 from solver.summaries import ProgressEvent
 
+ANSWER_ROLES = ("worst", "best", "calibrated")
+"""Roles of a search's answer: its gait replaces another stored at its p (a path to p that found
+another local gait), so that the job's answer row holds the gait its φ is of."""
+
 EnqueuePart = Callable[[str, int], None]
 """(job id, part) → the part's task is on the queue."""
 _OCPS: dict[str, GaitOCP] = {}
@@ -89,10 +93,13 @@ class JobContext:
         return usable(ocp, known + ([pre] if pre is not None else []))
 
     def keep(self, sol: GaitSolution, role: str = "solve") -> None:
+        """Store ``sol`` and link it to the job in ``role``; an answer (``ANSWER_ROLES``) replaces
+        another gait stored at its p (``store_solution``)."""
         if not sol.success:
             return
         with session_scope(self.url) as s:
-            link(s, self.job_id, store_solution(s, self.tenant, self.patient_id, sol), role)
+            sid = store_solution(s, self.tenant, self.patient_id, sol, replace=role in ANSWER_ROLES)
+            link(s, self.job_id, sid, role)
 
 
 def focus(req: FrozenRequest, model: PatientModel) -> list[float]:

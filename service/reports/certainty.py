@@ -126,7 +126,7 @@ def _direction(key: str, change: float, picture: ClinicalPicture | None, span: f
     m = _MEASURE.get(key) or _MEASURE.get(key.rsplit("_", 1)[0])
     if m is None or change == 0:
         return ""
-    if span is not None and abs(change) * span < m.threshold:
+    if span and abs(change) * span < m.threshold:
         return NEGLIGIBLE
     if m.better == Better.toward_normal:
         v = picture.values.get(key) if picture is not None else None
@@ -220,7 +220,8 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
                    f"{'the worst case' if r.type == 'worst_case' else 'the best treatment'} itself is unaffected.")
     if any(NEGLIGIBLE in line for line in out):
         out.append("A change marked negligible stays below the smallest change that counts clinically (the clinical "
-                   "table's thresholds) even across the whole range searched.")
+                   "table's thresholds) even across the whole range searched, by a straight-line estimate from these "
+                   "derivatives.")
     if sens and any("not smooth" in (st.get("method_note") or "") for st in res.get("starts") or []):
         out.append("The search found a place where the gait's constraints switch (the gradients disagreed with the "
                    "values): near it these derivatives hold on one side only.")

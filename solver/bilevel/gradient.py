@@ -39,15 +39,15 @@ class Method(StrEnum):
     """The upper level's method (``--method``, the jobs' ``method`` option)."""
 
     auto = "auto"
-    """Gradient where the lower level has exact sensitivities, continued by BOBYQA where they disagree
-    with the values or a gradient step reaches no gait; BOBYQA where there are none."""
+    """Gradient where the lower level has exact sensitivities; BOBYQA, run as it would alone, where
+    they disagree with the values or a gradient step reaches no gait; BOBYQA where there are none."""
     gradient = "gradient"
     bobyqa = "bobyqa"
 
 
 METHOD_HELP = ("the upper level: 'gradient' (projected quasi-Newton with exact sensitivities), 'bobyqa', or 'auto' "
-               "(the gradient, continued by BOBYQA where the gradients disagree with the values or a step reaches no "
-               "gait)")
+               "(the gradient; where the gradients disagree with the values or a step reaches no gait, BOBYQA as it "
+               "would run alone)")
 """``Method`` in words, for ``--method`` and the jobs' ``method`` option."""
 
 

@@ -69,9 +69,12 @@ class SolvedPoints:
         its reaches do not warm-start from anything solved since."""
         return SolvedPoints(self.ocp, self.solutions[:n], self.max_step, self.progress, self.max_halvings)
 
-    def absorb(self, other: SolvedPoints) -> None:
-        """Take what ``other`` (a store made by ``before``) solved or failed to since."""
-        self.solutions += [s for s in other.solutions if all(s is not t for t in self.solutions)]
+    def absorb(self, other: SolvedPoints, n: int) -> None:
+        """Take what ``other`` (made by ``before(n)``) solved or failed to since, placed before what
+        this store solved after its first ``n``: where both hold a gait at one p, later lookups
+        (memory, the nearest warm start) take ``other``'s."""
+        new = [s for s in other.solutions[n:] if all(s is not t for t in self.solutions)]
+        self.solutions[n:n] = new
         self.unreached += other.unreached
         self.unreached_homotopy_solves += other.unreached_homotopy_solves
 

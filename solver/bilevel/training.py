@@ -317,7 +317,7 @@ def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tu
     run["method"] = UpperLevel.gradient
     if run["status"] != "success":
         # A step L-BFGS-B took (its first crosses the box) that the lower level cannot reach:
-        # 'auto' goes on with BOBYQA, whose steps are a tenth of the box. Not when the start
+        # 'auto' runs BOBYQA, whose steps are a tenth of the box. Not when the start
         # itself has no gait (nothing was solved): BOBYQA would begin there too.
         if m == Method.gradient or run["reason"] == "cancelled" or run["solution"] is None:
             return run
@@ -335,10 +335,15 @@ def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tu
         then = bobyqa(alone, assessment, box, start, maximise, evaluations, k, rel_tol, max_evals, initial_step,
                       progress, cancelled)
     finally:
-        points.absorb(alone)
+        points.absorb(alone, known)
     # BOBYQA's answer, not the better of the two: the gradient's was doubted, and where the lower
     # level has several gaits at one p (a 47 kg child at (15°, 3°): φ 0.32779 by the gradient's
     # path, 0.32733 by BOBYQA's), keeping the higher one made 'auto' differ from BOBYQA alone.
+    beyond = (run["value_best"] > then["value_best"]) if maximise else (run["value_best"] < then["value_best"])
+    if beyond:
+        found = points.p_deg(run["p_best"]) or run["p_best"]
+        why += (f"; the gradient's path had reached {assessment.name} = {run['value_best']:.6g} at p = {found}, "
+                f"beyond BOBYQA's {then['value_best']:.6g}: another of the gait's local forms")
     return start_result(list(start), then["p_best"], then["value_best"], run["evaluations"] + then["evaluations"],
                         then["nlopt_result"], then["status"], then["reason"], then["solution"],
                         UpperLevel.gradient_then_bobyqa, why)
@@ -362,7 +367,7 @@ def search(
     """The upper level from each start point (p_nom first), sharing what is solved; ``agree``
     when every start ends within ``agree_tol`` (relative) of the best value. ``method``
     (gradient.Method): 'bobyqa'; 'gradient' (L-BFGS-B with exact gradients); 'auto', the gradient
-    where the lower level has sensitivities, continued by BOBYQA where they disagree with the values."""
+    where the lower level has sensitivities, BOBYQA instead where they disagree with the values."""
     t0 = time.perf_counter()
     if not box.contains(nominal):
         raise ValueError(f"nominal: p_nom = {list(nominal)} lies outside the box")
