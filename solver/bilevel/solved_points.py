@@ -73,8 +73,7 @@ class SolvedPoints:
         """Take what ``other`` (made by ``before(n)``) solved or failed to since, placed before what
         this store solved after its first ``n``: where both hold a gait at one p, later lookups
         (memory, the nearest warm start) take ``other``'s."""
-        new = [s for s in other.solutions[n:] if all(s is not t for t in self.solutions)]
-        self.solutions[n:n] = new
+        self.solutions[n:n] = other.solutions[n:]
         self.unreached += other.unreached
         self.unreached_homotopy_solves += other.unreached_homotopy_solves
 
