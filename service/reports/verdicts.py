@@ -44,9 +44,8 @@ def extreme_words(spec: dict[str, Any]) -> dict[str, str]:
 
 def criterion(spec: dict[str, Any]) -> str:
     """What a recommendation is judged by, in words."""
-    what = spec.get("assessment", "objective")
-    return ("the model's cost φ (the objective of its optimal control, not a clinical measure)" if what == "objective"
-            else f"the model's {what.replace('_', ' ')}")
+    objective = spec.get("assessment", "objective") == "objective"
+    return _by(spec) + (" φ (the objective of its optimal control, not a clinical measure)" if objective else "")
 
 
 def _worst_case(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
