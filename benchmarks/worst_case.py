@@ -11,6 +11,9 @@ the worst case. ``speedup`` is BOBYQA's time over the gradient's, whole and uppe
 pre-op solve and the homotopy to p_nom, which both methods do, and the first evaluation at p_nom,
 whose objective gradient costs milliseconds): the whole speedup an upper level that cost nothing
 would give in this run.
+``speedup_iterations``: the same ratios in IPOPT iterations (``*_iterations`` of each run), which
+do not move with the host's speed as seconds do; ``whole_bound_free_homotopy`` is the whole ratio
+if, besides the upper level, the homotopy p_pre → p_nom cost neither method anything.
 build_cold_s (with --cold-build): compiling the solvers, once per model structure and machine.
 """
 
@@ -55,30 +58,42 @@ class Run:
     lower_level_solves: int
     upper_level_evaluations: int
     homotopy_solves: int
+    preop_iterations: int
+    """IPOPT iterations (GaitOCP.ipopt_iterations) of the pre-operative solve, every attempt."""
+    homotopy_iterations: int
+    """Of the homotopy p_pre → p_nom."""
+    upper_level_iterations: int
+    """Of the upper level's lower-level solves."""
     runs_wall_s: list[float] | None = None
+
+    @property
+    def iterations(self) -> int:
+        return self.preop_iterations + self.homotopy_iterations + self.upper_level_iterations
 
 
 def run(model: PatientModel, box_deg: tuple, nominal_deg: tuple, method: str) -> Run:
     ocp = GaitOCP(model)
     ocp.load_solvers()
     box = Box(tuple(math.radians(lo) for lo, _ in box_deg), tuple(math.radians(hi) for _, hi in box_deg))
-    stages: dict[str, float] = {}
+    stages: dict[str, tuple[float, int]] = {}
     t = time.perf_counter()
     preop = solve_preop(ocp)
     t_pre = time.perf_counter()
+    it_pre = ocp.ipopt_iterations
 
     def progress(ev: dict) -> None:
-        stages.setdefault(ev["stage"], time.perf_counter() - t)
+        stages.setdefault(ev["stage"], (time.perf_counter() - t, ocp.ipopt_iterations))
 
     r = analyse(ocp, box, "worst_case", tuple(math.radians(v) for v in nominal_deg), preop=preop, progress=progress,
                 method=method)
     end = time.perf_counter()
     wall = end - t
     s = r.summary()
-    upper = stages.get("gradient", stages.get("bobyqa", wall))
+    upper, it_upper = stages.get("gradient", stages.get("bobyqa", (wall, ocp.ipopt_iterations)))
     return Run(round(wall, 2), round(end - t_pre, 2), round(wall - upper, 2), round(t_pre - t, 2), s["status"],
                s["method"], s["p_worst_deg"], s["phi_worst"], s["phi_preop"], s["verdict"], s["lower_level_solves"],
-               s["upper_level_evaluations"], s["homotopy_solves"])
+               s["upper_level_evaluations"], s["homotopy_solves"], it_pre, it_upper - it_pre,
+               ocp.ipopt_iterations - it_upper)
 
 
 def fastest(model: PatientModel, box_deg: tuple, nominal_deg: tuple, repeat: int) -> tuple[Run, Run]:
@@ -115,6 +130,12 @@ def main() -> None:
                 "speedup": {"whole": round(b.wall_s / g.wall_s, 2),
                             "upper_level": round(b.upper_level_s / max(g.upper_level_s, 1e-3), 2),
                             "whole_bound": round(b.wall_s / max(g.wall_s - g.upper_level_s, 1e-3), 2)},
+                "speedup_iterations": {
+                    "whole": round(b.iterations / g.iterations, 2),
+                    "upper_level": round(b.upper_level_iterations / max(g.upper_level_iterations, 1), 2),
+                    "whole_bound": round(b.iterations / (g.iterations - g.upper_level_iterations), 2),
+                    "whole_bound_free_homotopy": round((b.preop_iterations + b.upper_level_iterations)
+                                                       / g.preop_iterations, 2)},
             }
             if name == "7.2.5":
                 out |= {"wall_s": g.wall_s, "after_preop_s": g.after_preop_s, "upper_level_s": g.upper_level_s,

@@ -351,6 +351,9 @@ class GaitOCP:
         self.on_solution: Callable[[GaitSolution], None] | None = None
         """Called with every converged solution as soon as it exists (the service stores it)."""
         self._solvers: dict[str, ca.Function] = {}
+        self.ipopt_iterations = 0
+        """IPOPT iterations of every solve this object has run, failed ones included (the
+        benchmarks' measure of work that does not depend on the host's speed)."""
 
     def load_solvers(self, *kinds: str) -> None:
         """Load (or build and cache) the IPOPT solvers ``kinds`` now instead of at first use (all
@@ -474,6 +477,7 @@ class GaitOCP:
             res["g"] = np.full(ng, np.nan)
             stats = {"return_status": f"solver error: {str(e).splitlines()[-1][:300]}", "success": False}
         wall = time.perf_counter() - t0
+        self.ipopt_iterations += int(stats.get("iter_count", 0))
         sol = self._solution(p, b, res, stats, wall)
         if np.all(np.isfinite(sol.w)):
             sol.checks = check_solution(self.dyn, sol, float(b[THETA_INDEX["friction"]]), self.options.substeps,
