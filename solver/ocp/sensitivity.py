@@ -13,7 +13,7 @@ At a KKT point (w*, λ*) of min J(w, θ) s.t. g(w, θ) ∈ [lbg, ubg], w ∈ [lb
   along the linearised solution w* + dw*·δp.
 
 The functions are built once per topology (and OCP options): the Hessian and Jacobian are the
-IPOPT solver's own compiled ones, the small mixed products come from the uncompiled graph.
+IPOPT solver's own compiled ones, the mixed products are compiled and cached like them.
 Where the active set changes near p the derivative is one-sided at best: ``Sensitivity.degenerate``
 counts inequalities that are neither clearly active nor clearly inactive.
 """
@@ -30,6 +30,7 @@ import numpy as np
 
 from ..model.parameters import THETA_INDEX, per_unit, to_units
 from ..summaries import SensitivitySummary
+from .compiled_cache import load_or_build
 from .gait_ocp import GaitOCP
 from .solution import GaitSolution
 
@@ -45,24 +46,41 @@ function of it (central difference, exact for the linearisation up to rounding).
 
 
 class _Functions:
-    """∇_θ L, ∇²_ww L, ∇_w g, and the mixed products ∇²_wθ L·v, ∇_θ g·v of (7.32), per OCP.
+    """∇_θ L·v, ∇²_ww L, ∇_w g, and the mixed products ∇²_wθ L·v, ∇_θ g·v of (7.32), per OCP.
 
-    ∇²_ww L and ∇_w g are the IPOPT solver's own (compiled) ``nlp_hess_l`` and ``nlp_jac_g``, the
-    derivatives its last iterations were computed with; the others are small products on the
-    uncompiled graph."""
+    ∇²_ww L, ∇_w g and g are the IPOPT solver's own (compiled) ``nlp_hess_l``, ``nlp_jac_g`` and
+    ``nlp_g``, the functions its last iterations were computed with; the others are products on
+    the graph the solver was built from."""
 
     def __init__(self, ocp: GaitOCP) -> None:
-        gr = ocp.graph(False)
+        compile = ocp.options.compile
         w, b = ocp.w_sym, ocp.theta_sym
-        g = ca.vertcat(*gr.c.g)
-        lam = ca.MX.sym("lam_g", g.numel())
-        v = ca.MX.sym("v", b.numel())
-        lag = gr.J + ca.dot(lam, g)
-        grad_w = ca.gradient(lag, w)
-        self.grad_theta = ca.Function("grad_theta_L", [w, b, lam], [ca.gradient(lag, b)])
-        self.cross = ca.Function("cross", [w, b, lam, v], [ca.jtimes(grad_w, b, v), ca.jtimes(g, b, v)])
-        self.g = ca.Function("g", [w, b], [g])
+        built: dict[str, ca.Function] = {}
+
+        def build(name: str) -> ca.Function:
+            if not built:
+                gr = ocp.graph(compile)
+                g = ca.vertcat(*gr.c.g)
+                lam = ca.MX.sym("lam_g", g.numel())
+                v = ca.MX.sym("v", b.numel())
+                lag = gr.J + ca.dot(lam, g)
+                # Forward mode along v = a column of dθ/dp: a few directions, where reverse mode
+                # through the maps took 5–10× longer for ∇_θ L.
+                built["sens_dtheta_L"] = ca.Function("dtheta_L", [w, b, lam, v], [ca.jtimes(lag, b, v)])
+                built["sens_cross"] = ca.Function("cross", [w, b, lam, v],
+                                                  [ca.jtimes(ca.gradient(lag, w), b, v), ca.jtimes(g, b, v)])
+            return built[name]
+
+        def get(name: str) -> ca.Function:
+            # On the compiled graph the products call the compiled dynamics' derivatives (about 10×
+            # faster than the virtual machine, the same numbers); building them runs gcc, so they
+            # are cached on disk beside the solvers.
+            return load_or_build(ocp.family, name, lambda: build(name))[0] if compile else build(name)
+
+        self.dtheta_L = get("sens_dtheta_L")
+        self.cross = get("sens_cross")
         solver = ocp.nlp_solver("warm")
+        self.g = solver.get_function("nlp_g")
         self._hess_triu = solver.get_function("nlp_hess_l")
         self._jac_g = solver.get_function("nlp_jac_g")
 
@@ -178,8 +196,9 @@ def objective_gradient(ocp: GaitOCP, sol: GaitSolution) -> np.ndarray:
     """dφ*/dp of the objective (7.31) at a converged solution: ∇_θ L · dθ/dp (envelope theorem)."""
     if not sol.success:
         raise ValueError("solution: sensitivities need a converged solution")
-    g = functions(ocp).grad_theta(np.asarray(sol.w), np.asarray(sol.theta), np.asarray(sol.lam_g))
-    return np.asarray(g).ravel() @ theta_jacobian(ocp)
+    f, T = functions(ocp), theta_jacobian(ocp)
+    w, b, lam = np.asarray(sol.w), np.asarray(sol.theta), np.asarray(sol.lam_g)
+    return np.array([float(f.dtheta_L(w, b, lam, T[:, i])) for i in range(T.shape[1])])
 
 
 def sensitivity(ocp: GaitOCP, sol: GaitSolution) -> Sensitivity:
