@@ -357,17 +357,24 @@ class GaitOCP:
 
     def load_solvers(self, *kinds: str) -> None:
         """Load (or build and cache) the IPOPT solvers ``kinds`` now instead of at first use (all
-        four by default): before processes that share the cache start solving."""
+        four by default), the checks' dense integrators and, with all four, the sensitivities'
+        functions: before processes that share the cache start solving."""
+        from .sensitivity import functions  # it builds on this module
+
         for kind in kinds or tuple(self.solver_options):
             self.nlp_solver(kind)
         self.dense_integrators()
+        if not kinds:
+            functions(self)
 
     def solvers_cached(self) -> bool:
-        """Whether every IPOPT solver of this OCP, and the checks' dense integrators, are compiled
-        and on disk (nothing to compile)."""
+        """Whether every IPOPT solver of this OCP, the checks' dense integrators and the
+        sensitivities' functions are compiled and on disk (nothing to compile)."""
+        from .sensitivity import COMPILED
+
         return not self.options.compile or all(
             is_cached(self.family, name) for name in
-            (*(self._solver_name(kind) for kind in self.solver_options), *self._dense_names()))
+            (*(self._solver_name(kind) for kind in self.solver_options), *self._dense_names(), *COMPILED))
 
     def _dense_names(self) -> tuple[str, ...]:
         """The compiled dense integrators' names in the cache; none where they run in CasADi's

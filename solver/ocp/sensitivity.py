@@ -43,6 +43,8 @@ WEAK_RATIO = 1e-3
 LINEARISED_STEP = 1e-4
 """Step (in units of the solver's p) along the linearised solution for the derivative of any
 function of it (central difference, exact for the linearisation up to rounding)."""
+COMPILED = ("sens_dtheta_L", "sens_cross")
+"""The products' names in the compiled cache (with ``compile``)."""
 
 
 class _Functions:
@@ -77,8 +79,7 @@ class _Functions:
             # are cached on disk beside the solvers.
             return load_or_build(ocp.family, name, lambda: build(name))[0] if compile else build(name)
 
-        self.dtheta_L = get("sens_dtheta_L")
-        self.cross = get("sens_cross")
+        self.dtheta_L, self.cross = (get(name) for name in COMPILED)
         solver = ocp.nlp_solver("warm")
         self.g = solver.get_function("nlp_g")
         self._hess_triu = solver.get_function("nlp_hess_l")
