@@ -42,6 +42,10 @@ class _ClosedForm:
             raise LowerLevelFailure(tuple(p), "no gait there")
         return Reached(_Solution(q, self.f(q), self.df(q)), "warm", 0, [])
 
+    @staticmethod
+    def describe(p: Any) -> str:
+        return f"p = {[float(v) for v in p]}"
+
 
 class _Value:
     name = "phi"
@@ -327,3 +331,118 @@ def test_autos_note_says_where_the_gradients_path_found_more(monkeypatch):
                      (0.0,), True, [], 0, 1e-5, 60, 0.1, None, None, "auto")
     assert run["value_best"] == pytest.approx(3.0)
     assert "the gradient's path had reached phi = 5 at p = [3.0], beyond BOBYQA's 3" in run["method_note"]
+
+
+@pytest.mark.parametrize("broken", [
+    lambda ocp, sol: (_ for _ in ()).throw(RuntimeError("NaN detected for output jac_g")),
+    lambda ocp, sol: np.array([math.nan, 1.0]),
+    lambda ocp, sol: np.array([math.inf, 1.0]),
+])
+def test_a_gradient_that_cannot_be_had_is_gradient_unavailable(monkeypatch, broken):
+    """value_gradient turns a numerical failure of the sensitivities, or a gradient that is not
+    finite, into GradientUnavailable (before, a RuntimeError went out of the search, and a NaN
+    gradient became a NaN step and a ValueError at check_p)."""
+    from solver.bilevel.training import GradientUnavailable
+
+    class _Objective:
+        name = "objective"
+
+    monkeypatch.setattr(gradient, "objective_gradient", broken)
+    with pytest.raises(GradientUnavailable):
+        gradient.value_gradient(None, _Objective(), None)  # type: ignore[arg-type]
+
+
+def test_auto_goes_on_with_bobyqa_where_a_gradient_cannot_be_computed(monkeypatch):
+    """min cos on [0, 5] from 0.5, the gradient not to be had beyond 4.0: L-BFGS-B's first step
+    (to 5) has a gait but no gradient. 'auto' runs BOBYQA and finds π; 'gradient' fails, saying
+    where and why; the gait at 5 is an evaluation either way."""
+    from solver.bilevel.solved_points import SolvedPoints
+    from solver.bilevel.training import GradientUnavailable, _one_start
+    from solver.summaries import UpperLevel
+
+    _sensitivities_everywhere(monkeypatch)
+
+    def value_gradient(ocp: Any, a: Any, sol: Any) -> np.ndarray:
+        if sol.p[0] > 4.0:
+            raise GradientUnavailable("LinAlgError: Singular matrix")
+        return np.asarray(sol.grad, dtype=float)
+
+    monkeypatch.setattr(gradient, "value_gradient", value_gradient)
+    f, df = (lambda p: float(np.cos(p[0]))), (lambda p: np.array([-np.sin(p[0])]))
+    for method, status in (("auto", "success"), ("gradient", "failed")):
+        ocp = _ClosedFormOCP(f, df, fails=lambda p: False)
+        points = SolvedPoints(ocp, [ocp.solve((0.5,), None)], None)  # type: ignore[arg-type]
+        evaluations: list = []
+        run = _one_start(points, _Value(), Box((0.0,), (5.0,)), (0.5,), False, evaluations, 0, 1e-5, 60, 0.1,  # type: ignore[arg-type]
+                         None, None, method)
+        assert run["status"] == status, (method, run["reason"])
+        assert any(e["p"] == [5.0] and e["gradient"] is None for e in evaluations)
+        if method == "auto":
+            assert run["method"] == UpperLevel.gradient_then_bobyqa
+            assert gradient.NoteKind.of(run["method_note"]) == gradient.NoteKind.stopped
+            assert "could not be computed: LinAlgError" in run["method_note"]
+            assert run["p_best"][0] == pytest.approx(math.pi, abs=1e-3)
+    assert run["reason"] == "the sensitivities at p = [5.0] could not be computed: LinAlgError: Singular matrix"
+
+
+def test_a_fixed_point_that_is_cancelled_is_a_failed_start_not_an_exception(monkeypatch):
+    """Every parameter held (a zero-width box): the one evaluation sits outside the optimiser, and a
+    cancel there used to raise out of the search; now the start fails, saying 'cancelled'."""
+    from solver.bilevel.solved_points import SolvedPoints
+    from solver.bilevel.training import _one_start
+
+    _sensitivities_everywhere(monkeypatch)
+    f, df = (lambda p: float(np.cos(p[0]))), (lambda p: np.array([-np.sin(p[0])]))
+    for method in ("bobyqa", "gradient"):
+        ocp = _ClosedFormOCP(f, df, fails=lambda p: False)
+        points = SolvedPoints(ocp, [ocp.solve((0.5,), None)], None)  # type: ignore[arg-type]
+        run = _one_start(points, _Value(), Box((0.5,), (0.5,)), (0.5,), False, [], 0, 1e-5, 60, 0.1,  # type: ignore[arg-type]
+                         None, lambda: True, method)
+        assert run["status"] == "failed" and run["reason"] == "cancelled", method
+        ok = _one_start(points, _Value(), Box((0.5,), (0.5,)), (0.5,), False, [], 0, 1e-5, 60, 0.1,  # type: ignore[arg-type]
+                        None, None, method)
+        assert ok["status"] == "success" and ok["value_best"] == pytest.approx(math.cos(0.5)), method
+
+
+def test_a_check_that_cannot_go_on_is_unconfirmed_not_a_kink():
+    """sin on [0, 3] disagrees with its gradients over the whole step and agrees on the halves; where
+    the midpoint cannot be solved, the check says it could not confirm smoothness, not that φ is
+    not smooth (the report then speaks of no switch of the gait's constraints)."""
+    def at(p: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        return p, math.sin(float(p[0])), np.array([math.cos(float(p[0]))])
+
+    ends = [at(np.array([0.0])), at(np.array([3.0]))]
+    ok, why = gradient.consistent(ends, lambda p: "the midpoint's evaluation failed (no gait)")
+    assert not ok and gradient.NoteKind.of(why) == gradient.NoteKind.unconfirmed
+    assert why.endswith("could not be confirmed smooth: the midpoint's evaluation failed (no gait)")
+    assert gradient.NoteKind.of(gradient.consistent(ends)[1]) == gradient.NoteKind.not_smooth
+    assert gradient.NoteKind.of("") is None
+
+
+def test_box_clip_refuses_a_nan():
+    """min(max(nan, lo), hi) is nan: clip names the field instead of passing it to the lower level."""
+    with pytest.raises(ValueError, match="^p: every component must be finite"):
+        Box((0.0, 0.0), (1.0, 1.0)).clip([math.nan, 0.5])
+    assert Box((0.0,), (1.0,)).clip([2.0]) == (1.0,)
+
+
+def test_a_failed_homotopy_keeps_every_gait_it_converged_to():
+    """No gait beyond 4.5: the homotopy 0.5 → 5 fails, and every gait it did converge to stays in
+    memory for later warm starts (the last one used to be dropped)."""
+    from solver.bilevel.solved_points import SolvedPoints
+
+    ocp = _ClosedFormOCP(lambda p: float(np.cos(p[0])), lambda p: np.array([-np.sin(p[0])]), fails=lambda p: p[0] > 4.5)
+    converged: list[float] = []
+    solve = ocp.solve
+
+    def recording(p: tuple[float, ...], guess: Any) -> _Solution:
+        sol = solve(p, guess)
+        if sol.success:
+            converged.append(float(p[0]))
+        return sol
+
+    ocp.solve = recording  # type: ignore[method-assign]
+    points = SolvedPoints(ocp, [solve((0.5,), None)], None)  # type: ignore[arg-type]
+    with pytest.raises(LowerLevelFailure):
+        points.reach((5.0,))
+    assert converged and sorted(converged) == sorted(float(s.p[0]) for s in points.solutions[1:])

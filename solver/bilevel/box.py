@@ -40,6 +40,9 @@ class Box:
         )
 
     def clip(self, p: tuple[float, ...] | list[float]) -> tuple[float, ...]:
+        """p moved into the box; ValueError for a non-finite component (min and max would pass a NaN through)."""
+        if not all(math.isfinite(v) for v in p):
+            raise ValueError(f"p: every component must be finite, got {list(p)}")
         return tuple(min(max(v, lo), hi) for v, lo, hi in zip(p, self.lower, self.upper, strict=True))
 
     def centre(self) -> tuple[float, ...]:

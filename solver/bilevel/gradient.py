@@ -19,9 +19,8 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
-from ..model.parameters import describe
 from ..ocp.gait_ocp import GaitOCP
-from ..ocp.sensitivity import objective_gradient, sensitivity, supports
+from ..ocp.sensitivity import SENSITIVITY_ERRORS, objective_gradient, sensitivity, supports
 from ..summaries import Start
 from .assessment import Assessment
 from .box import Box
@@ -29,6 +28,7 @@ from .training import (
     AT_EVALUATION_LIMIT,
     DEFAULT_ABS_TOL,
     DEFAULT_REL_TOL,
+    GradientUnavailable,
     SearchStopped,
     StartEvaluator,
     start_result,
@@ -74,13 +74,36 @@ Point = tuple[np.ndarray, float, np.ndarray]
 """(p, φ, ∇φ) of one evaluation."""
 
 
+class NoteKind(StrEnum):
+    """What a gradient search's ``method_note`` reports (the report words each kind its own way)."""
+
+    not_smooth = "is not smooth there"
+    """The gradients disagreed with the values, and halving the step confirmed it."""
+    unconfirmed = "could not be confirmed smooth"
+    """They disagreed, and the check could not go on to tell a kink from curvature."""
+    stopped = "the gradient search stopped"
+    """A step reached no gait, or its sensitivities could not be computed."""
+
+    @classmethod
+    def of(cls, note: str) -> NoteKind | None:
+        """The kind a note says, None for no note."""
+        return next((k for k in cls if k.value in note), None) if note else None
+
+
 def value_gradient(ocp: GaitOCP, assessment: Assessment, sol: Any) -> np.ndarray:
     """d assessment(g(p))/dp at a solution: the envelope theorem for the objective, the
-    linearised solution for any other assessment."""
-    if assessment.name == "objective":
-        return objective_gradient(ocp, sol)
-    s = sensitivity(ocp, sol)
-    return s.of(ocp, sol, assessment.value)
+    linearised solution for any other assessment. ``GradientUnavailable`` where the numbers
+    fail (``SENSITIVITY_ERRORS``) or give a non-finite gradient."""
+    try:
+        if assessment.name == "objective":
+            g = objective_gradient(ocp, sol)
+        else:
+            g = sensitivity(ocp, sol).of(ocp, sol, assessment.value)
+    except SENSITIVITY_ERRORS as e:
+        raise GradientUnavailable(f"{type(e).__name__}: {e}"[:300]) from e
+    if not np.all(np.isfinite(g)):
+        raise GradientUnavailable(f"the gradient is not finite ({np.asarray(g).tolist()})")
+    return np.asarray(g, dtype=float)
 
 
 def mismatch(a: Point, b: Point) -> tuple[float, float, float]:
@@ -98,6 +121,12 @@ Where = Callable[[np.ndarray], str] | None
 """How a note names a p (in the parameters' units); None: 'two evaluations'."""
 
 
+def _mismatch_words(a: Point, b: Point, where: Where) -> str:
+    _, pred, actual = mismatch(a, b)
+    between = f"from {where(a[0])} to {where(b[0])}" if where is not None else "between two evaluations"
+    return f"the gradient predicts a change of {pred:.4g} {between}, the values change by {actual:.4g}"
+
+
 def disagreement(a: Point, b: Point, where: Where = None) -> str:
     """'' if φ's change from a to b is its trapezoidal prediction within ``CONSISTENCY`` (and the
     lower level's accuracy); else the mismatch in words."""
@@ -106,26 +135,27 @@ def disagreement(a: Point, b: Point, where: Where = None) -> str:
     e, pred, actual = mismatch(a, b)
     if abs(e) <= CONSISTENCY * max(abs(pred), abs(actual)) + _noise(a):
         return ""
-    between = f"from {where(a[0])} to {where(b[0])}" if where is not None else "between two evaluations"
-    return (f"the gradient predicts a change of {pred:.4g} {between}, the values "
-            f"change by {actual:.4g}: φ(g(p)) is not smooth there (an active-set change, or another branch of "
-            "local gaits)")
+    return (f"{_mismatch_words(a, b, where)}: φ(g(p)) {NoteKind.not_smooth} (an active-set change, or another "
+            "branch of local gaits)")
 
 
-def smooth_between(a: Point, b: Point, at: Callable[[np.ndarray], Point | None], depth: int = REFINE_DEPTH,
-                   where: Where = None) -> str:
+Midpoint = Callable[[np.ndarray], Point | str]
+"""The evaluation at a midpoint (a lower-level solve), or why there is none."""
+
+
+def smooth_between(a: Point, b: Point, at: Midpoint, depth: int = REFINE_DEPTH, where: Where = None) -> str:
     """'' if φ is smooth from a to b as far as ``depth`` halvings tell, else why not. Where the
-    step disagrees, its midpoint is evaluated (``at``, a lower-level solve; None when that is not
-    to be had) and: the halves' summed mismatch must be the fraction ``HALVES_RATIO`` of the
-    step's that a smooth φ gives, and each half that still disagrees is halved in turn. A kink
-    whose gradient jump is small beside the step's change of φ can still pass, as with any finite
-    test."""
+    step disagrees, its midpoint is evaluated (``at``) and: the halves' summed mismatch must be
+    the fraction ``HALVES_RATIO`` of the step's that a smooth φ gives, and each half that still
+    disagrees is halved in turn. Where a midpoint cannot be had, the step is only
+    ``NoteKind.unconfirmed``. A kink whose gradient jump is small beside the step's change of φ
+    can still pass, as with any finite test."""
     why = disagreement(a, b, where)
     if not why or depth == 0:
         return why
     m = at(0.5 * (a[0] + b[0]))
-    if m is None:
-        return why
+    if isinstance(m, str):
+        return f"{_mismatch_words(a, b, where)}, and φ(g(p)) {NoteKind.unconfirmed}: {m}"
     e = mismatch(a, b)[0]
     halves = mismatch(a, m)[0] + mismatch(m, b)[0]
     lo, hi = HALVES_RATIO
@@ -135,8 +165,7 @@ def smooth_between(a: Point, b: Point, at: Callable[[np.ndarray], Point | None],
     return smooth_between(a, m, at, depth - 1, where) or smooth_between(m, b, at, depth - 1, where)
 
 
-def consistent(trace: list[Point], at: Callable[[np.ndarray], Point | None] | None = None,
-               where: Where = None) -> tuple[bool, str]:
+def consistent(trace: list[Point], at: Midpoint | None = None, where: Where = None) -> tuple[bool, str]:
     """Whether consecutive evaluations agree with their gradients (``smooth_between`` each step
     when ``at`` can evaluate midpoints, else the steps alone); else the first disagreement in words."""
     for a, b in zip(trace[:-1], trace[1:], strict=True):
@@ -194,9 +223,12 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
     z0 = np.array([(start[i] - box.lower[i]) / box.width[i] for i in free])
     n_before = len(evaluations)
     if not free:
-        evaluate(np.zeros(0))
-        return start_result(list(start), list(best["p"]), best["v"], 1, "fixed point", "success", "",
-                            best["sol"]), True, ""
+        try:
+            evaluate(np.zeros(0))
+        except SearchStopped:
+            pass
+        return start_result(list(start), list(best["p"]), best["v"], len(evaluations) - n_before, "fixed point",
+                            "failed" if failure else "success", failure[0] if failure else "", best["sol"]), True, ""
     try:
         # Scaled so that the first projected gradient (the components that may move inward) has
         # unit length: L-BFGS-B's first step then crosses the box instead of creeping (its
@@ -221,15 +253,15 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
     budget = REFINE_BUDGET
     checking = True
 
-    def at(p: np.ndarray) -> Point | None:
-        """The midpoint's evaluation; None when the budget is spent or its lower level fails
-        (then the disagreement stands; a check solve never fails the search)."""
+    def at(p: np.ndarray) -> Point | str:
+        """The midpoint's evaluation, or why there is none: the budget is spent or its lower
+        level fails (a check solve never fails the search)."""
         nonlocal budget
         z = np.array([(p[i] - box.lower[i]) / box.width[i] for i in free])
         key = tuple(np.round(z, 12))
         if key not in evaluated:
             if budget == 0:
-                return None
+                return f"the check's {REFINE_BUDGET} midpoint solves were spent"
             budget -= 1
             failed_before = len(failure)
             try:
@@ -237,12 +269,12 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
             except SearchStopped:
                 if failure[failed_before:] == ["cancelled"]:
                     raise
+                why = failure[failed_before] if len(failure) > failed_before else "no gait"
                 del failure[failed_before:]
-                return None
+                return f"the midpoint's evaluation failed ({why})"
         return evaluated[key]
 
-    names = getattr(getattr(ocp, "model", None), "parameters", None)
-    where: Where = (lambda p: describe(names, [float(v) for v in p])) if names else None
+    where: Where = points.describe
     if failure:
         ok, why = consistent(path, where=where)
     else:

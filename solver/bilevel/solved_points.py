@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..homotopy.continuation import ParametricOCP, Progress, homotopy
-from ..model.parameters import to_units
+from ..model.parameters import describe, to_units
 from ..summaries import ProgressEvent
 
 SAME_P = 1e-12
@@ -83,6 +83,13 @@ class SolvedPoints:
         names = getattr(getattr(self.ocp, "model", None), "parameters", None)
         return to_units(names, p) if names else None
 
+    def describe(self, p: tuple[float, ...] | list[float] | np.ndarray) -> str:
+        """p in words, in each parameter's unit ('knee_left_lower = 5°, …'), where the OCP names
+        its parameters; else 'p = [solver values]'."""
+        names = getattr(getattr(self.ocp, "model", None), "parameters", None)
+        values = [float(v) for v in p]
+        return describe(names, values) if names else f"p = {values}"
+
     @staticmethod
     def chebyshev(a: tuple[float, ...] | list[float], b: tuple[float, ...] | list[float]) -> float:
         """Largest change of any component, in the solver's units."""
@@ -125,9 +132,9 @@ class SolvedPoints:
             n = max(2, math.ceil(dist / step - 1e-9))
             h = homotopy(self.ocp, start, p, n, progress=self._forward, max_halvings=self.max_halvings)
             homotopy_solves += max(0, len(h.steps) - 1)
-            self.solutions += h.solutions[:-1]
+            # Every gait the path converged to, the last one too where it failed beyond it.
+            self.solutions += h.solutions
             if h.status == "success":
-                self.solutions.append(h.final)
                 return Reached(h.final, "homotopy", homotopy_solves, attempts)
             attempts.append(f"homotopy in {n} steps: {h.reason}")
         self.unreached.append(tuple(p))

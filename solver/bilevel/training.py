@@ -118,6 +118,11 @@ class SearchStopped(Exception):
     """Raised inside the optimiser's callback to end the search (a lower level that cannot be reached)."""
 
 
+class GradientUnavailable(Exception):
+    """An evaluation's gait was solved but its gradient could not be had (gradient.value_gradient):
+    the search stops there, as at a point the lower level cannot reach."""
+
+
 STAGE_WORDS = {"bobyqa": "BOBYQA", "gradient": "gradient"}
 
 
@@ -144,17 +149,26 @@ class StartEvaluator:
         try:
             r = self.points.reach(p)
         except LowerLevelFailure as e:
-            self.failure.append(f"lower level at p = {list(p)} could not be solved: {e.reason}")
+            self.failure.append(f"lower level at {self.points.describe(p)} could not be solved: {e.reason}")
             raise SearchStopped from None
         sol = r.solution
         v = self.assessment.value(sol)
-        grad = gradient(sol) if gradient is not None else None
+        grad, no_gradient = None, ""
+        if gradient is not None and math.isfinite(v):
+            try:
+                grad = gradient(sol)
+            except GradientUnavailable as e:
+                no_gradient = str(e)
         self.evaluations.append(Evaluation(
             index=len(self.evaluations) + 1, start=self.start_index, p=list(p), value=v,
             objective=float(sol.objective), status=sol.status, reason=sol.reason, route=r.route,
             homotopy_solves=r.homotopy_solves, iterations=int(sol.iterations), wall_s=time.perf_counter() - t0,
             gradient=None if grad is None else grad.tolist(),
         ))
+        if not math.isfinite(v):
+            # The gait is recorded, but no optimiser can compare a NaN.
+            self.failure.append(f"{self.assessment.name} at {self.points.describe(p)} is not a number ({v})")
+            raise SearchStopped
         best = self.best
         if (v > best["v"]) if self.maximise else (v < best["v"]):
             best.update(p=p, v=v, sol=sol)
@@ -168,6 +182,10 @@ class StartEvaluator:
             if (p_deg := self.points.p_deg(p)) is not None:
                 event["p_deg"] = p_deg
             self.progress(event)
+        if no_gradient:
+            self.failure.append(f"the sensitivities at {self.points.describe(p)} could not be computed: "
+                                f"{no_gradient}")
+            raise SearchStopped
         return v, grad
 
 
@@ -272,9 +290,14 @@ def bobyqa(
     def evaluate(p: tuple[float, ...]) -> float:
         return ev(p)[0]
 
+    n_before = len(evaluations)
     if not free:
-        evaluate(tuple(start))
-        return start_result(list(start), list(best["p"]), best["v"], 1, "fixed point", "success", "", best["sol"])
+        try:
+            evaluate(tuple(start))
+        except SearchStopped:
+            pass
+        return start_result(list(start), list(best["p"]), best["v"], len(evaluations) - n_before, "fixed point",
+                            "failed" if failure else "success", failure[0] if failure else "", best["sol"])
     opt = nlopt.opt(nlopt.LN_BOBYQA, len(free))
     opt.set_lower_bounds([box.lower[i] for i in free])
     opt.set_upper_bounds([box.upper[i] for i in free])
@@ -284,7 +307,6 @@ def bobyqa(
     opt.set_xtol_abs(DEFAULT_ABS_TOL)
     opt.set_maxeval(max_evals)
     opt.set_initial_step([initial_step * box.width[i] for i in free])
-    n_before = len(evaluations)
     try:
         opt.optimize([start[i] for i in free])
         code = {4: "xtol reached", 3: "ftol reached", 5: AT_EVALUATION_LIMIT}.get(
@@ -341,8 +363,8 @@ def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tu
     # path, 0.32733 by BOBYQA's), keeping the higher one made 'auto' differ from BOBYQA alone.
     beyond = (run["value_best"] > then["value_best"]) if maximise else (run["value_best"] < then["value_best"])
     if beyond:
-        found = points.p_deg(run["p_best"]) or run["p_best"]
-        why += (f"; the gradient's path had reached {assessment.name} = {run['value_best']:.6g} at p = {found}, "
+        why += (f"; the gradient's path had reached {assessment.name} = {run['value_best']:.6g} at "
+                f"{points.describe(run['p_best'])}, "
                 f"beyond BOBYQA's {then['value_best']:.6g}: another of the gait's local forms")
     return start_result(list(start), then["p_best"], then["value_best"], run["evaluations"] + then["evaluations"],
                         then["nlopt_result"], then["status"], then["reason"], then["solution"],

@@ -16,15 +16,13 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from ..clinical.assess import measure_values, speed_group
 from ..homotopy.continuation import Progress
 from ..homotopy.patient_gait import Prediction, gait_at, solve_preop
 from ..model.parameters import BY_NAME, describe, per_unit, to_units
 from ..model.patient import PatientModel, check_p
 from ..ocp.gait_ocp import GaitOCP
-from ..ocp.sensitivity import summarise, supports
+from ..ocp.sensitivity import SENSITIVITY_ERRORS, summarise, supports
 from ..ocp.solution import GaitSolution
 from ..summaries import (
     AnalysisEvaluation,
@@ -240,11 +238,6 @@ def analyse(
         search=res, homotopy_solves=h_solves, wall_s=time.perf_counter() - t0,
         preop=preop, nominal=pred.nominal, result=res.best_solution, solutions=sols,
     )
-
-
-SENSITIVITY_ERRORS = (RuntimeError, ArithmeticError, np.linalg.LinAlgError)
-"""What a sensitivity may raise from its numbers (a CasADi evaluation, a singular system): the
-analysis's answer stands without it. A ValueError or TypeError is a bug and is not caught."""
 
 
 def analysis_sensitivity(ocp: GaitOCP, res: GaitAnalysis) -> AnalysisSensitivity:

@@ -40,6 +40,9 @@ iterate keeps λ·slack ≈ μ on every inequality, so an active one has a large
 an inactive one the reverse."""
 WEAK_RATIO = 1e-3
 """Σ between this and ``ACTIVE_RATIO``: nearly active, where the active set may change with p."""
+SENSITIVITY_ERRORS = (RuntimeError, ArithmeticError, np.linalg.LinAlgError)
+"""What a sensitivity may raise from its numbers (a CasADi evaluation, a singular system): an
+analysis's answer stands without it. A ValueError or TypeError is a bug and is not caught."""
 LINEARISED_STEP = 1e-4
 """Step (in units of the solver's p) along the linearised solution for the derivative of any
 function of it (central difference, exact for the linearisation up to rounding)."""
