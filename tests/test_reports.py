@@ -382,7 +382,10 @@ def test_the_sensitivity_sentence_names_the_assessed_measure():
     from service.reports.certainty import sensitivity_lines
     from service.reports.content import ReportInput
 
-    sens = {"p_deg": [5.0], "per_unit": {"objective": {"knee_left_lower": 0.00505}},
+    # per_unit as analysis_sensitivity gives it: every assessment, the analysed one too
+    sens = {"p_deg": [5.0], "per_unit": {"objective": {"knee_left_lower": 0.00505},
+                                         "peak_knee_torque": {"knee_left_lower": 0.199},
+                                         "effort": {"knee_left_lower": 0.01}},
             "phi": {"knee_left_lower": 0.199}, "nearly_active": 0, "kkt_residual": 1e-15}
     result = {"assessment": {"name": "peak_knee_torque", "unit": "N·m", "description": "", "worse": "higher"},
               "sensitivity": {"nominal": sens, "worst": sens | {"p_deg": [8.0]}}}
@@ -393,6 +396,17 @@ def test_the_sensitivity_sentence_names_the_assessed_measure():
     assert len(lines) == 2 and lines[0].startswith("At the plan") and lines[1].startswith("At the worst case")
     assert all("the assessed peak knee torque by +0.199 N·m" in x and "the model's cost φ by +0.00505" in x
                for x in lines)
+    # walking speed is among the clinical measures the sentence names anyway: not twice
+    speed = {"name": "walking_speed", "unit": "m/s", "description": "", "worse": "lower"}
+    both = sens | {"per_unit": {**sens["per_unit"], "walking_speed": {"knee_left_lower": 0.003}},
+                   "phi": {"knee_left_lower": 0.003}}
+    lines = sensitivity_lines(dataclasses.replace(r, result={"assessment": speed, "sensitivity": {"nominal": both}}))
+    assert "walking speed by +0.003 m/s" in lines[0] and "the assessed" not in lines[0]
+    # a nearly singular KKT system is said to be one
+    doubtful = sens | {"kkt_residual": 3e-4}
+    lines = sensitivity_lines(dataclasses.replace(r, result=result | {"sensitivity": {"worst": doubtful}}))
+    assert lines[-1] == ("At the worst case, the derivatives rest on a nearly singular linear system (relative "
+                         "residual 3.0e-04) and may be inexact.")
 
 
 def test_the_sensitivity_sentence_says_better_or_worse():
@@ -448,8 +462,8 @@ def test_a_sensitivity_that_could_not_be_computed_is_said_so():
         job_id="j", type="worst_case", state="succeeded", patient_id="p", model={"parameters": ["knee_left_lower"]},
         intervention=None, result=result, error=None, finished_at=None))
     assert lines[0].startswith("At the plan")
-    assert lines[1] == ("At the worst case, how the outcome changes with each degree could not be computed; the "
-                        "worst case itself is unaffected.")
+    assert lines[1] == ("At the worst case, how the outcome changes with the operation's parameters could not be "
+                        "computed; the worst case itself is unaffected.")
     assert all("RuntimeError" not in x for x in lines)
     # with no sensitivity left, no sentence about where "these derivatives" hold
     none = {"sensitivity": {}, "sensitivity_errors": {"nominal": "x", "worst": "y"},
@@ -480,14 +494,20 @@ def test_the_sensitivity_sentence_speaks_of_a_parameters_own_step():
 
 
 @pytest.mark.parametrize(("note", "words"), [
-    ("the gradient search stopped: lower level at p = [0.2, 0.2] could not be solved: no gait",
-     "In one search a step of the gradient search reached no gait, and the search by trial points alone (BOBYQA) was "
-     "run instead; its answer is reported."),
+    ("the gradient search stopped: lower level at knee_left_lower = 11.46°, knee_right_lower = 11.46° could not be "
+     "solved: no gait",
+     "In one search a step of the gradient search reached no gait, or the gait's derivatives could not be computed, "
+     "and the search by trial points alone (BOBYQA) was run instead from its start."),
     ("the gradient predicts a change of 0.01 between two evaluations, the values change by 0.002: φ(g(p)) is not "
      "smooth there (an active-set change, or another branch of local gaits)",
      "In one search the gradients disagreed with the values (the gait's constraints switch there, or the gait changes "
-     "to another of its possible forms), and the search by trial points alone (BOBYQA) was run instead; its answer "
-     "is reported."),
+     "to another of its possible forms), and the search by trial points alone (BOBYQA) was run instead from its "
+     "start."),
+    ("the gradient predicts a change of 0.01 between two evaluations, the values change by 0.002, and φ(g(p)) could "
+     "not be confirmed smooth: the check's 8 midpoint solves were spent",
+     "In one search the gradients disagreed with the values over a step, and the check could not tell whether the "
+     "gait's constraints switch there or the outcome merely curves, and the search by trial points alone (BOBYQA) "
+     "was run instead from its start."),
 ])
 def test_how_sure_says_why_bobyqa_took_over(note, words):
     """The method sentence names the method that found the answer; the reason BOBYQA took over is
@@ -506,7 +526,7 @@ def test_how_sure_says_why_bobyqa_took_over(note, words):
                         "solved for them); the answer came from a search guided by how the gait changes with each "
                         "parameter (the gradient method), then one by trial points alone (BOBYQA)."), lines[0]
     assert words in lines
-    assert sum("constraints switch" in x for x in lines) == ("not smooth" in note)
+    assert sum("constraints switch" in x for x in lines) == ("smooth" in note)
     failed = dataclasses.replace(r, result={**result, "lower_level_failures": 1})
     assert "(14 points assessed, 11 gaits solved for them)" in how_sure(failed)[0]
     one = dataclasses.replace(r, result={**result, "lower_level_solves": 1, "upper_level_evaluations": 1})
@@ -545,3 +565,23 @@ def test_the_verdict_names_its_measure_with_its_unit():
     worst = said("worst_case", {"p_worst_deg": [9.0], "phi_worst": 0.85, "phi_preop": 0.83, "verdict": "recommended",
                                 "starts": [{}]})
     assert worst.startswith("Recommended by the model's walking speed, despite uncertainty") and "0.85 m/s" in worst
+
+
+def test_a_parameter_held_fixed_is_not_on_the_edge():
+    """A zero-width range (a parameter the analysis holds) has no edge: with the other knee inside its
+    range, the answer lies inside the uncertainty set."""
+    from service.reports.certainty import how_sure
+    from service.reports.content import ReportInput
+
+    result = {"method": "gradient", "starts": [{"method": "gradient", "value_best": 0.3, "status": "success"}],
+              "lower_level_solves": 3, "upper_level_evaluations": 3, "p_worst_deg": [5.0, 3.0]}
+    r = ReportInput(job_id="j", type="worst_case", state="succeeded", patient_id="p",
+                    model={"parameters": ["knee_left_lower", "knee_right_lower"]},
+                    intervention=intervention(p=(5.0, 5.0), box=((5.0, 5.0), (0.0, 10.0))), result=result,
+                    error=None, finished_at=None)
+    lines = how_sure(r)
+    assert "The answer lies inside the uncertainty set, not on its edge." in lines
+    assert not any("on the edge" in x for x in lines)
+    edge = dataclasses.replace(r, result=result | {"p_worst_deg": [5.0, 10.0]})
+    line = next(x for x in how_sure(edge) if "on the edge" in x)
+    assert "right knee" in line and "left knee" not in line

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+from solver.bilevel.gradient import NoteKind
 from solver.bilevel.training import AT_EVALUATION_LIMIT
 from solver.clinical.assess import ClinicalPicture
 from solver.clinical.measures import MEASURES, Better
@@ -40,10 +41,22 @@ EDGE_TOLERANCE = 1e-3
 def _edge_words(iv: Intervention, p: list[float]) -> list[str]:
     out = []
     for name, v, (lo, hi) in zip(iv.parameters, p, iv.box, strict=True):
+        if hi == lo:  # a parameter held fixed: no edge to lie on
+            continue
         for bound, words in ((lo, "lower"), (hi, "upper")):
             if abs(v - bound) < EDGE_TOLERANCE * max(1.0, abs(bound)):
                 out.append(f"{PARAMETER_WORDS.get(name, name)} at its {words} limit {deg([bound], [name])}")
     return out
+
+
+NOTE_WORDS: dict[NoteKind, str] = {
+    NoteKind.not_smooth: "the gradients disagreed with the values (the gait's constraints switch there, or the gait "
+                         "changes to another of its possible forms)",
+    NoteKind.unconfirmed: "the gradients disagreed with the values over a step, and the check could not tell whether "
+                          "the gait's constraints switch there or the outcome merely curves",
+    NoteKind.stopped: "a step of the gradient search reached no gait, or the gait's derivatives could not be computed",
+}
+"""How the report says each kind of a gradient search's note (gradient.NoteKind)."""
 
 
 def how_sure(r: ReportInput) -> list[str]:
@@ -72,13 +85,12 @@ def how_sure(r: ReportInput) -> list[str]:
     if failures:
         out.append(f"At {failures} more point{'s' if failures != 1 else ''} the solver found no gait; the answer is "
                    "taken over the gaits it found.")
-    for kink, words in ((True, "the gradients disagreed with the values (the gait's constraints switch there, or "
-                               "the gait changes to another of its possible forms)"),
-                        (False, "a step of the gradient search reached no gait")):
-        notes = [s for s in starts if s.get("method_note") and ("not smooth" in s["method_note"]) == kink]
+    for kind, words in NOTE_WORDS.items():
+        notes = [s for s in starts if NoteKind.of(s.get("method_note") or "") == kind]
         if notes:
             on = any(s.get("method") == UpperLevel.gradient_then_bobyqa for s in notes)
-            tail = (", and the search by trial points alone (BOBYQA) was run instead; its answer is reported."
+            tail = (", and the search by trial points alone (BOBYQA) was run instead from "
+                    f"{'its' if len(notes) == 1 else 'their'} start{'s' if len(notes) != 1 else ''}."
                     if on else
                     "; the gradient's answer was kept (option method 'gradient'), and it may not be the "
                     f"{'worst case' if worst else 'best treatment'}: method 'auto' or 'bobyqa' would search on.")
@@ -137,6 +149,8 @@ def _direction(key: str, change: float, picture: ClinicalPicture | None, span: f
 
 
 NEGLIGIBLE = " (negligible)"
+KKT_RESIDUAL_DOUBT = 1e-6
+"""A sensitivity's ``kkt_residual`` above which the report doubts its derivatives (a sound solve's is near 1e-15)."""
 
 
 def _signed(v: float, spec: str) -> str:
@@ -198,12 +212,13 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
             parts = []
             step = _step(name)
             picture = clinical.pictures.get(role) if clinical is not None else None
+            named_here = [key.format(side=side) for key, *_ in _SENSITIVE]
             for key, words, unit, spec in _SENSITIVE:
                 d = per.get(key.format(side=side), {}).get(name)
                 if d is not None:
                     parts.append(f"{words.format(side=side)} by {_signed(d * step, spec)} {unit}".replace(" °", "°")
                                  + _direction(key.format(side=side), d * step, picture, spans.get(name)))
-            if assessed is not None and assessed["name"] != "objective" and assessed["name"] not in per:
+            if assessed is not None and assessed["name"] not in ("objective", *named_here):
                 d = s.get("phi", {}).get(name)
                 if d is not None:
                     unit = {"1": "", "deg": "°"}.get(assessed["unit"], f" {assessed['unit']}")
@@ -216,13 +231,18 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
                 out.append(f"{where.get(role, role)} ({at}), {_change_words(name, r.type == 'worst_case')} changes "
                            + ", ".join(parts) + ".")
     for role in res.get("sensitivity_errors") or {}:
-        out.append(f"{where.get(role, role)}, how the outcome changes with each degree could not be computed; "
-                   f"{'the worst case' if r.type == 'worst_case' else 'the best treatment'} itself is unaffected.")
+        out.append(f"{where.get(role, role)}, how the outcome changes with the operation's parameters could not be "
+                   f"computed; {'the worst case' if r.type == 'worst_case' else 'the best treatment'} itself is "
+                   "unaffected.")
+    for role, s in sens.items():
+        if s.get("kkt_residual", 0.0) > KKT_RESIDUAL_DOUBT:
+            out.append(f"{where.get(role, role)}, the derivatives rest on a nearly singular linear system (relative "
+                       f"residual {s['kkt_residual']:.1e}) and may be inexact.")
     if any(NEGLIGIBLE in line for line in out):
         out.append("A change marked negligible stays below the smallest change that counts clinically (the clinical "
                    "table's thresholds) even across the whole range searched, by a straight-line estimate from these "
                    "derivatives.")
-    if sens and any("not smooth" in (st.get("method_note") or "") for st in res.get("starts") or []):
+    if sens and any(NoteKind.of(st.get("method_note") or "") == NoteKind.not_smooth for st in res.get("starts") or []):
         out.append("The search found a place where the gait's constraints switch (the gradients disagreed with the "
                    "values): near it these derivatives hold on one side only.")
     return out
