@@ -72,9 +72,9 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
         + f", {out['homotopy_solves']} homotopy solves; starts agree: {out['starts_agree']}; "
         f"wall {out['wall_s']:.1f} s",
         *(f"  at the {'start' if role == 'nominal' else role} ({_fmt_deg(sens['p_deg'], out['parameters'])}): "
-          + ", ".join(f"dφ/d {n} = {v:+.4g} {a['unit']}/{unit_symbol(n).strip()}".replace(" 1/", "/")
+          + ", ".join(f"dφ/d {n} = {v:+.4g}{'' if a['unit'] == '1' else ' ' + a['unit']} per {_per(n)}"
                       for n, v in sens["phi"].items())
-          + "; walking speed " + ", ".join(f"{v:+.3g} m/s per {unit_symbol(n).strip()} of {n}"
+          + "; walking speed " + ", ".join(f"{v:+.3g} m/s per {_per(n)} of {n}"
                                            for n, v in sens["per_unit"]["walking_speed"].items())
           for role, sens in out["sensitivity"].items()),
         *(f"  at the {'start' if role == 'nominal' else role}: no sensitivities ({why})"
@@ -83,6 +83,12 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
     ]
     _emit(args, out, text)
     return 0 if res.status == "success" else 1
+
+
+def _per(name: str) -> str:
+    """The unit of parameter ``name`` after "per": a compound one in parentheses ("per (s/rad)")."""
+    u = unit_symbol(name).strip()
+    return f"({u})" if "/" in u else u
 
 
 def _start_notes(out: dict[str, Any]) -> list[str]:

@@ -150,3 +150,11 @@ def test_the_text_output_names_each_starts_caveat():
         "gradient: φ(g(p)) is not smooth there; the gradient's answer was kept, and --method auto or bobyqa would "
         "search on")
     assert lines[1].startswith("  start 3 (") and "stopped at its limit of evaluations" in lines[1]
+
+
+def test_a_derivative_per_compound_unit_puts_the_unit_in_parentheses():
+    """'per (s/rad)', not '/s/rad', which reads as per second per radian."""
+    from solver.cli_analyses import _per
+
+    assert _per("knee_left_damping") == "(s/rad)" and _per("knee_left_c_lower") == "(1/rad)"
+    assert _per("knee_left_lower") == "°" and _per("knee_left_tau_max") == "N·m"
