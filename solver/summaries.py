@@ -22,9 +22,9 @@ class UpperLevel(StrEnum):
     gradient = "gradient"
     bobyqa = "bobyqa"
     gradient_then_bobyqa = "gradient, then bobyqa"
-    """The gradients disagreed with the values (φ(g(·)) not smooth) or a gradient step reached no gait
-    (the start's ``method_note`` says which); BOBYQA then ran as it would alone, and its answer is
-    the start's."""
+    """The gradient's answer was doubted (the start's ``method_note`` says why, gradient.NoteKind:
+    its gradients disagreed with the values, a step reached no gait or no gradient, several local
+    optima); BOBYQA then ran as it would alone, and its answer is the start's."""
 
 
 class ProgressEvent(TypedDict, total=False):
@@ -151,7 +151,9 @@ class _StartOutcome(TypedDict):
     reason: str
     method: Annotated[UpperLevel, Field(description="The upper level that found this start's answer.")]
     method_note: Annotated[str, Field(description="Why the gradient's answer was doubted (its gradients disagreed "
-                                                  "with the values, or a step reached no gait); '' if it was not.")]
+                                                  "with the values, a step reached no gait or no gradient, or the "
+                                                  "search kept finding better points than its answers); '' if it "
+                                                  "was not.")]
 
 
 class Start(_StartOutcome):

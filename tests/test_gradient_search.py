@@ -446,3 +446,16 @@ def test_a_failed_homotopy_keeps_every_gait_it_converged_to():
     with pytest.raises(LowerLevelFailure):
         points.reach((5.0,))
     assert converged and sorted(converged) == sorted(float(s.p[0]) for s in points.solutions[1:])
+
+
+def test_a_better_check_midpoint_restarts_the_search_there(closed_form):
+    """min φ = −x³ + 2.1x² − 1.35x on [0, 1] from 0: L-BFGS-B's first step crosses to 1 (φ −0.25,
+    the gradient pointing out of the box: converged), yet the check's midpoint 0.5 has −0.275, the
+    interior minimum. The search runs again from there (before, the midpoint was reported as the
+    answer, with the gradient far from zero: a child's best treatment came out 2° from BOBYQA's)."""
+    f = (lambda p: float(-p[0] ** 3 + 2.1 * p[0] ** 2 - 1.35 * p[0]))
+    df = (lambda p: np.array([-3 * p[0] ** 2 + 4.2 * p[0] - 1.35]))
+    res, ok, why, lower = closed_form(f, df, Box((0.0,), (1.0,)), (0.0,))
+    assert res["status"] == "success" and ok, why
+    assert res["p_best"][0] == pytest.approx(0.5, abs=1e-4) and res["value_best"] == pytest.approx(-0.275)
+    assert any(abs(q[0] - 1.0) < 1e-12 for q in lower.solved)  # the first run did end on the edge

@@ -508,6 +508,11 @@ def test_the_sensitivity_sentence_speaks_of_a_parameters_own_step():
      "In one search the gradients disagreed with the values over a step, and the check could not tell whether the "
      "gait's constraints switch there or the outcome merely curves, and the search by trial points alone (BOBYQA) "
      "was run instead from its start."),
+    ("the smoothness check found objective = 0.1955 at knee_left_lower = -9.375°, knee_right_lower = -6.25°, beyond "
+     "the answer of the search's last run (0.1958): φ(g(p)) has several local optima along the path",
+     "In one search the gradient search kept coming upon better points than the ones it settled on (the outcome has "
+     "several local optima in the range), and the search by trial points alone (BOBYQA) was run instead from its "
+     "start."),
 ])
 def test_how_sure_says_why_bobyqa_took_over(note, words):
     """The method sentence names the method that found the answer; the reason BOBYQA took over is
@@ -526,7 +531,7 @@ def test_how_sure_says_why_bobyqa_took_over(note, words):
                         "solved for them); the answer came from a search guided by how the gait changes with each "
                         "parameter (the gradient method), then one by trial points alone (BOBYQA)."), lines[0]
     assert words in lines
-    assert sum("constraints switch" in x for x in lines) == ("smooth" in note)
+    assert sum("constraints switch" in x for x in lines) == ("smooth there" in note or "confirmed smooth" in note)
     failed = dataclasses.replace(r, result={**result, "lower_level_failures": 1})
     assert "(14 points assessed, 11 gaits solved for them)" in how_sure(failed)[0]
     one = dataclasses.replace(r, result={**result, "lower_level_solves": 1, "upper_level_evaluations": 1})

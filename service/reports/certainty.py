@@ -55,6 +55,8 @@ NOTE_WORDS: dict[NoteKind, str] = {
     NoteKind.unconfirmed: "the gradients disagreed with the values over a step, and the check could not tell whether "
                           "the gait's constraints switch there or the outcome merely curves",
     NoteKind.stopped: "a step of the gradient search reached no gait, or the gait's derivatives could not be computed",
+    NoteKind.several_optima: "the gradient search kept coming upon better points than the ones it settled on (the "
+                             "outcome has several local optima in the range)",
 }
 """How the report says each kind of a gradient search's note (gradient.NoteKind)."""
 

@@ -27,6 +27,7 @@ from .box import Box
 from .training import (
     AT_EVALUATION_LIMIT,
     DEFAULT_ABS_TOL,
+    DEFAULT_INITIAL_STEP,
     DEFAULT_REL_TOL,
     GradientUnavailable,
     SearchStopped,
@@ -67,6 +68,10 @@ HALVES_RATIO = (0.1, 0.5)
 trapezoid error goes with the cube of the step, so two halves miss by about a quarter of the whole
 (0.18–0.31 on the child's smooth φ above). A kink at the centre of a half hides in it (fraction 0),
 one nearer the step's centre than a quarter sends the halves' mismatch against the step's."""
+MAX_RESTARTS = 3
+"""L-BFGS-B runs again from a smoothness check's midpoint that is better than a run's answer, at
+most this often (a child's best treatment: the first run ended on an edge at φ 0.19584, a check
+midpoint had 0.19550, the interior optimum is 0.19531)."""
 GRADIENT_TOL = 1e-7
 """L-BFGS-B stops when the projected gradient (per solver unit of p, times the box width) is below this."""
 
@@ -83,6 +88,8 @@ class NoteKind(StrEnum):
     """They disagreed, and the check could not go on to tell a kink from curvature."""
     stopped = "the gradient search stopped"
     """A step reached no gait, or its sensitivities could not be computed."""
+    several_optima = "has several local optima"
+    """The check's midpoints kept finding better values than the search's runs reached."""
 
     @classmethod
     def of(cls, note: str) -> NoteKind | None:
@@ -192,11 +199,18 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
     ocp = points.ocp
     if not supports(ocp):  # as _one_start checks before: only the gait OCP has sensitivities
         raise ValueError("method: this lower level has no exact sensitivities; use 'bobyqa' or 'auto'")
-    trace: list[Point] = []
     sign = -1.0 if ev.maximise else 1.0
     evaluated: dict[tuple[float, ...], Point] = {}
+    run: list[Point] = []
+    """The current L-BFGS-B run's evaluations, its start first."""
     checking = False
-    """Whether the search is over and the evaluations are the smoothness check's midpoints."""
+    """Whether a run is over and the evaluations are the smoothness check's midpoints."""
+
+    def key(z: np.ndarray) -> tuple[float, ...]:
+        return tuple(np.round(z, 12))
+
+    def z_of(p: tuple[float, ...] | list[float] | np.ndarray) -> np.ndarray:
+        return np.array([(p[i] - box.lower[i]) / box.width[i] for i in free])
 
     def full(z: np.ndarray) -> tuple[float, ...]:
         p = list(start)
@@ -204,23 +218,28 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
             p[i] = float(box.lower[i] + z[k] * box.width[i])
         return box.clip(p)
 
+    def run_best() -> Point:
+        return min(run, key=lambda x: sign * x[1])
+
     def evaluate(z: np.ndarray) -> tuple[float, np.ndarray]:
-        key = tuple(np.round(z, 12))
-        if key not in evaluated:
+        if key(z) not in evaluated:
             p = full(z)
             pv = np.asarray(p)
-            if not checking and len(trace) > 1 and any(
-                    np.all(np.abs(pv - q) <= np.maximum(rel_tol * np.abs(q), DEFAULT_ABS_TOL)) for q, _, _ in trace):
-                raise _StepBelowTolerance
+            if not checking and len(run) > 1:
+                # Near the run's iterate (its best point: L-BFGS-B only accepts descent) the line
+                # search would go on solving near-copies of it.
+                q = run_best()[0]
+                if np.all(np.abs(pv - q) <= np.maximum(rel_tol * np.abs(q), DEFAULT_ABS_TOL)):
+                    raise _StepBelowTolerance
             v, grad = ev(p, lambda sol: value_gradient(ocp, assessment, sol))
             assert grad is not None
-            trace.append((np.asarray(p, dtype=float), v, grad))
-            evaluated[key] = trace[-1]
-        _, v, grad = evaluated[key]
+            evaluated[key(z)] = (np.asarray(p, dtype=float), v, grad)
+            if not checking:
+                run.append(evaluated[key(z)])
+        _, v, grad = evaluated[key(z)]
         # In box-normalised coordinates z ∈ [0, 1]: dφ/dz = dφ/dp · width.
         return sign * v, sign * grad[free] * width
 
-    z0 = np.array([(start[i] - box.lower[i]) / box.width[i] for i in free])
     n_before = len(evaluations)
     if not free:
         try:
@@ -229,37 +248,39 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
             pass
         return start_result(list(start), list(best["p"]), best["v"], len(evaluations) - n_before, "fixed point",
                             "failed" if failure else "success", failure[0] if failure else "", best["sol"]), True, ""
-    try:
-        # Scaled so that the first projected gradient (the components that may move inward) has
-        # unit length: L-BFGS-B's first step then crosses the box instead of creeping (its
-        # curvature is not known yet).
-        _, g0 = evaluate(z0)
-        inward = np.where(((z0 <= 0.0) & (g0 > 0)) | ((z0 >= 1.0) & (g0 < 0)), 0.0, g0)
-        scale = 1.0 / max(float(np.linalg.norm(inward)), 1e-12)
 
-        def scaled(z: np.ndarray) -> tuple[float, np.ndarray]:
-            f, g = evaluate(z)
-            return scale * f, scale * g
+    def lbfgsb(z0: np.ndarray, first_step: float) -> str:
+        """One L-BFGS-B run from z0 on what is left of ``max_evals``; how it stopped."""
+        try:
+            # Scaled so that the first projected gradient (the components that may move inward) has
+            # length ``first_step``: the first run's (1) crosses the box instead of creeping (its
+            # curvature is not known yet).
+            _, g0 = evaluate(z0)
+            inward = np.where(((z0 <= 0.0) & (g0 > 0)) | ((z0 >= 1.0) & (g0 < 0)), 0.0, g0)
+            scale = first_step / max(float(np.linalg.norm(inward)), 1e-12)
 
-        res = minimize(scaled, z0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(free),
-                       options={"maxfun": max_evals, "gtol": GRADIENT_TOL, "ftol": 1e-10})
-        # status 1: L-BFGS-B's limit on evaluations (or iterations) stopped it
-        code = AT_EVALUATION_LIMIT if res.status == 1 else str(res.message)
-    except SearchStopped:
-        code = "stopped"
-    except _StepBelowTolerance:
-        code = "step below the tolerance on p"
-    path = list(trace)
-    budget = REFINE_BUDGET
-    checking = True
+            def scaled(z: np.ndarray) -> tuple[float, np.ndarray]:
+                f, g = evaluate(z)
+                return scale * f, scale * g
+
+            left = max(1, max_evals - (len(evaluations) - n_before))
+            res = minimize(scaled, z0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(free),
+                           options={"maxfun": left, "gtol": GRADIENT_TOL, "ftol": 1e-10})
+            # status 1: L-BFGS-B's limit on evaluations (or iterations) stopped it
+            return AT_EVALUATION_LIMIT if res.status == 1 else str(res.message)
+        except SearchStopped:
+            return "stopped"
+        except _StepBelowTolerance:
+            return "step below the tolerance on p"
+
+    budget = 0
 
     def at(p: np.ndarray) -> Point | str:
         """The midpoint's evaluation, or why there is none: the budget is spent or its lower
         level fails (a check solve never fails the search)."""
         nonlocal budget
-        z = np.array([(p[i] - box.lower[i]) / box.width[i] for i in free])
-        key = tuple(np.round(z, 12))
-        if key not in evaluated:
+        z = z_of(p)
+        if key(z) not in evaluated:
             if budget == 0:
                 return f"the check's {REFINE_BUDGET} midpoint solves were spent"
             budget -= 1
@@ -272,16 +293,39 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
                 why = failure[failed_before] if len(failure) > failed_before else "no gait"
                 del failure[failed_before:]
                 return f"the midpoint's evaluation failed ({why})"
-        return evaluated[key]
+        return evaluated[key(z)]
 
     where: Where = points.describe
-    if failure:
-        ok, why = consistent(path, where=where)
-    else:
+    z_from = z_of(start)
+    for restart in range(MAX_RESTARTS + 1):
+        run.clear()
+        if key(z_from) in evaluated:
+            run.append(evaluated[key(z_from)])
+        # A restart begins near an optimum the check came upon: BOBYQA's first step, not across the box.
+        code = lbfgsb(z_from, 1.0 if restart == 0 else DEFAULT_INITIAL_STEP)
+        path = list(run)
+        if failure:
+            ok, why = consistent(path, where=where)
+            break
+        budget, checking = REFINE_BUDGET, True
         try:
             ok, why = consistent(path, at, where)
         except SearchStopped:
             ok, why = consistent(path, where=where)
+        checking = False
+        if not ok or failure:
+            break
+        # A check's midpoint better than the run's answer: φ has another local optimum along the
+        # path, and the run's answer is not the best point known. L-BFGS-B again from there.
+        answer = run_best()
+        if sign * (answer[1] - best["v"]) <= _noise(answer):
+            break
+        if restart == MAX_RESTARTS or len(evaluations) - n_before >= max_evals:
+            ok, why = False, (f"the smoothness check found {assessment.name} = {best['v']:.6g} at "
+                              f"{points.describe(best['p'])}, beyond the answer of the search's last run "
+                              f"({answer[1]:.6g}): φ(g(p)) {NoteKind.several_optima} along the path")
+            break
+        z_from = z_of(best["p"])
     n = len(evaluations) - n_before
     status = "failed" if failure else "success"
     return (start_result(list(start), list(best["p"]), best["v"], n, code, status, failure[0] if failure else "",
