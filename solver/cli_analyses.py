@@ -67,9 +67,9 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
         f"  start p = {_fmt_deg(out['p_nominal_deg'], out['parameters'])}: φ = {out['phi_nominal']:.4f}",
         f"  {key} p = {_fmt_deg(out[f'p_{key}_deg'], out['parameters'])}: φ = {out[f'phi_{key}']:.4f}",
         f"  verdict: {out['verdict']} (margin {out['margin']:+.4f})",
-        f"  {out['method']}: {out['lower_level_solves']} lower-level solves"
+        f"  {out['method']}: {_count(out['lower_level_solves'], 'lower-level solve')}"
         + (f" ({out['lower_level_failures']} found no gait)" if out.get("lower_level_failures") else "")
-        + f", {out['homotopy_solves']} homotopy solves; starts agree: {out['starts_agree']}; "
+        + f", {_count(out['homotopy_solves'], 'homotopy solve')}; starts agree: {out['starts_agree']}; "
         f"wall {out['wall_s']:.1f} s",
         *(f"  at the {'start' if role == 'nominal' else role} ({_fmt_deg(sens['p_deg'], out['parameters'])}): "
           + ", ".join(f"dφ/d {n} = {v:+.4g}{'' if a['unit'] == '1' else ' ' + a['unit']} per {_per(n)}"
@@ -83,6 +83,10 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
     ]
     _emit(args, out, text)
     return 0 if res.status == "success" else 1
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 def _per(name: str) -> str:

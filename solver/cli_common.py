@@ -13,7 +13,7 @@ from typing import Any, Literal, overload
 from .bilevel.box import Box, parse_box
 from .model.anthropometry import patient_from_exam
 from .model.exam import Exam
-from .model.parameters import BY_NAME
+from .model.parameters import BY_NAME, parameter
 from .model.patient import PatientModel
 from .ocp.gait_ocp import GaitOCP, OCPOptions
 from .summaries import Progress
@@ -55,8 +55,11 @@ def load_patient(path: str, args: argparse.Namespace | None = None) -> PatientMo
         raise ValueError(f"{path}: {e}") from None
     names = getattr(args, "parameters", None)
     if names:
+        chosen = tuple(n.strip() for n in names.split(","))
+        for n in chosen:
+            parameter(n, "--parameters")  # what an intervention may change, as the service's
         try:
-            model = model.with_parameters(tuple(n.strip() for n in names.split(",")))
+            model = model.with_parameters(chosen)
         except ValueError as e:
             raise ValueError(f"--parameters: {e}") from None
     return model

@@ -262,6 +262,11 @@ def start_points(box: Box, nominal: tuple[float, ...], starts: Starts) -> list[t
     return out[:spec.count(box.dim)]
 
 
+NLOPT_RESULTS = {1: "converged", 2: "stopval reached", 3: "ftol reached", 4: "xtol reached", 5: AT_EVALUATION_LIMIT,
+                 6: "maxtime reached"}
+"""NLopt's positive result codes in words (NLOPT_SUCCESS is 1: converged by a test of its own)."""
+
+
 def bobyqa(
     points: SolvedPoints,
     assessment: Assessment,
@@ -309,8 +314,7 @@ def bobyqa(
     opt.set_initial_step([initial_step * box.width[i] for i in free])
     try:
         opt.optimize([start[i] for i in free])
-        code = {4: "xtol reached", 3: "ftol reached", 5: AT_EVALUATION_LIMIT}.get(
-            opt.last_optimize_result(), f"nlopt result {opt.last_optimize_result()}")
+        code = NLOPT_RESULTS.get(opt.last_optimize_result(), f"nlopt result {opt.last_optimize_result()}")
     except SearchStopped:
         code = "stopped"
     except nlopt.RoundoffLimited:
