@@ -117,9 +117,13 @@ def how_sure(r: ReportInput) -> list[str]:
                        "range might hold a better one.")
         else:
             out.append("The answer lies inside the uncertainty set, not on its edge.")
+    # The search reaches every gait by continuation from its start's (worst_case.analyse): the plan's,
+    # or for a best treatment the centre of the range unless a start is given.
+    origin = "the planned gait" if worst else "the gait at the search's start"
     out.append("After surgery the model could settle into more than one walking pattern near an answer. Shown is the "
-               "one reached by adapting gradually from the planned gait (the thesis's model of how the patient "
-               "adapts, Section 6.2); another is possible.")
+               f"one reached by adapting gradually from {origin} (the thesis's model of how the patient adapts, "
+               "Section 6.2); another is possible, and the same operation predicted on its own, from today's gait, "
+               "may reach it.")
     return out
 
 
