@@ -420,3 +420,21 @@ def test_a_job_over_its_time_limit_fails_with_time_limit(live):
         stop_worker(quick)
         workers["w"] = start_worker(env)
     assert job["state"] == "failed" and job["error"].startswith("time limit"), job
+
+
+def test_the_soft_time_limit_inside_a_c_call_is_still_the_time_limit():
+    """Celery's soft limit raised while CasADi hands a DM to numpy comes out as a SystemError
+    ("returned a result with an exception set") whose context is the limit: the job is failed for
+    its time limit, not as an internal error (seen in the time-limit test under load)."""
+    from celery.exceptions import SoftTimeLimitExceeded
+
+    from worker.runner import _from_time_limit
+
+    try:
+        try:
+            raise SoftTimeLimitExceeded()
+        except SoftTimeLimitExceeded:
+            raise SystemError("<function DM.__array__> returned a result with an exception set")  # noqa: B904
+    except SystemError as e:
+        assert _from_time_limit(e)
+    assert not _from_time_limit(SystemError("a bug")) and not _from_time_limit(ValueError("p: bad"))

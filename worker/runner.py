@@ -86,6 +86,11 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
             lifecycle.finish(url, unit, JobState.failed, error=time_limit(settings))
             return
         except Exception as e:  # never a lost job: the reason goes into the row
+            if ctx.over_time() or _from_time_limit(e):
+                # The soft limit's exception, raised inside a C call (CasADi's DM → numpy), can
+                # come out as another (SystemError: "returned a result with an exception set").
+                lifecycle.finish(url, unit, JobState.failed, error=time_limit(settings))
+                return
             log.exception("job %s crashed", job_id)
             lifecycle.finish(url, unit, JobState.failed,
                              error=f"internal error: {e!r}; {traceback.format_exc(limit=3)}")
@@ -106,6 +111,18 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
 
 Outcome = JobResult | Failed | FannedOut
 """What a runner returns: the job's result, an early failure, or the news that it runs in parts."""
+
+
+def _from_time_limit(e: BaseException) -> bool:
+    """Whether ``e`` was raised by, or while handling, the soft time limit."""
+    seen: set[int] = set()
+    cur: BaseException | None = e
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, (SoftTimeLimitExceeded, OverTimeLimit)):
+            return True
+        seen.add(id(cur))
+        cur = cur.__cause__ or cur.__context__
+    return False
 
 
 def time_limit(settings: Settings) -> str:
