@@ -26,6 +26,10 @@ class CheckTolerances:
     """How far a foot may be below the ground (integration drift of the stance foot)."""
     force_N: float = 1e-3
     cyclic: float = 1e-5
+    full_state_cyclic: float = 1e-3
+    """(rad, m, rad/s) Looser than ``cyclic``: the entries (7.27)–(7.28) leave free are fixed
+    by the stance foot at rest, through the leg's Jacobian, which is ill-conditioned near a
+    straight knee (the thesis patient's gaits: below 1e-7)."""
     rest_m_s: float = 1e-6
     samples_per_interval: int = 8
 
@@ -96,6 +100,10 @@ def check_solution(
         "cyclicity_max_error": cyc,
         "cyclic": cyc <= tol.cyclic,
         "full_state_cyclicity_max_error": cyc_full,
+        # At a straight stance knee the leg's Jacobian is singular and (7.27)–(7.28) no longer
+        # imply it: a 20 kg child's best treatment (knees allowed to −10°) found a gait whose
+        # stance hip and knee start at 2.4 and 8.2 rad/s and end at −4.3 and −4.2, not periodic.
+        "full_state_cyclic": cyc_full <= tol.full_state_cyclic,
         "impact_stance_foot_speed_m_s": rest,
         "impact_leaves_stance_foot_at_rest": rest <= tol.rest_m_s,
     }
