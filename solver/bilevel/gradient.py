@@ -188,10 +188,12 @@ class _StepBelowTolerance(Exception):
 
 
 def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_evals: int = 30,
-                    rel_tol: float = DEFAULT_REL_TOL) -> tuple[Start, bool, str]:
+                    rel_tol: float = DEFAULT_REL_TOL, stop_at_doubt: bool = True) -> tuple[Start, bool, str]:
     """L-BFGS-B from ``start`` over the box, evaluating through ``ev`` (stage 'gradient'), until
     its own tests or a step below BOBYQA's tolerance on p (``rel_tol``, ``DEFAULT_ABS_TOL``) stop
-    it; (result, gradients consistent, why not)."""
+    it, and again from a better point the smoothness check found; (result, gradients consistent,
+    why not). ``stop_at_doubt``: no run after a check that doubted the gradients (another method
+    takes over); else the search goes on from the better point all the same."""
     free = [i for i, w in enumerate(box.width) if w > 0]
     width = np.array([box.width[i] for i in free])
     best, failure, evaluations = ev.best, ev.failure, ev.evaluations
@@ -297,6 +299,7 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
 
     where: Where = points.describe
     z_from = z_of(start)
+    ok, why = True, ""
     for restart in range(MAX_RESTARTS + 1):
         run.clear()
         if key(z_from) in evaluated:
@@ -309,11 +312,13 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
             break
         budget, checking = REFINE_BUDGET, True
         try:
-            ok, why = consistent(path, at, where)
+            run_ok, run_why = consistent(path, at, where)
         except SearchStopped:
-            ok, why = consistent(path, where=where)
+            run_ok, run_why = consistent(path, where=where)
         checking = False
-        if not ok or failure:
+        if not run_ok and ok:
+            ok, why = False, run_why  # the first doubt is the note
+        if failure or (not ok and stop_at_doubt):
             break
         # A check's midpoint better than the run's answer: φ has another local optimum along the
         # path, and the run's answer is not the best point known. L-BFGS-B again from there.
@@ -321,9 +326,10 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
         if sign * (answer[1] - best["v"]) <= _noise(answer):
             break
         if restart == MAX_RESTARTS or len(evaluations) - n_before >= max_evals:
-            ok, why = False, (f"the smoothness check found {assessment.name} = {best['v']:.6g} at "
-                              f"{points.describe(best['p'])}, beyond the answer of the search's last run "
-                              f"({answer[1]:.6g}): φ(g(p)) {NoteKind.several_optima} along the path")
+            if ok:
+                ok, why = False, (f"the smoothness check found {assessment.name} = {best['v']:.6g} at "
+                                  f"{points.describe(best['p'])}, beyond the answer of the search's last run "
+                                  f"({answer[1]:.6g}): φ(g(p)) {NoteKind.several_optima} along the path")
             break
         z_from = z_of(best["p"])
     n = len(evaluations) - n_before

@@ -339,7 +339,7 @@ def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tu
         raise ValueError("method: this lower level has no exact sensitivities; use 'bobyqa' or 'auto'")
     known = len(points.solutions)
     ev = StartEvaluator(points, assessment, maximise, evaluations, k, start, "gradient", progress, cancelled)
-    run, ok, why = gradient_search(ev, box, start, max_evals, rel_tol)
+    run, ok, why = gradient_search(ev, box, start, max_evals, rel_tol, stop_at_doubt=m != Method.gradient)
     run["method"] = UpperLevel.gradient
     if run["status"] != "success":
         # A step L-BFGS-B took (its first crosses the box) that the lower level cannot reach:
