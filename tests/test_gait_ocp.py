@@ -30,7 +30,27 @@ def _assert_physical(sol: GaitSolution):
     assert c["min_vertical_ground_reaction_N"] >= 0
     assert c["friction_cone_max_excess_N"] <= 1e-3
     assert c["cyclicity_max_error"] <= 1e-5
+    assert c["full_state_cyclicity_max_error"] <= 1e-6 and c["full_state_cyclic"]
     assert c["impact_stance_foot_speed_m_s"] <= 1e-6
+
+
+def test_a_gait_whose_whole_state_is_not_cyclic_fails_its_checks(ocp, preop):
+    """(7.27)–(7.28) leave the stance hip and knee velocities to the stance foot at rest, which
+    fixes them except at a straight knee: a gait starting with other ones (here the stance knee
+    1 rad/s faster than the cycle ends with) is no periodic gait and must not pass."""
+    import copy
+
+    from solver.model.parameters import THETA_INDEX
+    from solver.model.state import NQ, Q
+    from solver.ocp.physics_checks import check_solution
+
+    bent = copy.deepcopy(preop)
+    bent.phases[0].x[0][NQ + Q.KNEE_R] += 1.0
+    c = check_solution(ocp.dyn, bent, float(bent.theta[THETA_INDEX["friction"]]), ocp.options.substeps,
+                       integrators=ocp.dense_integrators())
+    assert c["full_state_cyclicity_max_error"] == pytest.approx(1.0, abs=1e-6)
+    assert not c["full_state_cyclic"] and not c["all_passed"]
+    assert preop.checks["full_state_cyclic"]
 
 
 @pytest.fixture(scope="module")
