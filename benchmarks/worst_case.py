@@ -144,7 +144,9 @@ def main() -> None:
                         "lower_level_solves": g.lower_level_solves, "bobyqa_wall_s": b.wall_s,
                         "bobyqa_upper_level_s": b.upper_level_s, "bobyqa_lower_level_solves": b.lower_level_solves,
                         "speedup_whole": cases[name]["speedup"]["whole"],
-                        "speedup_whole_bound": cases[name]["speedup"]["whole_bound"]}
+                        "speedup_whole_bound": cases[name]["speedup"]["whole_bound"],
+                        "speedup_whole_iterations": cases[name]["speedup_iterations"]["whole"],
+                        "speedup_whole_bound_iterations": cases[name]["speedup_iterations"]["whole_bound"]}
     out["cases"] = cases
     out["phi_worst_thesis"] = TABLE_7_6[10.0][2]
     print(json.dumps(out))
