@@ -449,13 +449,38 @@ def test_a_failed_homotopy_keeps_every_gait_it_converged_to():
 
 
 def test_a_better_check_midpoint_restarts_the_search_there(closed_form):
-    """min φ = −x³ + 2.1x² − 1.35x on [0, 1] from 0: L-BFGS-B's first step crosses to 1 (φ −0.25,
-    the gradient pointing out of the box: converged), yet the check's midpoint 0.5 has −0.275, the
-    interior minimum. The search runs again from there (before, the midpoint was reported as the
-    answer, with the gradient far from zero: a child's best treatment came out 2° from BOBYQA's)."""
-    f = (lambda p: float(-p[0] ** 3 + 2.1 * p[0] ** 2 - 1.35 * p[0]))
-    df = (lambda p: np.array([-3 * p[0] ** 2 + 4.2 * p[0] - 1.35]))
+    """min φ = −x³ + 1.95x² − 1.08x on [0, 1] from 0 (its interior minimum at 0.4, φ −0.184):
+    L-BFGS-B's first step crosses to 1 (φ −0.13, the gradient pointing out of the box: converged),
+    yet the check's midpoints are better (0.5: −0.1775). The search runs again from the best of
+    them and converges to 0.4 (before, the best midpoint was reported as the answer, with the
+    gradient far from zero: a child's best treatment came out 2° from BOBYQA's)."""
+    f = (lambda p: float(-p[0] ** 3 + 1.95 * p[0] ** 2 - 1.08 * p[0]))
+    df = (lambda p: np.array([-3 * p[0] ** 2 + 3.9 * p[0] - 1.08]))
     res, ok, why, lower = closed_form(f, df, Box((0.0,), (1.0,)), (0.0,))
     assert res["status"] == "success" and ok, why
-    assert res["p_best"][0] == pytest.approx(0.5, abs=1e-4) and res["value_best"] == pytest.approx(-0.275)
+    assert res["p_best"][0] == pytest.approx(0.4, abs=1e-4) and res["value_best"] == pytest.approx(-0.184)
     assert any(abs(q[0] - 1.0) < 1e-12 for q in lower.solved)  # the first run did end on the edge
+
+
+def test_a_restart_that_reaches_no_gait_keeps_the_checked_answer(closed_form):
+    """As above, but no gait between 0.39 and 0.41: the restart from the better midpoint fails on
+    its way to 0.4. The start keeps its best checked point and succeeds, with a note that stops
+    'auto' there (before, the failed restart failed the whole start)."""
+    f = (lambda p: float(-p[0] ** 3 + 1.95 * p[0] ** 2 - 1.08 * p[0]))
+    df = (lambda p: np.array([-3 * p[0] ** 2 + 3.9 * p[0] - 1.08]))
+    res, ok, why, _ = closed_form(f, df, Box((0.0,), (1.0,)), (0.0,), fails=lambda p: 0.39 < p[0] < 0.41)
+    assert res["status"] == "success", res["reason"]
+    assert not ok and gradient.NoteKind.of(why) == gradient.NoteKind.stopped and "on a restart" in why
+    assert res["value_best"] < -0.13  # better than the edge the first run ended on
+
+
+def test_restarts_are_bounded(closed_form):
+    """φ = sin(40x) + 0.1x on [0, 1]: local minima everywhere; after MAX_RESTARTS runs a better
+    midpoint still standing is 'several local optima' (or the evaluations run out first), never a
+    loop without end."""
+    f = (lambda p: float(math.sin(40 * p[0]) + 0.1 * p[0]))
+    df = (lambda p: np.array([40 * math.cos(40 * p[0]) + 0.1]))
+    res, ok, why, lower = closed_form(f, df, Box((0.0,), (1.0,)), (0.5,))
+    assert res["status"] == "success" and len(lower.solved) <= 30 + 1
+    if res["nlopt_result"] == f"{gradient.MAX_RESTARTS} restarts spent":
+        assert not ok and gradient.NoteKind.of(why) == gradient.NoteKind.several_optima

@@ -62,7 +62,8 @@ REFINE_DEPTH = 4
 (``smooth_between``). Four: a best treatment of a child's left knee on [−20°, 10°] from −5° took
 three, down to a 1.9° step, where φ's curvature halves within 2° (``tests/test_sensitivity.py``)."""
 REFINE_BUDGET = 8
-"""Midpoint solves one start may spend on halving; past them a disagreement stands."""
+"""Midpoint solves the check of one L-BFGS-B run may spend on halving; past them a disagreement
+is only unconfirmed."""
 HALVES_RATIO = (0.1, 0.5)
 """Where the halves' summed mismatch must lie, as a fraction of the step's: a smooth φ's
 trapezoid error goes with the cube of the step, so two halves miss by about a quarter of the whole
@@ -203,6 +204,9 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
         raise ValueError("method: this lower level has no exact sensitivities; use 'bobyqa' or 'auto'")
     sign = -1.0 if ev.maximise else 1.0
     evaluated: dict[tuple[float, ...], Point] = {}
+    """Every evaluation with its gradient, by its z."""
+    solved: dict[tuple[float, ...], Any] = {}
+    """Their gaits."""
     run: list[Point] = []
     """The current L-BFGS-B run's evaluations, its start first."""
     checking = False
@@ -224,7 +228,8 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
         return min(run, key=lambda x: sign * x[1])
 
     def evaluate(z: np.ndarray) -> tuple[float, np.ndarray]:
-        if key(z) not in evaluated:
+        k = key(z)
+        if k not in evaluated:
             p = full(z)
             pv = np.asarray(p)
             if not checking and len(run) > 1:
@@ -233,19 +238,24 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
                 q = run_best()[0]
                 if np.all(np.abs(pv - q) <= np.maximum(rel_tol * np.abs(q), DEFAULT_ABS_TOL)):
                     raise _StepBelowTolerance
-            v, grad = ev(p, lambda sol: value_gradient(ocp, assessment, sol))
+
+            def gradient_of(sol: Any) -> np.ndarray:
+                solved[k] = sol
+                return value_gradient(ocp, assessment, sol)
+
+            v, grad = ev(p, gradient_of)
             assert grad is not None
-            evaluated[key(z)] = (np.asarray(p, dtype=float), v, grad)
-            if not checking:
-                run.append(evaluated[key(z)])
-        _, v, grad = evaluated[key(z)]
+            evaluated[k] = (np.asarray(p, dtype=float), v, grad)
+        if not checking and (not run or run[-1] is not evaluated[k]):
+            run.append(evaluated[k])  # a point of an earlier run or check too: the path has no gap
+        _, v, grad = evaluated[k]
         # In box-normalised coordinates z ∈ [0, 1]: dφ/dz = dφ/dp · width.
         return sign * v, sign * grad[free] * width
 
     n_before = len(evaluations)
     if not free:
         try:
-            evaluate(np.zeros(0))
+            ev(tuple(start))  # nothing to move: no gradient needed
         except SearchStopped:
             pass
         return start_result(list(start), list(best["p"]), best["v"], len(evaluations) - n_before, "fixed point",
@@ -297,16 +307,29 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
                 return f"the midpoint's evaluation failed ({why})"
         return evaluated[key(z)]
 
+    def known_best() -> Point:
+        """The best evaluation with a gradient (a restart's start)."""
+        return min(evaluated.values(), key=lambda x: sign * x[1])
+
     where: Where = points.describe
     z_from = z_of(start)
-    ok, why = True, ""
+    ok, why, code = True, "", ""
     for restart in range(MAX_RESTARTS + 1):
         run.clear()
         if key(z_from) in evaluated:
             run.append(evaluated[key(z_from)])
+        failed_before, code_before = len(failure), code
         # A restart begins near an optimum the check came upon: BOBYQA's first step, not across the box.
         code = lbfgsb(z_from, 1.0 if restart == 0 else DEFAULT_INITIAL_STEP)
         path = list(run)
+        if restart > 0 and failure[failed_before:] and failure[failed_before:] != ["cancelled"]:
+            # A restart that reaches no gait (or no gradient) leaves the checked answer before it standing.
+            stopped = failure[failed_before]
+            del failure[failed_before:]
+            code = code_before
+            if ok:
+                ok, why = False, f"{NoteKind.stopped} on a restart from a better point: {stopped}"
+            break
         if failure:
             ok, why = consistent(path, where=where)
             break
@@ -322,16 +345,24 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
             break
         # A check's midpoint better than the run's answer: φ has another local optimum along the
         # path, and the run's answer is not the best point known. L-BFGS-B again from there.
-        answer = run_best()
-        if sign * (answer[1] - best["v"]) <= _noise(answer):
+        answer, better = run_best(), known_best()
+        if sign * (answer[1] - better[1]) <= _noise(answer):
+            if sign * (answer[1] - best["v"]) <= _noise(answer):
+                # As good as the best seen to the lower level's accuracy: the converged point,
+                # not a midpoint that may lie degrees away on a flat φ.
+                best.update(p=tuple(float(v) for v in answer[0]), v=answer[1], sol=solved[key(z_of(answer[0]))])
             break
-        if restart == MAX_RESTARTS or len(evaluations) - n_before >= max_evals:
+        if len(evaluations) - n_before >= max_evals:
+            code = AT_EVALUATION_LIMIT
+            break
+        if restart == MAX_RESTARTS:
+            code = f"{MAX_RESTARTS} restarts spent"
             if ok:
-                ok, why = False, (f"the smoothness check found {assessment.name} = {best['v']:.6g} at "
-                                  f"{points.describe(best['p'])}, beyond the answer of the search's last run "
+                ok, why = False, (f"the smoothness check found {assessment.name} = {better[1]:.6g} at "
+                                  f"{points.describe(better[0])}, beyond the answer of the search's last run "
                                   f"({answer[1]:.6g}): φ(g(p)) {NoteKind.several_optima} along the path")
             break
-        z_from = z_of(best["p"])
+        z_from = z_of(better[0])
     n = len(evaluations) - n_before
     status = "failed" if failure else "success"
     return (start_result(list(start), list(best["p"]), best["v"], n, code, status, failure[0] if failure else "",
