@@ -303,3 +303,19 @@ def test_the_compiled_dense_integrators_reintegrate_exactly_as_the_virtual_machi
     friction = ocp.model.value("friction")
     assert (check_solution(ocp.dyn, gait, friction, o.substeps, integrators=compiled)
             == check_solution(ocp.dyn, gait, friction, o.substeps, integrators=plain))
+
+
+def test_a_stored_gait_from_before_the_full_state_check_is_checked_again(ocp, preop):
+    """Gaits stored before ``full_state_cyclic`` existed carry no such check: ``usable`` checks them
+    again and drops the ones that fail (a database could hold a non-periodic gait as an answer)."""
+    import copy
+
+    from solver.bilevel.worst_case import usable
+    from solver.model.state import NQ, Q
+
+    old = copy.deepcopy(preop)
+    old.checks = {k: v for k, v in old.checks.items() if k != "full_state_cyclic"}
+    bent = copy.deepcopy(old)
+    bent.phases[0].x[0][NQ + Q.KNEE_R] += 1.0
+    kept = usable(ocp, [old, bent])
+    assert kept == [old] and old.checks["full_state_cyclic"] and old.checks["all_passed"]

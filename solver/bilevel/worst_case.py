@@ -305,9 +305,19 @@ def gait_sweep(
 
 
 def usable(ocp: GaitOCP, known: list[GaitSolution] | None) -> list[GaitSolution]:
-    """The converged stored solutions that belong to this OCP (same family and size)."""
-    return [k for k in (known or []) if k.success and k.family == ocp.solution_family
-            and len(k.w) == ocp.layout.size]
+    """The converged stored solutions that belong to this OCP (same family and size) and pass
+    today's physical checks: one stored before a check existed (no ``full_state_cyclic``) is
+    checked again, and dropped if it fails."""
+    out = []
+    for k in known or []:
+        if not (k.success and k.family == ocp.solution_family and len(k.w) == ocp.layout.size):
+            continue
+        if "full_state_cyclic" not in k.checks:
+            k.checks = ocp.physical_checks(k)
+            if not k.checks["all_passed"]:
+                continue
+        out.append(k)
+    return out
 
 
 def at(solutions: list[GaitSolution], p: tuple[float, ...]) -> GaitSolution | None:

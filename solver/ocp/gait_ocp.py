@@ -487,8 +487,7 @@ class GaitOCP:
         self.ipopt_iterations += int(stats.get("iter_count", 0))
         sol = self._solution(p, b, res, stats, wall)
         if np.all(np.isfinite(sol.w)):
-            sol.checks = check_solution(self.dyn, sol, float(b[THETA_INDEX["friction"]]), self.options.substeps,
-                                        integrators=self.dense_integrators())
+            sol.checks = self.physical_checks(sol)
             if sol.success and not sol.checks["all_passed"]:
                 failed = [k for k, v in sol.checks.items() if v is False]
                 sol.status = "failed"
@@ -499,6 +498,12 @@ class GaitOCP:
         elif sol.success and self.on_solution is not None:
             self.on_solution(sol)
         return sol
+
+    def physical_checks(self, sol: GaitSolution) -> dict[str, object]:
+        """physics_checks.check_solution of a solution of this OCP (its θ's friction, the compiled
+        dense integrators)."""
+        return check_solution(self.dyn, sol, float(sol.theta[THETA_INDEX["friction"]]), self.options.substeps,
+                              integrators=self.dense_integrators())
 
     def solve_past_fold(self, p: list[float] | tuple[float, ...], guess: GaitSolution) -> GaitSolution:
         """(7.32) at p from a converged neighbour whose branch ends before p (a homotopy's last
