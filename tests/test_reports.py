@@ -407,6 +407,9 @@ def test_the_sensitivity_sentence_names_the_assessed_measure():
     lines = sensitivity_lines(dataclasses.replace(r, result=result | {"sensitivity": {"worst": doubtful}}))
     assert lines[-1] == ("At the worst case, the derivatives rest on a nearly singular linear system (relative "
                          "residual 3.0e-04) and may be inexact.")
+    nan = sensitivity_lines(dataclasses.replace(r, result=result | {"sensitivity": {"worst": sens | {
+        "kkt_residual": float("nan")}}}))
+    assert "nearly singular linear system (relative residual nan)" in nan[-1]
 
 
 def test_the_sensitivity_sentence_says_better_or_worse():

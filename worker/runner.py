@@ -80,6 +80,9 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
             lifecycle.finish(url, unit, JobState.cancelled, message={"message": "cancelled"})
             return
         except ValueError as e:
+            if _from_time_limit(e):
+                lifecycle.finish(url, unit, JobState.failed, error=time_limit(settings))
+                return
             lifecycle.finish(url, unit, JobState.failed, error=str(e), message={"message": f"failed: {e}"})
             return
         except (SoftTimeLimitExceeded, OverTimeLimit):

@@ -241,7 +241,7 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
                    f"computed; {'the worst case' if r.type == 'worst_case' else 'the best treatment'} itself is "
                    "unaffected.")
     for role, s in sens.items():
-        if s.get("kkt_residual", 0.0) > KKT_RESIDUAL_DOUBT:
+        if not s.get("kkt_residual", 0.0) <= KKT_RESIDUAL_DOUBT:  # NaN too
             out.append(f"{where.get(role, role)}, the derivatives rest on a nearly singular linear system (relative "
                        f"residual {s['kkt_residual']:.1e}) and may be inexact.")
     if any(NEGLIGIBLE in line for line in out):
