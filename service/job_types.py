@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, PlainValidator, create_model
 
 from solver.bilevel.gradient import METHOD_HELP, Method
-from solver.bilevel.training import STARTS_WORDS, n_starts
+from solver.bilevel.starts import STARTS_WORDS, n_starts
 from solver.calibration.fit import MAX_EVALUATIONS
 from solver.model.parameters import CALIBRATABLE, CALIBRATION_DEFAULT
 
@@ -37,7 +37,7 @@ class Options(BaseModel):
 
 
 def _starts(v: object) -> int | str:
-    """What the solver reads (``training.StartSet``), a count as a JSON number."""
+    """What the solver reads (``starts.StartSet``), a count as a JSON number."""
     words = f"expected {STARTS_WORDS}, a count as a number"
     if isinstance(v, bool) or not isinstance(v, (int, str)) or (isinstance(v, str) and (len(v) > 16 or v.isdecimal())):
         raise ValueError(words)

@@ -6,7 +6,7 @@ import pytest
 
 from solver.bilevel.assessment import ASSESSMENT_NAMES, assessment_for
 from solver.bilevel.box import Box, parse_box_deg
-from solver.bilevel.training import join_starts, n_starts, start_points
+from solver.bilevel.starts import join_starts, n_starts, start_points
 from solver.bilevel.worst_case import validate_analysis
 from solver.cli import main
 from solver.problems.gait7 import OMEGA_DEG, P_NOM_DEG, TABLE_7_6

@@ -30,8 +30,8 @@ from service.settings import Settings, get_settings
 from service.storage import rowcount, session_scope
 from solver.bilevel.assessment import assessment_for
 from solver.bilevel.solved_points import SolvedPoints
+from solver.bilevel.starts import join_starts
 from solver.bilevel.sweep import SweepResult, in_units, sweep
-from solver.bilevel.training import join_starts
 from solver.bilevel.worst_case import analyse, analysis_sensitivity, at
 from solver.model.intervention import Intervention
 from solver.model.parameters import to_units

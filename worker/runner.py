@@ -46,7 +46,7 @@ from service.storage import other_patients_solutions, session_scope
 from solver.bilevel.box import Box
 from solver.bilevel.classical import classical
 from solver.bilevel.gradient import Method
-from solver.bilevel.training import Starts, start_points
+from solver.bilevel.starts import Starts, start_points
 from solver.bilevel.worst_case import GaitAnalysis, analyse, analysis_sensitivity, gait_sweep, preop_gait, reach_nominal
 from solver.calibration.fit import calibrate
 from solver.model.intervention import Intervention

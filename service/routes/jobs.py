@@ -11,7 +11,7 @@ from fastapi.responses import JSONResponse
 from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 
-from solver.bilevel.training import n_starts
+from solver.bilevel.starts import n_starts
 from solver.calibration.fit import check_fit
 from solver.model.parameters import to_units
 

@@ -12,7 +12,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal, cast
+from typing import Any, cast
 
 import nlopt
 import numpy as np
@@ -22,6 +22,7 @@ from ..summaries import AssessmentSummary, Evaluation, ProgressEvent, SearchSumm
 from .assessment import Assessment
 from .box import Box
 from .solved_points import LowerLevelFailure, SolvedPoints
+from .starts import AGREE_TOL, Starts, join_starts, start_points
 
 DEFAULT_REL_TOL = 1e-5
 """Section 7.2.4: BOBYQA's relative tolerance (on p)."""
@@ -97,23 +98,6 @@ class MultiStartResult:
         }
 
 
-AGREE_TOL = 1e-3
-"""Starts agree when each ends within this (relative) of the best value."""
-
-
-def join_starts(values: list[float], succeeded: list[bool], maximise: bool,
-                tol: float = AGREE_TOL) -> tuple[int, bool]:
-    """The join of a multi-start search, in one process (``search``) or over a fanned-out job's
-    parts (worker/fanout.py): the index of the best start, among those that succeeded if any did,
-    and whether the starts agree, every one having succeeded within ``tol`` (relative) of the best."""
-    if not values:
-        raise ValueError("starts: no start to join")
-    chosen = [i for i, ok in enumerate(succeeded) if ok] or list(range(len(values)))
-    best = (max if maximise else min)(chosen, key=lambda i: values[i])
-    scale = max(abs(values[best]), 1e-12)
-    return best, all(succeeded) and all(abs(values[i] - values[best]) <= tol * scale for i in chosen)
-
-
 class SearchStopped(Exception):
     """Raised inside the optimiser's callback to end the search (a lower level that cannot be reached)."""
 
@@ -187,79 +171,6 @@ class StartEvaluator:
                                 f"{no_gradient}")
             raise SearchStopped
         return v, grad
-
-
-Starts = int | str | list[tuple[float, ...]]
-
-STARTS_WORDS = "a count K ≥ 1, 'corners', 'centre' or 'grid:K' (K ≥ 2 points per axis)"
-"""What ``starts`` may be, as errors say it."""
-
-
-def _is_count(text: str) -> bool:
-    """ASCII digits (``str.isdigit`` also takes '²', which ``int`` refuses)."""
-    return text.isascii() and text.isdecimal()
-
-
-@dataclass(frozen=True)
-class StartSet:
-    """A parsed ``starts``: the first ``k`` of (p_nom, the corners, the centre) for a count, the
-    named set, a K-per-axis grid, or explicit points."""
-
-    kind: Literal["count", "corners", "centre", "grid", "points"]
-    k: int
-    """The count, the grid's K, or the number of explicit points."""
-
-    @classmethod
-    def parse(cls, starts: Starts) -> StartSet:
-        """ValueError naming 'starts' if malformed."""
-        if isinstance(starts, list):
-            return cls("points", len(starts))
-        if isinstance(starts, int) or (isinstance(starts, str) and _is_count(starts)):
-            if int(starts) < 1:
-                raise ValueError(f"starts: must be at least 1, got {starts}")
-            return cls("count", int(starts))
-        if starts == "corners":
-            return cls("corners", 0)
-        if starts == "centre":
-            return cls("centre", 0)
-        if isinstance(starts, str) and starts.startswith("grid:") and _is_count(starts[5:]) and int(starts[5:]) >= 2:
-            return cls("grid", int(starts[5:]))
-        raise ValueError(f"starts: expected {STARTS_WORDS}, got {starts!r}")
-
-    def count(self, dim: int) -> int:
-        """How many starts in a ``dim``-dimensional box, at most (before duplicates are dropped)."""
-        return {"count": min(self.k, 2 + 2**dim), "corners": 1 + 2**dim, "centre": 2, "grid": 1 + self.k**dim,
-                "points": self.k}[self.kind]
-
-
-def n_starts(dim: int, starts: Starts) -> int:
-    """How many starts ``starts`` asks for in a ``dim``-dimensional box, at most, without
-    building them; ValueError naming 'starts' if malformed."""
-    return StartSet.parse(starts).count(dim)
-
-
-def start_points(box: Box, nominal: tuple[float, ...], starts: Starts) -> list[tuple[float, ...]]:
-    """The starts of the multi-start search (``StartSet``); p_nom always comes first. A list
-    gives the points themselves (a worker running one start of a fanned-out search)."""
-    spec = StartSet.parse(starts)
-    if isinstance(starts, list):
-        pts = [tuple(float(v) for v in p) for p in starts]
-        if not pts or not all(box.contains(p) for p in pts):
-            raise ValueError("starts: explicit start points must be non-empty and lie in the box")
-        return pts
-    if spec.kind == "grid":
-        pool = [nominal, *box.grid(spec.k)]
-    elif spec.kind == "corners":
-        pool = [nominal, *box.corners()]
-    elif spec.kind == "centre":
-        pool = [nominal, box.centre()]
-    else:
-        pool = [nominal, *box.corners(), box.centre()]
-    out: list[tuple[float, ...]] = []
-    for p in pool:
-        if not any(SolvedPoints.chebyshev(p, q) < 1e-12 for q in out):
-            out.append(tuple(p))
-    return out[:spec.count(box.dim)]
 
 
 NLOPT_RESULTS = {1: "converged", 2: "stopval reached", 3: "ftol reached", 4: "xtol reached", 5: AT_EVALUATION_LIMIT,

@@ -35,13 +35,13 @@ from ..summaries import (
 from .assessment import ASSESSMENT_NAMES, Assessment, assessment_for
 from .box import Box
 from .solved_points import SAME_P, SolvedPoints
+from .starts import Starts
 from .sweep import SweepResult, sweep
 from .training import (
     DEFAULT_INITIAL_STEP,
     DEFAULT_MAX_EVALS,
     DEFAULT_REL_TOL,
     MultiStartResult,
-    Starts,
     check_rel_tol,
     search,
 )
