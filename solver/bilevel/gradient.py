@@ -121,8 +121,13 @@ def mismatch(a: Point, b: Point) -> tuple[float, float, float]:
     return actual - pred, pred, actual
 
 
+def noise(value: float) -> float:
+    """How far two solves of the lower level at one p may differ in φ (``CONSISTENCY_ABS``)."""
+    return CONSISTENCY_ABS * max(abs(value), 1.0)
+
+
 def _noise(a: Point) -> float:
-    return CONSISTENCY_ABS * max(abs(a[1]), 1.0)
+    return noise(a[1])
 
 
 Where = Callable[[np.ndarray], str] | None

@@ -240,7 +240,7 @@ def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tu
                evaluations: list[Evaluation], k: int, rel_tol: float, max_evals: int, initial_step: float,
                progress: Progress | None, cancelled: Callable[[], bool] | None, method: str) -> Start:
     from ..ocp.sensitivity import supports
-    from .gradient import CONSISTENCY_ABS, Method, gradient_search
+    from .gradient import Method, gradient_search, noise
 
     m = Method(method)
     if m == Method.bobyqa or (m == Method.auto and not supports(points.ocp)):
@@ -277,7 +277,7 @@ def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tu
     # level has several gaits at one p (a 47 kg child at (15°, 3°): φ 0.32779 by the gradient's
     # path, 0.32733 by BOBYQA's), keeping the higher one made 'auto' differ from BOBYQA alone.
     beyond = ((run["value_best"] - then["value_best"]) * (1 if maximise else -1)
-              > CONSISTENCY_ABS * max(abs(then["value_best"]), 1.0))  # not by the lower level's noise
+              > noise(then["value_best"]))
     if beyond:
         why += (f"; the gradient's path had reached {assessment.name} = {run['value_best']:.6g} at "
                 f"{points.describe(run['p_best'])}, "
