@@ -21,7 +21,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from solver.ocp.gait_ocp import GaitOCP, OCPOptions  # noqa: E402
+from solver.ocp.gait_ocp import GaitOCP  # noqa: E402
+from solver.ocp.options import OCPOptions  # noqa: E402
 from solver.ocp.solution import GaitSolution  # noqa: E402
 from solver.problems.gait7 import thesis_patient, varied  # noqa: E402
 

@@ -37,7 +37,8 @@ sys.path.insert(0, str(ROOT))
 from solver.homotopy.continuation import homotopy  # noqa: E402
 from solver.model.anthropometry import exam_for, patient_from_exam  # noqa: E402
 from solver.model.exam import Exam  # noqa: E402
-from solver.ocp.gait_ocp import GaitOCP, OCPOptions  # noqa: E402
+from solver.ocp.gait_ocp import GaitOCP  # noqa: E402
+from solver.ocp.options import OCPOptions  # noqa: E402
 from solver.problems.gait7 import thesis_patient  # noqa: E402
 
 NEW_PATIENTS = {

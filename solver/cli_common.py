@@ -15,7 +15,8 @@ from .model.anthropometry import patient_from_exam
 from .model.exam import Exam
 from .model.parameters import BY_NAME, parameter
 from .model.patient import PatientModel
-from .ocp.gait_ocp import GaitOCP, OCPOptions
+from .ocp.gait_ocp import GaitOCP
+from .ocp.options import OCPOptions
 from .summaries import Progress
 
 

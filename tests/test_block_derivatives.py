@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from solver.dynamics.multibody import NX
-from solver.ocp.gait_ocp import GaitOCP, OCPOptions
+from solver.ocp.gait_ocp import GaitOCP
+from solver.ocp.options import OCPOptions
 
 
 def _derivatives(ocp: GaitOCP, w: np.ndarray, b: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, ...]:

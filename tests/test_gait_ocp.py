@@ -14,7 +14,8 @@ import pytest
 
 from solver.homotopy.continuation import homotopy
 from solver.homotopy.patient_gait import gait_at
-from solver.ocp.gait_ocp import GaitOCP, OCPOptions
+from solver.ocp.gait_ocp import GaitOCP
+from solver.ocp.options import OCPOptions
 from solver.ocp.solution import GaitSolution
 from solver.problems.gait7 import TABLE_7_6, VARIATIONS, varied
 

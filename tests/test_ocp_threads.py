@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from solver.ocp.gait_ocp import GaitOCP, OCPOptions
+from solver.ocp.gait_ocp import GaitOCP
+from solver.ocp.options import OCPOptions
 
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, "2"])

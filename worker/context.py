@@ -14,7 +14,8 @@ from service.settings import Settings
 from service.storage import cached_solutions, link, session_scope, solution_at, store_solution
 from solver.bilevel.worst_case import usable
 from solver.model.patient import PatientModel
-from solver.ocp.gait_ocp import GaitOCP, OCPOptions
+from solver.ocp.gait_ocp import GaitOCP
+from solver.ocp.options import OCPOptions
 from solver.ocp.solution import GaitSolution
 from solver.summaries import ProgressEvent
 
