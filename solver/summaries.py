@@ -362,7 +362,11 @@ class MeasuredGaitSummary(Spatiotemporal):
     channels: list[str]
     cycles: dict[str, int]
     cycles_with_gaps_left_out: int
+    cycles_with_unordered_events_left_out: NotRequired[int]
+    """Cycles in which the other foot did not strike exactly once (an event missing or mislabelled)."""
     events: int
+    events_outside_recording: NotRequired[int]
+    """Events before the first sample or after the last, which no cycle uses."""
 
 
 class GaitCyclesSummary(Spatiotemporal):

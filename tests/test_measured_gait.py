@@ -169,7 +169,7 @@ def test_other_bad_uploads(gait, tmp_path):
     outside = MeasuredGait.to_dict(gait)
     outside["events"] = [{"side": s, "kind": EventKind.foot_strike.value, "time": t}
                          for s in ("left", "right") for t in (50.0, 51.0)]
-    with pytest.raises(ValueError, match="no complete left gait cycle"):
+    with pytest.raises(ValueError, match="^file: events: 4 of 4 events lie outside the recording"):
         MeasuredGait.from_dict(outside)
 
 

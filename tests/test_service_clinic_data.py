@@ -45,7 +45,8 @@ def files(tmp_path_factory):
     g = synthetic()
     return {"c3d": write_c3d(g, d / "walk01.c3d"), "mot": write_mot(g, d / "walk01.mot"),
             "csv": write_csv(g, d / "walk01.csv"), "no-events.c3d": write_c3d(g, d / "noev.c3d", events=False),
-            "no-unit.mot": write_mot(g, d / "nounit.mot", in_degrees=None)}
+            "no-unit.mot": write_mot(g, d / "nounit.mot", in_degrees=None),
+            "gap.c3d": write_c3d(g, d / "gap.c3d", gap=(150, 160))}
 
 
 def h(key: str) -> dict[str, str]:
@@ -135,6 +136,17 @@ def test_a_measured_gait_is_uploaded_read_and_audited(svc, files, fmt):
     assert client.get(f"/patients/{pid}/gaits/{g['id']}", headers=h(b)).status_code == 404
     assert client.get(f"/patients/{pid}/gaits", headers=h(b)).status_code == 404
     assert upload(client, b, pid, files[fmt]).status_code == 404
+
+
+def test_a_gait_with_gaps_is_stored_and_read_back_on_every_database(svc, files):
+    """A gap is NaN in memory and null in the JSON column: Postgres refuses a NaN token."""
+    client, keys, url, _ = svc
+    client.post("/patients", json={"id": "gap-gait", "exam": EXAM}, headers=h(keys["a"]))
+    r = upload(client, keys["a"], "gap-gait", files["gap.c3d"])
+    assert r.status_code == 201, r.text
+    assert r.json()["summary"]["cycles_with_gaps_left_out"] >= 1
+    cyc = client.get(r.json()["links"]["cycles"], headers=h(keys["a"]))
+    assert cyc.status_code == 200 and cyc.json()["cycles"]["right"] == 2
 
 
 @pytest.mark.parametrize("name, words", [

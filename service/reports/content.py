@@ -98,7 +98,9 @@ def measured_words(r: ReportInput) -> str:
     g = r.measured
     c = g.cycles()
     return (f"{g.source}; {c.cycles['left']} left and {c.cycles['right']} right cycles averaged"
-            + (f" ({c.skipped} with gaps left out)" if c.skipped else ""))
+            + (f" ({c.skipped} with gaps left out)" if c.skipped else "")
+            + (f" ({c.unordered} left out whose events do not alternate: an event missing or mislabelled)"
+               if c.unordered else ""))
 
 
 def anthropometry_words(r: ReportInput) -> str:

@@ -8,6 +8,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, File, HTTPException, Response, UploadFile
 from sqlalchemy import select
+from sqlalchemy.orm import defer
 
 from solver.measured.gait import MeasuredGait
 from solver.measured.read import FORMATS, read_gait
@@ -61,7 +62,8 @@ def upload_gait(patient_id: PatientId, tenant: Tenant, s: DB, response: Response
 @router.get("/patients/{patient_id}/gaits", response_model=list[GaitOut])
 def list_gaits(patient_id: PatientId, tenant: Tenant, s: DB) -> list[GaitOut]:
     get_patient(s, tenant, patient_id)
-    rows = s.scalars(select(MeasuredGaitRow).where(MeasuredGaitRow.tenant_id == tenant,
+    rows = s.scalars(select(MeasuredGaitRow).options(defer(MeasuredGaitRow.data))
+                     .where(MeasuredGaitRow.tenant_id == tenant,
                                                    MeasuredGaitRow.patient_id == patient_id)
                      .order_by(MeasuredGaitRow.created_at))
     return [_out(g) for g in rows]
@@ -74,8 +76,13 @@ def read_measured_gait(patient_id: PatientId, gait_id: Uuid, tenant: Tenant, s: 
 
 @router.get("/patients/{patient_id}/gaits/{gait_id}/cycles")
 def gait_cycles(patient_id: PatientId, gait_id: Uuid, tenant: Tenant, s: DB) -> GaitCyclesSummary:
-    """Each side's mean curves on its own cycle (0–100 % in 51 points, degrees, clinical signs)."""
-    return MeasuredGait.from_dict(get_gait(s, tenant, patient_id, gait_id).data).cycles().summary()
+    """Each side's mean curves on its own cycle (0–100 % in 51 points, degrees, clinical signs);
+    409 for a gait stored before a check it does not pass."""
+    try:
+        return MeasuredGait.from_dict(get_gait(s, tenant, patient_id, gait_id).data).cycles().summary()
+    except ValueError as e:
+        raise HTTPException(409, f"this gait, stored before gaitplan checked it so, does not pass: {e}; "
+                                 "delete it and upload the corrected file") from None
 
 
 @router.delete("/patients/{patient_id}/gaits/{gait_id}", status_code=204)

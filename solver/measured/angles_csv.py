@@ -1,10 +1,11 @@
 """A measured gait from a CSV of sagittal angles.
 
-Columns (a header row, comma-separated; order free): ``time_s`` and any of ``pelvis_tilt``,
-``hip_flexion_left``, ``knee_flexion_left``, ``hip_flexion_right``, ``knee_flexion_right`` with
-the unit as suffix (``_deg`` or ``_rad``), in the clinical convention (flexion and anterior pelvic
-tilt positive). Hip and knee of both sides are required. Events are comment lines before the
-header: ``# Right Foot Strike: 0.00, 1.04``, ``# Left Foot Off: 0.62`` (``events.py``).
+Columns (a header row, comma-separated, or semicolon-separated with decimal commas; order free):
+``time_s`` and any of ``pelvis_tilt``, ``hip_flexion_left``, ``knee_flexion_left``,
+``hip_flexion_right``, ``knee_flexion_right`` with the unit as suffix (``_deg`` or ``_rad``), in
+the clinical convention (flexion and anterior pelvic tilt positive). Hip and knee of both sides
+are required. Events are comment lines before the header: ``# Right Foot Strike: 0.00, 1.04``,
+``# Left Foot Off: 0.62`` (``events.py``).
 """
 
 from __future__ import annotations
@@ -26,12 +27,21 @@ def read_csv_gait(text: str, name: str = ".csv") -> MeasuredGait:
     body = [line for line in lines if line.strip() and not line.lstrip().startswith("#")]
     if not body:
         raise ValueError(f"file: no angles: expected a header row ({COLUMNS_DOC}) and rows of numbers")
-    rows = list(csv.reader(io.StringIO("\n".join(body))))
+    # a spreadsheet's semicolon-separated export, whose numbers may carry a decimal comma
+    semicolons = ";" in body[0] and "," not in body[0]
+    rows = list(csv.reader(io.StringIO("\n".join(body)), delimiter=";" if semicolons else ","))
     head = [h.strip().lower() for h in rows[0]]
     if "time_s" not in head:
         raise ValueError(f"file: no 'time_s' column (columns: {COLUMNS_DOC})")
+    twice = sorted({h for h in head if head.count(h) > 1})
+    if twice:
+        raise ValueError(f"file: column {twice[0]!r} appears {head.count(twice[0])} times")
+    for k, r in enumerate(rows[1:], start=2):
+        if len(r) != len(head):
+            raise ValueError(f"file: row {k} holds {len(r)} values, the header {len(head)} columns")
     try:
-        data = np.array([[float(v) if v.strip() else np.nan for v in r] for r in rows[1:]], dtype=float)
+        data = np.array([[float(v.replace(",", ".") if semicolons else v) if v.strip() else np.nan for v in r]
+                         for r in rows[1:]], dtype=float)
     except ValueError as e:
         raise ValueError(f"file: a row holds something other than numbers ({e})") from None
     if data.ndim != 2 or data.shape[0] < 3 or data.shape[1] != len(head):

@@ -5,17 +5,18 @@ Angles are the points ``LHipAngles``, ``LKneeAngles``, ``RHipAngles``, ``RKneeAn
 sagittal angle in Plug-in Gait's signs (flexion and anterior tilt positive), in the unit of
 POINT:ANGLE_UNITS. Events come from the EVENT group (contexts Left/Right, labels Foot Strike/Foot
 Off, or RHS/LTO-style labels; times in s from the first frame of the capture, so frame f (0-based)
-is at f / rate). A sample with a residual of −1, or all three angles 0, is a gap.
+is at f / rate). A sample with a residual of −1, or all three angles 0, is a gap. A file with
+several subjects' outputs is read for the one its events name; no subject's name is kept. ezc3d runs in a child process
+(``c3d_file.py``).
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
 from typing import Any
 
 import numpy as np
 
+from .c3d_file import read_c3d_content
 from .gait import Channel, Event, EventKind, MeasuredGait
 
 POINTS = {"LHipAngles": Channel.hip_flexion_left, "LKneeAngles": Channel.knee_flexion_left,
@@ -31,49 +32,70 @@ SHORT = {"hs": EventKind.foot_strike, "fs": EventKind.foot_strike, "ic": EventKi
 
 
 def _event(context: str, label: str) -> tuple[str, EventKind] | None:
-    """(side, kind) of a C3D event, from its context and label, or None if it is no gait event."""
+    """(side, kind) of a C3D event, from its context and label (which may carry the side, as in
+    'Left Foot Strike' in context General), or None if it is no gait event."""
     if context in ("left", "right") and label in LABELS:
         return context, LABELS[label]
+    side, _, rest = label.partition(" ")
+    if side in ("left", "right") and rest in LABELS:
+        return side, LABELS[rest]
     if len(label) == 3 and label[0] in "lr" and label[1:] in SHORT:
         return ("left" if label[0] == "l" else "right"), SHORT[label[1:]]
     return None
 
 
-def _value(params: dict[str, Any], group: str, name: str) -> Any:
-    g = params.get(group)
-    if g is None or name not in g:
-        return None
-    return g[name]["value"]
+def _text(params: dict[str, Any], key: str) -> list[str]:
+    v = params.get(key)
+    return [str(x).strip() for x in v] if isinstance(v, list) else [str(v).strip()] if v is not None else []
+
+
+def _event_times(times: Any, n: int) -> np.ndarray:
+    """Seconds from EVENT:TIMES: 2 × n (minutes, seconds) as C3D declares it, or n seconds."""
+    a = np.asarray(times, dtype=float)
+    if a.ndim == 2 and a.shape[0] == 2 and a.shape[1] >= n:
+        return np.round(60 * a[0, :n] + a[1, :n], 6)
+    if a.ndim == 1 and a.size == n:
+        return np.round(a, 6)
+    if a.ndim == 1 and a.size == 2 * n:
+        return np.round(60 * a[0::2] + a[1::2], 6)
+    raise ValueError(f"file: EVENT:TIMES holds {a.size} numbers (shape {list(a.shape)}) for {n} events; "
+                     "a C3D gives each event's minutes and seconds")
+
+
+def _subject(prefixed: list[tuple[str, str]], event_subjects: list[str]) -> str:
+    """The one subject whose Plug-in Gait outputs are read: the only one, or the one the events name."""
+    subjects = sorted({pre for pre, lab in prefixed if lab in POINTS})
+    if len(subjects) <= 1:
+        return subjects[0] if subjects else ""
+    named = {s for s in event_subjects if s} & set(subjects)
+    if len(named) == 1:
+        return named.pop()
+    raise ValueError(f"file: the C3D holds the Plug-in Gait outputs of {len(subjects)} subjects and its events "
+                     f"name {'none of them' if not named else 'several'}: export the child's trial alone")
 
 
 def read_c3d_gait(data: bytes, name: str = ".c3d") -> MeasuredGait:
-    import ezc3d
-
-    fd, path = tempfile.mkstemp(suffix=".c3d")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        try:
-            c = ezc3d.c3d(path)
-        except Exception as e:  # ezc3d raises RuntimeError or IOError with its own words
-            raise ValueError(f"file: not a readable C3D file ({str(e)[:200]})") from None
-    finally:
-        os.unlink(path)
-    params, header = c["parameters"], c["header"]
-    labels = [str(v).split(":")[-1].strip() for v in (_value(params, "POINT", "LABELS") or [])]
-    points = np.asarray(c["data"]["points"])
-    rate = float(header["points"]["frame_rate"])
+    c = read_c3d_content(data)
+    params = c.parameters
+    prefixed = [(lab.rpartition(":")[0].strip(), lab.rpartition(":")[2].strip())
+                for lab in _text(params, "POINT:LABELS")]
+    points = c.points
+    rate = c.rate
     if not rate > 0:
         raise ValueError("file: the C3D has no point frame rate")
-    found = {lab: i for i, lab in enumerate(labels) if lab in POINTS}
+    if points.ndim != 3 or points.shape[0] < 3 or points.shape[1] < len(prefixed):
+        raise ValueError(f"file: the C3D's points ({list(points.shape)}) do not match its {len(prefixed)} labels")
+    contexts = [v.lower() for v in _text(params, "EVENT:CONTEXTS")]
+    subject = _subject(prefixed, _text(params, "EVENT:SUBJECTS"))
+    found = {lab: i for i, (pre, lab) in enumerate(prefixed) if lab in POINTS and pre == subject}
     if not found:
         raise ValueError(f"file: no angles: none of the Plug-in Gait outputs {', '.join(POINTS)} is a point")
-    units = [str(u).strip().lower() for u in (_value(params, "POINT", "ANGLE_UNITS") or [])]
+    units = [u.lower() for u in _text(params, "POINT:ANGLE_UNITS")]
     if not units or units[0] not in ("deg", "rad", "degrees", "radians"):
         raise ValueError("file: the unit of the angles cannot be told: POINT:ANGLE_UNITS is missing "
                          f"or not deg/rad ({units[0] if units else 'missing'})")
     scale = 1.0 if units[0].startswith("deg") else float(np.degrees(1.0))
-    residuals = np.asarray(c["data"].get("meta_points", {}).get("residuals", np.zeros((1, *points.shape[1:]))))
+    residuals = c.residuals
     angles: dict[str, np.ndarray] = {}
     for lab, i in sorted(found.items()):
         ch = POINTS[lab]
@@ -82,22 +104,23 @@ def read_c3d_gait(data: bytes, name: str = ".c3d") -> MeasuredGait:
         v = scale * points[0, i, :].astype(float)
         # a gap: a residual of −1 (the C3D convention for an invalid sample) or all three angles 0
         gap = np.all(points[:3, i, :] == 0.0, axis=0)
-        if residuals.shape[1:] == points.shape[1:]:
+        if residuals is not None and residuals.shape[1:] == points.shape[1:]:
             gap |= residuals[0, i, :] < 0
         v[gap] = np.nan
         angles[ch.value] = v
-    first = int(header["points"]["first_frame"])
-    t = (first + np.arange(points.shape[2])) / rate
-    contexts = [str(v).strip().lower() for v in (_value(params, "EVENT", "CONTEXTS") or [])]
-    elabels = [str(v).strip().lower() for v in (_value(params, "EVENT", "LABELS") or [])]
-    times = _value(params, "EVENT", "TIMES")
+    t = (c.first_frame + np.arange(points.shape[2])) / rate
+    elabels = [v.lower() for v in _text(params, "EVENT:LABELS")]
     events = []
-    if times is not None and contexts:
-        times = np.asarray(times, dtype=float).reshape(2, -1)
-        for ctx, lab, (mins, secs) in zip(contexts, elabels, times.T, strict=False):
+    if "EVENT:TIMES" in params and contexts:
+        n = min(len(contexts), len(elabels))
+        for ctx, lab, time in zip(contexts[:n], elabels[:n], _event_times(params["EVENT:TIMES"], n), strict=True):
             if (what := _event(ctx, lab)) is not None:
-                events.append(Event(what[0], what[1], round(60 * mins + secs, 6)))
+                events.append(Event(what[0], what[1], float(time)))
     if not events:
-        raise ValueError("file: no events: the C3D's EVENT group has no Left/Right 'Foot Strike' or 'Foot Off'")
+        raise ValueError("file: no events: the C3D's EVENT group has no Left/Right 'Foot Strike' or 'Foot Off'"
+                         + (" (its events are in context General and their labels name no side)"
+                            if contexts and set(contexts) == {"general"} else ""))
+    # a subject's name may be the child's: it is neither kept nor shown
+    who = "the subject the events name, " if len({pre for pre, lab in prefixed if lab in POINTS}) > 1 else ""
     return MeasuredGait(t=t, angles=angles, events=events,
-                        source=f"{name}: C3D at {rate:g} Hz, {', '.join(sorted(found))}, angles in {units[0]}")
+                        source=f"{name}: C3D at {rate:g} Hz, {who}{', '.join(sorted(found))}, angles in {units[0]}")

@@ -1,4 +1,5 @@
-"""Gait events written as text: ``Right Foot Strike: 0.00, 1.04`` or ``right_foot_strike=0,1.04``.
+"""Gait events written as text: ``Right Foot Strike: 0.00, 1.04`` or ``right_foot_strike=0,1.04``
+(``Right Foot Strike: 0,00; 1,04`` where the comma is the decimal mark).
 
 The words are those of C3D's EVENT group (context Left/Right, label Foot Strike/Foot Off); a
 ``.mot``/``.sto`` carries them as header keys (OpenSim keeps them as table metadata), a CSV as
@@ -22,14 +23,21 @@ def parse_event_line(line: str) -> list[Event] | None:
         return None
     side = m.group(1).lower()
     kind = EventKind.foot_off if "off" in m.group(2).lower() else EventKind.foot_strike
+    values = m.group(3).strip()
+    # '0,30; 1,04' (a decimal comma) where a semicolon separates the times; else commas do
+    decimal_comma = ";" in values
     out = []
-    for v in re.split(r"[,;\s]+", m.group(3).strip()):
+    for v in re.split(r"[;\s]+" if decimal_comma else r"[,;\s]+", values):
         if not v:
             continue
         try:
-            out.append(Event(side, kind, float(v)))
+            out.append(Event(side, kind, float(v.replace(",", ".") if decimal_comma else v)))
         except ValueError:
             raise ValueError(f"file: event time {v!r} of '{m.group(1)} {m.group(2)}' is not a number") from None
+    times = [e.time for e in out]
+    if times != sorted(times):
+        raise ValueError(f"file: the times of '{m.group(1)} {m.group(2)}' ({values[:80]}) do not increase: "
+                         "separate them with commas, or with semicolons where a comma is the decimal mark")
     return out
 
 

@@ -68,6 +68,13 @@ class EventKind(StrEnum):
     foot_off = "foot_off"
 
 
+KIND_WORDS = {EventKind.foot_strike: "foot strike", EventKind.foot_off: "foot off"}
+MIN_STRIDE_S = 0.25
+"""No stride is shorter: two of one side's strikes (or offs) closer than this are one event twice."""
+HYPEREXTENDED_MEDIAN_DEG = -5.0
+"""A knee whose median flexion over a recording is below this is a file with flexion negative."""
+
+
 @dataclass(frozen=True)
 class Event:
     side: str
@@ -76,9 +83,9 @@ class Event:
 
     def __post_init__(self) -> None:
         if self.side not in SIDES:
-            raise ValueError(f"events: side must be left or right, got {self.side!r}")
+            raise ValueError(f"file: events: side must be left or right, got {self.side!r}")
         if not math.isfinite(self.time):
-            raise ValueError(f"events: time must be finite, got {self.time!r}")
+            raise ValueError(f"file: events: time must be finite, got {float(self.time)!r}")
 
 
 @dataclass
@@ -105,11 +112,51 @@ class MeasuredGait:
             self.angles[name] = np.asarray(v, dtype=float)
             if self.angles[name].shape != self.t.shape:
                 raise ValueError(f"file: {name} has {self.angles[name].shape[0]} samples, time {len(self.t)}")
+            finite = self.angles[name][np.isfinite(self.angles[name])]
+            if np.any(np.abs(finite) > 180.0) or np.any(np.isinf(self.angles[name])):
+                raise ValueError(f"file: {name} reaches {float(np.max(np.abs(self.angles[name]))):.3g}°, "
+                                 "beyond ±180°: not an angle in degrees")
+        self._check_knee_signs()
+        self._check_events()
         for side in SIDES:
             if len(self.strikes(side)) < 2:
                 raise ValueError(f"file: no events: need two {side} foot strikes (initial contacts) to "
                                  f"make a {side} gait cycle, found {len(self.strikes(side))}")
         self.cycles()  # raises if no complete cycle lies in the recording
+
+    def _check_knee_signs(self) -> None:
+        """A knee flexed negatively through the whole recording is a file whose flexion is negative
+        (the right-hand rule of some exports), not a child's gait."""
+        for c in (Channel.knee_flexion_left, Channel.knee_flexion_right):
+            v = self.angles[c][np.isfinite(self.angles[c])]
+            if len(v) and float(np.median(v)) < HYPEREXTENDED_MEDIAN_DEG:
+                raise ValueError(
+                    f"file: {c.value} has a median of {np.median(v):.0f}° over the recording, a knee "
+                    "hyperextended all the time: gaitplan reads knee flexion as positive (Plug-in Gait's "
+                    "convention), and this file's is probably negative")
+
+    def _check_events(self) -> None:
+        """Events on the angles' clock, each side's strikes and offs a stride apart."""
+        outside = self.outside()
+        if self.events and 2 * len(outside) >= len(self.events):
+            raise ValueError(
+                f"file: events: {len(outside)} of {len(self.events)} events lie outside the recording "
+                f"({self.t[0]:.3f}–{self.t[-1]:.3f} s): event times must be in seconds on the angles' clock "
+                "(in a C3D, from the capture's first frame), not frame numbers or times from a trimmed start")
+        for side in SIDES:
+            for kind in EventKind:
+                times = sorted(e.time for e in self.events if e.side == side and e.kind == kind)
+                close = [(a, b) for a, b in zip(times[:-1], times[1:], strict=True) if b - a < MIN_STRIDE_S]
+                if close:
+                    a, b = close[0]
+                    raise ValueError(
+                        f"file: events: two {side} {KIND_WORDS[kind]}s {b - a:.3f} s apart (at {a:.3f} s and "
+                        f"{b:.3f} s), closer than any stride ({MIN_STRIDE_S:g} s): one is a duplicate")
+
+    def outside(self) -> list[Event]:
+        """The events before the first sample or after the last (by more than half a sample)."""
+        half = 0.5 * float(np.min(np.diff(self.t)))
+        return [e for e in self.events if not self.t[0] - half <= e.time <= self.t[-1] + half]
 
     def strikes(self, side: str) -> list[float]:
         return sorted(e.time for e in self.events if e.side == side and e.kind == EventKind.foot_strike)
@@ -118,51 +165,70 @@ class MeasuredGait:
         return sorted(e.time for e in self.events if e.side == side and e.kind == EventKind.foot_off)
 
     def cycles(self, n: int = 51) -> GaitCycles:
-        """Each side's complete cycles, normalised to 0–100 % in ``n`` points and averaged."""
+        """Each side's complete cycles, normalised to 0–100 % in ``n`` points and averaged: those
+        inside the recording, with hip and knee present throughout, and in which the other foot
+        strikes once (and each foot comes off at most once); the pelvis is averaged over the cycles
+        where it is present."""
         curves: dict[str, np.ndarray] = {}
         counts: dict[str, int] = {}
         stance: dict[str, float | None] = {}
-        skipped = 0
+        strides: dict[str, float] = {}
+        steps: dict[tuple[float, float], str] = {}
+        skipped = unordered = 0
         phase = np.linspace(0.0, 1.0, n)
         for side in SIDES:
-            names = [c for c in self.angles if c.endswith(side)] + (
-                [Channel.pelvis_tilt.value] if side == "right" and Channel.pelvis_tilt in self.angles else [])
-            rows: dict[str, list[np.ndarray]] = {c: [] for c in names}
-            fractions = []
+            other = "right" if side == "left" else "left"
+            names = [c.value for c in REQUIRED if c.endswith(side)]
+            optional = [Channel.pelvis_tilt.value] if side == "right" and Channel.pelvis_tilt in self.angles else []
+            rows: dict[str, list[np.ndarray]] = {c: [] for c in names + optional}
+            fractions, durations, why = [], [], []
             s = self.strikes(side)
             for a, b in zip(s[:-1], s[1:], strict=True):
                 if a < self.t[0] - 1e-9 or b > self.t[-1] + 1e-9:
+                    continue
+                theirs = [c for c in self.strikes(other) if a < c < b]
+                mine_off = [o for o in self.offs(side) if a < o < b]
+                if len(theirs) != 1 or len(mine_off) > 1 or len([o for o in self.offs(other) if a < o < b]) > 1:
+                    unordered += 1
+                    why.append(f"{a:.3f}–{b:.3f} s holds {len(theirs)} {other} foot strikes"
+                               + (f" and {len(mine_off)} {side} foot offs" if len(mine_off) > 1 else ""))
                     continue
                 tt = a + phase * (b - a)
                 sampled = {c: np.interp(tt, self.t, self.angles[c]) for c in names}
                 if any(not np.all(np.isfinite(v)) for v in sampled.values()):
                     skipped += 1  # a gap in the recording
+                    why.append(f"{a:.3f}–{b:.3f} s has a gap")
                     continue
                 for c, v in sampled.items():
                     rows[c].append(v)
-                fractions += [(o - a) / (b - a) for o in self.offs(side) if a < o < b]
-            counts[side] = len(rows[names[0]]) if names else 0
+                for c in optional:
+                    if np.all(np.isfinite(v := np.interp(tt, self.t, self.angles[c]))):
+                        rows[c].append(v)
+                durations.append(b - a)
+                fractions += [(o - a) / (b - a) for o in mine_off]
+                steps[(a, theirs[0])] = other
+                steps[(theirs[0], b)] = side
+            counts[side] = len(durations)
             if counts[side] == 0:
-                raise ValueError(f"file: no complete {side} gait cycle (foot strike to foot strike) lies "
-                                 f"inside the recording with every angle present")
+                raise ValueError(f"file: no complete {side} gait cycle (foot strike to foot strike, the {other} "
+                                 f"foot striking once between) lies inside the recording with hip and knee "
+                                 f"present" + (f": {'; '.join(why[:4])}" if why else ""))
             for c, r in rows.items():
-                curves[c] = np.mean(r, axis=0)
+                if r:
+                    curves[c] = np.mean(r, axis=0)
             stance[side] = 100 * float(np.mean(fractions)) if fractions else None
-        return GaitCycles(curves=curves, cycles=counts, step_time_s=self._step_times(),
-                          stride_time_s={sd: float(np.mean(np.diff(self.strikes(sd)))) for sd in SIDES},
-                          stance_percent=stance, skipped=skipped)
-
-    def _step_times(self) -> dict[str, float | None]:
-        """Step time of a side: from the other side's initial contact to its own."""
-        out: dict[str, float | None] = {}
-        for side, other in (("left", "right"), ("right", "left")):
-            mine, theirs = self.strikes(side), self.strikes(other)
-            steps = [b - max(c for c in theirs if c < b) for b in mine if any(c < b for c in theirs)]
-            out[side] = float(np.mean(steps)) if steps else None
-        return out
+            strides[side] = float(np.mean(durations))
+        step_time: dict[str, float | None] = {}
+        for side in SIDES:
+            own = [b - a for (a, b), sd in steps.items() if sd == side]
+            step_time[side] = float(np.mean(own)) if own else None
+        return GaitCycles(curves=curves, cycles=counts, step_time_s=step_time, stride_time_s=strides,
+                          stance_percent=stance, skipped=skipped, unordered=unordered)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"t": self.t.tolist(), "angles": {k: v.tolist() for k, v in self.angles.items()},
+        """The JSON form; a gap is null (JSON has no NaN, and Postgres refuses one)."""
+        return {"t": self.t.tolist(),
+                "angles": {k: [x if math.isfinite(x) else None for x in v.tolist()] for k, v in self.angles.items()},
                 "events": [{"side": e.side, "kind": e.kind.value, "time": e.time} for e in self.events],
                 "source": self.source}
 
@@ -176,7 +242,9 @@ class MeasuredGait:
         c = self.cycles()
         return MeasuredGaitSummary(source=self.source, duration_s=round(float(self.t[-1] - self.t[0]), 4),
                                    samples=len(self.t), channels=sorted(self.angles), cycles=c.cycles,
-                                   cycles_with_gaps_left_out=c.skipped, events=len(self.events),
+                                   cycles_with_gaps_left_out=c.skipped,
+                                   cycles_with_unordered_events_left_out=c.unordered, events=len(self.events),
+                                   events_outside_recording=len(self.outside()),
                                    **c.spatiotemporal())
 
 
@@ -190,7 +258,10 @@ class GaitCycles:
     stride_time_s: dict[str, float]
     stance_percent: dict[str, float | None] = field(default_factory=dict)
     skipped: int = 0
-    """Cycles left out because an angle had a gap in them."""
+    """Cycles left out because hip or knee had a gap in them."""
+    unordered: int = 0
+    """Cycles left out because the other foot did not strike exactly once in them (an event
+    missing or mislabelled), or a foot came off twice."""
 
     def spatiotemporal(self) -> Spatiotemporal:
         def r(v: float | None) -> float | None:

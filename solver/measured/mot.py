@@ -28,7 +28,9 @@ def read_mot_gait(text: str, name: str = ".mot") -> MeasuredGait:
         mot = read_mot(text)
     except ValueError as e:
         raise ValueError(f"file: {e}") from None
-    cols = {c.lower(): i for i, c in enumerate(mot.columns)}
+    # OpenSim 4's states files name a coordinate by its path: /jointset/knee_r/knee_angle_r/value
+    cols = {(c.split("/")[-2] if c.startswith("/") and c.endswith("/value") else c).lower(): i
+            for i, c in enumerate(mot.columns)}
     if "time" not in cols:
         raise ValueError("file: no 'time' column")
     present = [c for c in COORDINATES if c in cols]

@@ -24,7 +24,13 @@ def read_gait(data: bytes, filename: str) -> MeasuredGait:
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:
-        raise ValueError(f"file: a {ext} file is text (UTF-8); this one is not") from None
+        # Windows lab software writes names in its code page (cp1252)
+        try:
+            text = data.decode("cp1252")
+        except UnicodeDecodeError:
+            text = "\0"
+    if "\0" in text:
+        raise ValueError(f"file: a {ext} file is text (UTF-8 or Windows-1252); this one is not")
     return read_csv_gait(text, name) if ext == ".csv" else read_mot_gait(text, name)
 
 

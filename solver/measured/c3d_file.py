@@ -1,0 +1,100 @@
+"""What gaitplan reads of a C3D file, parsed by ezc3d in a child process bounded in memory and time.
+
+ezc3d trusts a file's header and parameter sizes: a few flipped bytes make it allocate gigabytes
+or crash with a segmentation fault, which in the service would take the API process (and every
+request on it) down. The child (``python -m solver.measured.c3d_file IN OUT``) reads the file and
+writes the points and parameters gaitplan uses to an ``.npz``; a child that crashes, runs out of
+its address space (``MEMORY_BYTES``) or of time (``TIMEOUT_S``) is a file that is not a readable
+C3D. The files it touches live in a temporary directory removed when it returns.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+MEMORY_BYTES = 1 << 30
+"""Address space of the child that parses: ezc3d and numpy take about 150 MB, a 50 MB upload's
+points a few hundred more."""
+TIMEOUT_S = 30.0
+
+_PARAMETERS = (("POINT", "LABELS"), ("POINT", "ANGLE_UNITS"), ("EVENT", "CONTEXTS"), ("EVENT", "LABELS"),
+               ("EVENT", "TIMES"), ("EVENT", "SUBJECTS"))
+
+
+@dataclass(frozen=True)
+class C3DContent:
+    """The parts of a C3D gaitplan uses (``c3d.py`` turns them into a measured gait)."""
+
+    points: np.ndarray
+    """4 × points × frames, as ezc3d gives them."""
+    residuals: np.ndarray | None
+    """1 × points × frames, or None where the file has none."""
+    rate: float
+    first_frame: int
+    """0-based (ezc3d's)."""
+    parameters: dict[str, Any]
+    """``"GROUP:NAME"`` → its value (a list of strings or numbers) for the parameters of ``_PARAMETERS``
+    the file has."""
+
+
+def read_c3d_content(data: bytes) -> C3DContent:
+    """ValueError ``file: not a readable C3D file (…)`` where ezc3d cannot read it within the limits."""
+    with tempfile.TemporaryDirectory(prefix="gaitplan-c3d-") as tmp:
+        src, out = Path(tmp) / "in.c3d", Path(tmp) / "out.npz"
+        src.write_bytes(data)
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+        try:
+            r = subprocess.run([sys.executable, "-m", "solver.measured.c3d_file", str(src), str(out)],
+                               capture_output=True, text=True, timeout=TIMEOUT_S, env=env,
+                               cwd=str(Path(__file__).resolve().parents[2]))
+        except subprocess.TimeoutExpired:
+            raise ValueError(f"file: not a readable C3D file (reading it took over {TIMEOUT_S:g} s)") from None
+        if r.returncode != 0 or not out.exists():
+            why = r.stderr.strip().splitlines()[-1] if r.stderr.strip() else ""
+            if r.returncode < 0 or "MemoryError" in why or "bad_alloc" in why:
+                why = "its header or parameter sizes do not match its contents"
+            raise ValueError(f"file: not a readable C3D file ({why[:200]})")
+        with np.load(out, allow_pickle=False) as z:
+            residuals = z["residuals"] if "residuals" in z.files else None
+            return C3DContent(points=z["points"], residuals=residuals, rate=float(z["rate"]),
+                              first_frame=int(z["first_frame"]), parameters=json.loads(str(z["parameters"])))
+
+
+def _parse(src: str, out: str) -> int:
+    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_BYTES, MEMORY_BYTES))
+    resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+    import ezc3d
+
+    try:
+        c = ezc3d.c3d(src)
+    except Exception as e:  # ezc3d raises RuntimeError or IOError with its own words
+        print(str(e)[:200], file=sys.stderr)
+        return 1
+    params, header = c["parameters"], c["header"]
+    found: dict[str, Any] = {}
+    for group, name in _PARAMETERS:
+        if group in params and name in params[group]:
+            found[f"{group}:{name}"] = params[group][name]["value"]
+    arrays: dict[str, Any] = {"points": np.asarray(c["data"]["points"], dtype=float),
+                              "rate": float(header["points"]["frame_rate"]),
+                              "first_frame": int(header["points"]["first_frame"]),
+                              "parameters": json.dumps(found, default=lambda v: np.asarray(v).tolist())}
+    residuals = c["data"].get("meta_points", {}).get("residuals")
+    if residuals is not None:
+        arrays["residuals"] = np.asarray(residuals, dtype=float)
+    np.savez(out, **arrays)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_parse(sys.argv[1], sys.argv[2]))

@@ -1,0 +1,182 @@
+"""Files real gait labs bring, and the mistakes in them: events missing, twice or on another
+clock, knee flexion negative, two subjects in one C3D, a corrupt C3D, decimal commas, a gap in
+the pelvis only. Each is read right or refused naming the problem, never averaged silently."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from solver.measured.gait import Channel, Event, EventKind, MeasuredGait
+from solver.measured.read import read_gait
+
+from .gait_files import synthetic, write_c3d, write_csv, write_mot
+
+
+@pytest.fixture(scope="module")
+def gait() -> MeasuredGait:
+    return synthetic(cycles=4)
+
+
+def _with_events(gait: MeasuredGait, events: list[Event]) -> MeasuredGait:
+    return MeasuredGait(t=gait.t.copy(), angles={k: v.copy() for k, v in gait.angles.items()}, events=events)
+
+
+def _strikes(gait: MeasuredGait, side: str) -> list[Event]:
+    return [e for e in gait.events if e.side == side and e.kind == EventKind.foot_strike]
+
+
+def test_a_missing_strike_leaves_the_cycles_around_it_out_and_says_so(gait):
+    """Without the third right strike the right 'cycle' spans two strides and holds two left
+    strikes, and the left cycle around it holds none: both are left out and counted, and the
+    stride is that of the cycles kept."""
+    dropped = _strikes(gait, "right")[2]
+    g = _with_events(gait, [e for e in gait.events if e != dropped])
+    c, truth = g.cycles(), gait.cycles()
+    assert c.cycles["right"] == truth.cycles["right"] - 2 and c.cycles["left"] == truth.cycles["left"] - 1
+    assert c.unordered == 2
+    assert c.stride_time_s["right"] == pytest.approx(1.1)
+    assert c.step_time_s["left"] == pytest.approx(truth.step_time_s["left"])
+    assert np.max(np.abs(c.curves["knee_flexion_right"] - truth.curves["knee_flexion_right"])) < 1e-9
+    assert g.summary()["cycles_with_unordered_events_left_out"] == 2
+
+
+def test_every_cycle_out_of_order_is_refused_naming_the_times(gait):
+    lefts = _strikes(gait, "left")
+    with pytest.raises(ValueError, match=r"^file: no complete left gait cycle .*: 0.702–4.002 s holds 3 right "):
+        _with_events(gait, [e for e in gait.events if e not in lefts[1:-1]])
+
+
+@pytest.mark.parametrize("gap_s", [0.0, 0.01, 0.2])
+def test_an_event_twice_is_refused_naming_both_times(gait, gap_s):
+    s = _strikes(gait, "right")[1]
+    words = rf"^file: events: two right foot strikes {gap_s:.3f} s apart \(at {s.time:.3f} s"
+    with pytest.raises(ValueError, match=words):
+        _with_events(gait, [*gait.events, Event("right", EventKind.foot_strike, s.time + gap_s)])
+
+
+def test_events_on_another_clock_are_refused(gait, tmp_path):
+    """Frame numbers, or times counted from a trimmed start, as seconds."""
+    text = write_csv(gait, tmp_path / "w.csv").read_text()
+    frames = "\n".join(ln if not ln.startswith("#") else ln.split(":")[0] + ": " + ", ".join(
+        str(round(float(v) * 100)) for v in ln.split(":")[1].split(",")) for ln in text.splitlines())
+    with pytest.raises(ValueError, match=r"^file: events: \d+ of \d+ events lie outside the recording"):
+        read_gait(frames.encode(), "w.csv")
+
+
+@pytest.mark.parametrize("fmt", ["c3d", "csv"])
+def test_knee_flexion_negative_is_refused_in_every_format(gait, tmp_path, fmt):
+    flipped = _with_events(gait, list(gait.events))
+    for c in (Channel.knee_flexion_left, Channel.knee_flexion_right):
+        flipped.angles[c] = -flipped.angles[c]
+    path = (write_c3d if fmt == "c3d" else write_csv)(flipped, tmp_path / f"neg.{fmt}")
+    with pytest.raises(ValueError, match=r"^file: knee_flexion_left has a median of -\d+° .*probably negative"):
+        read_gait(path.read_bytes(), path.name)
+
+
+def test_decimal_commas_and_semicolons(gait, tmp_path):
+    text = write_csv(gait, tmp_path / "w.csv").read_text()
+    lines = [ln.replace(", ", "; ").replace(".", ",") if ln.startswith("#") else ln.replace(",", ";").replace(".", ",")
+             for ln in text.splitlines()]
+    back = read_gait("\n".join(lines).encode(), "w.csv")
+    assert back.cycles().cycles == gait.cycles().cycles
+    assert np.max(np.abs(back.angles["knee_flexion_left"] - gait.angles["knee_flexion_left"])) < 1e-6
+    # a comma that is a decimal mark, with commas between the times too, cannot be read in order
+    bad = text.replace("# Right Foot Strike: ", "# Right Foot Strike: 0,13, ")
+    with pytest.raises(ValueError, match="^file: the times of 'Right Foot Strike' .* do not increase"):
+        read_gait(bad.encode(), "w.csv")
+
+
+def test_a_pelvis_gap_keeps_the_cycles_and_a_gap_is_null_in_json(gait):
+    g = _with_events(gait, list(gait.events))
+    g.angles[Channel.pelvis_tilt][50:60] = np.nan
+    g.angles[Channel.knee_flexion_left][300:305] = np.nan
+    c = g.cycles()
+    assert c.cycles["right"] == gait.cycles().cycles["right"] and c.cycles["left"] == gait.cycles().cycles["left"] - 1
+    d = json.loads(json.dumps(g.to_dict(), allow_nan=False))
+    assert d["angles"][Channel.pelvis_tilt][50] is None
+    back = MeasuredGait.from_dict(d)
+    assert np.isnan(back.angles[Channel.pelvis_tilt][55]) and back.cycles().cycles == c.cycles
+
+
+def test_two_subjects_in_one_c3d_read_the_one_the_events_name(gait, tmp_path):
+    import ezc3d
+
+    child = write_c3d(gait, tmp_path / "child.c3d", prefix="Child:")
+    parent = _with_events(gait, list(gait.events))
+    for k in parent.angles:
+        parent.angles[k] = parent.angles[k] + 40.0
+    both = ezc3d.c3d(str(child))
+    other = ezc3d.c3d(str(write_c3d(parent, tmp_path / "parent.c3d", prefix="Parent:")))
+    labels = both["parameters"]["POINT"]["LABELS"]["value"] + other["parameters"]["POINT"]["LABELS"]["value"]
+    both["parameters"]["POINT"]["LABELS"]["value"] = labels
+    both["data"]["points"] = np.concatenate([both["data"]["points"], other["data"]["points"]], axis=1)
+    both["data"]["meta_points"] = {"residuals": np.zeros((1, len(labels), len(gait.t))),
+                                   "camera_masks": np.zeros((7, len(labels), len(gait.t)), dtype=bool)}
+    both.write(str(tmp_path / "both.c3d"))
+    back = read_gait((tmp_path / "both.c3d").read_bytes(), "both.c3d")
+    assert "the subject the events name" in back.source and "Child" not in back.source  # a name is not kept
+    assert np.max(np.abs(back.angles["knee_flexion_left"] - gait.angles["knee_flexion_left"])) < 1e-3
+    nobody = ezc3d.c3d(str(tmp_path / "both.c3d"))
+    subjects = nobody["parameters"]["EVENT"]["SUBJECTS"]
+    subjects["value"] = [""] * len(subjects["value"])
+    nobody.write(str(tmp_path / "nobody.c3d"))
+    with pytest.raises(ValueError, match=r"^file: the C3D holds the Plug-in Gait outputs of 2 subjects and"):
+        read_gait((tmp_path / "nobody.c3d").read_bytes(), "nobody.c3d")
+
+
+def test_a_corrupt_c3d_is_refused_without_taking_the_reader_down(gait, tmp_path):
+    """POINT:LABELS's dimensions set to 255 × 255: ezc3d alone crashes (SIGSEGV) or allocates
+    without bound; the child process that parses it dies, the reader says so."""
+    data = bytearray(write_c3d(gait, tmp_path / "w.c3d").read_bytes())
+    i = data.find(b"LABELS")
+    data[i + 8:i + 10] = b"\xff\xff"
+    with pytest.raises(ValueError, match=r"^file: not a readable C3D file"):
+        read_gait(bytes(data), "corrupt.c3d")
+
+
+def test_other_writers_event_layouts(gait, tmp_path):
+    import ezc3d
+
+    path = write_c3d(gait, tmp_path / "w.c3d")
+    c = ezc3d.c3d(str(path))
+    ev = c["parameters"]["EVENT"]
+    n = len(ev["CONTEXTS"]["value"])
+    ev["LABELS"]["value"] = [f"{x} {lab}"
+                             for x, lab in zip(ev["CONTEXTS"]["value"], ev["LABELS"]["value"], strict=True)]
+    ev["CONTEXTS"]["value"] = ["General"] * n
+    ev["TIMES"]["value"] = np.asarray(ev["TIMES"]["value"], dtype=float)[1]  # seconds only, one row
+    c.write(str(tmp_path / "general.c3d"))
+    back = read_gait((tmp_path / "general.c3d").read_bytes(), "general.c3d")
+    assert sorted((e.side, e.kind, round(e.time, 3)) for e in back.events) == sorted(
+        (e.side, e.kind, round(e.time + 37 / 100 - float(gait.t[0]), 3)) for e in gait.events)
+
+
+def test_bad_rows_and_columns_and_values(gait, tmp_path):
+    text = write_csv(gait, tmp_path / "w.csv").read_text().splitlines()
+    head = next(i for i, ln in enumerate(text) if ln.startswith("time_s"))
+    ragged = text[:head + 5] + [text[head + 5].rsplit(",", 1)[0]] + text[head + 6:]
+    with pytest.raises(ValueError, match=r"^file: row 6 holds 5 values, the header 6 columns"):
+        read_gait("\n".join(ragged).encode(), "w.csv")
+    twice = text[:head] + [text[head].replace("pelvis_tilt_deg", "knee_flexion_left_deg")] + text[head + 1:]
+    with pytest.raises(ValueError, match="^file: column 'knee_flexion_left_deg' appears 2 times"):
+        read_gait("\n".join(twice).encode(), "w.csv")
+    huge = _with_events(gait, list(gait.events))
+    huge.angles[Channel.hip_flexion_right][:] = 1e308
+    with pytest.raises(ValueError, match=r"^file: hip_flexion_right reaches 1e\+308°, beyond ±180°"):
+        MeasuredGait(t=huge.t, angles=huge.angles, events=huge.events)
+
+
+def test_opensim4_states_and_windows_names(gait, tmp_path):
+    text = write_mot(gait, tmp_path / "w.mot").read_text()
+    joints = {"pelvis_tilt": "ground_pelvis", "hip_flexion_l": "hip_l", "knee_angle_l": "knee_l",
+              "hip_flexion_r": "hip_r", "knee_angle_r": "knee_r"}
+    paths = {c: f"/jointset/{j}/{c}/value" for c, j in joints.items()}
+    head, _, rows = text.partition("endheader\n")
+    cols, _, body = rows.partition("\n")
+    columns = "\t".join(paths.get(c, c) for c in cols.split("\t"))
+    states = head.replace("trial", "Müller walk") + "endheader\n" + columns + "\n" + body
+    back = read_gait(states.encode("cp1252"), "states.sto")
+    assert np.max(np.abs(back.angles["knee_flexion_right"] - gait.angles["knee_flexion_right"])) < 1e-5
