@@ -10,6 +10,7 @@ x-gaitplan: &gaitplan
     REDIS_URL: redis://redis:6379/0
     GAITPLAN_REPORT_LINK_SECRET: ${GAITPLAN_REPORT_LINK_SECRET:?set GAITPLAN_REPORT_LINK_SECRET}
     GAITPLAN_MAX_JOB_S: "3600"
+    GAITPLAN_TRUSTED_PROXIES: ${GAITPLAN_TRUSTED_PROXIES:-}
   volumes:
     - solver-cache:/cache
   depends_on:
@@ -39,8 +40,11 @@ services:
 
   api:
     <<: *gaitplan
-    command: ["sh", "-c", "gaitplan migrate && uvicorn --factory service.app:create_app --host 0.0.0.0 --port 8000"]
-    ports: ["8000:8000"]
+    # No access log (a report link's token is in its query string); X-Forwarded-For believed only
+    # from GAITPLAN_TRUSTED_PROXIES (the TLS proxy); the port on this host's loopback, for that proxy.
+    command: ["sh", "-c", "gaitplan migrate && uvicorn --factory service.app:create_app --host 0.0.0.0 --port 8000
+              --no-access-log --forwarded-allow-ips \"$${GAITPLAN_TRUSTED_PROXIES:-}\""]
+    ports: ["127.0.0.1:8000:8000"]
     healthcheck:
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/health')"]
       interval: 10s

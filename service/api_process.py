@@ -42,7 +42,10 @@ def inherited_socket(fd: int) -> socket.socket:
 
 def main(argv: list[str]) -> None:
     sock = inherited_socket(int(argv[0]))
-    uvicorn.Server(uvicorn.Config(create_app(get_settings()), log_level="warning")).run(sockets=[sock])
+    settings = get_settings()
+    uvicorn.Server(uvicorn.Config(create_app(settings), log_level="warning",
+                                  proxy_headers=bool(settings.trusted_proxies),
+                                  forwarded_allow_ips=settings.trusted_proxies or None)).run(sockets=[sock])
 
 
 if __name__ == "__main__":

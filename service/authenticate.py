@@ -25,6 +25,7 @@ from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from .models import AuthFailure, now
+from .params import kept_path
 from .storage import engine_for, key_row, sessions
 
 log = logging.getLogger("gaitplan.auth")
@@ -86,6 +87,7 @@ class FailedAttempts:
         """Write the failure's row (a database that is down only loses the row) and, if it was a
         guess (a wrong key or link, not a missing one), count it towards the limit."""
         t = time.monotonic()
+        path = kept_path(path)
         with self.lock:
             if len(self.seen) > self.MAX_CLIENTS or len(self.quiet) > self.MAX_CLIENTS:
                 self._forget(t)

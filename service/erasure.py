@@ -62,13 +62,18 @@ def erase_patient(s: Session, tenant: str, patient_id: str) -> dict[str, int]:
     ):
         counts[name] = rowcount(s.execute(stmt.execution_options(synchronize_session=False)))
     s.commit()
-    if s.get_bind().dialect.name == "sqlite":  # the old page images in the WAL go too
-        for _ in range(20):
-            busy = s.execute(text("PRAGMA wal_checkpoint(TRUNCATE)")).first()
-            if busy is None or busy[0] == 0:
-                break
-            time.sleep(0.05)  # a reader holds an old snapshot: its pages go once it lets go
-        else:
-            log.warning("erasure of %s/%s: the WAL could not be truncated yet; its pages are overwritten "
-                        "at the next checkpoint", tenant, patient_id)
+    forget_pages(s, f"erasure of {tenant}/{patient_id}")
     return counts
+
+
+def forget_pages(s: Session, what: str) -> None:
+    """After a committed delete of clinical rows: on SQLite, the old page images in the WAL go too
+    (secure_delete has zeroed the database file's); Postgres reuses its pages at its own pace."""
+    if s.get_bind().dialect.name != "sqlite":
+        return
+    for _ in range(20):
+        busy = s.execute(text("PRAGMA wal_checkpoint(TRUNCATE)")).first()
+        if busy is None or busy[0] == 0:
+            return
+        time.sleep(0.05)  # a reader holds an old snapshot: its pages go once it lets go
+    log.warning("%s: the WAL could not be truncated yet; its pages are overwritten at the next checkpoint", what)

@@ -140,13 +140,17 @@ def could_not_enqueue(s: Session, job: Job, reason: str) -> None:
 
 
 def cancel(s: Session, job: Job) -> Job:
-    """Queued: cancelled at once. Running: asked to stop (at its next step). Finished: unchanged."""
+    """Queued: cancelled at once. Running: asked to stop (at its next step). Finished: unchanged.
+    Conditional UPDATEs, as ``start``'s: a worker that starts the job meanwhile keeps it running
+    (and sees the request) instead of the row being overwritten as cancelled."""
     if job.state not in FINAL:
-        job.cancel_requested = True
+        s.execute(update(Job).where(Job.id == job.id).values(cancel_requested=True))
         if job.state == JobState.queued:
-            job.state, job.finished_at = JobState.cancelled, now()
-            job.progress = {**(job.progress or {}), "message": "cancelled before it started"}
+            s.execute(update(Job).where(Job.id == job.id, Job.state == JobState.queued).values(
+                state=JobState.cancelled, finished_at=now(),
+                progress={**(job.progress or {}), "message": "cancelled before it started"}))
         s.commit()
+        s.refresh(job)
     return job
 
 

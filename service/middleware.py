@@ -15,6 +15,7 @@ from sqlalchemy.exc import IntegrityError, InterfaceError, OperationalError, SQL
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from .models import AuditEvent, now
+from .params import NO_ROUTE, kept_id
 from .storage import engine_for
 
 log = logging.getLogger("gaitplan.audit")
@@ -122,12 +123,11 @@ class AuditLog:
             who = scope.get("state", {}).get("audit")
             if who is not None:
                 route = scope.get("route")
-                path: str = scope["path"]
                 with self.lock:
                     self.pending.append({
                         "tenant_id": who[0], "key_id": who[1], "action": ACTIONS.get(scope["method"], "other"),
-                        "route": getattr(route, "path", path)[:200],
-                        "resource_ids": {str(k)[:64]: str(v)[:200] for k, v in scope.get("path_params", {}).items()},
+                        "route": getattr(route, "path", NO_ROUTE)[:200],
+                        "resource_ids": {str(k)[:64]: kept_id(v) for k, v in scope.get("path_params", {}).items()},
                         "status": status["code"], "at": now()})
 
     def flush(self) -> None:

@@ -41,6 +41,10 @@ class Settings(BaseSettings):
     """HMAC key of shareable report links; unset, each API process draws a random one (links then
     stop working when it restarts; set it when several API processes serve one database)."""
     report_link_ttl_s: int = 3600
+    trusted_proxies: str = ""
+    """Addresses of the reverse proxies whose X-Forwarded-For names the client (comma-separated,
+    as uvicorn's ``forwarded_allow_ips``); empty: none, so no client can forge the address that
+    the failed-authentication lockout counts."""
     max_auth_failures: int = Field(default=20, ge=1)
     """Failed authentications from one client within auth_failure_window_s before it gets 429s
     (counted per API process)."""

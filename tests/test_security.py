@@ -173,7 +173,37 @@ def test_the_audit_log_says_who_did_what_when(svc):
     assert len(key_ids) >= 1 and 0 not in key_ids and all(e["at"] for e in events)
     b_events = client.get("/audit", headers=h(keys["b-admin"])).json()
     assert all("aud-1" != e["resource_ids"].get("patient_id") or e["status"] == 404 for e in b_events)
+    # `since` with an offset is the same instant on every database (SQLite compares stored text)
+    import datetime as dt
+
+    t = dt.datetime.now(dt.UTC) - dt.timedelta(hours=1)
+    utc = client.get("/audit", params={"since": t.isoformat(), "limit": 1000}, headers=admin).json()
+    east = client.get("/audit", params={"since": t.astimezone(dt.timezone(dt.timedelta(hours=5))).isoformat(),
+                                        "limit": 1000}, headers=admin).json()
+    assert utc and {e["at"] for e in utc} <= {e["at"] for e in east}
     assert not any(e["resource_ids"].get("job_id") == jid for e in b_events)
+
+
+def test_the_audit_keeps_no_text_a_client_typed_where_an_id_belongs(svc):
+    """A name typed into the path is refused (422, 404) and is neither in the audit log nor in
+    auth_failures: only ids that could be ids, and route templates."""
+    from sqlalchemy import select
+
+    from service.models import AuthFailure
+
+    client, keys, url, _ = svc
+    a, admin = h(keys["a"]), h(keys["a-admin"])
+    name = "Erika Musterfrau geb. 01.02.2015"
+    assert client.get(f"/patients/{name}", headers=a).status_code == 422
+    assert client.get(f"/{name.replace(' ', '-')}", headers=a).status_code == 404
+    assert client.get(f"/patients/{name}", headers={"Authorization": "Bearer gp_" + "y" * 43}).status_code == 401
+    events = client.get("/audit", params={"limit": 50}, headers=admin).json()
+    assert "Musterfrau" not in json.dumps(events)
+    assert any(e["resource_ids"].get("patient_id") == "(not an id; not kept)" for e in events)
+    assert any(e["route"] == "(no such route)" and e["status"] == 404 for e in events)
+    with session_scope(url) as s:
+        paths = [f.path for f in s.scalars(select(AuthFailure))]
+    assert paths and not any("Musterfrau" in p for p in paths) and "/patients/(not kept)" in paths
 
 
 def test_cors_is_closed_by_default(svc):
@@ -232,8 +262,9 @@ def test_the_limits_per_tenant(svc):
         assert r.status_code == 422, (bad, r.text)
         assert [d["loc"][:3] for d in r.json()["detail"]] == [["body", "options", "starts"]] * len(r.json()["detail"])
         assert "invalid literal" not in r.text and len(r.text) < 2000
-    assert client.get("/limits", headers=h(keys["a-admin"])).json() == {
-        "max_active_jobs": 3, "max_sweep_points": 25, "max_starts": 4}
+    for k in ("a-admin", "a"):  # any key of the tenant reads its limits
+        assert client.get("/limits", headers=h(keys[k])).json() == {
+            "max_active_jobs": 3, "max_sweep_points": 25, "max_starts": 4}
     for j in client.get("/jobs", params={"state": "queued"}, headers=a).json():
         client.delete(f"/jobs/{j['id']}", headers=a)
     ok = [client.post("/jobs", json={**base, "type": "sweep", "options": {"points_per_axis": 5}}, headers=a)

@@ -149,6 +149,23 @@ def test_a_gait_with_gaps_is_stored_and_read_back_on_every_database(svc, files):
     assert cyc.status_code == 200 and cyc.json()["cycles"]["right"] == 2
 
 
+def test_a_deleted_gait_leaves_no_bytes_in_the_database_files(svc, files):
+    """Uploaded for the wrong child and deleted: on SQLite its row's pages are gone from the
+    database file and the WAL (secure_delete and a checkpoint), not only unreachable."""
+    client, keys, url, _ = svc
+    client.post("/patients", json={"id": "wrong-child", "exam": EXAM}, headers=h(keys["a"]))
+    marker = "WRONGCHILDMARKER"
+    r = upload(client, keys["a"], "wrong-child", files["csv"], f"{marker}.csv")
+    assert r.status_code == 201
+    assert client.delete(f"/patients/wrong-child/gaits/{r.json()['id']}", headers=h(keys["a"])).status_code == 204
+    assert count(url, MeasuredGaitRow, patient_id="wrong-child") == 0
+    if url.startswith("sqlite"):
+        db = Path(url.removeprefix("sqlite:///"))
+        for f in (db, db.with_name(db.name + "-wal")):
+            if f.exists():
+                assert marker.encode() not in f.read_bytes(), f
+
+
 @pytest.mark.parametrize("name, words", [
     ("no-events.c3d", "no events"), ("no-unit.mot", "unit cannot be told"), ("walk.xlsx", "none of"),
 ])

@@ -152,7 +152,8 @@ def test_a_bad_link_token_is_a_404_whether_the_job_exists_or_not(svc):
     client, keys, url, _, _ = svc
     jid, _ = finished_job(client, keys["a"], url, "tok-1")
     ghost = "00000000-0000-0000-0000-000000000000"
-    for token in ("%C2%B2.x", "²³.x", "1.x", "99999999999.abc", "x" * 150, "..", "-1.0", "1e9.00"):
+    for token in ("%C2%B2.x", "²³.x", "1.x", "99999999999.abc", "x" * 150, "..", "-1.0", "1e9.00",
+                  "9999999999.%C3%A9", "9999999999.%FF", "9999999999." + "é" * 64):
         answers = []
         for job in (jid, ghost):
             for route in ("report", "export.zip"):
@@ -161,7 +162,24 @@ def test_a_bad_link_token_is_a_404_whether_the_job_exists_or_not(svc):
         assert len(set(answers)) == 1 and answers[0][0] == 404, (token, answers)
     with session_scope(url) as s:
         seen = s.scalars(select(AuthFailure).where(AuthFailure.reason == "bad or expired link")).all()
-    assert len(seen) >= 32 and {f.tenant_id for f in seen} >= {"clinic-a", None}
+    assert len(seen) >= 44 and {f.tenant_id for f in seen} >= {"clinic-a", None}
+
+
+def test_a_cancel_does_not_overwrite_a_start_that_came_first(svc):
+    """The API read the job queued; a worker started it before the cancel's write: the job stays
+    running, asked to stop, instead of showing cancelled while the worker computes."""
+    client, keys, url, _, _ = svc
+    a = keys["a"]
+    assert client.post("/patients", json={"id": "race-1", "model": thesis_model()}, headers=h(a)).status_code == 201
+    jid = client.post("/jobs", json={"type": "preop", "patient_id": "race-1"}, headers=h(a)).json()["id"]
+    with session_scope(url) as s:
+        job = s.get(Job, jid)
+        assert job is not None and job.state == lifecycle.JobState.queued
+        assert isinstance(lifecycle.start(url, lifecycle.Unit(jid), lease_s=60), lifecycle.Started)
+        lifecycle.cancel(s, job)
+        assert job.state == lifecycle.JobState.running and job.cancel_requested
+    assert client.get(f"/jobs/{jid}", headers=h(a)).json()["state"] == "running"
+    assert lifecycle.finish(url, lifecycle.Unit(jid), lifecycle.JobState.cancelled)
 
 
 def test_concurrent_posts_with_one_idempotency_key_get_one_job(svc):

@@ -11,6 +11,8 @@ import time
 _PROCESS_SECRET = secrets.token_bytes(32)
 _EXPIRES = re.compile(r"[0-9]{1,12}")
 """Unix seconds, ASCII digits only (``str.isdigit`` also takes '²', which ``int`` refuses)."""
+_MAC = re.compile(r"[0-9a-f]{64}")
+"""A SHA-256 HMAC in hex (``hmac.compare_digest`` raises on a non-ASCII string)."""
 
 
 def _mac(secret: str | None, job_id: str, tenant: str, expires: int) -> str:
@@ -26,6 +28,6 @@ def sign(secret: str | None, job_id: str, tenant: str, ttl_s: int) -> tuple[str,
 def verify(secret: str | None, token: str, job_id: str, tenant: str) -> bool:
     """True iff ``token`` was signed for this job and tenant and has not expired."""
     head, _, mac = token.partition(".")
-    if not _EXPIRES.fullmatch(head) or int(head) < time.time():
+    if not _EXPIRES.fullmatch(head) or not _MAC.fullmatch(mac) or int(head) < time.time():
         return False
     return hmac.compare_digest(mac, _mac(secret, job_id, tenant, int(head)))

@@ -9,7 +9,7 @@ from fastapi import APIRouter, HTTPException, Path, Query, Request
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 
-from ..auth import DB, Admin
+from ..auth import DB, Admin, Tenant
 from ..middleware import flush_audit
 from ..models import ApiKey, AuditEvent
 from ..models import Tenant as TenantRow
@@ -34,7 +34,8 @@ def audit_log(key: Admin, s: DB, request: Request, limit: Limit = 100,
     flush_audit(request.app.state.settings.db_url())
     q = select(AuditEvent).where(AuditEvent.tenant_id == key.tenant)
     if since is not None:
-        q = q.where(AuditEvent.at >= since)
+        # SQLite compares the stored text: an offset given must become UTC first (naive = UTC)
+        q = q.where(AuditEvent.at >= (since.astimezone(dt.UTC) if since.tzinfo else since.replace(tzinfo=dt.UTC)))
     return [AuditEventOut(id=e.id, key_id=e.key_id, action=e.action, route=e.route, resource_ids=e.resource_ids,
                           status=e.status, at=e.at.isoformat())
             for e in s.scalars(q.order_by(AuditEvent.id.desc()).limit(limit))]
@@ -65,7 +66,8 @@ def revoke_key(key_id: Annotated[int, Path(ge=1, le=2**31 - 1)], key: Admin, s: 
 
 
 @router.get("/limits")
-def limits(key: Admin, s: DB, request: Request) -> dict[str, int]:
-    """The limits that apply to this tenant (service defaults with its overrides)."""
-    row = s.get(TenantRow, key.tenant)
+def limits(tenant: Tenant, s: DB, request: Request) -> dict[str, int]:
+    """The limits that apply to this tenant (service defaults with its overrides), for any of its
+    keys: a clinician whose job was refused 429 may read why."""
+    row = s.get(TenantRow, tenant)
     return request.app.state.settings.limits(row.limits if row else None)

@@ -15,6 +15,7 @@ from solver.measured.read import FORMATS, read_gait
 from solver.summaries import GaitCyclesSummary
 
 from ..auth import DB, Tenant
+from ..erasure import forget_pages
 from ..models import MeasuredGaitRow
 from ..params import PatientId, Uuid
 from ..schemas import GaitOut
@@ -89,4 +90,5 @@ def gait_cycles(patient_id: PatientId, gait_id: Uuid, tenant: Tenant, s: DB) -> 
 def delete_gait(patient_id: PatientId, gait_id: Uuid, tenant: Tenant, s: DB) -> Response:
     s.delete(get_gait(s, tenant, patient_id, gait_id))
     s.commit()
+    forget_pages(s, f"deletion of measured gait {gait_id}")
     return Response(status_code=204)

@@ -16,7 +16,7 @@ from solver.model.parameters import to_units
 from solver.model.patient import PatientModel
 
 from ..auth import DB, Tenant
-from ..erasure import erase_patient
+from ..erasure import erase_patient, forget_pages
 from ..job_request import CalibratedTo
 from ..job_types import JobType
 from ..lifecycle import JobState
@@ -250,4 +250,5 @@ def read_intervention(patient_id: PatientId, intervention_id: Uuid, tenant: Tena
 def delete_intervention(patient_id: PatientId, intervention_id: Uuid, tenant: Tenant, s: DB) -> Response:
     s.delete(get_intervention(s, tenant, patient_id, intervention_id))
     s.commit()
+    forget_pages(s, f"deletion of intervention {intervention_id}")
     return Response(status_code=204)
