@@ -106,6 +106,9 @@ def test_a_stiff_knee_is_flagged_beyond_2_sd():
     ("knee_flexion_peak_swing", 15.0, 40.0, Change.improves),
     # Minimum hip flexion −1.8° → −12.6° (normal ≈ −6°): 10.8° of change, about as far from normal.
     ("hip_flexion_minimum", -1.8, -12.6, Change.moves_past_normal),
+    # Knee flexion at initial contact 14° → 0° (normal ≈ 5-6°): across the mean, about as far; → 4°: nearer.
+    ("knee_flexion_at_initial_contact", 14.0, -1.0, Change.moves_past_normal),
+    ("knee_flexion_at_initial_contact", 10.0, 4.0, Change.improves),
 ])
 def test_each_change_is_judged_by_its_direction_and_threshold(measure, today, other, expected):
     m = BY_NAME[measure]

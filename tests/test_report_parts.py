@@ -152,3 +152,23 @@ def test_snapshots_show_each_event_on_its_own_ground_line():
     assert re.findall(r'<g class="frame" data-event="([^"]+)"', svg) == ["initial contact", "mid-stance", "foot off",
                                                                        "mid-swing"]
     assert svg.count(f'stroke="{INK}"/>') >= 4 and "walking direction" in svg  # the ground lines
+
+
+def test_a_negative_contracture_is_called_hyperextension():
+    """−3° of a knee's extension limit is an over-correction: the report says so in words."""
+    from service.reports.content import named
+
+    assert named([-3.0, 5.0], ["knee_left_lower", "knee_right_lower"]) == (
+        "left knee flexion contracture -3° (3° of hyperextension allowed), right knee flexion contracture 5°")
+    assert "hyperextension" not in named([-3.0], ["hip_left_lower"])
+
+
+def test_each_value_of_a_pair_beyond_2_sd_carries_its_own_mark():
+    """Stance 38.1 / 61.9 against 59 ± 2: the left is beyond 2 SD, the right is not."""
+    from service.reports.clinical import _cell
+    from solver.clinical.normative import Normal
+
+    c = _cell([38.1, 61.9], Normal(59.0, 2.0), 1)
+    assert c.text == "38.1 ‡ / 61.9" and c.flag and c.marked
+    one = _cell([38.1], Normal(59.0, 2.0), 1)
+    assert one.text == "38.1" and one.flag and not one.marked

@@ -91,7 +91,8 @@ def test_the_report_of_each_job_type(finished, kind):
         "predict": ("As planned", g3(res.get("objective", math.nan))),
         # The worst point of [19°, 20°]² is p_pre itself: not recommended.
         "worst_case": ("Not recommended", g3(res.get("phi_worst", math.nan))),
-        "best_treatment": ("The best intervention", g3(res.get("phi_best", math.nan))),
+        "best_treatment": ("The best intervention", g3(res.get("phi_best", math.nan)), "and the plan&#39;s (",
+                           g3(res.get("phi_nominal", math.nan)), "not a clinical one"),
         "sweep": ("Over 9 operations", g3(max((q["value"] for q in res.get("points", [])), default=math.nan))),
         "classical": ("classical robust approach", g3(res.get("phi_classical") or math.nan)),
     }[kind]
@@ -132,9 +133,8 @@ def test_the_report_of_each_job_type(finished, kind):
         change = ("each degree of under-correction of the left knee" if kind == "worst_case" else
                   "each degree more of residual contracture of the left knee")
         assert change in sens and f"{d:+.3g} m/s" in sens
-        # a best treatment has no plan: its sensitivities are at the search's start
-        assert ("At the plan" in sens) == (kind == "worst_case")
-        assert ("At the search" in sens) == (kind == "best_treatment")
+        # a best treatment starts at the plan where the plan lies in its range, as here
+        assert "At the plan" in sens and "At the search" not in sens
     else:
         assert not cells
     if kind == "classical":
@@ -172,6 +172,19 @@ def _check_clinical(html: str, kind: str, client, jid: str) -> None:
         t, q = refine_nodes(sol, 20)
         rom = math.degrees(float(np.ptp(q[:, 4])))
         assert float(table["knee range of motion over the cycle, left (°)"][i]) == pytest.approx(rom, abs=0.3)
+    head = re.search(r'<strong id="clinical-headline">(.*?)</strong>', html, re.S)
+    if kind in ("predict", "worst_case", "best_treatment"):
+        # the verdict's box names what worsens clinically as planned, as the table judges it
+        worse = re.findall(r'<td class="worsens" data-role="nominal">', html)
+        judged = re.findall(r'<td class="[^"]+" data-role="nominal">', html)
+        assert head is not None
+        if worse:
+            assert head.group(1).startswith(f"But as planned, {len(worse)} of the {len(judged)} clinical measures "
+                                            "worsen against today"), head.group(1)
+        else:
+            assert head.group(1).startswith("No clinical measure worsens") or "as planned" not in head.group(1)
+    else:
+        assert head is None
     if {"preop", "nominal"} <= ROLES[kind]:
         assert re.search(r'<div id="clinical-verdict">\s*<p>As planned, against today', html)
         assert "judged by" in html
@@ -451,6 +464,21 @@ def test_the_sensitivity_sentence_says_better_or_worse():
     assert lines[-1].startswith("A change marked negligible stays below the smallest change that counts clinically")
     fixed = dataclasses.replace(r, intervention={**spec, "box_deg": [[5.0, 5.0]]})  # nothing varies: no label
     assert "(negligible)" not in sensitivity_lines(fixed, Clinical({"nominal": pic}))[0]
+    # a solved gait in the range whose swing peak differs by 6°: the derivative's estimate does not hold
+    far = ClinicalPicture(cycles={}, timing=None, profile=None, group=None,  # type: ignore[arg-type]
+                          values=values | {"knee_flexion_peak_swing_left": Value(
+                              m["knee_flexion_peak_swing"], "left", 22.0, Normal(60.0, 5.0))})
+    lines = sensitivity_lines(ranged, Clinical({"nominal": pic, "worst": far}))
+    assert "peak left knee flexion in swing by +0.69° (towards normal)" in lines[0]
+    assert "walking speed by −0.0096 m/s (negligible)" in lines[0]
+    # two knees at once: 7° × 0.008 m/s each stays below 0.1 m/s, both together do not
+    both = ["knee_left_lower", "knee_right_lower"]
+    two = {"p_deg": [5.0, 5.0], "nearly_active": 0, "kkt_residual": 1e-15,
+           "per_unit": {"walking_speed": {n: 0.008 for n in both}}}
+    r2 = dataclasses.replace(r, model={"parameters": both}, result={"sensitivity": {"nominal": two}},
+                             intervention={"parameters": both, "p_nominal_deg": [5.0, 5.0],
+                                           "box_deg": [[2.0, 9.0], [2.0, 9.0]]})
+    assert not any("(negligible)" in x for x in sensitivity_lines(r2, Clinical({"nominal": pic})))
 
 
 def test_a_sensitivity_that_could_not_be_computed_is_said_so():
@@ -593,3 +621,23 @@ def test_a_parameter_held_fixed_is_not_on_the_edge():
     edge = dataclasses.replace(r, result=result | {"p_worst_deg": [5.0, 10.0]})
     line = next(x for x in how_sure(edge) if "on the edge" in x)
     assert "right knee" in line and "left knee" not in line
+
+
+def test_how_sure_says_where_the_shown_gait_came_from():
+    """An answer taken from the store (an earlier analysis's gait at that p) is not said to be
+    reached from the planned gait."""
+    from service.reports.certainty import how_sure
+    from service.reports.content import ReportInput
+
+    start = {"method": "gradient", "value_best": 0.3, "status": "success"}
+    ev = {"p_deg": [10.0, 10.0], "route": "memory", "value": 0.3}
+    result = {"method": "gradient", "starts": [start], "lower_level_solves": 0, "upper_level_evaluations": 2,
+              "p_worst_deg": [10.0, 10.0], "p_nominal_deg": [5.0, 5.0],
+              "evaluations": [{"p_deg": [5.0, 5.0], "route": "memory", "value": 0.2}, ev]}
+    r = ReportInput(job_id="j", type="worst_case", state="succeeded", patient_id="p",
+                    model={"parameters": ["knee_left_lower", "knee_right_lower"]}, intervention=intervention(),
+                    result=result, error=None, finished_at=None)
+    assert any("an earlier analysis of this patient had already found at that operation" in x for x in how_sure(r))
+    solved = dataclasses.replace(r, result={**result, "evaluations": [{**ev, "route": "warm"}]})
+    assert any("reached by adapting gradually from the planned gait" in x for x in how_sure(solved))
+    assert not any("earlier analysis" in x for x in how_sure(solved))

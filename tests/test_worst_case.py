@@ -7,7 +7,7 @@ import pytest
 from solver.bilevel.assessment import ASSESSMENT_NAMES, assessment_for
 from solver.bilevel.box import Box, parse_box_deg
 from solver.bilevel.starts import join_starts, n_starts, start_points
-from solver.bilevel.worst_case import validate_analysis
+from solver.bilevel.worst_case import best_treatment_start, validate_analysis
 from solver.cli import main
 from solver.problems.gait7 import OMEGA_DEG, P_NOM_DEG, TABLE_7_6
 
@@ -55,6 +55,13 @@ def test_start_points_put_the_plan_first():
     assert len(start_points(OMEGA, OMEGA.centre(), "centre")) == 1
     with pytest.raises(ValueError, match="starts"):
         start_points(OMEGA, P_NOM, "everywhere")
+
+
+def test_a_best_treatment_starts_at_the_plan_where_the_plan_is_in_its_box():
+    box = Box(lower=rad(-3.0), upper=rad(8.0))
+    assert best_treatment_start(box, (0.0,)) == (0.0,)  # the plan, not the centre 2.5°
+    assert best_treatment_start(box, rad(20.0)) == pytest.approx(rad(2.5))
+    assert best_treatment_start(box, None) == pytest.approx(rad(2.5))
 
 
 def test_what_the_api_counts_the_worker_can_start():

@@ -47,7 +47,15 @@ from solver.bilevel.box import Box
 from solver.bilevel.classical import classical
 from solver.bilevel.gradient import Method
 from solver.bilevel.starts import Starts, start_points
-from solver.bilevel.worst_case import GaitAnalysis, analyse, analysis_sensitivity, gait_sweep, preop_gait, reach_nominal
+from solver.bilevel.worst_case import (
+    GaitAnalysis,
+    analyse,
+    analysis_sensitivity,
+    best_treatment_start,
+    gait_sweep,
+    preop_gait,
+    reach_nominal,
+)
 from solver.calibration.fit import calibrate
 from solver.model.intervention import Intervention
 from solver.model.parameters import to_units
@@ -223,9 +231,14 @@ def run_predict(w: Work) -> PredictResult:
     return PredictResult(**pred.summary())
 
 
+def _start(w: Work, kind: JobType) -> tuple[float, ...]:
+    """Where the upper level starts: the plan (a best treatment's, unless the plan lies outside its box)."""
+    return best_treatment_start(w.box, w.p_nom) if kind == JobType.best_treatment else tuple(w.p_nom)
+
+
 def _bilevel(w: Work, kind: JobType, starts: Starts, method: Method = Method.auto) -> GaitAnalysis:
     res = analyse(w.ocp, w.box, "best_treatment" if kind == JobType.best_treatment else "worst_case",
-                  None if kind == JobType.best_treatment else w.p_nom, w.assessment, starts,
+                  _start(w, kind), w.assessment, starts,
                   preop=w.preop, progress=w.ctx.progress, cancelled=w.ctx.is_cancelled, known=w.stored,
                   method=method)
     if res.search and res.search.starts and res.search.starts[-1]["reason"] == "cancelled":
@@ -242,7 +255,7 @@ def _analysis(kind: JobType) -> Runner:
         opts = w.options_as(AnalysisOptions)
         if w.fan_out() and opts.parallel:
             box = w.box
-            start = box.centre() if kind == JobType.best_treatment else w.p_nom
+            start = _start(w, kind)
             pts = start_points(box, start, opts.starts)
             if len(pts) > 1:
                 pred = reach_nominal(w.ocp, start, w.preop, w.stored, w.ctx.progress)

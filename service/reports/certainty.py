@@ -9,7 +9,7 @@ import math
 from solver.bilevel.gradient import NoteKind
 from solver.bilevel.training import AT_EVALUATION_LIMIT
 from solver.clinical.assess import ClinicalPicture
-from solver.clinical.measures import MEASURES, Better
+from solver.clinical.measures import MEASURES, Better, Measure
 from solver.model.intervention import Intervention
 from solver.model.parameters import BY_NAME
 from solver.summaries import UpperLevel
@@ -118,13 +118,25 @@ def how_sure(r: ReportInput) -> list[str]:
         else:
             out.append("The answer lies inside the uncertainty set, not on its edge.")
     # The search reaches every gait by continuation from its start's (worst_case.analyse): the plan's,
-    # or for a best treatment the centre of the range unless a start is given.
-    origin = "the planned gait" if worst else "the gait at the search's start"
+    # or for a best treatment's plan outside its range, the range's centre; or it takes one stored before.
+    origin = "the planned gait" if worst or "nominal" in r.outcomes else "the gait at the search's start"
+    at = [e for e in res.get("evaluations") or [] if p is not None and _same_p(e["p_deg"], p)]
+    nominal = res.get("p_nominal_deg")
+    if p is not None and at and all(e["route"] == "memory" for e in at) and not (
+            nominal is not None and _same_p(nominal, p)):
+        shown = ("one an earlier analysis of this patient had already found at that operation (reached by adapting "
+                 "gradually from today's gait or from another operation's), reused rather than solved again")
+    else:
+        shown = f"one reached by adapting gradually from {origin} (the thesis's model of how the patient adapts, " \
+                "Section 6.2)"
     out.append("After surgery the model could settle into more than one walking pattern near an answer. Shown is the "
-               f"one reached by adapting gradually from {origin} (the thesis's model of how the patient adapts, "
-               "Section 6.2); another is possible, and the same operation predicted on its own, from today's gait, "
+               f"{shown}; another is possible, and the same operation predicted on its own, from today's gait, "
                "may reach it.")
     return out
+
+
+def _same_p(a: list[float], b: list[float]) -> bool:
+    return len(a) == len(b) and all(abs(x - y) < 1e-6 for x, y in zip(a, b, strict=True))
 
 
 _SENSITIVE = (("walking_speed", "walking speed", "m/s", "+.3g"), ("gps", "the hip–knee GPS", "°", "+.2f"),
@@ -135,16 +147,38 @@ hundredths of a degree, so that neighbouring numbers read alike (+1° beside +0.
 _MEASURE = {m.name: m for m in MEASURES}
 
 
-def _direction(key: str, change: float, picture: ClinicalPicture | None, span: float | None) -> str:
+def _measure(key: str) -> Measure | None:
+    return _MEASURE.get(key) or _MEASURE.get(key.rsplit("_", 1)[0])
+
+
+def _negligible(key: str, per: dict[str, dict[str, float]], spans: dict[str, float],
+                clinical: Clinical | None) -> bool:
+    """Whether the measure ``key`` changes by less than its threshold across the whole range
+    searched: by the straight-line estimate from every parameter's derivative at once, and
+    between the gaits solved in the range (a measure that is not smooth, such as a peak that
+    moves out of its search window, can change more than its derivatives say)."""
+    m = _measure(key)
+    if m is None or not any(spans.values()):
+        return False
+    d = per.get(key, {})
+    if any(n not in d for n in spans):
+        return False
+    if sum(abs(d[n]) * _step(n) * span for n, span in spans.items()) >= m.threshold:
+        return False
+    seen = [p.values[key].value for k, p in (clinical.pictures.items() if clinical else ())
+            if k in ("nominal", "worst", "best") and key in p.values and math.isfinite(p.values[key].value)]
+    return not seen or max(seen) - min(seen) < m.threshold
+
+
+def _direction(key: str, change: float, picture: ClinicalPicture | None, negligible: bool) -> str:
     """' (better)', ' (worse)', ' (towards normal)' or ' (away from normal)' for a change of the
     measure ``key`` by ``change`` per step of a parameter, by its direction of better
     (solver/clinical/measures.py) and, for a measure best near normal, its value in ``picture``;
-    ' (negligible)' where ``span`` such steps (the whole range searched) stay below the change that
-    counts (the measure's threshold); '' where that is not known."""
-    m = _MEASURE.get(key) or _MEASURE.get(key.rsplit("_", 1)[0])
+    ' (negligible)' where ``_negligible`` says so; '' where that is not known."""
+    m = _measure(key)
     if m is None or change == 0:
         return ""
-    if span and abs(change) * span < m.threshold:
+    if negligible:
         return NEGLIGIBLE
     if m.better == Better.toward_normal:
         v = picture.values.get(key) if picture is not None else None
@@ -205,8 +239,8 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
     res = stored_as(AnalysisResult, r.result)
     sens = res.get("sensitivity") or {}
     assessed = res.get("assessment")
-    # A best treatment has no plan: its search starts at the box's centre unless given one.
-    where = {"nominal": "At the plan" if r.type == "worst_case" else "At the search's start",
+    # A best treatment starts at the plan unless the plan lies outside its range (then at its centre).
+    where = {"nominal": "At the plan" if r.type == "worst_case" or "nominal" in r.outcomes else "At the search's start",
              "worst": "At the worst case", "best": "At the best treatment"}
     out = []
     spans = _spans(r)
@@ -222,8 +256,9 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
             for key, words, unit, spec in _SENSITIVE:
                 d = per.get(key.format(side=side), {}).get(name)
                 if d is not None:
+                    k = key.format(side=side)
                     parts.append(f"{words.format(side=side)} by {_signed(d * step, spec)} {unit}".replace(" °", "°")
-                                 + _direction(key.format(side=side), d * step, picture, spans.get(name)))
+                                 + _direction(k, d * step, picture, _negligible(k, per, spans, clinical)))
             if assessed is not None and assessed["name"] not in ("objective", *named_here):
                 d = s.get("phi", {}).get(name)
                 if d is not None:
@@ -246,8 +281,8 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
                        f"residual {s['kkt_residual']:.1e}) and may be inexact.")
     if any(NEGLIGIBLE in line for line in out):
         out.append("A change marked negligible stays below the smallest change that counts clinically (the clinical "
-                   "table's thresholds) even across the whole range searched, by a straight-line estimate from these "
-                   "derivatives.")
+                   "table's thresholds) across the whole range searched, every parameter at once, by a straight-line "
+                   "estimate from these derivatives and between the gaits solved in the range.")
     if sens and any(NoteKind.of(st.get("method_note") or "") == NoteKind.not_smooth for st in res.get("starts") or []):
         out.append("The search found a place where the gait's constraints switch (the gradients disagreed with the "
                    "values): near it these derivatives hold on one side only.")

@@ -69,6 +69,8 @@ class Cell:
     text: str
     flag: bool = False
     """Beyond 2 SD of the normal."""
+    marked: bool = False
+    """The text carries its own ‡ after each value beyond 2 SD (a left / right pair)."""
 
 
 @dataclass(frozen=True)
@@ -117,9 +119,13 @@ class TimingRow:
 
 
 def _cell(values: list[float | None], normal: Normal | None, digits: int) -> Cell:
-    """One outcome's value (or left / right values), flagged when any lies beyond 2 SD."""
-    flag = normal is not None and any(v is not None and abs(normal.z(v)) > 2 for v in values)
-    return Cell(" / ".join(_fmt(v, digits) for v in values), flag)
+    """One outcome's value (or left / right values), flagged when any lies beyond 2 SD; in a pair
+    each value that does carries its own ‡ (one ‡ after '38.1 / 61.9' read as the right's)."""
+    beyond = [normal is not None and v is not None and abs(normal.z(v)) > 2 for v in values]
+    if len(values) == 1:
+        return Cell(_fmt(values[0], digits), beyond[0])
+    return Cell(" / ".join(_fmt(v, digits) + (" ‡" if b else "") for v, b in zip(values, beyond, strict=True)),
+                any(beyond), marked=True)
 
 
 def timing_rows(c: Clinical, r: ReportInput) -> list[TimingRow]:
@@ -237,6 +243,32 @@ def clinical_summary(c: Clinical) -> list[str]:
         parts = [f"{ch.value} — {said[ch]}" for ch in Change if said[ch]]
         out.append(f"{LABELS[k][0].upper()}{LABELS[k][1:]}, against today's model gait: " + "; ".join(parts) + ".")
     return out
+
+
+HEADLINED = {"predict": ("nominal",), "worst_case": ("nominal", "worst"), "best_treatment": ("nominal", "best")}
+"""The outcomes whose worsening clinical measures the verdict's box names, per job type."""
+
+
+def clinical_headline(c: Clinical, job_type: str) -> str:
+    """What a reader of the verdict alone must not miss, since the verdict is judged by one
+    criterion: the clinical measures that worsen against today's model gait, as planned and in
+    the analysis's answer, or that none does."""
+    rows = measure_rows(c)
+    parts, none = [], []
+    for k in HEADLINED.get(job_type, ()):
+        if k not in c.compared:
+            continue
+        judged = [r for r in rows if k in r.changes]
+        worse = [r for r in judged if r.changes[k] == Change.worsens]
+        if worse:
+            better = sum(r.changes[k] == Change.improves for r in judged)
+            parts.append(f"{LABELS[k]}, {len(worse)} of the {len(judged)} clinical measures worsen against today's "
+                         f"model gait ({_grouped(worse, k)}) and {better} improve")
+        elif judged:
+            none.append(LABELS[k])
+    if parts:
+        return "But " + "; ".join(parts) + "."
+    return f"No clinical measure worsens against today's model gait ({' and '.join(none)})." if none else ""
 
 
 def _grouped(rows: list[MeasureRow], role: str) -> str:

@@ -14,6 +14,7 @@ import numpy as np
 
 from solver.bilevel.assessment import ASSESSMENT_NAMES, assessment_for, knee_constants
 from solver.measured.gait import MeasuredGait
+from solver.model.anthropometry import THESIS_LEG_M, THESIS_STRIDE_M
 from solver.model.intervention import Intervention
 from solver.model.kinematics import joint_points, positions_at, resample_cycle
 from solver.model.parameters import REGISTRY, to_units, unit_symbol
@@ -31,6 +32,8 @@ OUTCOME_LABELS = {"preop": "today (model of the pre-operative gait)", "nominal":
 OUTCOME_ORDER = ("preop", "calibrated", "nominal", "best", "worst")
 PARAMETER_WORDS = {p.name: p.words for p in REGISTRY}
 """What the report calls each patient parameter: the registry's words."""
+BELOW_ZERO = {p.name: p.below_zero for p in REGISTRY if p.below_zero}
+"""What a negative value of a parameter allows, where a report must say it (a knee's hyperextension)."""
 
 
 
@@ -113,8 +116,14 @@ def anthropometry_words(r: ReportInput) -> str:
                "no measured segment lengths, so Drillis & Contini's adult proportions of height, which overestimate "
                "a young child's legs")
     girls = "; Jensen measured boys" if e.get("sex") == "female" else ""
+    stride = ("its stride, the exam's measured one" if e.get("stride_length_m") is not None else
+              "its stride assumed, not measured: the thesis adult's stride per leg length "
+              f"({THESIS_STRIDE_M / THESIS_LEG_M:.2f}), on which the model's walking speed and the speed group "
+              "of the normal corridors depend")
     return (f"The model's segments: masses by age from Jensen (1986, 1989){girls}; Dempster's adult centres of mass "
-            f"(Winter 2009); {lengths}.")
+            f"(Winter 2009); {lengths}. Its strength: the thesis adult's maximal joint torque scaled by body mass × "
+            "leg length, the same at both hips and both knees (a weaker or spastic side is not modelled); "
+            f"{stride}.")
 
 
 def deg(p: Any, names: list[str] | tuple[str, ...] | None = None) -> str:
@@ -132,6 +141,7 @@ def named(p: Any, names: list[str] | tuple[str, ...] | None) -> str:
     if not names:
         return deg(p)
     return ", ".join(f"{PARAMETER_WORDS.get(n, n).split(' (')[0]} {deg([v], [n])}"
+                     + (f" ({deg([-v], [n])} of {BELOW_ZERO[n]} allowed)" if n in BELOW_ZERO and v < -0.005 else "")
                      for n, v in zip(names, p, strict=True))
 
 

@@ -19,12 +19,14 @@ from .clinical import (
     Clinical,
     clinical,
     clinical_charts,
+    clinical_headline,
     clinical_summary,
     measure_rows,
     outside_corridor,
     timing_rows,
 )
 from .content import (
+    PARAMETER_WORDS,
     ReportInput,
     animation,
     anthropometry_words,
@@ -74,11 +76,13 @@ def render_report(r: ReportInput, link_token: str | None = None) -> str:
         limb_colours=LIMB_COLOURS, palette=OKABE_ITO, normal_mean=NORMAL_MEAN, change_colours=CHANGE_COLOURS,
         clinical=cl, labels=LABELS, measures=measure_rows(cl), timing=timing_rows(cl, r),
         clinical_charts=[Markup(c) for c in clinical_charts(cl)], outside=outside_corridor(cl),
-        clinical_summary=clinical_summary(cl), criterion=criterion(r.intervention or {}),
+        clinical_summary=clinical_summary(cl), clinical_headline=clinical_headline(cl, r.type) if done else "",
+        criterion=criterion(r.intervention or {}),
         extreme=extreme_words(r.intervention or {}), how_sure=how_sure(r), sensitivities=sensitivity_lines(r, cl),
         scope=SCOPE if not switched else (), pelvis_offset=PELVIS_FORWARD_OF_TRUNK_DEG, context=ctx,
         print_css=print_css(ctx, generated),
         measured_words=measured_words(r), anthropometry=anthropometry_words(r),
-        p_units=", ".join(unit_symbol(n).strip() for n in r.model.get("parameters", [])),
+        p_units=", ".join(f"{PARAMETER_WORDS.get(n, n).split(' (')[0]} ({unit_symbol(n).strip()})"
+                          for n in r.model.get("parameters", [])),
         generated=generated, refresh=r.state in ("queued", "running"),
     )

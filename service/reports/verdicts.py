@@ -52,9 +52,9 @@ def _worst_case(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
     res = stored_as(AnalysisResult, r.result)
     phi, v, pre = _phi(spec), res.get("phi_worst"), res.get("phi_preop")
     where = f"within {box_words(spec)} (at {named(res.get('p_worst_deg'), names)}: {phi} = {_value(spec, v)})"
-    by, starts = criterion(spec), len(res.get("starts") or [])
-    caveat = (" This is the model's judgement, not a clinical one: see the clinical measures below."
-              + (" One search start only (see How sure)." if starts < 2 else ""))
+    by = criterion(spec)
+    caveat = (_caveat(res) + f" “Worst” means the {extreme_words(spec)['worst']} in the range; clinically that "
+              "gait may be better than the plan's (compare their columns below).")
     if res.get("verdict") == "recommended":
         return (f"Recommended by {_by(spec)}, despite uncertainty: judged by {by}, the worst outcome {where} "
                 f"is still better than today's model gait ({phi} = {_value(spec, pre)}).{caveat}")
@@ -65,15 +65,24 @@ def _worst_case(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
     return f"Undetermined: the worst outcome {where} could not be compared with today's model gait."
 
 
+def _caveat(res: AnalysisResult) -> str:
+    """What a bilevel verdict is not: a clinical judgement, or (with one start) a global search."""
+    return (" This is the model's judgement, not a clinical one: see the clinical measures below."
+            + (" One search start only (see How sure)." if len(res.get("starts") or []) < 2 else ""))
+
+
 def _best_treatment(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
     res = stored_as(AnalysisResult, r.result)
     margin = res.get("margin")
     worse = isinstance(margin, (int, float)) and margin < 0
+    plan = r.outcomes.get("nominal")  # present only where it is the plan's own gait (load.py)
     return (f"The best intervention within {box_words(spec)}, judged by {criterion(spec)}, is "
             f"{named(res.get('p_best_deg'), names)}: {_phi(spec)} = {_value(spec, res.get('phi_best'))}, against "
-            f"today's model gait's {_value(spec, res.get('phi_preop'))}."
+            f"today's model gait's {_value(spec, res.get('phi_preop'))}"
+            + (f" and the plan's ({named(plan.p_deg, names)}) {_value(spec, res.get('phi_nominal'))}."
+               if plan is not None else ".")
             + (f" Even this one is worse than today's gait by {_by(spec)}: the search found no treatment in the "
-               "range that improves on today by this measure." if worse else ""))
+               "range that improves on today by this measure." if worse else "") + _caveat(res))
 
 
 def _predict(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:

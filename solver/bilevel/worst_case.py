@@ -88,6 +88,12 @@ def validate_analysis(
 
 
 
+def best_treatment_start(box: Box, plan: tuple[float, ...] | None) -> tuple[float, ...]:
+    """A best treatment's start: the plan where it lies in I_p = ``box`` (so that the answer is
+    compared with the plan's own gait, and its homotopy is the prediction's), else the box's centre."""
+    return tuple(plan) if plan is not None and box.contains(plan) else box.centre()
+
+
 @dataclass
 class GaitAnalysis:
     """Answer of a worst-case or best-treatment analysis; every ``*_deg`` value is in its

@@ -39,7 +39,8 @@ class Change(StrEnum):
     unchanged = "unchanged"
     worsens = "worsens"
     moves_past_normal = "moves past normal"
-    """Changes by more than the threshold but ends as far from normal, on the other side."""
+    """Changes by more than the threshold, across the normal mean, and ends at least half as far
+    from it on the other side, and not farther by the threshold (nearer than half: improves)."""
 
 
 @dataclass(frozen=True)
@@ -159,8 +160,9 @@ def change(today: Value, other: Value) -> Change:
     if abs(other.value - today.value) < m.threshold:
         return Change.unchanged
     if m.better == Better.toward_normal and today.normal is not None:
-        d = abs(today.value - today.normal.mean) - abs(other.value - today.normal.mean)
-        if abs(d) < m.threshold:
+        before, after = today.value - today.normal.mean, other.value - today.normal.mean
+        d = abs(before) - abs(after)
+        if before * after < 0 and abs(d) < m.threshold and abs(after) >= 0.5 * abs(before):
             return Change.moves_past_normal
     else:
         d = (other.value - today.value) * (1 if m.better == Better.higher else -1)

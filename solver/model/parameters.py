@@ -54,6 +54,9 @@ class Parameter:
     """The value in ``unit`` when the JSON form leaves the field out (None: required)."""
     fit: tuple[float, float] | None = None
     """The range, in ``unit``, a calibration to a measured gait searches (None: not fitted)."""
+    below_zero: str = ""
+    """What a value below 0 allows, in words ('hyperextension' for a knee's extension limit); '':
+    nothing a report must spell out."""
 
     @property
     def angle(self) -> bool:
@@ -118,7 +121,8 @@ def _joint_params() -> list[Parameter]:
             Parameter(f"{j}_lower", (j, "lower"), f"joints.{j}.lower_deg", "deg", -180.0, 180.0,
                       f"{w} " + ("flexion contracture (passive extension limit)" if "knee" in j
                                  else "passive extension limit"), homotopy_step=4.0,
-                      fit=(-10.0, 60.0) if "knee" in j else (-60.0, 20.0)),
+                      fit=(-10.0, 60.0) if "knee" in j else (-60.0, 20.0),
+                      below_zero="hyperextension" if "knee" in j else ""),
             Parameter(f"{j}_upper", (j, "upper"), f"joints.{j}.upper_deg", "deg", -180.0, 180.0,
                       f"{w} passive flexion limit", homotopy_step=4.0,
                       fit=(60.0, 150.0) if "knee" in j else (20.0, 120.0)),
