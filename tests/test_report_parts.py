@@ -172,3 +172,11 @@ def test_each_value_of_a_pair_beyond_2_sd_carries_its_own_mark():
     assert c.text == "38.1 ‡ / 61.9" and c.flag and c.marked
     one = _cell([38.1], Normal(59.0, 2.0), 1)
     assert one.text == "38.1" and one.flag and not one.marked
+
+
+def test_a_swing_foot_at_the_floor_is_said_to_graze_it():
+    from service.reports.clinical import _clearance
+
+    c = _clearance([1.4, -0.00001])
+    assert c.text == "1.4 / 0.0 (grazes)" and c.flag and c.marked
+    assert not _clearance([2.0, 3.1]).flag

@@ -166,6 +166,8 @@ def _check_clinical(html: str, kind: str, client, jid: str) -> None:
         # Physics: the two steps make the stride, which is the pelvis's progression x_end, and speed is x_end / T2.
         assert sum(timing.step_length_m.values()) == pytest.approx(timing.stride_length_m, abs=1e-3)
         assert timing.stride_length_m == pytest.approx(model.gait.x_end, abs=1e-4)
+        # (7.22), (7.24c): the swing foot is never below the floor in mid swing, nor higher than a leg
+        assert all(-1e-4 < h < 0.5 for h in timing.swing_clearance_m.values()), timing.swing_clearance_m
         speed = next(v for w, v in table.items() if w.startswith("walking speed"))
         assert float(speed[i]) == pytest.approx(timing.speed_m_s, abs=0.006)
         # The knee's range of motion over the cycle, from the dense motion of the nodes.

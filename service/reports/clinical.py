@@ -128,6 +128,18 @@ def _cell(values: list[float | None], normal: Normal | None, digits: int) -> Cel
                 any(beyond), marked=True)
 
 
+GRAZES_CM = 0.5
+"""A swing foot lower than this in mid swing is marked: the model's foot point grazes the floor,
+where a real foot, with its toes, would catch (toe drag, tripping)."""
+
+
+def _clearance(cm: list[float]) -> Cell:
+    low = [v < GRAZES_CM for v in cm]
+    # (7.22), (7.24c) hold the foot at or above 0 to IPOPT's tolerance: −0.0 is 0
+    return Cell(" / ".join(f"{max(v, 0.0):.1f}" + (" (grazes)" if g else "") for v, g in zip(cm, low, strict=True)),
+                any(low), marked=True)
+
+
 def timing_rows(c: Clinical, r: ReportInput) -> list[TimingRow]:
     """Speed, cadence, stride, and per side step length and time, stance, single and double
     support, for the model gaits; normal values of the free-speed group at this child's leg length."""
@@ -171,6 +183,8 @@ def timing_rows(c: Clinical, r: ReportInput) -> list[TimingRow]:
                   {k: _cell([t.step_length_m[sd] for sd in SIDES], norm["dimensionless_step_length"], 2)
                    for k, t in timing.items()}),
         TimingRow("step time, left / right (s)", "—", per_side(lambda cy: cy.step_time_s, None, 2)),
+        TimingRow("lowest swing-foot height in mid swing, left / right (cm): 0 = the foot grazes the floor",
+                  "—", {k: _clearance([100 * t.swing_clearance_m[sd] for sd in SIDES]) for k, t in timing.items()}),
         TimingRow("stance, left / right (% of the side's cycle)", ms(fo, 0),
                   per_side(lambda cy: cy.stance_percent, fo)),
         TimingRow("single support, left / right (%)", f"{ofc.mean - ofo.mean:.0f} (from the event means)",

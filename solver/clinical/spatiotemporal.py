@@ -26,6 +26,10 @@ class Spatiotemporal:
     stride_length_m: float
     step_length_m: dict[str, float]
     leg_length_m: float
+    swing_clearance_m: dict[str, float]
+    """Per side, the swing foot's lowest height over the middle of its swing (``MID_SWING``): the
+    model's foot is the shank's end point, held above the ground by (7.22), (7.24c); 0 means it grazes
+    the floor, where a real foot, with its toes, would catch."""
 
     @property
     def dimensionless_speed(self) -> float:
@@ -45,6 +49,11 @@ def leg_length(model: PatientModel) -> float:
                           for s in ("left", "right")]))
 
 
+MID_SWING = (0.2, 0.8)
+"""The part of a swing (as fractions of it) over which ``swing_clearance_m`` is the lowest height:
+without lift-off and landing, where the foot is at the ground by definition."""
+
+
 def spatiotemporal(sol: GaitSolution, model: PatientModel) -> Spatiotemporal:
     """Of a solution, with the segments it was solved for (``model.with_p(sol.p)``)."""
     m = model.with_p(sol.p) if sol.p else model
@@ -52,5 +61,10 @@ def spatiotemporal(sol: GaitSolution, model: PatientModel) -> Spatiotemporal:
     fl, fr = _FOOT["left"], _FOOT["right"]
     steps = {"left": float(pts[0, fl, 0] - pts[0, fr, 0]), "right": float(pts[1, fr, 0] - pts[1, fl, 0])}
     stride = float(sol.phases[1].x[-1][Q.XP] - sol.phases[0].x[0][Q.XP])
+    # the left foot swings in phase 1 (0, T1), the right in phase 2 (T1, T2)
+    clearance = {}
+    for side, (a, b) in (("left", (0.0, sol.T1)), ("right", (sol.T1, sol.T2))):
+        t = a + (b - a) * np.linspace(*MID_SWING, 61)
+        clearance[side] = float(np.min(joint_points(m, positions_at(sol, t))[:, _FOOT[side], 1]))
     return Spatiotemporal(speed_m_s=stride / sol.T2, cadence_steps_min=120.0 / sol.T2, stride_length_m=stride,
-                          step_length_m=steps, leg_length_m=leg_length(m))
+                          step_length_m=steps, leg_length_m=leg_length(m), swing_clearance_m=clearance)
