@@ -180,3 +180,21 @@ def test_a_swing_foot_at_the_floor_is_said_to_graze_it():
     c = _clearance([1.4, -0.00001])
     assert c.text == "1.4 / 0.0 (grazes)" and c.flag and c.marked
     assert not _clearance([2.0, 3.1]).flag
+
+
+def test_a_one_parameter_range_gets_its_outcome_curve():
+    """A unilateral operation varies one parameter: the map of Fig. 7.13 becomes a curve over it,
+    with today's level and the plan and answer marked; two points alone are not drawn as a line."""
+    from service.reports.content import ReportInput, phi_map_svg
+
+    pts = [{"p": [p], "value": 0.18 + 0.005 * (p + 3), "status": "success"} for p in (-3.0, 0.0, 2.5, 5.0, 8.0)]
+    spec = {"parameters": ["knee_left_lower"], "p_nominal_deg": [0.0], "box_deg": [[-3.0, 8.0]],
+            "assessment": "objective"}
+    r = ReportInput(job_id="j", type="sweep", state="succeeded", patient_id="p",
+                    model={"parameters": ["knee_left_lower"]}, intervention=spec, error=None, finished_at=None,
+                    result={"points": pts, "worst": {"p": [8.0], "value": 0.235}, "phi_preop": 0.307})
+    svg = phi_map_svg(r)
+    assert svg is not None and 'data-label="solved" data-n="5"' in svg and 'data-label="today"' in svg
+    assert "left knee flexion contracture (°)" in svg
+    two = ReportInput(**{**r.__dict__, "result": {**r.result, "points": pts[:2]}})
+    assert phi_map_svg(two) is None

@@ -25,7 +25,19 @@ from solver.summaries import AssessmentSummary
 
 from ..job_request import CalibratedTo
 from ..job_results import AnalysisResult, SweepJobResult, stored_as
-from .svg import PAPER, STYLES, Marker, Series, Snapshot, Walker, line_chart, phi_map, stick_animation, stick_snapshots
+from .svg import (
+    PAPER,
+    STYLES,
+    Marker,
+    Series,
+    Snapshot,
+    VLine,
+    Walker,
+    line_chart,
+    phi_map,
+    stick_animation,
+    stick_snapshots,
+)
 
 OUTCOME_LABELS = {"preop": "today (model of the pre-operative gait)", "nominal": "as planned",
                   "worst": "worst case", "best": "best treatment", "calibrated": "calibrated model"}
@@ -280,10 +292,49 @@ def _today(v: float | None) -> tuple[str, float] | None:
     return ("today", float(v)) if isinstance(v, (int, float)) and math.isfinite(v) else None
 
 
+def _phi_curve(r: ReportInput, iv: Intervention, points: list[Any], values: list[float],
+               result: Any, result_label: str, today: Any) -> str | None:
+    """A one-parameter Ω_p's answer to Fig. 7.13: the assessment over the parameter at the points
+    solved, today's value as a level line, the plan and the answer as vertical lines."""
+    what = (r.intervention or {}).get("assessment", "objective")
+    xy = sorted((float(p[0]), float(v)) for p, v in zip(points, values, strict=True) if math.isfinite(v))
+    if len(xy) < 3:  # two points drawn as a line would claim the outcome is linear between them
+        return None
+    name = iv.parameters[0]
+    series = [Series("solved", [x for x, _ in xy], [y for _, y in xy], STYLES["worst"].colour, "", 1.6)]
+    if isinstance(today, (int, float)) and math.isfinite(today):
+        lo, hi = iv.box[0]
+        series.append(Series("today", [lo, hi], [float(today)] * 2, STYLES["preop"].colour, "4 3", 1.2))
+    lines = [VLine(float(iv.p_nominal[0]), "plan", STYLES["nominal"].colour, "2 2")]
+    if result is not None:
+        lines.append(VLine(float(result[0]), result_label, STYLES["worst"].colour, ""))
+    return line_chart(f"{what} at each operation solved ({len(xy)})", series,
+                      f"{PARAMETER_WORDS.get(name, name).split(' (')[0]} ({unit_symbol(name).strip()})", what,
+                      width=420, height=240, vlines=lines, legend=True)
+
+
 def phi_map_svg(r: ReportInput) -> str | None:
-    """Fig. 7.13: φ(g(p)) over Ω_p — the sweep's grid, or the points the BOBYQA search solved."""
+    """Fig. 7.13: φ(g(p)) over Ω_p — the sweep's grid, or the points the BOBYQA search solved; over
+    a one-parameter Ω_p, a curve."""
     spec, iv = r.intervention or {}, intervention_of(r)
-    if iv is None or len(iv.box) != 2 or r.state != "succeeded":
+    if iv is None or r.state != "succeeded":
+        return None
+    if len(iv.box) == 1:
+        if r.type == "sweep":
+            sw = stored_as(SweepJobResult, r.result)
+            pts, top = sw.get("points", []), sw.get("worst")
+            return _phi_curve(r, iv, [q["p"] for q in pts],
+                              [q["value"] if q.get("status") == "success" else math.nan for q in pts],
+                              top["p"] if top else None, "worst", sw.get("phi_preop"))
+        res1 = stored_as(AnalysisResult, r.result)
+        ev1 = res1.get("evaluations") or []
+        if r.type in ("worst_case", "best_treatment") and ev1:
+            is_worst = r.type == "worst_case"
+            return _phi_curve(r, iv, [e["p_deg"] for e in ev1], [e.get("value", math.nan) for e in ev1],
+                              res1.get("p_worst_deg") if is_worst else res1.get("p_best_deg"),
+                              "worst" if is_worst else "best", res1.get("phi_preop"))
+        return None
+    if len(iv.box) != 2:
         return None
     box = [list(b) for b in iv.box]
     words = [f"{PARAMETER_WORDS.get(n, n)} ({unit_symbol(n).strip()})" for n in iv.parameters]

@@ -67,4 +67,7 @@ SCOPE = (
     "No double support: the trailing foot leaves the ground when the leading foot lands.",
     "The predicted gait is the one of least cost φ the model finds; a child may walk otherwise. \"Today\" is the "
     "model's gait before the operation, not a measurement, unless a measured gait is shown.",
+    "The model's gait need not be symmetric even where its two legs are (the thesis's own patient walks so): a "
+    "difference between the sides of a few degrees, or a change of the side not operated on, is the model's, and "
+    "counts only beyond the measure's threshold.",
 )
