@@ -69,17 +69,18 @@ def test_stick_animation_has_one_frame_per_sample_and_loops():
     assert len(frames) == 13 and frames[0] == frames[-1]
 
 
-def test_signed_links_are_bound_to_job_tenant_and_time():
-    token, expires = sign("s3cret", "job-1", "clinic-a", 60)
-    assert expires > time.time() and verify("s3cret", token, "job-1", "clinic-a")
-    assert not verify("s3cret", token, "job-2", "clinic-a")
-    assert not verify("s3cret", token, "job-1", "clinic-b")
-    assert not verify("other", token, "job-1", "clinic-a")
-    head, mac = token.split(".")
-    assert not verify("s3cret", f"{int(head) + 10}.{mac}", "job-1", "clinic-a")
-    old, _ = sign("s3cret", "job-1", "clinic-a", -1)
-    assert not verify("s3cret", old, "job-1", "clinic-a")
-    assert not verify("s3cret", "garbage", "job-1", "clinic-a")
+def test_signed_links_are_bound_to_job_tenant_key_and_time():
+    token, expires = sign("s3cret", "job-1", "clinic-a", 7, 60)
+    assert expires > time.time() and verify("s3cret", token, "job-1", "clinic-a") == 7
+    assert verify("s3cret", token, "job-2", "clinic-a") is None
+    assert verify("s3cret", token, "job-1", "clinic-b") is None
+    assert verify("other", token, "job-1", "clinic-a") is None
+    head, key, mac = token.split(".")
+    assert verify("s3cret", f"{int(head) + 10}.{key}.{mac}", "job-1", "clinic-a") is None
+    assert verify("s3cret", f"{head}.8.{mac}", "job-1", "clinic-a") is None  # another key's id: forged
+    old, _ = sign("s3cret", "job-1", "clinic-a", 7, -1)
+    assert verify("s3cret", old, "job-1", "clinic-a") is None
+    assert verify("s3cret", "garbage", "job-1", "clinic-a") is None
 
 
 def test_mot_reader_names_what_is_wrong():

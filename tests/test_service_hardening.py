@@ -165,6 +165,27 @@ def test_a_bad_link_token_is_a_404_whether_the_job_exists_or_not(svc):
     assert len(seen) >= 44 and {f.tenant_id for f in seen} >= {"clinic-a", None}
 
 
+def test_a_link_dies_with_the_key_that_made_it(svc):
+    """A key revoked (a clinician who left, a key that leaked) voids the report links it made;
+    another key's links keep working."""
+    from sqlalchemy import update
+
+    from service.models import ApiKey
+    from service.storage import hash_key
+
+    client, keys, url, _, _ = svc
+    jid, _ = finished_job(client, keys["a"], url, "link-key-1")
+    leaving = create_key(url, "clinic-a")
+    mine = client.post(f"/jobs/{jid}/report-link", headers=h(leaving)).json()["url"]
+    theirs = client.post(f"/jobs/{jid}/report-link", headers=h(keys["a"])).json()["url"]
+    assert client.get(mine).status_code == 200 and client.get(theirs).status_code == 200
+    with session_scope(url) as s:
+        s.execute(update(ApiKey).where(ApiKey.key_hash == hash_key(leaving)).values(revoked=True))
+    assert client.get(mine).status_code == 404
+    assert client.get(mine.replace("/report?", "/export.zip?")).status_code == 404
+    assert client.get(theirs).status_code == 200
+
+
 def test_a_cancel_does_not_overwrite_a_start_that_came_first(svc):
     """The API read the job queued; a worker started it before the cancel's write: the job stays
     running, asked to stop, instead of showing cancelled while the worker computes."""

@@ -8,10 +8,11 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, HTTPException, Request, Response
 from fastapi.responses import HTMLResponse
 from fastapi.security import HTTPAuthorizationCredentials
+from sqlalchemy import select
 
-from ..auth import DB, Tenant, bearer, principal
+from ..auth import DB, bearer, principal
 from ..authenticate import client_of
-from ..models import Job
+from ..models import ApiKey, Job
 from ..params import Token, Uuid
 from ..reports.bundle import job_zip
 from ..reports.links import sign, verify
@@ -29,7 +30,10 @@ def job_for_viewer(job_id: str, request: Request, s: DB, token: str | None,
     j = s.get(Job, job_id)
     if getattr(request.state, "principal", None) is None and token is not None:
         secret = request.app.state.settings.report_link_secret
-        if j is None or not verify(secret, token, job_id, j.tenant_id):
+        signer = verify(secret, token, job_id, j.tenant_id) if j is not None else None
+        live = signer is not None and j is not None and s.scalar(select(ApiKey.id).where(
+            ApiKey.id == signer, ApiKey.tenant_id == j.tenant_id, ApiKey.revoked.is_(False))) is not None
+        if j is None or not live:
             request.app.state.auth_attempts.record(client_of(request.scope), request.method, request.url.path,
                                                    "bad or expired link", j.tenant_id if j else None)
             raise HTTPException(404, "job not found (or the link expired)")
@@ -53,13 +57,15 @@ def report(job_id: Uuid, request: Request, creds: Creds, s: DB,
 
 
 @router.post("/jobs/{job_id}/report-link")
-def report_link(job_id: Uuid, request: Request, who: Tenant, s: DB) -> ReportLinkOut:
-    """A link to the report (and the ZIP) that works in a browser without the API key, until it expires."""
+def report_link(job_id: Uuid, request: Request, creds: Creds, s: DB) -> ReportLinkOut:
+    """A link to the report (and the ZIP) that works in a browser without the API key, until it
+    expires or the key that made it is revoked."""
+    who = principal(request, creds)
     j = s.get(Job, job_id)
-    if j is None or j.tenant_id != who:
+    if j is None or j.tenant_id != who.tenant:
         raise HTTPException(404, f"job {job_id!r} not found")
     st = request.app.state.settings
-    token, expires = sign(st.report_link_secret, job_id, who, st.report_link_ttl_s)
+    token, expires = sign(st.report_link_secret, job_id, who.tenant, who.key_id, st.report_link_ttl_s)
     return ReportLinkOut(url=f"/jobs/{job_id}/report?token={token}",
                          expires_at=dt.datetime.fromtimestamp(expires, dt.UTC).isoformat())
 
