@@ -19,6 +19,7 @@ from sqlalchemy.exc import InterfaceError, OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from . import retention
 from .authenticate import Authenticate, FailedAttempts
 from .docs import mount_docs
 from .headers import SecurityHeaders
@@ -117,6 +118,9 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
                             settings.lease_s, settings.queued_resend_s)
             threading.Thread(target=reaper.run_every, args=(settings.reaper_interval_s, stop), daemon=True,
                              name="gaitplan-reaper").start()
+        threading.Thread(target=retention.run_every, args=(settings.db_url(), settings.auth_failure_retention_days,
+                                                           settings.audit_retention_days, stop),
+                         daemon=True, name="gaitplan-retention").start()
         yield
         stop.set()
 

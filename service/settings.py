@@ -49,6 +49,10 @@ class Settings(BaseSettings):
     """Failed authentications from one client within auth_failure_window_s before it gets 429s
     (counted per API process)."""
     auth_failure_window_s: float = Field(default=60.0, gt=0)
+    auth_failure_retention_days: float = Field(default=90.0, gt=0)
+    """Refused requests (client address, path) are deleted after this (service/retention.py)."""
+    audit_retention_days: float | None = Field(default=None, gt=0)
+    """Audit rows are deleted after this; unset: kept for ever (the hospital's rules decide)."""
     max_body_bytes: int = 1_000_000
     max_upload_bytes: int = 50_000_000
     """A measured gait's file (POST /patients/{id}/gaits)."""

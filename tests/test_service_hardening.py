@@ -186,6 +186,30 @@ def test_a_link_dies_with_the_key_that_made_it(svc):
     assert client.get(theirs).status_code == 200
 
 
+def test_old_refusals_and_audit_rows_are_pruned_by_their_retention(svc):
+    import datetime as dt
+
+    from service.models import AuditEvent
+    from service.retention import prune
+
+    _, _, url, _, _ = svc
+    old = dt.datetime.now(dt.UTC) - dt.timedelta(days=100)
+    with session_scope(url) as s:
+        s.add(AuthFailure(client="10.0.0.9", method="GET", path="/patients", reason="invalid or revoked key", at=old))
+        for at in (old, dt.datetime.now(dt.UTC)):
+            s.add(AuditEvent(tenant_id="clinic-a", key_id=1, action="read", route="/patients", resource_ids={},
+                             status=200, at=at))
+    kept = prune(url, 90.0, None)
+    assert kept["auth_failures"] >= 1 and "audit_events" not in kept
+    with session_scope(url) as s:
+        assert not s.scalars(select(AuthFailure).where(AuthFailure.at < old + dt.timedelta(days=1))).all()
+        assert s.scalars(select(AuditEvent).where(AuditEvent.at < old + dt.timedelta(days=1))).all()
+    assert prune(url, 90.0, 30.0)["audit_events"] >= 1
+    with session_scope(url) as s:
+        assert not s.scalars(select(AuditEvent).where(AuditEvent.at < old + dt.timedelta(days=1))).all()
+        assert s.scalars(select(AuditEvent)).first() is not None  # the recent rows stay
+
+
 def test_a_cancel_does_not_overwrite_a_start_that_came_first(svc):
     """The API read the job queued; a worker started it before the cancel's write: the job stays
     running, asked to stop, instead of showing cancelled while the worker computes."""
