@@ -49,7 +49,17 @@ def test_every_cycle_out_of_order_is_refused_naming_the_times(gait):
         _with_events(gait, [e for e in gait.events if e not in lefts[1:-1]])
 
 
-@pytest.mark.parametrize("gap_s", [0.0, 0.01, 0.2])
+def test_one_event_given_twice_at_one_time_is_one_event(gait):
+    """Nexus's 'Foot Strike' and Visual3D's 'RHS' for the same strike, or a line's times unsorted."""
+    s = _strikes(gait, "right")[1]
+    twice = _with_events(gait, [*gait.events, Event("right", EventKind.foot_strike, s.time + 0.001)])
+    assert len(twice.events) == len(gait.events) and twice.cycles().cycles == gait.cycles().cycles
+    from solver.measured.events import parse_event_line
+
+    assert [e.time for e in parse_event_line("Right Foot Strike: 1.04, 0.00") or []] == [0.0, 1.04]
+
+
+@pytest.mark.parametrize("gap_s", [0.01, 0.2])
 def test_an_event_twice_is_refused_naming_both_times(gait, gap_s):
     s = _strikes(gait, "right")[1]
     words = rf"^file: events: two right foot strikes {gap_s:.3f} s apart \(at {s.time:.3f} s"
@@ -180,3 +190,42 @@ def test_opensim4_states_and_windows_names(gait, tmp_path):
     states = head.replace("trial", "Müller walk") + "endheader\n" + columns + "\n" + body
     back = read_gait(states.encode("cp1252"), "states.sto")
     assert np.max(np.abs(back.angles["knee_flexion_right"] - gait.angles["knee_flexion_right"])) < 1e-5
+
+
+def test_legitimate_files_the_checks_must_not_refuse(gait):
+    """A recurvatum knee (median below −5°, yet flexing to 30° in swing); strikes on the first and
+    last frame to float32's precision; events marked over the whole capture while the angles are
+    a window of it."""
+    recurvatum = _with_events(gait, list(gait.events))
+    for c in (Channel.knee_flexion_left, Channel.knee_flexion_right):
+        k = recurvatum.angles[c]
+        cut = np.percentile(k, 65)  # hyperextended for 65 % of the time, flexing to 30° in swing
+        recurvatum.angles[c] = np.where(k > cut, 30 * (k - cut) / (k.max() - cut),
+                                        -6.0 - 6 * (cut - k) / (cut - k.min()))
+    assert np.median(recurvatum.angles[Channel.knee_flexion_left]) < -5
+    MeasuredGait(t=recurvatum.t, angles=recurvatum.angles, events=recurvatum.events)
+    # cropped strike to strike: the first and last right strikes 1 µs outside the samples
+    s = _strikes(gait, "right")
+    keep = (gait.t >= s[0].time - 1e-9) & (gait.t <= s[-1].time + 1e-9)
+    cropped = MeasuredGait(t=gait.t[keep], angles={k: v[keep] for k, v in gait.angles.items()},
+                           events=[e if e not in (s[0], s[-1]) else Event(e.side, e.kind, e.time + (
+                               -1e-6 if e == s[0] else 1e-6)) for e in gait.events])
+    assert cropped.cycles().cycles["right"] == len(s) - 1
+    # a window of two strides with the whole capture's events
+    window = (gait.t > s[1].time - 0.05) & (gait.t < s[3].time + 0.05)
+    w = MeasuredGait(t=gait.t[window], angles={k: v[window] for k, v in gait.angles.items()}, events=gait.events)
+    assert w.cycles().cycles["right"] == 2 and w.summary()["events_outside_recording"] > len(gait.events) // 3
+
+
+def test_a_decimal_comma_file_with_one_time_per_event_line(gait, tmp_path):
+    text = write_csv(gait, tmp_path / "w.csv").read_text().splitlines()
+    lines = []
+    for ln in text:
+        if ln.startswith("#"):
+            words, _, times = ln.partition(": ")
+            lines += [f"{words}: {t.strip().replace('.', ',')}" for t in times.split(",")]
+        else:
+            lines.append(ln.replace(",", ";").replace(".", ","))
+    back = read_gait("\n".join(lines).encode(), "w.csv")
+    assert sorted(e.time for e in back.events) == pytest.approx(sorted(e.time for e in gait.events))
+    assert back.cycles().stance_percent == pytest.approx(gait.cycles().stance_percent)

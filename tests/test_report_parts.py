@@ -199,3 +199,11 @@ def test_a_one_parameter_range_gets_its_outcome_curve():
     assert "left knee flexion contracture (°)" in svg
     two = ReportInput(**{**r.__dict__, "result": {**r.result, "points": pts[:2]}})
     assert phi_map_svg(two) is None
+    # a failed solve's value is stored as null: left out, not a crash
+    failed = ReportInput(**{**r.__dict__, "result": {**r.result, "points": [*pts, {"p": [1.0], "value": None,
+                                                                                  "status": "failed"}]}})
+    assert 'data-label="solved" data-n="5"' in (phi_map_svg(failed) or "")
+    ev = [{"p_deg": q["p"], "value": q["value"], "route": "warm"} for q in pts] + [{"p_deg": [1.0], "value": None}]
+    wc = ReportInput(**{**r.__dict__, "type": "worst_case", "result": {"evaluations": ev, "p_worst_deg": [8.0],
+                                                                        "phi_preop": 0.307}})
+    assert 'data-n="5"' in (phi_map_svg(wc) or "")

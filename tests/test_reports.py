@@ -166,8 +166,14 @@ def _check_clinical(html: str, kind: str, client, jid: str) -> None:
         # Physics: the two steps make the stride, which is the pelvis's progression x_end, and speed is x_end / T2.
         assert sum(timing.step_length_m.values()) == pytest.approx(timing.stride_length_m, abs=1e-3)
         assert timing.stride_length_m == pytest.approx(model.gait.x_end, abs=1e-4)
-        # (7.22), (7.24c): the swing foot is never below the floor in mid swing, nor higher than a leg
+        # (7.22), (7.24c): the swing foot is never below the floor in mid swing, nor higher than a leg;
+        # and it is the swinging foot: at mid phase 1 the right (stance) foot is on the floor, the left above it
         assert all(-1e-4 < h < 0.5 for h in timing.swing_clearance_m.values()), timing.swing_clearance_m
+        from solver.model.kinematics import POINT_NAMES, joint_points, positions_at
+
+        mid = joint_points(model.with_p(sol.p), positions_at(sol, np.array([sol.T1 / 2])))[0]
+        assert abs(mid[POINT_NAMES.index("foot_right"), 1]) < 1e-4
+        assert mid[POINT_NAMES.index("foot_left"), 1] >= timing.swing_clearance_m["left"] - 1e-9
         speed = next(v for w, v in table.items() if w.startswith("walking speed"))
         assert float(speed[i]) == pytest.approx(timing.speed_m_s, abs=0.006)
         # The knee's range of motion over the cycle, from the dense motion of the nodes.

@@ -166,6 +166,27 @@ def test_a_deleted_gait_leaves_no_bytes_in_the_database_files(svc, files):
                 assert marker.encode() not in f.read_bytes(), f
 
 
+def test_a_stored_gait_that_fails_a_newer_check_does_not_break_the_report(svc, files):
+    """Gaits stored before a check (here: an event twice, refused on upload today) still load for
+    the report and its ZIP (without the measured overlay) and /cycles is a 409 naming the check."""
+    from sqlalchemy.orm.attributes import flag_modified
+
+    client, keys, url, _ = svc
+    a = h(keys["a"])
+    gid = _calibration(client, keys["a"], "old-gait", files)
+    jid = client.post("/jobs", json={"type": "calibrate", "patient_id": "old-gait", "gait_id": gid},
+                      headers=a).json()["id"]
+    with session_scope(url) as s:
+        j, g = s.get(Job, jid), s.get(MeasuredGaitRow, gid)
+        for row, d in ((j, j.request["gait"]), (g, g.data)):
+            d["events"].append(dict(d["events"][0]) | {"time": d["events"][0]["time"] + 0.02})
+            flag_modified(row, "request" if row is j else "data")
+    r = client.get(f"/jobs/{jid}/report", headers=a)
+    assert r.status_code == 200, r.text
+    cyc = client.get(f"/patients/old-gait/gaits/{gid}/cycles", headers=a)
+    assert cyc.status_code == 409 and "duplicate" in cyc.json()["detail"]
+
+
 @pytest.mark.parametrize("name, words", [
     ("no-events.c3d", "no events"), ("no-unit.mot", "unit cannot be told"), ("walk.xlsx", "none of"),
 ])

@@ -32,7 +32,7 @@ from solver.bilevel.assessment import assessment_for
 from solver.bilevel.solved_points import SolvedPoints
 from solver.bilevel.starts import join_starts
 from solver.bilevel.sweep import SweepResult, in_units, sweep
-from solver.bilevel.worst_case import analyse, analysis_sensitivity, at
+from solver.bilevel.worst_case import analyse, analysis_sensitivity, at, best_treatment_start
 from solver.model.intervention import Intervention
 from solver.model.parameters import to_units
 from solver.model.patient import PatientModel
@@ -161,7 +161,8 @@ def _start_part(job: Job, ctx: JobContext, ocp: GaitOCP, model: PatientModel, pl
     """BOBYQA from this part's start, everything else from the cache (no solve is repeated)."""
     known = ctx.stored_gaits(ocp, model)
     box = plan.box_internal()
-    nominal = None if job.type == "best_treatment" else plan.nominal_internal()
+    nominal = (best_treatment_start(box, plan.nominal_internal()) if job.type == "best_treatment"
+               else plan.nominal_internal())
     ocp.on_solution = ctx.keep
     try:
         res = analyse(ocp, box, job.type, nominal, plan.assessment, [tuple(given["start"])],

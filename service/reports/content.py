@@ -97,7 +97,9 @@ def exam_rows(r: ReportInput) -> list[dict[str, str]]:
         if v is None:
             continue
         if isinstance(v, dict):
-            text = f"left {v['left']:g}{unit}, right {v['right']:g}{unit}"
+            text = ", ".join(f"{sd} {v[sd]:g}{unit}" + (f" ({-v[sd]:g}° of hyperextension)"
+                                                       if key == "knee_flexion_contracture_deg" and v[sd] < 0 else "")
+                             for sd in ("left", "right"))
         elif isinstance(v, (int, float)):
             text = f"{v:g} {unit}".strip() if unit != "°" else f"{v:g}°"
         else:
@@ -297,15 +299,18 @@ def _phi_curve(r: ReportInput, iv: Intervention, points: list[Any], values: list
     """A one-parameter Ω_p's answer to Fig. 7.13: the assessment over the parameter at the points
     solved, today's value as a level line, the plan and the answer as vertical lines."""
     what = (r.intervention or {}).get("assessment", "objective")
-    xy = sorted((float(p[0]), float(v)) for p, v in zip(points, values, strict=True) if math.isfinite(v))
+    # a failed evaluation's value is stored as null (json_safe)
+    xy = sorted((float(p[0]), float(v)) for p, v in zip(points, values, strict=True)
+                if isinstance(v, (int, float)) and math.isfinite(v))
     if len(xy) < 3:  # two points drawn as a line would claim the outcome is linear between them
         return None
     name = iv.parameters[0]
+    lo, hi = iv.box[0]
     series = [Series("solved", [x for x, _ in xy], [y for _, y in xy], STYLES["worst"].colour, "", 1.6)]
     if isinstance(today, (int, float)) and math.isfinite(today):
-        lo, hi = iv.box[0]
         series.append(Series("today", [lo, hi], [float(today)] * 2, STYLES["preop"].colour, "4 3", 1.2))
-    lines = [VLine(float(iv.p_nominal[0]), "plan", STYLES["nominal"].colour, "2 2")]
+    lines = [VLine(float(iv.p_nominal[0]), "plan", STYLES["nominal"].colour, "2 2")] if lo <= iv.p_nominal[0] <= hi \
+        else []
     if result is not None:
         lines.append(VLine(float(result[0]), result_label, STYLES["worst"].colour, ""))
     return line_chart(f"{what} at each operation solved ({len(xy)})", series,

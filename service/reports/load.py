@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
@@ -11,6 +13,8 @@ from solver.ocp.solution import GaitSolution
 from ..job_request import FrozenRequest
 from ..models import Job, JobSolution, Solution
 from .content import OUTCOME_LABELS, ReportInput
+
+log = logging.getLogger("gaitplan.reports")
 
 
 def job_solution_rows(s: Session, job_id: str) -> list[tuple[str, Solution]]:
@@ -47,11 +51,16 @@ def report_input(s: Session, job: Job) -> ReportInput:
                 if role in OUTCOME_LABELS and (role != "nominal" or _near(sol, names, p_nom))}
     if job.type == "sweep" and job.state == "succeeded":
         _sweep_outcomes(job, rows, outcomes)
+    try:
+        measured = req.measured()
+    except ValueError as e:  # a gait stored before a check it fails: the report goes without it
+        log.warning("job %s: its measured gait is left out of the report: %s", job.id, e)
+        measured = None
     return ReportInput(
         job_id=job.id, type=job.type, state=job.state, patient_id=job.patient_id, model=req.model,
         intervention=req.intervention, result=job.result if job.state == "succeeded" else job.progress,
         error=job.error, finished_at=job.finished_at.strftime("%Y-%m-%d %H:%M UTC") if job.finished_at else None,
         outcomes=outcomes,
         solutions=[{"id": sol.id, "role": role, "p_deg": to_units(names, sol.p)} for role, sol in rows],
-        exam=req.exam, measured=req.measured(), calibrated_to=req.calibrated_to,
+        exam=req.exam, measured=measured, calibrated_to=req.calibrated_to,
     )

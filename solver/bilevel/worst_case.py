@@ -185,7 +185,7 @@ def analyse(
     method: str = "auto",
 ) -> GaitAnalysis:
     """Worst case over Ω_p = ``box`` around the plan ``nominal`` (rad), or the best treatment
-    over I_p = ``box`` (``kind='best_treatment'``, started from the box's centre). ``known``:
+    over I_p = ``box`` (``kind='best_treatment'``, started from ``nominal``: ``best_treatment_start``). ``known``:
     stored solutions of this OCP's family (g(p) from earlier analyses), used as warm starts and
     answers where p coincides. ``method``: the upper level (gradient.Method)."""
     t0 = time.perf_counter()
@@ -250,7 +250,7 @@ def analysis_sensitivity(ocp: GaitOCP, res: GaitAnalysis) -> AnalysisSensitivity
     """``sensitivity``: role → sensitivity.summarise at the plan ('nominal') and at the answer
     ('worst' or 'best'): dφ/dp of the analysis's assessment, of every assessment and of every
     clinical measure (against the speed group of today's gait), per unit of each parameter; 'nominal' is
-    the search's start (a best treatment's is the box's centre unless given). Empty when the
+    the search's start (a best treatment's: ``best_treatment_start``). Empty when the
     analysis failed or the lower level has no sensitivities. ``sensitivity_errors``: role → why,
     where one could not be computed (the answer is kept)."""
     if res.status != "success" or res.preop is None or not supports(ocp):

@@ -80,10 +80,9 @@ def measured_cycles(g: MeasuredGait) -> dict[str, SideCycle]:
     for side, other in (("left", "right"), ("right", "left")):
         curves = {"hip_flexion": c.curves[f"hip_flexion_{side}"], "knee_flexion": c.curves[f"knee_flexion_{side}"]}
         if Channel.pelvis_tilt in g.angles:
-            curves["pelvic_tilt"] = _pelvis_on(g, side)
+            curves["pelvic_tilt"] = _pelvis_on(g, c.kept.get(side, []))
         fo, ofo, ofc = [], [], []
-        s = g.strikes(side)
-        for a, b in zip(s[:-1], s[1:], strict=True):
+        for a, b in c.kept.get(side, []):
             pct = (lambda t, a=a, b=b: 100 * (t - a) / (b - a))
             fo += [pct(t) for t in g.offs(side) if a < t < b][:1]
             ofo += [pct(t) for t in g.offs(other) if a <= t < b and pct(t) < 50][:1]
@@ -93,12 +92,11 @@ def measured_cycles(g: MeasuredGait) -> dict[str, SideCycle]:
     return out
 
 
-def _pelvis_on(g: MeasuredGait, side: str) -> np.ndarray:
-    s = g.strikes(side)
+def _pelvis_on(g: MeasuredGait, kept: list[tuple[float, float]]) -> np.ndarray:
+    """The pelvis averaged over a side's kept cycles where it has no gap."""
     rows = []
-    for a, b in zip(s[:-1], s[1:], strict=True):
-        if a >= g.t[0] - 1e-9 and b <= g.t[-1] + 1e-9:
-            v = np.interp(a + PHASE * (b - a), g.t, g.angles[Channel.pelvis_tilt])
-            if np.all(np.isfinite(v)):
-                rows.append(v)
+    for a, b in kept:
+        v = np.interp(a + PHASE * (b - a), g.t, g.angles[Channel.pelvis_tilt])
+        if np.all(np.isfinite(v)):
+            rows.append(v)
     return np.mean(rows, axis=0) if rows else np.full(POINTS, np.nan)

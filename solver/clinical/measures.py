@@ -40,7 +40,8 @@ class Change(StrEnum):
     worsens = "worsens"
     moves_past_normal = "moves past normal"
     """Changes by more than the threshold, across the normal mean, and ends at least half as far
-    from it on the other side, and not farther by the threshold (nearer than half: improves)."""
+    from it on the other side and not farther by the threshold (nearer than half: improves;
+    farther by the threshold: worsens)."""
 
 
 @dataclass(frozen=True)
@@ -162,7 +163,7 @@ def change(today: Value, other: Value) -> Change:
     if m.better == Better.toward_normal and today.normal is not None:
         before, after = today.value - today.normal.mean, other.value - today.normal.mean
         d = abs(before) - abs(after)
-        if before * after < 0 and abs(d) < m.threshold and abs(after) >= 0.5 * abs(before):
+        if before * after < 0 and -d < m.threshold and abs(after) >= 0.5 * abs(before):
             return Change.moves_past_normal
     else:
         d = (other.value - today.value) * (1 if m.better == Better.higher else -1)

@@ -58,7 +58,7 @@ def read_csv_gait(text: str, name: str = ".csv") -> MeasuredGait:
         if unit not in ("deg", "rad"):
             raise ValueError(f"file: the unit of column {h!r} cannot be told: end it in _deg or _rad")
         angles[base] = data[:, i] * (1.0 if unit == "deg" else float(np.degrees(1.0)))
-    events = events_in(comments)
+    events = events_in(comments, decimal_comma=semicolons)
     if not events:
         raise ValueError(f"file: {NO_EVENTS}")
     return MeasuredGait(t=data[:, head.index("time_s")], angles=angles, events=events,

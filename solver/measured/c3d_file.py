@@ -16,6 +16,7 @@ import resource
 import subprocess
 import sys
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,6 +27,10 @@ MEMORY_BYTES = 1 << 30
 """Address space of the child that parses: ezc3d and numpy take about 150 MB, a 50 MB upload's
 points a few hundred more."""
 TIMEOUT_S = 30.0
+MAX_CHILDREN = 2
+"""Children parsing at once per process (each may take ``MEMORY_BYTES``); more uploads wait."""
+_CHILDREN = threading.BoundedSemaphore(MAX_CHILDREN)
+_ENV_KEPT = ("PATH", "PYTHONPATH", "HOME", "LANG", "LC_ALL", "TMPDIR", "VIRTUAL_ENV")
 
 _PARAMETERS = (("POINT", "LABELS"), ("POINT", "ANGLE_UNITS"), ("EVENT", "CONTEXTS"), ("EVENT", "LABELS"),
                ("EVENT", "TIMES"), ("EVENT", "SUBJECTS"))
@@ -48,19 +53,24 @@ class C3DContent:
 
 
 def read_c3d_content(data: bytes) -> C3DContent:
-    """ValueError ``file: not a readable C3D file (…)`` where ezc3d cannot read it within the limits."""
-    with tempfile.TemporaryDirectory(prefix="gaitplan-c3d-") as tmp:
+    """ValueError ``file: not a readable C3D file (…)`` where ezc3d cannot read it within the
+    limits; RuntimeError where the child could not start (a broken install, not a bad file)."""
+    with _CHILDREN, tempfile.TemporaryDirectory(prefix="gaitplan-c3d-") as tmp:
         src, out = Path(tmp) / "in.c3d", Path(tmp) / "out.npz"
         src.write_bytes(data)
-        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+        # the child parses untrusted bytes: it gets no secret of the service (database, Redis, link key)
+        env = {k: v for k, v in os.environ.items() if k in _ENV_KEPT} | {"OPENBLAS_NUM_THREADS": "1",
+                                                                        "OMP_NUM_THREADS": "1"}
         try:
             r = subprocess.run([sys.executable, "-m", "solver.measured.c3d_file", str(src), str(out)],
-                               capture_output=True, text=True, timeout=TIMEOUT_S, env=env,
-                               cwd=str(Path(__file__).resolve().parents[2]))
+                               stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                               text=True, timeout=TIMEOUT_S, env=env, cwd=str(Path(__file__).resolve().parents[2]))
         except subprocess.TimeoutExpired:
             raise ValueError(f"file: not a readable C3D file (reading it took over {TIMEOUT_S:g} s)") from None
         if r.returncode != 0 or not out.exists():
-            why = r.stderr.strip().splitlines()[-1] if r.stderr.strip() else ""
+            why = r.stderr.strip().splitlines()[-1][:300] if r.stderr.strip() else ""
+            if "ModuleNotFoundError" in why or "ImportError" in why:
+                raise RuntimeError(f"the C3D reader's child process could not start: {why}")
             if r.returncode < 0 or "MemoryError" in why or "bad_alloc" in why:
                 why = "its header or parameter sizes do not match its contents"
             raise ValueError(f"file: not a readable C3D file ({why[:200]})")

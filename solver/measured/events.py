@@ -16,8 +16,9 @@ _LINE = re.compile(r"^\s*#?\s*(left|right)[ _](foot[ _]strike|foot[ _]off|heel[ 
                    r"\s*[:=]\s*(.*)$", re.IGNORECASE)
 
 
-def parse_event_line(line: str) -> list[Event] | None:
-    """The events of one line, or None if the line names none."""
+def parse_event_line(line: str, decimal_comma: bool = False) -> list[Event] | None:
+    """The events of one line, or None if the line names none; ``decimal_comma``: the file writes
+    numbers with a decimal comma (a semicolon-separated CSV), so a comma never separates times."""
     m = _LINE.match(line)
     if not m:
         return None
@@ -25,7 +26,7 @@ def parse_event_line(line: str) -> list[Event] | None:
     kind = EventKind.foot_off if "off" in m.group(2).lower() else EventKind.foot_strike
     values = m.group(3).strip()
     # '0,30; 1,04' (a decimal comma) where a semicolon separates the times; else commas do
-    decimal_comma = ";" in values
+    decimal_comma = decimal_comma or ";" in values
     out = []
     for v in re.split(r"[;\s]+" if decimal_comma else r"[,;\s]+", values):
         if not v:
@@ -35,16 +36,17 @@ def parse_event_line(line: str) -> list[Event] | None:
         except ValueError:
             raise ValueError(f"file: event time {v!r} of '{m.group(1)} {m.group(2)}' is not a number") from None
     times = [e.time for e in out]
-    if times != sorted(times):
+    if times != sorted(times) and not decimal_comma and re.search(r"\d,\d", values):
+        # '0,13, 1,04': decimal commas between commas, which no reading makes a sequence of times
         raise ValueError(f"file: the times of '{m.group(1)} {m.group(2)}' ({values[:80]}) do not increase: "
                          "separate them with commas, or with semicolons where a comma is the decimal mark")
-    return out
+    return sorted(out, key=lambda e: e.time)
 
 
-def events_in(lines: list[str] | tuple[str, ...]) -> list[Event]:
+def events_in(lines: list[str] | tuple[str, ...], decimal_comma: bool = False) -> list[Event]:
     out: list[Event] = []
     for line in lines:
-        out += parse_event_line(line) or []
+        out += parse_event_line(line, decimal_comma) or []
     return out
 
 

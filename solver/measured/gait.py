@@ -72,7 +72,22 @@ KIND_WORDS = {EventKind.foot_strike: "foot strike", EventKind.foot_off: "foot of
 MIN_STRIDE_S = 0.25
 """No stride is shorter: two of one side's strikes (or offs) closer than this are one event twice."""
 HYPEREXTENDED_MEDIAN_DEG = -5.0
-"""A knee whose median flexion over a recording is below this is a file with flexion negative."""
+KNEE_PEAK_MIN_DEG = 5.0
+KNEE_PEAK_RECURVATUM_DEG = 20.0
+"""A knee that flexes less than ``KNEE_PEAK_MIN_DEG`` (its 98th percentile), or whose median is below
+``HYPEREXTENDED_MEDIAN_DEG`` and flexes less than ``KNEE_PEAK_RECURVATUM_DEG``, is a file with
+flexion negative (a recurvatum knee hyperextends in stance but flexes in swing)."""
+
+
+def knee_reads_negative(flexion_deg: np.ndarray) -> bool:
+    """Whether a knee's flexion over a recording (gaps ignored) is a file's negative flexion:
+    it never flexes past ``KNEE_PEAK_MIN_DEG``, or it is mostly hyperextended and flexes less than
+    ``KNEE_PEAK_RECURVATUM_DEG``."""
+    v = flexion_deg[np.isfinite(flexion_deg)]
+    if not len(v):
+        return False
+    median, peak = float(np.median(v)), float(np.percentile(v, 98))
+    return peak < KNEE_PEAK_MIN_DEG or (median < HYPEREXTENDED_MEDIAN_DEG and peak < KNEE_PEAK_RECURVATUM_DEG)
 
 
 @dataclass(frozen=True)
@@ -114,8 +129,9 @@ class MeasuredGait:
                 raise ValueError(f"file: {name} has {self.angles[name].shape[0]} samples, time {len(self.t)}")
             finite = self.angles[name][np.isfinite(self.angles[name])]
             if np.any(np.abs(finite) > 180.0) or np.any(np.isinf(self.angles[name])):
-                raise ValueError(f"file: {name} reaches {float(np.max(np.abs(self.angles[name]))):.3g}°, "
+                raise ValueError(f"file: {name} reaches {float(np.nanmax(np.abs(self.angles[name]))):.3g}°, "
                                  "beyond ±180°: not an angle in degrees")
+        self.events = self._merged(self.events)
         self._check_knee_signs()
         self._check_events()
         for side in SIDES:
@@ -124,25 +140,37 @@ class MeasuredGait:
                                  f"make a {side} gait cycle, found {len(self.strikes(side))}")
         self.cycles()  # raises if no complete cycle lies in the recording
 
+    def _merged(self, events: list[Event]) -> list[Event]:
+        """One event where a file gives the same one twice within half a sample (Nexus's and
+        Visual3D's labels for one strike, say); two that are further apart stay, for the checks."""
+        half = 0.5 * float(np.min(np.diff(self.t)))
+        out: list[Event] = []
+        for e in sorted(events, key=lambda e: (e.side, e.kind, e.time)):
+            if out and (out[-1].side, out[-1].kind) == (e.side, e.kind) and e.time - out[-1].time <= half:
+                continue
+            out.append(e)
+        return out
+
     def _check_knee_signs(self) -> None:
-        """A knee flexed negatively through the whole recording is a file whose flexion is negative
-        (the right-hand rule of some exports), not a child's gait."""
+        """A knee that never flexes past a few degrees, or is mostly hyperextended and flexes little,
+        is a file whose flexion is negative (the right-hand rule of some exports), not a child's
+        gait: every walking knee flexes in swing, a recurvatum knee too."""
         for c in (Channel.knee_flexion_left, Channel.knee_flexion_right):
             v = self.angles[c][np.isfinite(self.angles[c])]
-            if len(v) and float(np.median(v)) < HYPEREXTENDED_MEDIAN_DEG:
+            if not len(v):
+                continue
+            median, peak = float(np.median(v)), float(np.percentile(v, 98))
+            if knee_reads_negative(v):
                 raise ValueError(
-                    f"file: {c.value} has a median of {np.median(v):.0f}° over the recording, a knee "
-                    "hyperextended all the time: gaitplan reads knee flexion as positive (Plug-in Gait's "
-                    "convention), and this file's is probably negative")
+                    f"file: {c.value} has a median of {median:.0f}° and flexes to {peak:.0f}° at most over the "
+                    "recording, a knee that never flexes in swing: gaitplan reads knee flexion as positive "
+                    "(Plug-in Gait's convention), and this file's is probably negative")
 
     def _check_events(self) -> None:
         """Events on the angles' clock, each side's strikes and offs a stride apart."""
         outside = self.outside()
-        if self.events and 2 * len(outside) >= len(self.events):
-            raise ValueError(
-                f"file: events: {len(outside)} of {len(self.events)} events lie outside the recording "
-                f"({self.t[0]:.3f}–{self.t[-1]:.3f} s): event times must be in seconds on the angles' clock "
-                "(in a C3D, from the capture's first frame), not frame numbers or times from a trimmed start")
+        if self.events and len(outside) == len(self.events):
+            raise ValueError(f"file: events: {self._clock_words(outside)}")
         for side in SIDES:
             for kind in EventKind:
                 times = sorted(e.time for e in self.events if e.side == side and e.kind == kind)
@@ -152,6 +180,11 @@ class MeasuredGait:
                     raise ValueError(
                         f"file: events: two {side} {KIND_WORDS[kind]}s {b - a:.3f} s apart (at {a:.3f} s and "
                         f"{b:.3f} s), closer than any stride ({MIN_STRIDE_S:g} s): one is a duplicate")
+
+    def _clock_words(self, outside: list[Event]) -> str:
+        return (f"{len(outside)} of {len(self.events)} events lie outside the recording "
+                f"({self.t[0]:.3f}–{self.t[-1]:.3f} s): event times must be in seconds on the angles' clock "
+                "(in a C3D, from the capture's first frame), not frame numbers or times from a trimmed start")
 
     def outside(self) -> list[Event]:
         """The events before the first sample or after the last (by more than half a sample)."""
@@ -175,7 +208,9 @@ class MeasuredGait:
         strides: dict[str, float] = {}
         steps: dict[tuple[float, float], str] = {}
         skipped = unordered = 0
+        kept: dict[str, list[tuple[float, float]]] = {}
         phase = np.linspace(0.0, 1.0, n)
+        half = 0.5 * float(np.min(np.diff(self.t)))  # a strike on the first or last frame, to float32's precision
         for side in SIDES:
             other = "right" if side == "left" else "left"
             names = [c.value for c in REQUIRED if c.endswith(side)]
@@ -184,7 +219,8 @@ class MeasuredGait:
             fractions, durations, why = [], [], []
             s = self.strikes(side)
             for a, b in zip(s[:-1], s[1:], strict=True):
-                if a < self.t[0] - 1e-9 or b > self.t[-1] + 1e-9:
+                if a < self.t[0] - half or b > self.t[-1] + half:
+                    why.append(f"{a:.3f}–{b:.3f} s is not inside the recording")
                     continue
                 theirs = [c for c in self.strikes(other) if a < c < b]
                 mine_off = [o for o in self.offs(side) if a < o < b]
@@ -205,14 +241,17 @@ class MeasuredGait:
                     if np.all(np.isfinite(v := np.interp(tt, self.t, self.angles[c]))):
                         rows[c].append(v)
                 durations.append(b - a)
+                kept.setdefault(side, []).append((a, b))
                 fractions += [(o - a) / (b - a) for o in mine_off]
                 steps[(a, theirs[0])] = other
                 steps[(theirs[0], b)] = side
             counts[side] = len(durations)
             if counts[side] == 0:
+                outside = self.outside()
                 raise ValueError(f"file: no complete {side} gait cycle (foot strike to foot strike, the {other} "
                                  f"foot striking once between) lies inside the recording with hip and knee "
-                                 f"present" + (f": {'; '.join(why[:4])}" if why else ""))
+                                 f"present" + (f": {'; '.join(why[:4])}" if why else "")
+                                 + (f" ({self._clock_words(outside)})" if outside else ""))
             for c, r in rows.items():
                 if r:
                     curves[c] = np.mean(r, axis=0)
@@ -223,7 +262,7 @@ class MeasuredGait:
             own = [b - a for (a, b), sd in steps.items() if sd == side]
             step_time[side] = float(np.mean(own)) if own else None
         return GaitCycles(curves=curves, cycles=counts, step_time_s=step_time, stride_time_s=strides,
-                          stance_percent=stance, skipped=skipped, unordered=unordered)
+                          stance_percent=stance, skipped=skipped, unordered=unordered, kept=kept)
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form; a gap is null (JSON has no NaN, and Postgres refuses one)."""
@@ -262,6 +301,8 @@ class GaitCycles:
     unordered: int = 0
     """Cycles left out because the other foot did not strike exactly once in them (an event
     missing or mislabelled), or a foot came off twice."""
+    kept: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
+    """Per side, the (strike, next strike) times of the cycles averaged (a recording's; empty for a model's)."""
 
     def spatiotemporal(self) -> Spatiotemporal:
         def r(v: float | None) -> float | None:

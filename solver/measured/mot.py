@@ -14,7 +14,7 @@ import numpy as np
 
 from ..export.opensim_mot import read_mot
 from .events import NO_EVENTS, events_in
-from .gait import Channel, MeasuredGait, periodic
+from .gait import Channel, MeasuredGait, knee_reads_negative, periodic
 
 COORDINATES = {"pelvis_tilt": (Channel.pelvis_tilt, -1.0), "hip_flexion_l": (Channel.hip_flexion_left, 1.0),
                "knee_angle_l": (Channel.knee_flexion_left, -1.0), "hip_flexion_r": (Channel.hip_flexion_right, 1.0),
@@ -44,9 +44,9 @@ def read_mot_gait(text: str, name: str = ".mot") -> MeasuredGait:
     angles = {COORDINATES[c][0].value: (1.0 if flexion_positive and c.startswith("knee") else COORDINATES[c][1])
               * scale * mot.data[:, cols[c]] for c in present}
     for c in ("knee_angle_l", "knee_angle_r"):
-        if c in present and not flexion_positive and float(np.median(angles[COORDINATES[c][0].value])) < -5.0:
+        if c in present and not flexion_positive and knee_reads_negative(angles[COORDINATES[c][0].value]):
             raise ValueError(
-                f"file: {c} read as gait2392's (flexion negative) holds the knee hyperextended through the cycle "
+                f"file: {c} read as gait2392's (flexion negative) is a knee that never flexes in swing "
                 f"(median {np.median(angles[COORDINATES[c][0].value]):.0f}°): if the model's knee_angle is "
                 "flexion-positive (Rajagopal 2016, OpenCap), add the header line knee_flexion_positive=yes")
     events = events_in([f"{k}={v}" for k, v in mot.header.items()] + list(mot.lines))
