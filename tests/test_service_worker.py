@@ -232,6 +232,21 @@ def test_a_multi_start_worst_case_fans_out(live):
     assert r["sensitivity"]["worst"]["per_unit"]["objective"]["knee_left_lower"] > 0
 
 
+def test_a_multi_start_best_treatment_fans_out_from_the_plan(live):
+    """Each part's search, as the one-part run, starts at the plan where it lies in the range (not
+    the range's centre), so the result's nominal is the plan's gait and φ."""
+    client, _, _ = live
+    iid = setup_patient(client, "w-bt", iv=intervention(p=(19.25, 19.25), box=((19.0, 20.0), (19.0, 20.0))))
+    body = {"type": "best_treatment", "patient_id": "w-bt", "intervention_id": iid, "options": {"starts": 2}}
+    job, _ = wait(client, client.post("/jobs", json=body).json()["id"])
+    assert job["state"] == "succeeded", job
+    r = client.get(f"/jobs/{job['id']}/result").json()
+    assert r["parts"] == 2 and r["p_nominal_deg"] == pytest.approx([19.25, 19.25])
+    assert r["starts"][0]["start_deg"] == pytest.approx([19.25, 19.25])
+    nominal = next(s for s in client.get(f"/jobs/{job['id']}/solutions").json() if s["role"] == "nominal")
+    assert nominal["objective"] == pytest.approx(r["phi_nominal"], rel=1e-9)
+
+
 def test_a_failing_solve_is_a_failed_job_with_ipopts_reason(live):
     client, _, _ = live
     m = thesis_model()
