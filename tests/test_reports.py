@@ -286,6 +286,9 @@ def test_reports_and_solutions_are_the_tenants_own(finished):
     assert client.get(link["url"], headers=nobody).status_code == 200
     page = client.get(link["url"], headers=nobody).text
     assert f'/jobs/{jid}/export.zip?token={token}' in page
+    # no link on that page that would need the key the viewer does not have
+    assert 'href="/solutions/' not in page and f'href="/jobs/{jid}/result"' not in page
+    assert 'href="/solutions/' in client.get(f"/jobs/{jid}/report").text
     assert client.get(f"/jobs/{jid}/export.zip", params={"token": token}, headers=nobody).status_code == 200
     assert client.get(f"/jobs/{jobs['sweep']}/report", params={"token": token}, headers=nobody).status_code == 404
     altered = token[:-1] + ("1" if token[-1] == "0" else "0")
