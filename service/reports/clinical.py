@@ -219,7 +219,9 @@ def clinical_charts(c: Clinical) -> list[str]:
             if not series:
                 continue
             fo = n.normal("foot_off_percent", c.group)
-            lines.append(VLine(fo.mean, f"normal foot off ({fo.mean:.0f} ± {fo.sd:.0f} %)", NORMAL_MEAN, "3 2"))
+            # the speed-matched group's, as the corridor (the spatiotemporal table's normals are at free speed)
+            lines.append(VLine(fo.mean, f"normal foot off, {c.group.words} ({fo.mean:.0f} ± {fo.sd:.0f} %)",
+                               NORMAL_MEAN, "3 2"))
             bands = [] if curve == "trunk_tilt" else [
                 Band("normal ±1 SD", n.percent_cycle, n.band(curve, c.group).mean,
                      n.band(curve, c.group).sd)]
