@@ -82,7 +82,7 @@ def test_knee_flexion_negative_is_refused_in_every_format(gait, tmp_path, fmt):
     for c in (Channel.knee_flexion_left, Channel.knee_flexion_right):
         flipped.angles[c] = -flipped.angles[c]
     path = (write_c3d if fmt == "c3d" else write_csv)(flipped, tmp_path / f"neg.{fmt}")
-    with pytest.raises(ValueError, match=r"^file: knee_flexion_left has a median of -\d+° .*probably negative"):
+    with pytest.raises(ValueError, match=r"^file: knee_flexion_left reads from -\d+° to -?\d+° .*probably negative"):
         read_gait(path.read_bytes(), path.name)
 
 
@@ -93,10 +93,19 @@ def test_decimal_commas_and_semicolons(gait, tmp_path):
     back = read_gait("\n".join(lines).encode(), "w.csv")
     assert back.cycles().cycles == gait.cycles().cycles
     assert np.max(np.abs(back.angles["knee_flexion_left"] - gait.angles["knee_flexion_left"])) < 1e-6
-    # a comma that is a decimal mark, with commas between the times too, cannot be read in order
-    bad = text.replace("# Right Foot Strike: ", "# Right Foot Strike: 0,13, ")
-    with pytest.raises(ValueError, match="^file: the times of 'Right Foot Strike' .* do not increase"):
-        read_gait(bad.encode(), "w.csv")
+    # a comma that is a decimal mark, with commas between the times too, cannot be told from them
+    for times in ("0,13, 1,23, 2,33", "1,04"):
+        bad = "\n".join(f"# Right Foot Strike: {times}" if ln.startswith("# Right Foot Strike") else ln
+                        for ln in text.splitlines())
+        with pytest.raises(ValueError, match="^file: the times of 'Right Foot Strike' .* look like decimal commas"):
+            read_gait(bad.encode(), "w.csv")
+    # a semicolon-separated file with decimal points: its event lines' commas separate times
+    points = "\n".join(ln if ln.startswith("#") else ln.replace(",", ";") for ln in text.splitlines())
+    assert read_gait(points.encode(), "w.csv").cycles().cycles == gait.cycles().cycles
+    # the header-key form, unsorted, is sorted
+    from solver.measured.events import parse_event_line
+
+    assert [e.time for e in parse_event_line("right_foot_strike=1.04,0.00") or []] == [0.0, 1.04]
 
 
 def test_a_pelvis_gap_keeps_the_cycles_and_a_gap_is_null_in_json(gait):
@@ -229,3 +238,55 @@ def test_a_decimal_comma_file_with_one_time_per_event_line(gait, tmp_path):
     back = read_gait("\n".join(lines).encode(), "w.csv")
     assert sorted(e.time for e in back.events) == pytest.approx(sorted(e.time for e in gait.events))
     assert back.cycles().stance_percent == pytest.approx(gait.cycles().stance_percent)
+
+
+@pytest.mark.parametrize("stance, swing, negative", [
+    (-15.0, 50.0, False), (-10.0, 18.0, False), (20.0, 60.0, False),  # recurvatum, stiff recurvatum, crouch
+    (-15.0, 50.0, True), (20.0, 60.0, True), (0.0, 60.0, True),  # the same, their sign flipped
+])
+def test_the_knee_sign_rule_on_recurvatum_and_crouch(gait, stance, swing, negative):
+    """A knee is read as flexion negative where it hyperextends further than it flexes: recurvatum
+    hyperextends in stance but flexes more in swing."""
+    from solver.measured.gait import knee_reads_negative
+
+    ph = np.mod(gait.t, 1.1) / 1.1
+    knee = np.where(ph < 0.6, stance, stance + (swing - stance) * np.sin(np.pi * (ph - 0.6) / 0.4))
+    assert knee_reads_negative(-knee if negative else knee) == negative
+
+
+def test_events_shifted_onto_another_clock_are_refused_by_the_knee_peak(gait):
+    """Half of them outside and the rest shifted: the knee then peaks in 'stance', which no walking
+    knee does; a window of a correctly marked trial passes (test above)."""
+    shifted = [Event(e.side, e.kind, round(e.time + 2.9, 6)) for e in gait.events]  # 2.64 strides
+    with pytest.raises(ValueError, match=r"^file: events: \d+ of \d+ events lie outside .* knee peaks at \d+ %"):
+        _with_events(gait, shifted)
+
+
+def test_rows_missing_from_a_recording_are_a_gap(gait):
+    keep = np.ones(len(gait.t), bool)
+    keep[180:240] = False  # 0.6 s of rows left out of one right cycle
+    g = MeasuredGait(t=gait.t[keep], angles={k: v[keep] for k, v in gait.angles.items()}, events=gait.events)
+    c, whole = g.cycles(), gait.cycles()  # the rows cut span two right cycles and one left
+    assert c.skipped == 3 and c.cycles == {"left": whole.cycles["left"] - 1, "right": whole.cycles["right"] - 2}
+
+
+def test_the_c3d_reader_tells_a_broken_install_and_a_busy_reader_from_a_bad_file(gait, tmp_path, monkeypatch):
+    import sys
+
+    from solver.measured import c3d_file
+
+    data = write_c3d(gait, tmp_path / "w.c3d").read_bytes()
+    monkeypatch.setattr(sys, "executable", "/bin/false")  # a child that dies before importing ezc3d
+    with pytest.raises(RuntimeError, match="could not start"):
+        c3d_file.read_c3d_content(data)
+    monkeypatch.setattr(sys, "executable", str(tmp_path / "no-python"))
+    with pytest.raises(RuntimeError, match="could not start"):
+        c3d_file.read_c3d_content(data)
+    monkeypatch.setattr(c3d_file, "WAIT_S", 0.05)
+    held = [c3d_file._CHILDREN.acquire() for _ in range(c3d_file.MAX_CHILDREN)]
+    try:
+        with pytest.raises(c3d_file.C3DReaderBusy):
+            c3d_file.read_c3d_content(data)
+    finally:
+        for _ in held:
+            c3d_file._CHILDREN.release()

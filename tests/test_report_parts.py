@@ -207,3 +207,25 @@ def test_a_one_parameter_range_gets_its_outcome_curve():
     wc = ReportInput(**{**r.__dict__, "type": "worst_case", "result": {"evaluations": ev, "p_worst_deg": [8.0],
                                                                         "phi_preop": 0.307}})
     assert 'data-n="5"' in (phi_map_svg(wc) or "")
+
+
+def test_the_verdicts_clinical_line_names_worsening_and_over_correction(monkeypatch):
+    from service.reports import clinical as cl
+    from solver.clinical.measures import Change
+
+    def rows(changes: dict[str, Change]) -> list[cl.MeasureRow]:
+        return [cl.MeasureRow(f"{m} (°)", m, "left", "5", "5°", "toward normal", {}, {"nominal": ch})
+                for m, ch in changes.items()]
+
+    c = cl.Clinical(pictures={"preop": None, "nominal": None})  # type: ignore[dict-item]
+    for changes, words in (
+        ({"knee flexion at initial contact": Change.worsens, "hip flexion minimum": Change.improves},
+         "But as planned, 1 of the 2 clinical measures worsen against today's model gait (knee flexion at "
+         "initial contact (left)) and 1 improve."),
+        ({"hip flexion minimum": Change.moves_past_normal, "knee range": Change.improves},
+         "But as planned, none of the 2 clinical measures worsens, but 1 move past normal, an over-correction "
+         "(hip flexion minimum (left)), and 1 improve."),
+        ({"knee range": Change.improves}, "No clinical measure worsens against today's model gait (as planned)."),
+    ):
+        monkeypatch.setattr(cl, "measure_rows", lambda _c, ch=changes: rows(ch))
+        assert cl.clinical_headline(c, "predict") == words

@@ -183,6 +183,7 @@ def test_a_stored_gait_that_fails_a_newer_check_does_not_break_the_report(svc, f
             flag_modified(row, "request" if row is j else "data")
     r = client.get(f"/jobs/{jid}/report", headers=a)
     assert r.status_code == 200, r.text
+    assert 'id="measured-left-out"' in r.text and "stored before a check it fails" in r.text
     cyc = client.get(f"/patients/old-gait/gaits/{gid}/cycles", headers=a)
     assert cyc.status_code == 409 and "duplicate" in cyc.json()["detail"]
 

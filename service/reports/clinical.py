@@ -277,11 +277,14 @@ def clinical_headline(c: Clinical, job_type: str) -> str:
         judged = [r for r in rows if k in r.changes]
         worse = [r for r in judged if r.changes[k] == Change.worsens]
         past = [r for r in judged if r.changes[k] == Change.moves_past_normal]
+        better = sum(r.changes[k] == Change.improves for r in judged)
         if worse:
-            better = sum(r.changes[k] == Change.improves for r in judged)
             parts.append(f"{LABELS[k]}, {len(worse)} of the {len(judged)} clinical measures worsen against today's "
                          f"model gait ({_grouped(worse, k)}) and {better} improve"
                          + (f"; {len(past)} move past normal ({_grouped(past, k)})" if past else ""))
+        elif past:
+            parts.append(f"{LABELS[k]}, none of the {len(judged)} clinical measures worsens, but {len(past)} "
+                         f"move past normal, an over-correction ({_grouped(past, k)}), and {better} improve")
         elif judged:
             none.append(LABELS[k])
     if parts:

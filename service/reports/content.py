@@ -78,6 +78,8 @@ class ReportInput:
     """A calibration's measured gait, or the one today's model was calibrated to."""
     calibrated_to: CalibratedTo | None = None
     """When today's model came from a calibration: its job, gait and RMS (routes/patients.py)."""
+    measured_left_out: str = ""
+    """Why the job's measured gait is not shown (stored before a check it fails), or ''."""
 
 
 EXAM_WORDS = {"age_years": ("age", "years"), "sex": ("sex", ""), "body_mass_kg": ("body mass", "kg"),
@@ -111,7 +113,8 @@ def exam_rows(r: ReportInput) -> list[dict[str, str]]:
 def measured_words(r: ReportInput) -> str:
     """Where the measured gait came from and how many cycles of each side it holds."""
     if r.measured is None:
-        return ""
+        return (f"the measured gait is left out of this report: it was stored before a check it fails "
+                f"({r.measured_left_out.removeprefix('file: ')})") if r.measured_left_out else ""
     g = r.measured
     c = g.cycles()
     return (f"{g.source}; {c.cycles['left']} left and {c.cycles['right']} right cycles averaged"

@@ -51,16 +51,17 @@ def report_input(s: Session, job: Job) -> ReportInput:
                 if role in OUTCOME_LABELS and (role != "nominal" or _near(sol, names, p_nom))}
     if job.type == "sweep" and job.state == "succeeded":
         _sweep_outcomes(job, rows, outcomes)
+    left_out = ""
     try:
         measured = req.measured()
-    except ValueError as e:  # a gait stored before a check it fails: the report goes without it
+    except ValueError as e:  # a gait stored before a check it fails: the report goes without it, and says so
         log.warning("job %s: its measured gait is left out of the report: %s", job.id, e)
-        measured = None
+        measured, left_out = None, str(e)[:300]
     return ReportInput(
         job_id=job.id, type=job.type, state=job.state, patient_id=job.patient_id, model=req.model,
         intervention=req.intervention, result=job.result if job.state == "succeeded" else job.progress,
         error=job.error, finished_at=job.finished_at.strftime("%Y-%m-%d %H:%M UTC") if job.finished_at else None,
         outcomes=outcomes,
         solutions=[{"id": sol.id, "role": role, "p_deg": to_units(names, sol.p)} for role, sol in rows],
-        exam=req.exam, measured=measured, calibrated_to=req.calibrated_to,
+        exam=req.exam, measured=measured, calibrated_to=req.calibrated_to, measured_left_out=left_out,
     )

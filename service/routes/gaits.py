@@ -10,6 +10,7 @@ from fastapi import APIRouter, File, HTTPException, Response, UploadFile
 from sqlalchemy import select
 from sqlalchemy.orm import defer
 
+from solver.measured.c3d_file import C3DReaderBusy
 from solver.measured.gait import MeasuredGait
 from solver.measured.read import FORMATS, read_gait
 from solver.summaries import GaitCyclesSummary
@@ -50,6 +51,8 @@ def upload_gait(patient_id: PatientId, tenant: Tenant, s: DB, response: Response
         gait = read_gait(data, file.filename or "")
     except ValueError as e:
         unprocessable(("file",) if not str(e).startswith("filename") else ("filename",), e)
+    except C3DReaderBusy as e:
+        raise HTTPException(503, str(e), {"Retry-After": "5"}) from None
     g = MeasuredGaitRow(id=str(uuid.uuid4()), tenant_id=tenant, patient_id=patient_id,
                         filename=(file.filename or "").rsplit("/", 1)[-1][:100],
                         format=(file.filename or "").rsplit(".", 1)[-1].lower()[:8],

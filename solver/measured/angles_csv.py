@@ -58,7 +58,8 @@ def read_csv_gait(text: str, name: str = ".csv") -> MeasuredGait:
         if unit not in ("deg", "rad"):
             raise ValueError(f"file: the unit of column {h!r} cannot be told: end it in _deg or _rad")
         angles[base] = data[:, i] * (1.0 if unit == "deg" else float(np.degrees(1.0)))
-    events = events_in(comments, decimal_comma=semicolons)
+    # a semicolon-separated file writes a decimal comma where its numbers have one
+    events = events_in(comments, decimal_comma=semicolons and any("," in v for r in rows[1:] for v in r))
     if not events:
         raise ValueError(f"file: {NO_EVENTS}")
     return MeasuredGait(t=data[:, head.index("time_s")], angles=angles, events=events,

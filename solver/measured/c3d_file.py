@@ -28,12 +28,18 @@ MEMORY_BYTES = 1 << 30
 points a few hundred more."""
 TIMEOUT_S = 30.0
 MAX_CHILDREN = 2
-"""Children parsing at once per process (each may take ``MEMORY_BYTES``); more uploads wait."""
+"""Children parsing at once per process (each may take ``MEMORY_BYTES``)."""
+WAIT_S = 5.0
+"""How long a further upload waits for a child before ``C3DReaderBusy``."""
 _CHILDREN = threading.BoundedSemaphore(MAX_CHILDREN)
 _ENV_KEPT = ("PATH", "PYTHONPATH", "HOME", "LANG", "LC_ALL", "TMPDIR", "VIRTUAL_ENV")
 
 _PARAMETERS = (("POINT", "LABELS"), ("POINT", "ANGLE_UNITS"), ("EVENT", "CONTEXTS"), ("EVENT", "LABELS"),
                ("EVENT", "TIMES"), ("EVENT", "SUBJECTS"))
+
+
+class C3DReaderBusy(RuntimeError):
+    """Every child is reading a file: the caller answers 'try again' (HTTP 503)."""
 
 
 @dataclass(frozen=True)
@@ -55,22 +61,35 @@ class C3DContent:
 def read_c3d_content(data: bytes) -> C3DContent:
     """ValueError ``file: not a readable C3D file (…)`` where ezc3d cannot read it within the
     limits; RuntimeError where the child could not start (a broken install, not a bad file)."""
-    with _CHILDREN, tempfile.TemporaryDirectory(prefix="gaitplan-c3d-") as tmp:
+    # A waiting upload holds one of the API's threads: past a short wait it is told to come back.
+    if not _CHILDREN.acquire(timeout=WAIT_S):
+        raise C3DReaderBusy(f"{MAX_CHILDREN} C3D files are being read; try again in a few seconds")
+    try:
+        return _read_in_child(data)
+    finally:
+        _CHILDREN.release()
+
+
+def _read_in_child(data: bytes) -> C3DContent:
+    with tempfile.TemporaryDirectory(prefix="gaitplan-c3d-") as tmp:
         src, out = Path(tmp) / "in.c3d", Path(tmp) / "out.npz"
         src.write_bytes(data)
         # the child parses untrusted bytes: it gets no secret of the service (database, Redis, link key)
         env = {k: v for k, v in os.environ.items() if k in _ENV_KEPT} | {"OPENBLAS_NUM_THREADS": "1",
                                                                         "OMP_NUM_THREADS": "1"}
+        started = Path(tmp) / "started"
         try:
-            r = subprocess.run([sys.executable, "-m", "solver.measured.c3d_file", str(src), str(out)],
+            r = subprocess.run([sys.executable, "-m", "solver.measured.c3d_file", str(src), str(out), str(started)],
                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                text=True, timeout=TIMEOUT_S, env=env, cwd=str(Path(__file__).resolve().parents[2]))
         except subprocess.TimeoutExpired:
             raise ValueError(f"file: not a readable C3D file (reading it took over {TIMEOUT_S:g} s)") from None
+        except OSError as e:
+            raise RuntimeError(f"the C3D reader's child process could not start: {e}") from None
         if r.returncode != 0 or not out.exists():
             why = r.stderr.strip().splitlines()[-1][:300] if r.stderr.strip() else ""
-            if "ModuleNotFoundError" in why or "ImportError" in why:
-                raise RuntimeError(f"the C3D reader's child process could not start: {why}")
+            if not started.exists():  # it died before ezc3d was imported: the install, not the file
+                raise RuntimeError(f"the C3D reader's child process could not start (exit {r.returncode}): {why}")
             if r.returncode < 0 or "MemoryError" in why or "bad_alloc" in why:
                 why = "its header or parameter sizes do not match its contents"
             raise ValueError(f"file: not a readable C3D file ({why[:200]})")
@@ -80,10 +99,12 @@ def read_c3d_content(data: bytes) -> C3DContent:
                               first_frame=int(z["first_frame"]), parameters=json.loads(str(z["parameters"])))
 
 
-def _parse(src: str, out: str) -> int:
+def _parse(src: str, out: str, started: str) -> int:
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY_BYTES, MEMORY_BYTES))
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
     import ezc3d
+
+    Path(started).touch()
 
     try:
         c = ezc3d.c3d(src)
@@ -107,4 +128,4 @@ def _parse(src: str, out: str) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(_parse(sys.argv[1], sys.argv[2]))
+    raise SystemExit(_parse(sys.argv[1], sys.argv[2], sys.argv[3]))

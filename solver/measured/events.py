@@ -35,11 +35,14 @@ def parse_event_line(line: str, decimal_comma: bool = False) -> list[Event] | No
             out.append(Event(side, kind, float(v.replace(",", ".") if decimal_comma else v)))
         except ValueError:
             raise ValueError(f"file: event time {v!r} of '{m.group(1)} {m.group(2)}' is not a number") from None
-    times = [e.time for e in out]
-    if times != sorted(times) and not decimal_comma and re.search(r"\d,\d", values):
-        # '0,13, 1,04': decimal commas between commas, which no reading makes a sequence of times
-        raise ValueError(f"file: the times of '{m.group(1)} {m.group(2)}' ({values[:80]}) do not increase: "
-                         "separate them with commas, or with semicolons where a comma is the decimal mark")
+    tokens = [v for v in re.split(r"[,;\s]+", values) if v]
+    # '1,04' or '0,13, 1,23': decimal commas where commas separate times (a token '04' is no time's
+    # whole seconds; commas with and without a space play two roles); '1.04, 0.00' is merely unsorted
+    mixed = re.search(r"\d,\d", values) and re.search(r",\s", values)  # commas in two roles
+    if not decimal_comma and "," in values and "." not in values and (mixed or any(
+            len(v) > 1 and v.startswith("0") for v in tokens)):
+        raise ValueError(f"file: the times of '{m.group(1)} {m.group(2)}' ({values[:80]}) look like decimal "
+                         "commas between commas: write decimal points, or separate the times with semicolons")
     return sorted(out, key=lambda e: e.time)
 
 

@@ -71,23 +71,19 @@ class EventKind(StrEnum):
 KIND_WORDS = {EventKind.foot_strike: "foot strike", EventKind.foot_off: "foot off"}
 MIN_STRIDE_S = 0.25
 """No stride is shorter: two of one side's strikes (or offs) closer than this are one event twice."""
-HYPEREXTENDED_MEDIAN_DEG = -5.0
 KNEE_PEAK_MIN_DEG = 5.0
-KNEE_PEAK_RECURVATUM_DEG = 20.0
-"""A knee that flexes less than ``KNEE_PEAK_MIN_DEG`` (its 98th percentile), or whose median is below
-``HYPEREXTENDED_MEDIAN_DEG`` and flexes less than ``KNEE_PEAK_RECURVATUM_DEG``, is a file with
-flexion negative (a recurvatum knee hyperextends in stance but flexes in swing)."""
+"""Every walking knee flexes further than this in swing (its 98th percentile over a recording)."""
 
 
 def knee_reads_negative(flexion_deg: np.ndarray) -> bool:
     """Whether a knee's flexion over a recording (gaps ignored) is a file's negative flexion:
-    it never flexes past ``KNEE_PEAK_MIN_DEG``, or it is mostly hyperextended and flexes less than
-    ``KNEE_PEAK_RECURVATUM_DEG``."""
+    it never flexes past ``KNEE_PEAK_MIN_DEG``, or it hyperextends further than it flexes (2nd
+    and 98th percentiles) — a recurvatum knee hyperextends in stance but flexes more in swing."""
     v = flexion_deg[np.isfinite(flexion_deg)]
     if not len(v):
         return False
-    median, peak = float(np.median(v)), float(np.percentile(v, 98))
-    return peak < KNEE_PEAK_MIN_DEG or (median < HYPEREXTENDED_MEDIAN_DEG and peak < KNEE_PEAK_RECURVATUM_DEG)
+    low, peak = float(np.percentile(v, 2)), float(np.percentile(v, 98))
+    return peak < KNEE_PEAK_MIN_DEG or -low > peak
 
 
 @dataclass(frozen=True)
@@ -138,7 +134,17 @@ class MeasuredGait:
             if len(self.strikes(side)) < 2:
                 raise ValueError(f"file: no events: need two {side} foot strikes (initial contacts) to "
                                  f"make a {side} gait cycle, found {len(self.strikes(side))}")
-        self.cycles()  # raises if no complete cycle lies in the recording
+        c = self.cycles()  # raises if no complete cycle lies in the recording
+        outside = self.outside()
+        if 2 * len(outside) >= len(self.events):
+            # Many events outside may be a window of a trial marked whole, or events on another clock:
+            # on the right clock each side's knee peaks in swing, after its foot off.
+            for side in SIDES:
+                knee = c.curves[f"knee_flexion_{side}"]
+                at = 100 * int(np.argmax(knee)) / (len(knee) - 1)
+                if at < (c.stance_percent.get(side) or 50.0):
+                    raise ValueError(f"file: events: {self._clock_words(outside)}; and the {side} knee peaks "
+                                     f"at {at:.0f} % of its cycle, before its foot off")
 
     def _merged(self, events: list[Event]) -> list[Event]:
         """One event where a file gives the same one twice within half a sample (Nexus's and
@@ -159,11 +165,11 @@ class MeasuredGait:
             v = self.angles[c][np.isfinite(self.angles[c])]
             if not len(v):
                 continue
-            median, peak = float(np.median(v)), float(np.percentile(v, 98))
+            low, peak = float(np.percentile(v, 2)), float(np.percentile(v, 98))
             if knee_reads_negative(v):
                 raise ValueError(
-                    f"file: {c.value} has a median of {median:.0f}° and flexes to {peak:.0f}° at most over the "
-                    "recording, a knee that never flexes in swing: gaitplan reads knee flexion as positive "
+                    f"file: {c.value} reads from {low:.0f}° to {peak:.0f}° over the recording, a knee that "
+                    "hyperextends further than it flexes in swing: gaitplan reads knee flexion as positive "
                     "(Plug-in Gait's convention), and this file's is probably negative")
 
     def _check_events(self) -> None:
@@ -199,8 +205,8 @@ class MeasuredGait:
 
     def cycles(self, n: int = 51) -> GaitCycles:
         """Each side's complete cycles, normalised to 0–100 % in ``n`` points and averaged: those
-        inside the recording, with hip and knee present throughout, and in which the other foot
-        strikes once (and each foot comes off at most once); the pelvis is averaged over the cycles
+        inside the recording, with hip and knee present throughout, in which the other foot strikes
+        once and the side's own foot comes off at most once; the pelvis is averaged over the cycles
         where it is present."""
         curves: dict[str, np.ndarray] = {}
         counts: dict[str, int] = {}
@@ -210,7 +216,10 @@ class MeasuredGait:
         skipped = unordered = 0
         kept: dict[str, list[tuple[float, float]]] = {}
         phase = np.linspace(0.0, 1.0, n)
-        half = 0.5 * float(np.min(np.diff(self.t)))  # a strike on the first or last frame, to float32's precision
+        # a strike on the first or last frame (float32 times in a C3D): np.interp repeats the edge sample
+        half = 0.5 * float(np.min(np.diff(self.t)))
+        dt = np.diff(self.t)
+        jump = 1.5 * float(np.median(dt))
         for side in SIDES:
             other = "right" if side == "left" else "left"
             names = [c.value for c in REQUIRED if c.endswith(side)]
@@ -224,15 +233,16 @@ class MeasuredGait:
                     continue
                 theirs = [c for c in self.strikes(other) if a < c < b]
                 mine_off = [o for o in self.offs(side) if a < o < b]
-                if len(theirs) != 1 or len(mine_off) > 1 or len([o for o in self.offs(other) if a < o < b]) > 1:
+                if len(theirs) != 1 or len(mine_off) > 1:
                     unordered += 1
                     why.append(f"{a:.3f}–{b:.3f} s holds {len(theirs)} {other} foot strikes"
                                + (f" and {len(mine_off)} {side} foot offs" if len(mine_off) > 1 else ""))
                     continue
                 tt = a + phase * (b - a)
                 sampled = {c: np.interp(tt, self.t, self.angles[c]) for c in names}
-                if any(not np.all(np.isfinite(v)) for v in sampled.values()):
-                    skipped += 1  # a gap in the recording
+                inside = (self.t[1:] > a) & (self.t[:-1] < b)
+                if any(not np.all(np.isfinite(v)) for v in sampled.values()) or np.any(dt[inside] > jump):
+                    skipped += 1  # a gap in the recording: NaN samples, or rows missing
                     why.append(f"{a:.3f}–{b:.3f} s has a gap")
                     continue
                 for c, v in sampled.items():
@@ -300,7 +310,7 @@ class GaitCycles:
     """Cycles left out because hip or knee had a gap in them."""
     unordered: int = 0
     """Cycles left out because the other foot did not strike exactly once in them (an event
-    missing or mislabelled), or a foot came off twice."""
+    missing or mislabelled), or the side's own foot came off twice."""
     kept: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
     """Per side, the (strike, next strike) times of the cycles averaged (a recording's; empty for a model's)."""
 
