@@ -149,6 +149,23 @@ def test_a_gait_with_gaps_is_stored_and_read_back_on_every_database(svc, files):
     assert cyc.status_code == 200 and cyc.json()["cycles"]["right"] == 2
 
 
+def test_a_c3d_upload_while_every_reader_is_busy_is_a_503_and_nothing_is_stored(svc, files, monkeypatch):
+    from solver.measured import c3d_file
+
+    client, keys, url, _ = svc
+    client.post("/patients", json={"id": "busy-gait", "exam": EXAM}, headers=h(keys["a"]))
+    monkeypatch.setattr(c3d_file, "WAIT_S", 0.05)
+    held = [c3d_file._CHILDREN.acquire() for _ in range(c3d_file.MAX_CHILDREN)]
+    try:
+        r = upload(client, keys["a"], "busy-gait", files["c3d"])
+    finally:
+        for _ in held:
+            c3d_file._CHILDREN.release()
+    assert r.status_code == 503 and r.headers["Retry-After"] == "5" and "try again" in r.json()["detail"]
+    assert count(url, MeasuredGaitRow, patient_id="busy-gait") == 0
+    assert upload(client, keys["a"], "busy-gait", files["c3d"]).status_code == 201
+
+
 def test_a_deleted_gait_leaves_no_bytes_in_the_database_files(svc, files):
     """Uploaded for the wrong child and deleted: on SQLite its row's pages are gone from the
     database file and the WAL (secure_delete and a checkpoint), not only unreachable."""
