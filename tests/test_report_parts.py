@@ -160,7 +160,8 @@ def test_a_negative_contracture_is_called_hyperextension():
     from service.reports.content import named
 
     assert named([-3.0, 5.0], ["knee_left_lower", "knee_right_lower"]) == (
-        "left knee flexion contracture -3° (3° of hyperextension allowed), right knee flexion contracture 5°")
+        "left knee flexion contracture -3° (3° of hyperextension allowed: an over-correction), right knee flexion "
+        "contracture 5°")
     assert "hyperextension" not in named([-3.0], ["hip_left_lower"])
 
 
@@ -175,11 +176,11 @@ def test_each_value_of_a_pair_beyond_2_sd_carries_its_own_mark():
     assert one.text == "38.1" and one.flag and not one.marked
 
 
-def test_a_swing_foot_at_the_floor_is_said_to_graze_it():
+def test_a_swing_foot_at_the_floor_is_said_to_be_at_it():
     from service.reports.clinical import _clearance
 
     c = _clearance([1.4, -0.00001])
-    assert c.text == "1.4 / 0.0 (grazes)" and c.flag and c.marked
+    assert c.text == "1.4 / 0.0 (at floor)" and c.flag and c.marked
     assert not _clearance([2.0, 3.1]).flag
 
 
@@ -214,18 +215,21 @@ def test_the_verdicts_clinical_line_names_worsening_and_over_correction(monkeypa
     from solver.clinical.measures import Change
 
     def rows(changes: dict[str, Change]) -> list[cl.MeasureRow]:
-        return [cl.MeasureRow(f"{m} (°)", m, "left", "5", "5°", "toward normal", {}, {"nominal": ch})
+        values = {"preop": cl.Cell("22.0"), "nominal": cl.Cell("2.9")}
+        return [cl.MeasureRow(f"{m} (°)", m, "left", "5", "5°", "toward normal", values, {"nominal": ch})
                 for m, ch in changes.items()]
 
     c = cl.Clinical(pictures={"preop": None, "nominal": None})  # type: ignore[dict-item]
     for changes, words in (
         ({"knee flexion at initial contact": Change.worsens, "hip flexion minimum": Change.improves},
-         "But as planned, 1 of the 2 clinical measures worsen against today's model gait (knee flexion at "
-         "initial contact (left)) and 1 improve."),
+         "But as planned, 1 of the 2 clinical measures worsens against today's model gait (knee flexion at "
+         "initial contact left 22.0 → 2.9°) and 1 improves."),
         ({"hip flexion minimum": Change.moves_past_normal, "knee range": Change.improves},
-         "But as planned, none of the 2 clinical measures worsens, but 1 move past normal, an over-correction "
-         "(hip flexion minimum (left)), and 1 improve."),
-        ({"knee range": Change.improves}, "No clinical measure worsens against today's model gait (as planned)."),
+         "But as planned, none of the 2 clinical measures worsens, but 1 moves past normal, an over-correction "
+         "(hip flexion minimum left 22.0 → 2.9°), and 1 improves."),
+        ({"knee range": Change.improves},
+         "No clinical measure worsens by more than its threshold against today's model gait (as planned: "
+         "1 improves)."),
     ):
         monkeypatch.setattr(cl, "measure_rows", lambda _c, ch=changes: rows(ch))
         assert cl.clinical_headline(c, "predict") == words

@@ -10,6 +10,7 @@ import math
 import re
 import shutil
 import zipfile
+from html import unescape as html_unescape
 
 import numpy as np
 import pypdf
@@ -93,7 +94,8 @@ def test_the_report_of_each_job_type(finished, kind):
         "worst_case": ("Not recommended", g3(res.get("phi_worst", math.nan))),
         "best_treatment": ("The best intervention", g3(res.get("phi_best", math.nan)), "and the plan&#39;s (",
                            g3(res.get("phi_nominal", math.nan)), "not a clinical one"),
-        "sweep": ("Over 9 operations", g3(max((q["value"] for q in res.get("points", [])), default=math.nan))),
+        "sweep": ("Over 9 outcomes of the operation", g3(max((q["value"] for q in res.get("points", [])),
+                                                              default=math.nan))),
         "classical": ("classical robust approach", g3(res.get("phi_classical") or math.nan)),
     }[kind]
     for words in expect:
@@ -181,16 +183,20 @@ def _check_clinical(html: str, kind: str, client, jid: str) -> None:
         rom = math.degrees(float(np.ptp(q[:, 4])))
         assert float(table["knee range of motion over the cycle, left (°)"][i]) == pytest.approx(rom, abs=0.3)
     head = re.search(r'<strong id="clinical-headline">(.*?)</strong>', html, re.S)
-    if kind in ("predict", "worst_case", "best_treatment"):
+    if kind in ("predict", "worst_case", "best_treatment", "sweep"):
         # the verdict's box names what worsens clinically as planned, as the table judges it
         worse = re.findall(r'<td class="worsens" data-role="nominal">', html)
+        past = re.findall(r'<td class="moves past normal" data-role="nominal">', html)
         judged = re.findall(r'<td class="[^"]+" data-role="nominal">', html)
         assert head is not None
+        text = html_unescape(head.group(1))
         if worse:
-            assert head.group(1).startswith(f"But as planned, {len(worse)} of the {len(judged)} clinical measures "
-                                            "worsen against today"), head.group(1)
+            assert text.startswith(f"But as planned, {len(worse)} of the {len(judged)} clinical measures "
+                                   f"{'worsens' if len(worse) == 1 else 'worsen'} against today"), text
+        elif past:
+            assert text.startswith(f"But as planned, none of the {len(judged)} clinical measures worsens"), text
         else:
-            assert head.group(1).startswith("No clinical measure worsens") or "as planned" not in head.group(1)
+            assert text.startswith("No clinical measure worsens") and "as planned: " in text, text
     else:
         assert head is None
     if {"preop", "nominal"} <= ROLES[kind]:
@@ -469,19 +475,19 @@ def test_the_sensitivity_sentence_says_better_or_worse():
     spec = {"parameters": [name], "p_nominal_deg": [5.0], "box_deg": [[2.0, 9.0]]}
     ranged = dataclasses.replace(r, intervention=spec)
     lines = sensitivity_lines(ranged, Clinical({"nominal": pic}))
-    assert "walking speed by −0.0096 m/s (negligible)" in lines[0]
-    assert "peak left knee flexion in swing by +0.69° (negligible)" in lines[0]
+    assert "walking speed by −0.0096 m/s (small by the straight-line estimate)" in lines[0]
+    assert "peak left knee flexion in swing by +0.69° (small by the straight-line estimate)" in lines[0]
     assert "left knee flexion at initial contact by +1.00° (away from normal)" in lines[0]
-    assert lines[-1].startswith("A change marked negligible stays below the smallest change that counts clinically")
+    assert lines[-1].startswith("A change marked small stays below the smallest change that counts clinically")
     fixed = dataclasses.replace(r, intervention={**spec, "box_deg": [[5.0, 5.0]]})  # nothing varies: no label
-    assert "(negligible)" not in sensitivity_lines(fixed, Clinical({"nominal": pic}))[0]
+    assert "(small" not in sensitivity_lines(fixed, Clinical({"nominal": pic}))[0]
     # a solved gait in the range whose swing peak differs by 6°: the derivative's estimate does not hold
     far = ClinicalPicture(cycles={}, timing=None, profile=None, group=None,  # type: ignore[arg-type]
                           values=values | {"knee_flexion_peak_swing_left": Value(
                               m["knee_flexion_peak_swing"], "left", 22.0, Normal(60.0, 5.0))})
     lines = sensitivity_lines(ranged, Clinical({"nominal": pic, "worst": far}))
     assert "peak left knee flexion in swing by +0.69° (towards normal)" in lines[0]
-    assert "walking speed by −0.0096 m/s (negligible)" in lines[0]
+    assert "walking speed by −0.0096 m/s (small by the straight-line estimate)" in lines[0]
     # two knees at once: 7° × 0.008 m/s each stays below 0.1 m/s, both together do not
     both = ["knee_left_lower", "knee_right_lower"]
     two = {"p_deg": [5.0, 5.0], "nearly_active": 0, "kkt_residual": 1e-15,
@@ -489,7 +495,7 @@ def test_the_sensitivity_sentence_says_better_or_worse():
     r2 = dataclasses.replace(r, model={"parameters": both}, result={"sensitivity": {"nominal": two}},
                              intervention={"parameters": both, "p_nominal_deg": [5.0, 5.0],
                                            "box_deg": [[2.0, 9.0], [2.0, 9.0]]})
-    assert not any("(negligible)" in x for x in sensitivity_lines(r2, Clinical({"nominal": pic})))
+    assert not any("(small" in x for x in sensitivity_lines(r2, Clinical({"nominal": pic})))
 
 
 def test_a_sensitivity_that_could_not_be_computed_is_said_so():
@@ -611,7 +617,8 @@ def test_the_verdict_names_its_measure_with_its_unit():
     assert "Even this one" not in better
     worst = said("worst_case", {"p_worst_deg": [9.0], "phi_worst": 0.85, "phi_preop": 0.83, "verdict": "recommended",
                                 "starts": [{}]})
-    assert worst.startswith("Recommended by the model's walking speed, despite uncertainty") and "0.85 m/s" in worst
+    assert worst.startswith("Recommended by the model's walking speed alone, not by a clinical judgement")
+    assert "0.85 m/s" in worst
 
 
 def test_a_parameter_held_fixed_is_not_on_the_edge():

@@ -16,7 +16,7 @@ from solver.summaries import UpperLevel
 
 from ..job_results import AnalysisResult, stored_as
 from .clinical import Clinical
-from .content import PARAMETER_WORDS, ReportInput, deg, named, num
+from .content import BELOW_ZERO, PARAMETER_WORDS, ReportInput, deg, named, num
 
 METHOD_WORDS: dict[str, str] = {
     UpperLevel.gradient: "a search guided by how the gait changes with each parameter (the gradient method)",
@@ -112,6 +112,10 @@ def how_sure(r: ReportInput) -> list[str]:
         if edge and worst:
             out.append(f"The worst case lies on the edge of the uncertainty set ({'; '.join(edge)}): an operation "
                        "less accurate than assumed could turn out worse still; the analysis says nothing beyond it.")
+        elif edge and any(n in BELOW_ZERO and v < -0.005 for n, v in zip(iv.parameters, p, strict=True)):
+            out.append(f"The best treatment lies on the edge of the range searched ({'; '.join(edge)}), at an "
+                       "over-correction into hyperextension. The model does not penalise hyperextension (it has no "
+                       "ligaments and no ankle), so its cost may keep falling beyond: this is not a target.")
         elif edge:
             out.append(f"The best treatment lies on the edge of the range searched ({'; '.join(edge)}): a wider "
                        "range might hold a better one.")
@@ -188,7 +192,7 @@ def _direction(key: str, change: float, picture: ClinicalPicture | None, negligi
     return " (better)" if (change > 0) == (m.better == Better.higher) else " (worse)"
 
 
-NEGLIGIBLE = " (negligible)"
+NEGLIGIBLE = " (small by the straight-line estimate)"
 KKT_RESIDUAL_DOUBT = 1e-6
 """A sensitivity's ``kkt_residual`` above which the report doubts its derivatives (a sound solve's is near 1e-15)."""
 
@@ -280,9 +284,10 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
             out.append(f"{where.get(role, role)}, the derivatives rest on a nearly singular linear system (relative "
                        f"residual {s['kkt_residual']:.1e}) and may be inexact.")
     if any(NEGLIGIBLE in line for line in out):
-        out.append("A change marked negligible stays below the smallest change that counts clinically (the clinical "
+        out.append("A change marked small stays below the smallest change that counts clinically (the clinical "
                    "table's thresholds) across the whole range searched, every parameter at once, by a straight-line "
-                   "estimate from these derivatives and between the gaits solved in the range.")
+                   "estimate from these derivatives, and between the gaits this report shows; gaits elsewhere in the "
+                   "range may differ more (a sweep shows them).")
     if sens and any(NoteKind.of(st.get("method_note") or "") == NoteKind.not_smooth for st in res.get("starts") or []):
         out.append("The search found a place where the gait's constraints switch (the gradients disagreed with the "
                    "values): near it these derivatives hold on one side only.")

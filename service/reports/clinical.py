@@ -136,7 +136,7 @@ where a real foot, with its toes, would catch (toe drag, tripping)."""
 def _clearance(cm: list[float]) -> Cell:
     low = [v < GRAZES_CM for v in cm]
     # (7.22), (7.24c) hold the foot at or above 0 to IPOPT's tolerance: −0.0 is 0
-    return Cell(" / ".join(f"{max(v, 0.0):.1f}" + (" (grazes)" if g else "") for v, g in zip(cm, low, strict=True)),
+    return Cell(" / ".join(f"{max(v, 0.0):.1f}" + (" (at floor)" if g else "") for v, g in zip(cm, low, strict=True)),
                 any(low), marked=True)
 
 
@@ -183,7 +183,8 @@ def timing_rows(c: Clinical, r: ReportInput) -> list[TimingRow]:
                   {k: _cell([t.step_length_m[sd] for sd in SIDES], norm["dimensionless_step_length"], 2)
                    for k, t in timing.items()}),
         TimingRow("step time, left / right (s)", "—", per_side(lambda cy: cy.step_time_s, None, 2)),
-        TimingRow("lowest swing-foot height in mid swing, left / right (cm): 0 = the foot grazes the floor",
+        TimingRow("lowest swing-foot height in mid swing, left / right (cm; below 0.5 the foot is at the floor: a "
+                  "real foot would catch — toe drag, trip risk)",
                   "—", {k: _clearance([100 * t.swing_clearance_m[sd] for sd in SIDES]) for k, t in timing.items()}),
         TimingRow("stance, left / right (% of the side's cycle)", ms(fo, 0),
                   per_side(lambda cy: cy.stance_percent, fo)),
@@ -261,14 +262,15 @@ def clinical_summary(c: Clinical) -> list[str]:
     return out
 
 
-HEADLINED = {"predict": ("nominal",), "worst_case": ("nominal", "worst"), "best_treatment": ("nominal", "best")}
+HEADLINED = {"predict": ("nominal",), "worst_case": ("nominal", "worst"), "best_treatment": ("nominal", "best"),
+             "sweep": ("nominal", "worst")}
 """The outcomes whose worsening clinical measures the verdict's box names, per job type."""
 
 
 def clinical_headline(c: Clinical, job_type: str) -> str:
     """What a reader of the verdict alone must not miss, since the verdict is judged by one
-    criterion: the clinical measures that worsen against today's model gait, as planned and in
-    the analysis's answer, or that none does."""
+    criterion: the clinical measures that worsen against today's model gait (or move past normal),
+    with their values, as planned and in the analysis's answer, or that none does."""
     rows = measure_rows(c)
     parts, none = [], []
     for k in HEADLINED.get(job_type, ()):
@@ -279,17 +281,37 @@ def clinical_headline(c: Clinical, job_type: str) -> str:
         past = [r for r in judged if r.changes[k] == Change.moves_past_normal]
         better = sum(r.changes[k] == Change.improves for r in judged)
         if worse:
-            parts.append(f"{LABELS[k]}, {len(worse)} of the {len(judged)} clinical measures worsen against today's "
-                         f"model gait ({_grouped(worse, k)}) and {better} improve"
-                         + (f"; {len(past)} move past normal ({_grouped(past, k)})" if past else ""))
+            parts.append(f"{LABELS[k]}, {len(worse)} of the {len(judged)} clinical measures "
+                         f"{'worsens' if len(worse) == 1 else 'worsen'} against today's model gait "
+                         f"({_valued(worse, k)}) and {_n(better, 'improves', 'improve')}"
+                         + (f"; {_n(len(past), 'moves', 'move')} past normal ({_valued(past, k)})" if past else ""))
         elif past:
-            parts.append(f"{LABELS[k]}, none of the {len(judged)} clinical measures worsens, but {len(past)} "
-                         f"move past normal, an over-correction ({_grouped(past, k)}), and {better} improve")
+            parts.append(f"{LABELS[k]}, none of the {len(judged)} clinical measures worsens, but "
+                         f"{_n(len(past), 'moves', 'move')} past normal, an over-correction ({_valued(past, k)}), "
+                         f"and {_n(better, 'improves', 'improve')}")
         elif judged:
-            none.append(LABELS[k])
+            none.append(f"{LABELS[k]}: {_n(better, 'improves', 'improve')}")
     if parts:
         return "But " + "; ".join(parts) + "."
-    return f"No clinical measure worsens against today's model gait ({' and '.join(none)})." if none else ""
+    return (f"No clinical measure worsens by more than its threshold against today's model gait "
+            f"({'; '.join(none)}).") if none else ""
+
+
+def _n(k: int, one: str, many: str) -> str:
+    """'1 improves', '3 improve'."""
+    return f"{k} {one if k == 1 else many}"
+
+
+def _valued(rows: list[MeasureRow], role: str) -> str:
+    """'walking speed 0.73 → 0.62 m/s; peak knee flexion in swing left 29.2 → 12.8°, right 27.3 → 12.0°':
+    each measure with today's and the outcome's values, side by side."""
+    by: dict[str, list[str]] = {}
+    for r in rows:
+        unit = r.words.rsplit("(", 1)[-1].rstrip(")")
+        v = (f"{r.values['preop'].text} → {r.values[role].text} {unit}".replace(" °", "°")
+             if "preop" in r.values and role in r.values else "")
+        by.setdefault(r.measure.split(" (")[0], []).append(" ".join(x for x in (r.side or "", v) if x))
+    return "; ".join(m + (" " + ", ".join(x for x in vs if x) if any(vs) else "") for m, vs in by.items())
 
 
 def _grouped(rows: list[MeasureRow], role: str) -> str:

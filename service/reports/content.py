@@ -158,7 +158,8 @@ def named(p: Any, names: list[str] | tuple[str, ...] | None) -> str:
     if not names:
         return deg(p)
     return ", ".join(f"{PARAMETER_WORDS.get(n, n).split(' (')[0]} {deg([v], [n])}"
-                     + (f" ({deg([-v], [n])} of {BELOW_ZERO[n]} allowed)" if n in BELOW_ZERO and v < -0.005 else "")
+                     + (f" ({deg([-v], [n])} of {BELOW_ZERO[n]} allowed: an over-correction)"
+                        if n in BELOW_ZERO and v < -0.005 else "")
                      for n, v in zip(names, p, strict=True))
 
 

@@ -36,7 +36,8 @@ def _patient(r: ReportInput) -> str:
 def context(r: ReportInput) -> Context:
     rows = intervention_rows(r)
     procedure = ("; ".join(f"{row['words']}: {row['today']} today → {row['plan']} planned" for row in rows)
-                 + f"; accuracy {box_words(r.intervention)}") if rows and r.intervention else "no operation planned"
+                 + f"; may land anywhere in {box_words(r.intervention)}") if rows and r.intervention \
+        else "no operation planned"
     when = f"finished {r.finished_at}" if r.finished_at else r.state
     return Context(_patient(r), procedure, when)
 
@@ -67,6 +68,8 @@ SCOPE = (
     "No double support: the trailing foot leaves the ground when the leading foot lands.",
     "The predicted gait is the one of least cost φ the model finds; a child may walk otherwise. \"Today\" is the "
     "model's gait before the operation, not a measurement, unless a measured gait is shown.",
+    "Both legs are equally strong and neither is spastic: a hemiplegic side's weakness or spasticity is not "
+    "modelled, and predictions for it may be too good.",
     "The model's gait need not be symmetric even where its two legs are (the thesis's own patient walks so): a "
     "difference between the sides of a few degrees, or a change of the side not operated on, is the model's, and "
     "counts only beyond the measure's threshold.",

@@ -56,12 +56,13 @@ def _worst_case(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
     caveat = (_caveat(res) + f" “Worst” means the {extreme_words(spec)['worst']} in the range; clinically that "
               "gait may be better than the plan's (compare their columns below).")
     if res.get("verdict") == "recommended":
-        return (f"Recommended by {_by(spec)}, despite uncertainty: judged by {by}, the worst outcome {where} "
-                f"is still better than today's model gait ({phi} = {_value(spec, pre)}).{caveat}")
+        return (f"Recommended by {_by(spec)} alone, not by a clinical judgement: judged by {by}, even the worst "
+                f"outcome the search found {where} is better than today's model gait ({phi} = {_value(spec, pre)})."
+                f"{caveat}")
     if res.get("verdict") == "not recommended":
-        return (f"Not recommended by {_by(spec)}: judged by {by}, the worst outcome {where} is not better "
-                f"than today's model gait ({phi} = {_value(spec, pre)}).{caveat} A best-treatment analysis or a "
-                "sweep over the range shows which outcomes would still improve on today.")
+        return (f"Not recommended by {_by(spec)} alone: judged by {by}, the worst outcome the search found "
+                f"{where} is not better than today's model gait ({phi} = {_value(spec, pre)}).{caveat} A "
+                "best-treatment analysis or a sweep over the range shows which outcomes would still improve on today.")
     return f"Undetermined: the worst outcome {where} could not be compared with today's model gait."
 
 
@@ -110,9 +111,12 @@ def _sweep(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
         return None
     lo, hi = min(pts, key=lambda q: q["value"]), max(pts, key=lambda q: q["value"])
     failed = len(res.get("points", [])) - len(pts)
-    return (f"Over {len(pts)} operations within {box_words(spec)}, {_phi(spec)} ranges from {num(lo['value'])} "
-            f"(at {named(lo['p'], names)}) to {num(hi['value'])} (at {named(hi['p'], names)}); today's gait: "
-            f"{num(res.get('phi_preop'))}" + (f"; {failed} points could not be solved." if failed else "."))
+    what = "the model's cost φ (not a clinical measure)" if spec.get("assessment", "objective") == "objective" \
+        else f"the model's {_phi(spec)}"
+    return (f"Over {len(pts)} outcomes of the operation within {box_words(spec)}, {what} ranges from "
+            f"{num(lo['value'])} (at {named(lo['p'], names)}) to {num(hi['value'])} (at {named(hi['p'], names)}); "
+            f"today's model gait: {num(res.get('phi_preop'))}"
+            + (f"; {failed} point{'s' if failed != 1 else ''} could not be solved." if failed else "."))
 
 
 def _classical(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
