@@ -158,15 +158,11 @@ class MeasuredGait:
         return out
 
     def _check_knee_signs(self) -> None:
-        """A knee that never flexes past a few degrees, or is mostly hyperextended and flexes little,
-        is a file whose flexion is negative (the right-hand rule of some exports), not a child's
-        gait: every walking knee flexes in swing, a recurvatum knee too."""
+        """``knee_reads_negative``: a file whose flexion is negative (the right-hand rule of some
+        exports), not a child's gait — every walking knee flexes in swing, a recurvatum knee too."""
         for c in (Channel.knee_flexion_left, Channel.knee_flexion_right):
-            v = self.angles[c][np.isfinite(self.angles[c])]
-            if not len(v):
-                continue
-            low, peak = float(np.percentile(v, 2)), float(np.percentile(v, 98))
-            if knee_reads_negative(v):
+            if knee_reads_negative(v := self.angles[c]):
+                low, peak = float(np.nanpercentile(v, 2)), float(np.nanpercentile(v, 98))
                 raise ValueError(
                     f"file: {c.value} reads from {low:.0f}° to {peak:.0f}° over the recording, a knee that "
                     "hyperextends further than it flexes in swing: gaitplan reads knee flexion as positive "
