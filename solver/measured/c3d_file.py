@@ -2,10 +2,12 @@
 
 ezc3d trusts a file's header and parameter sizes: a few flipped bytes make it allocate gigabytes
 or crash with a segmentation fault, which in the service would take the API process (and every
-request on it) down. The child (``python -m solver.measured.c3d_file IN OUT``) reads the file and
-writes the points and parameters gaitplan uses to an ``.npz``; a child that crashes, runs out of
-its address space (``MEMORY_BYTES``) or of time (``TIMEOUT_S``) is a file that is not a readable
-C3D. The files it touches live in a temporary directory removed when it returns.
+request on it) down. The child (``python -m solver.measured.c3d_file IN OUT STARTED``) reads the
+file and writes the points and parameters gaitplan uses to an ``.npz``; a child that crashes, runs
+out of its address space (``MEMORY_BYTES``) or of time (``TIMEOUT_S``) after importing ezc3d (it
+touches STARTED) is a file that is not a readable C3D, one that dies before is a broken install.
+It inherits no secret of the service's environment; at most ``MAX_CHILDREN`` run at once. The
+files it touches live in a temporary directory removed when it returns.
 """
 
 from __future__ import annotations
