@@ -159,8 +159,8 @@ def _negligible(key: str, per: dict[str, dict[str, float]], spans: dict[str, flo
                 clinical: Clinical | None) -> bool:
     """Whether the measure ``key`` changes by less than its threshold across the whole range
     searched: by the straight-line estimate from every parameter's derivative at once, and
-    between the gaits solved in the range (a measure that is not smooth, such as a peak that
-    moves out of its search window, can change more than its derivatives say)."""
+    between the gaits the report shows (a measure that is not smooth, such as a peak that moves
+    out of its search window, can change more than its derivatives say)."""
     m = _measure(key)
     if m is None or not any(spans.values()):
         return False
@@ -178,7 +178,7 @@ def _direction(key: str, change: float, picture: ClinicalPicture | None, negligi
     """' (better)', ' (worse)', ' (towards normal)' or ' (away from normal)' for a change of the
     measure ``key`` by ``change`` per step of a parameter, by its direction of better
     (solver/clinical/measures.py) and, for a measure best near normal, its value in ``picture``;
-    ' (negligible)' where ``_negligible`` says so; '' where that is not known."""
+    ``NEGLIGIBLE`` where ``_negligible`` says so; '' where that is not known."""
     m = _measure(key)
     if m is None or change == 0:
         return ""
