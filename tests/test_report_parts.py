@@ -160,7 +160,7 @@ def test_a_negative_contracture_is_called_hyperextension():
     from service.reports.content import named
 
     assert named([-3.0, 5.0], ["knee_left_lower", "knee_right_lower"]) == (
-        "left knee flexion contracture -3° (3° of hyperextension allowed: an over-correction), right knee flexion "
+        "left knee flexion contracture −3° (3° of hyperextension allowed: an over-correction), right knee flexion "
         "contracture 5°")
     assert "hyperextension" not in named([-3.0], ["hip_left_lower"])
 

@@ -133,7 +133,7 @@ def test_the_report_of_each_job_type(finished, kind):
         sens = re.search(r'<ul id="sensitivity">(.*?)</ul>', html, re.S).group(1)
         d = res["sensitivity"]["nominal"]["per_unit"]["walking_speed"]["knee_left_lower"]
         change = ("each degree of under-correction of the left knee" if kind == "worst_case" else
-                  "each degree more of residual contracture of the left knee")
+                  "each degree less correction of the left knee (its extension limit 1° more flexed)")
         assert change in sens and f"{d:+.3g} m/s" in sens
         # a best treatment starts at the plan where the plan lies in its range, as here
         assert "At the plan" in sens and "At the search" not in sens
@@ -638,7 +638,15 @@ def test_a_parameter_held_fixed_is_not_on_the_edge():
     assert not any("on the edge" in x for x in lines)
     edge = dataclasses.replace(r, result=result | {"p_worst_deg": [5.0, 10.0]})
     line = next(x for x in how_sure(edge) if "on the edge" in x)
-    assert "right knee" in line and "left knee" not in line
+    assert "right knee flexion contracture at the 10° end (upper) of the range searched" in line
+    assert "left knee" not in line
+    # a best treatment on an edge of hyperextension is an over-correction, not a reason to search wider
+    best = dataclasses.replace(r, type="best_treatment", result=result | {"p_best_deg": [5.0, 0.0]},
+                               intervention=intervention(p=(5.0, 0.0), box=((5.0, 5.0), (-3.0, 10.0))))
+    best = dataclasses.replace(best, result=best.result | {"p_best_deg": [5.0, -3.0]})
+    line = next(x for x in how_sure(best) if "on the edge" in x)
+    assert "at the −3° end (lower)" in line and "over-correction into hyperextension" in line
+    assert "wider range" not in line
 
 
 def test_how_sure_says_where_the_shown_gait_came_from():

@@ -16,7 +16,7 @@ from solver.summaries import UpperLevel
 
 from ..job_results import AnalysisResult, stored_as
 from .clinical import Clinical
-from .content import BELOW_ZERO, PARAMETER_WORDS, ReportInput, deg, named, num
+from .content import BELOW_ZERO, PARAMETER_WORDS, ReportInput, deg, named, num, true_minus
 
 METHOD_WORDS: dict[str, str] = {
     UpperLevel.gradient: "a search guided by how the gait changes with each parameter (the gradient method)",
@@ -45,7 +45,8 @@ def _edge_words(iv: Intervention, p: list[float]) -> list[str]:
             continue
         for bound, words in ((lo, "lower"), (hi, "upper")):
             if abs(v - bound) < EDGE_TOLERANCE * max(1.0, abs(bound)):
-                out.append(f"{PARAMETER_WORDS.get(name, name)} at its {words} limit {deg([bound], [name])}")
+                out.append(f"{PARAMETER_WORDS.get(name, name).split(' (')[0]} at the {deg([bound], [name])} end "
+                           f"({words}) of the range searched")
     return out
 
 
@@ -199,7 +200,7 @@ KKT_RESIDUAL_DOUBT = 1e-6
 
 def _signed(v: float, spec: str) -> str:
     """A signed number with a true minus sign."""
-    return f"{v:{spec}}".replace("-", "−")
+    return true_minus(f"{v:{spec}}")
 
 
 def _spans(r: ReportInput) -> dict[str, float]:
@@ -230,7 +231,7 @@ def _change_words(name: str, planned: bool) -> str:
     if _residual_contracture(name):
         knee = words.split(" flexion")[0]
         return (f"each degree of under-correction of the {knee} (1° more residual contracture)" if planned else
-                f"each degree more of residual contracture of the {knee}")
+                f"each degree less correction of the {knee} (its extension limit 1° more flexed)")
     if par.angle:
         return f"each degree more of {words}"
     return f"each {_step(name):g} {par.unit} more of {words}"

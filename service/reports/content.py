@@ -99,11 +99,11 @@ def exam_rows(r: ReportInput) -> list[dict[str, str]]:
         if v is None:
             continue
         if isinstance(v, dict):
-            text = ", ".join(f"{sd} {v[sd]:g}{unit}" + (f" ({-v[sd]:g}° of hyperextension)"
+            text = ", ".join(f"{sd} {true_minus(f'{v[sd]:g}')}{unit}" + (f" ({-v[sd]:g}° of hyperextension)"
                                                        if key == "knee_flexion_contracture_deg" and v[sd] < 0 else "")
                              for sd in ("left", "right"))
         elif isinstance(v, (int, float)):
-            text = f"{v:g} {unit}".strip() if unit != "°" else f"{v:g}°"
+            text = true_minus(f"{v:g} {unit}".strip() if unit != "°" else f"{v:g}°")
         else:
             text = str(v).replace("_", " ")
         out.append({"words": words, "value": text})
@@ -148,7 +148,12 @@ def deg(p: Any, names: list[str] | tuple[str, ...] | None = None) -> str:
     if p is None:
         return "—"
     units = [unit_symbol(n) for n in names] if names else ["°"] * len(p)
-    return ", ".join(f"{round(v, 2) + 0.0:g}{u}" for v, u in zip(p, units, strict=False))
+    return ", ".join(true_minus(f"{round(v, 2) + 0.0:g}") + u for v, u in zip(p, units, strict=False))
+
+
+def true_minus(number: str) -> str:
+    """A number as a report prints it: a true minus sign, which print does not lose as it may a hyphen."""
+    return number.replace("-", "−")
 
 
 def named(p: Any, names: list[str] | tuple[str, ...] | None) -> str:
@@ -176,7 +181,8 @@ def box_words(spec: dict[str, Any]) -> str:
         if len(set(zip(halves, units, strict=True))) == 1:
             return f"±{halves[0]:g}{units[0]} around the plan"
         return "±(" + ", ".join(f"{h:g}{u}" for h, u in zip(halves, units, strict=True)) + ") around the plan"
-    return "the range " + " × ".join(f"[{lo:g}{u}, {hi:g}{u}]" for (lo, hi), u in zip(iv.box, units, strict=True))
+    return "the range " + " × ".join(f"[{true_minus(f'{lo:g}')}{u}, {true_minus(f'{hi:g}')}{u}]"
+                                     for (lo, hi), u in zip(iv.box, units, strict=True))
 
 
 def intervention_rows(r: ReportInput) -> list[dict[str, str]]:
