@@ -149,7 +149,7 @@ class MeasuredGait:
     def _merged(self, events: list[Event]) -> list[Event]:
         """One event where a file gives the same one twice within half a sample (Nexus's and
         Visual3D's labels for one strike, say); two that are further apart stay, for the checks."""
-        half = 0.5 * float(np.min(np.diff(self.t)))
+        half = self.half_sample
         out: list[Event] = []
         for e in sorted(events, key=lambda e: (e.side, e.kind, e.time)):
             if out and (out[-1].side, out[-1].kind) == (e.side, e.kind) and e.time - out[-1].time <= half:
@@ -188,9 +188,15 @@ class MeasuredGait:
                 f"({self.t[0]:.3f}–{self.t[-1]:.3f} s): event times must be in seconds on the angles' clock "
                 "(in a C3D, from the capture's first frame), not frame numbers or times from a trimmed start")
 
+    @property
+    def half_sample(self) -> float:
+        """Half the shortest sample interval: how near two events, or an event and the recording's
+        end, count as one time."""
+        return 0.5 * float(np.min(np.diff(self.t)))
+
     def outside(self) -> list[Event]:
         """The events before the first sample or after the last (by more than half a sample)."""
-        half = 0.5 * float(np.min(np.diff(self.t)))
+        half = self.half_sample
         return [e for e in self.events if not self.t[0] - half <= e.time <= self.t[-1] + half]
 
     def strikes(self, side: str) -> list[float]:
@@ -213,7 +219,7 @@ class MeasuredGait:
         kept: dict[str, list[tuple[float, float]]] = {}
         phase = np.linspace(0.0, 1.0, n)
         # a strike on the first or last frame (float32 times in a C3D): np.interp repeats the edge sample
-        half = 0.5 * float(np.min(np.diff(self.t)))
+        half = self.half_sample
         dt = np.diff(self.t)
         jump = 1.5 * float(np.median(dt))
         for side in SIDES:
