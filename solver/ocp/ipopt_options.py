@@ -1,0 +1,60 @@
+"""IPOPT's four option sets for the gait OCP (7.32): cold starts from the kinematic guess and warm
+starts from a neighbouring solution (``GaitOCP.solve`` picks one), and the step that separates near
+from far warm starts."""
+
+from __future__ import annotations
+
+from ..transcription.multiple_shooting import Options
+from .options import OCPOptions
+
+NEAR_STEP = 0.25
+"""Largest change of p (any component, in its homotopy step ``p_step``: 1° for an angle) for
+which a warm start uses the fast option set."""
+
+
+def ipopt_option_sets(o: OCPOptions) -> dict[str, Options]:
+    """'cold', 'cold_monotone', 'warm' and 'warm_near', by the name ``GaitOCP.solve`` takes as ``kind``."""
+    base: Options = {
+        "ipopt.tol": o.tol,
+        "ipopt.constr_viol_tol": o.tol,
+        "ipopt.max_iter": o.max_iter,
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "ipopt.max_wall_time": o.max_wall_s,
+        "print_time": False,
+        # IPOPT meets points where an evaluation gives NaN (a leg folded through itself) and cuts
+        # its step; CasADi's warning for each went to stderr and the workers' logs as noise.
+        "show_eval_warnings": False,
+        "ipopt.linear_solver": "mumps",
+    }
+    # From the kinematic guess the adaptive barrier update converges more often (it solved
+    # the +20 % mass patient where the monotone one did not); monotone is the fallback.
+    return {
+        "cold": {**base, "ipopt.mu_strategy": "adaptive"},
+        "cold_monotone": base,
+        # A warm start from a solution more than NEAR_STEP away: monotone barrier from
+        # mu_init 1e-5. The adaptive update below took 3.75° homotopy steps 20° → 5° to
+        # another local solution (φ 0.3049 instead of 0.2744 at 5°); this one follows g(p).
+        "warm": {
+            **base,
+            "ipopt.max_iter": o.warm_max_iter,
+            "ipopt.warm_start_init_point": "yes",
+            "ipopt.mu_init": 1e-5,
+            "ipopt.warm_start_bound_push": 1e-6,
+            "ipopt.warm_start_mult_bound_push": 1e-6,
+            "ipopt.warm_start_slack_bound_push": 1e-6,
+        },
+        # Within NEAR_STEP: 4–5 iterations on 1° steps (monotone: 7). On 2° steps it took 7–10
+        # (monotone 12–18) but once landed on another local solution (φ 0.2749 instead of
+        # 0.2643 at (3°, 5°)), so it is kept to 1°.
+        "warm_near": {
+            **base,
+            "ipopt.max_iter": o.warm_max_iter,
+            "ipopt.mu_strategy": "adaptive",
+            "ipopt.warm_start_init_point": "yes",
+            "ipopt.mu_init": 1e-6,
+            "ipopt.warm_start_bound_push": 1e-8,
+            "ipopt.warm_start_mult_bound_push": 1e-8,
+            "ipopt.warm_start_slack_bound_push": 1e-8,
+        },
+    }
