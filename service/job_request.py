@@ -23,6 +23,9 @@ class CalibratedTo(BaseModel):
     job_id: str
     gait: dict[str, Any] = Field(description="the measured gait (MeasuredGait's JSON form)")
     rms_deg: dict[str, float] = Field(default_factory=dict)
+    poor_fit: bool = Field(default=False, description="the fit's RMS exceeded its limit on some curve; the "
+                           "version was saved with accept_poor_fit")
+    poor_fit_threshold_deg: float | None = None
 
 
 class FrozenRequest(BaseModel):

@@ -60,6 +60,8 @@ class PatientUpdate(PatientBody):
 class NewVersion(Strict):
     calibration_job_id: Annotated[str, Field(pattern=r"^[0-9a-fA-F-]{1,36}$",
                                              description="a succeeded calibrate job of this patient")]
+    accept_poor_fit: bool = Field(default=False, description="save a calibration whose fit is poor (its result's "
+                                  "poor_fit); without it such a job is a 409")
 
 
 class PatientVersionOut(BaseModel):

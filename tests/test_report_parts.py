@@ -233,3 +233,56 @@ def test_the_verdicts_clinical_line_names_worsening_and_over_correction(monkeypa
     ):
         monkeypatch.setattr(cl, "measure_rows", lambda _c, ch=changes: rows(ch))
         assert cl.clinical_headline(c, "predict") == words
+
+
+def test_a_calibrated_bound_is_not_called_the_childs_and_a_poor_fit_is_said_first():
+    """After a calibration the model's bound is the fit's value, printed beside the exam's; a
+    calibration saved despite a poor fit is said above everything the report predicts."""
+    import json
+
+    from service.job_request import CalibratedTo
+    from service.reports.content import ReportInput, intervention_rows
+    from service.reports.page import render_report
+    from solver.model.anthropometry import patient_from_exam
+    from solver.model.exam import Exam
+
+    exam = json.loads(open("examples/child_exam.json").read())
+    model = patient_from_exam(Exam.parse(exam)).with_parameters(("knee_left_lower",)).to_dict()
+    model["joints"]["knee_left"]["lower_deg"] = 29.0
+    spec = {"parameters": ["knee_left_lower"], "p_nominal": [5.0], "box": [[0.0, 12.0]], "assessment": "objective"}
+    cal = CalibratedTo(job_id="cal-1", gait={}, rms_deg={"hip_left": 3.1, "knee_left": 16.4}, poor_fit=True,
+                       poor_fit_threshold_deg=5.0)
+    r = ReportInput(job_id="j", type="predict", state="running", patient_id="p", model=model, intervention=spec,
+                    result=None, error=None, finished_at=None, exam=exam, calibrated_to=cal)
+    today = intervention_rows(r)[0]["today"]
+    assert today.startswith("29° in the calibrated model (the exam's: 15°"), today
+    page = render_report(r)
+    assert 'id="poor-fit"' in page and "up to 16.4° RMS" in page and "not this child's gait" in page
+    assert page.index('id="poor-fit"') < page.index('id="scope"')
+    good = CalibratedTo(job_id="c", gait={}, rms_deg={"knee_left": 2.0})
+    honest = ReportInput(**{**r.__dict__, "calibrated_to": good})
+    assert 'id="poor-fit"' not in render_report(honest)
+    model["joints"]["knee_left"]["lower_deg"] = 15.0
+    assert intervention_rows(ReportInput(**{**r.__dict__, "model": model}))[0]["today"] == "15°"
+
+
+def test_the_verdicts_clinical_line_names_new_toe_drag_and_a_calm_plan(monkeypatch):
+    """A swing foot that reaches the floor only after the operation is a headline worsening; an outcome
+    with nothing worse is still named when another has worsenings."""
+    from types import SimpleNamespace
+
+    from service.reports import clinical as cl
+    from solver.clinical.measures import Change
+
+    def picture(left_m: float, right_m: float) -> SimpleNamespace:
+        return SimpleNamespace(timing=SimpleNamespace(swing_clearance_m={"left": left_m, "right": right_m}))
+
+    c = cl.Clinical(pictures={"preop": picture(0.038, 0.024), "nominal": picture(0.030, 0.020),  # type: ignore[dict-item]
+                              "worst": picture(0.0, 0.021)})
+    values = {"preop": cl.Cell("22.0"), "nominal": cl.Cell("12.0"), "worst": cl.Cell("15.0")}
+    row = cl.MeasureRow("knee range (°)", "knee range", "left", "5", "5°", "toward normal", values,
+                        {"nominal": Change.improves, "worst": Change.unchanged})
+    monkeypatch.setattr(cl, "measure_rows", lambda _c: [row])
+    assert cl.clinical_headline(c, "worst_case") == (
+        "As planned: 1 improves, none worsens. But worst case, none of the 1 clinical measures worsens and 0 "
+        "improve; the left swing foot now at the floor in mid swing, a trip risk (lowest height left 3.8 → 0.0 cm).")

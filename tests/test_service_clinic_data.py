@@ -266,19 +266,31 @@ def test_a_calibrate_job_takes_the_gait_and_the_fit(svc, files):
     assert r.status_code == 404  # another patient's gait
 
 
-def test_a_calibration_is_saved_as_a_new_version_only_once_it_succeeded(svc, files):
+def _calibrate_job(svc, files, patient: str) -> tuple[str, str]:
+    """A new patient with a measured gait and its queued calibrate job: (gait id, job id)."""
+    client, keys, _, _ = svc
+    gid = _calibration(client, keys["a"], patient, files)
+    r = client.post("/jobs", json={"type": "calibrate", "patient_id": patient, "gait_id": gid}, headers=h(keys["a"]))
+    return gid, r.json()["id"]
+
+
+def _calibrated(svc, patient: str, jid: str, knee_left_lower: float, fit: dict) -> None:
+    """The calibrate job ``jid`` finished as a worker would, its left knee bound fitted to ``knee_left_lower``."""
     client, keys, url, _ = svc
-    a = h(keys["a"])
-    gid = _calibration(client, keys["a"], "cal-2", files)
-    jid = client.post("/jobs", json={"type": "calibrate", "patient_id": "cal-2", "gait_id": gid},
-                      headers=a).json()["id"]
-    assert client.post("/patients/cal-2/versions", json={"calibration_job_id": jid}, headers=a).status_code == 409
-    calibrated = client.get("/patients/cal-2", headers=a).json()["model"]
-    calibrated["joints"]["knee_left"]["lower_deg"] = 21.5
+    calibrated = client.get(f"/patients/{patient}", headers=h(keys["a"])).json()["model"]
+    calibrated["joints"]["knee_left"]["lower_deg"] = knee_left_lower
     unit = lifecycle.Unit(jid)
     assert isinstance(lifecycle.start(url, unit, lease_s=60), lifecycle.Started)
     assert lifecycle.finish(url, unit, lifecycle.JobState.succeeded,
-                            result={"status": "success", "calibrated_patient": calibrated})
+                            result={"status": "success", "calibrated_patient": calibrated, **fit})
+
+
+def test_a_calibration_is_saved_as_a_new_version_only_once_it_succeeded(svc, files):
+    client, keys, url, _ = svc
+    a = h(keys["a"])
+    gid, jid = _calibrate_job(svc, files, "cal-2")
+    assert client.post("/patients/cal-2/versions", json={"calibration_job_id": jid}, headers=a).status_code == 409
+    _calibrated(svc, "cal-2", jid, 21.5, {})
     r = client.post("/patients/cal-2/versions", json={"calibration_job_id": jid}, headers=a)
     assert r.status_code == 201, r.text
     assert r.json()["version"] == 2 and r.json()["p_preop_deg"] == pytest.approx([21.5, 5.0])
@@ -290,6 +302,24 @@ def test_a_calibration_is_saved_as_a_new_version_only_once_it_succeeded(svc, fil
     pre = client.post("/jobs", json={"type": "preop", "patient_id": "cal-2"}, headers=a).json()["id"]
     r = client.post("/patients/cal-2/versions", json={"calibration_job_id": pre}, headers=a)
     assert r.status_code == 422 and "not calibrate" in r.text
+
+
+def test_a_poor_fit_is_saved_only_when_accepted_and_later_jobs_carry_it(svc, files):
+    client, keys, url, _ = svc
+    a = h(keys["a"])
+    gid, jid = _calibrate_job(svc, files, "cal-poor")
+    _calibrated(svc, "cal-poor", jid, 29.0, {"poor_fit": True, "poor_fit_threshold_deg": 5.0,
+                                             "rms_deg": {"hip_left": 3.0, "knee_left": 16.4}})
+    r = client.post("/patients/cal-poor/versions", json={"calibration_job_id": jid}, headers=a)
+    assert r.status_code == 409 and "16.4° RMS" in r.text and "accept_poor_fit" in r.text
+    assert client.get("/patients/cal-poor", headers=a).json()["version"] == 1  # nothing saved
+    r = client.post("/patients/cal-poor/versions", json={"calibration_job_id": jid, "accept_poor_fit": True},
+                    headers=a)
+    assert r.status_code == 201, r.text
+    pre = client.post("/jobs", json={"type": "preop", "patient_id": "cal-poor"}, headers=a).json()["id"]
+    with session_scope(url) as s:
+        cal = s.get(Job, pre).request["calibrated_to"]
+    assert cal["poor_fit"] is True and cal["poor_fit_threshold_deg"] == 5.0 and cal["rms_deg"]["knee_left"] == 16.4
 
 
 def test_erasing_the_patient_erases_its_exam_gaits_and_versions(svc, files):

@@ -18,7 +18,7 @@ from solver.clinical.spatiotemporal import G, Spatiotemporal
 from solver.model.parameters import SIDES
 from solver.model.patient import PatientModel
 
-from .content import OUTCOME_LABELS, ReportInput
+from .content import OUTCOME_LABELS, ReportInput, true_minus
 from .svg import NORMAL_MEAN, STYLES, Band, Series, VLine, line_chart
 
 ROLE_ORDER = ("measured", "preop", "calibrated", "nominal", "best", "worst")
@@ -61,7 +61,7 @@ def clinical(r: ReportInput) -> Clinical:
 
 
 def _fmt(v: float | None, digits: int = 1) -> str:
-    return "—" if v is None or not math.isfinite(v) else f"{v:.{digits}f}"
+    return "—" if v is None or not math.isfinite(v) else true_minus(f"{v:.{digits}f}")
 
 
 @dataclass(frozen=True)
@@ -280,21 +280,42 @@ def clinical_headline(c: Clinical, job_type: str) -> str:
         worse = [r for r in judged if r.changes[k] == Change.worsens]
         past = [r for r in judged if r.changes[k] == Change.moves_past_normal]
         better = sum(r.changes[k] == Change.improves for r in judged)
+        drag = _new_toe_drag(c, k)
         if worse:
             parts.append(f"{LABELS[k]}, {len(worse)} of the {len(judged)} clinical measures "
                          f"{'worsens' if len(worse) == 1 else 'worsen'} against today's model gait "
                          f"({_valued(worse, k)}) and {_n(better, 'improves', 'improve')}"
-                         + (f"; {_n(len(past), 'moves', 'move')} past normal ({_valued(past, k)})" if past else ""))
+                         + (f"; {_n(len(past), 'moves', 'move')} past normal ({_valued(past, k)})" if past else "")
+                         + drag)
         elif past:
             parts.append(f"{LABELS[k]}, none of the {len(judged)} clinical measures worsens, but "
                          f"{_n(len(past), 'moves', 'move')} past normal, an over-correction ({_valued(past, k)}), "
-                         f"and {_n(better, 'improves', 'improve')}")
+                         f"and {_n(better, 'improves', 'improve')}" + drag)
+        elif drag:
+            parts.append(f"{LABELS[k]}, none of the {len(judged)} clinical measures worsens and "
+                         f"{_n(better, 'improves', 'improve')}" + drag)
         elif judged:
             none.append(f"{LABELS[k]}: {_n(better, 'improves', 'improve')}")
     if parts:
-        return "But " + "; ".join(parts) + "."
+        calm = "; ".join(f"{x}, none worsens" for x in none)
+        return (f"{calm[:1].upper()}{calm[1:]}. But " if none else "But ") + "; ".join(parts) + "."
     return (f"No clinical measure worsens by more than its threshold against today's model gait "
             f"({'; '.join(none)}).") if none else ""
+
+
+def _new_toe_drag(c: Clinical, role: str) -> str:
+    """'; the left swing foot now at the floor in mid swing (toe drag: 3.8 → 0.0 cm)', where a swing
+    foot clear of the floor today is not in the outcome (the spatiotemporal table's mark)."""
+    before, after = c.pictures.get("preop"), c.pictures.get(role)
+    today, then = (before.timing if before else None), (after.timing if after else None)
+    if today is None or then is None:
+        return ""
+    cm = {sd: (100 * today.swing_clearance_m[sd], 100 * then.swing_clearance_m[sd]) for sd in SIDES}
+    new = [f"{sd} {_fmt(a)} → {_fmt(max(b, 0.0))} cm" for sd, (a, b) in cm.items() if a >= GRAZES_CM > b]
+    if not new:
+        return ""
+    feet = f"the {new[0].split()[0]} swing foot" if len(new) == 1 else "both swing feet"
+    return f"; {feet} now at the floor in mid swing, a trip risk (lowest height {', '.join(new)})"
 
 
 def _n(k: int, one: str, many: str) -> str:

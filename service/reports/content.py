@@ -14,7 +14,8 @@ import numpy as np
 
 from solver.bilevel.assessment import ASSESSMENT_NAMES, assessment_for, knee_constants
 from solver.measured.gait import MeasuredGait
-from solver.model.anthropometry import THESIS_LEG_M, THESIS_STRIDE_M
+from solver.model.anthropometry import THESIS_LEG_M, THESIS_STRIDE_M, patient_from_exam
+from solver.model.exam import Exam
 from solver.model.intervention import Intervention
 from solver.model.kinematics import joint_points, positions_at, resample_cycle
 from solver.model.parameters import REGISTRY, to_units, unit_symbol
@@ -190,11 +191,31 @@ def intervention_rows(r: ReportInput) -> list[dict[str, str]]:
     iv = intervention_of(r)
     if iv is None:
         return []
+    names = list(iv.parameters)
     model = PatientModel.from_dict(r.model)
-    today = to_units(list(iv.parameters), [model.value(n) for n in iv.parameters])
-    return [{"words": PARAMETER_WORDS.get(n, n), "today": deg([t], [n]), "plan": deg([v], [n]),
-             "lo": deg([lo], [n]), "hi": deg([hi], [n])}
-            for n, t, v, (lo, hi) in zip(iv.parameters, today, iv.p_nominal, iv.box, strict=True)]
+    today = to_units(names, [model.value(n) for n in names])
+    by_exam = _exam_values(r, names)
+    return [{"words": PARAMETER_WORDS.get(n, n), "today": deg([t], [n]) + _calibrated_words(t, by_exam.get(n), n),
+             "plan": deg([v], [n]), "lo": deg([lo], [n]), "hi": deg([hi], [n])}
+            for n, t, v, (lo, hi) in zip(names, today, iv.p_nominal, iv.box, strict=True)]
+
+
+def _exam_values(r: ReportInput, names: list[str]) -> dict[str, float]:
+    """The parameters' values in the model built from the exam alone (its units), where today's model
+    came from a calibration: what the exam says, beside what the fit made of it."""
+    if r.calibrated_to is None or not r.exam:
+        return {}
+    try:
+        built = patient_from_exam(Exam.parse(r.exam))
+    except ValueError:
+        return {}
+    return dict(zip(names, to_units(names, [built.value(n) for n in names]), strict=True))
+
+
+def _calibrated_words(today: float, by_exam: float | None, name: str) -> str:
+    if by_exam is None or math.isclose(today, by_exam, abs_tol=0.05):
+        return ""
+    return f" in the calibrated model (the exam's: {deg([by_exam], [name])}; the fit's value, not a measurement)"
 
 
 def table_rows(r: ReportInput) -> list[dict[str, Any]]:

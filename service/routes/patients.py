@@ -72,7 +72,9 @@ def calibration_of(s: DB, tenant: str, p: Patient) -> CalibratedTo | None:
     j = s.get(Job, m.group(1)) if m else None
     if j is None or j.tenant_id != tenant or not j.request.get("gait"):
         return None
-    return CalibratedTo(job_id=j.id, gait=j.request["gait"], rms_deg=(j.result or {}).get("rms_deg", {}))
+    res = j.result or {}
+    return CalibratedTo(job_id=j.id, gait=j.request["gait"], rms_deg=res.get("rms_deg", {}),
+                        poor_fit=bool(res.get("poor_fit")), poor_fit_threshold_deg=res.get("poor_fit_threshold_deg"))
 
 
 def add_version(s: DB, p: Patient, model: dict, source: str) -> None:
@@ -159,6 +161,12 @@ def save_calibration(patient_id: PatientId, body: NewVersion, tenant: Tenant, s:
     calibrated = (j.result or {}).get("calibrated_patient")
     if j.state != JobState.succeeded or not calibrated:
         raise HTTPException(409, f"job {j.id} is {j.state}; no calibrated patient to save")
+    res = j.result or {}
+    if res.get("poor_fit") and not body.accept_poor_fit:
+        worst = max((res.get("rms_deg") or {}).values(), default=float("nan"))
+        raise HTTPException(409, f"job {j.id} fits the measured gait poorly (up to {worst:.1f}° RMS, limit "
+                                 f"{res.get('poor_fit_threshold_deg')}°): its model may not be this child's; send "
+                                 "accept_poor_fit: true to save it anyway (every later report then says so)")
     patient_model(calibrated)
     add_version(s, p, calibrated, CALIBRATION_SOURCE.format(job=j.id, gait=j.gait_id))
     s.commit()
