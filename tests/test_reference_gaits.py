@@ -26,7 +26,7 @@ def test_the_shipped_gaits_are_the_grids_solutions_of_todays_nlp() -> None:
     for gait, exam in zip(gaits, exams, strict=True):
         model = patient_from_exam(exam)
         assert gait.start == exam.name
-        assert gait.success and gait.checks["all_passed"], (exam.name, gait.reason)
+        assert gait.success and ocp.physical_checks(gait)["all_passed"], (exam.name, gait.reason)
         assert gait.topology == ocp.topology_family and len(gait.w) == ocp.layout.size
         np.testing.assert_allclose(gait.theta, model.theta(), rtol=0, atol=1e-12)
         np.testing.assert_allclose(gait.p, model.p(), rtol=0, atol=1e-12)

@@ -369,7 +369,7 @@ class GaitOCP:
         if np.all(np.isfinite(sol.w)):
             sol.checks = self.physical_checks(sol)
             if sol.success and not sol.checks["all_passed"]:
-                failed = [k for k, v in sol.checks.items() if v is False]
+                failed = [k for k, v in sol.checks.items() if v is False and k != "all_passed"]
                 sol.status = "failed"
                 sol.reason = f"{sol.reason}, but physical checks failed: {', '.join(failed)}"
         sol.start = "warm start" if isinstance(guess, GaitSolution) else "kinematic guess"

@@ -1,7 +1,8 @@
 """Physical checks of a solution of (7.32), independent of what IPOPT reports.
 
 Between the shooting nodes the trajectory is re-integrated finely, so a foot that dips under
-the ground between two nodes is caught too.
+the ground, or a ground that pulls the stance foot down or lets it slip ((7.20), (7.21) hold for
+every t, not only at the nodes), between two nodes is caught too.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ import casadi as ca
 import numpy as np
 
 from ..dynamics.multibody import NQ, NX, WalkerDynamics
+from ..dynamics.planar_chain import GRAVITY
+from ..model.parameters import SEGMENT_NAMES, THETA_INDEX
 from ..model.state import Q
 from ..transcription.multiple_shooting import rk4_interval
 from .gait_constraints import CYCLIC_POSTURE, CYCLIC_VELOCITIES, FVXL, FVXR, FVYL, FVYR, FYL, FYR
@@ -32,6 +35,10 @@ class CheckTolerances:
     straight knee (the thesis patient's gaits: below 1e-7)."""
     rest_m_s: float = 1e-6
     samples_per_interval: int = 8
+    between_nodes_force_of_weight: float = 0.01
+    """How far below zero λ_y, or beyond the friction cone, the fine re-integration between the nodes may
+    go, as a share of body weight: its difference from the OCP's own RK4 steps (legitimate gaits of the
+    audited children stay above 0.3 body weights)."""
 
 
 def dense_integrators(dyn: WalkerDynamics, odes: list[ca.Function], n: int, substeps: int,
@@ -59,6 +66,16 @@ def dense_states(dyn: WalkerDynamics, sol: GaitSolution, substeps: int, samples:
     return out
 
 
+def _dense_ground_reaction(dyn: WalkerDynamics, u: list[list[float]], dense: np.ndarray, theta: np.ndarray,
+                           phase: int, samples: int) -> np.ndarray:
+    """λ (4.6) at the re-integrated states inside each interval, the control linear between its nodes."""
+    U = np.asarray(u)
+    s = (np.arange(samples) + 1) / samples
+    inside = (U[:-1, None, :] + s[None, :, None] * (U[1:] - U[:-1])[:, None, :]).reshape(-1, U.shape[1])
+    grf = dyn.phases[phase].ground_reaction
+    return np.asarray(grf.map(inside.shape[0])(dense.T, inside.T, theta)).T
+
+
 def check_solution(
     dyn: WalkerDynamics, sol: GaitSolution, friction: float, substeps: int,
     tol: CheckTolerances | None = None, integrators: list[ca.Function] | None = None,
@@ -77,6 +94,13 @@ def check_solution(
     lam = np.vstack([np.asarray(ph.ground_reaction) for ph in sol.phases])
     min_normal = float(np.min(lam[:, 1]))
     cone = float(np.max(np.abs(lam[:, 0]) - friction * lam[:, 1]))
+    between = np.vstack([_dense_ground_reaction(dyn, ph.u, dense[j], theta, j, tol.samples_per_interval)
+                         for j, ph in enumerate(sol.phases)])
+    min_normal_between = float(np.min(between[:, 1]))
+    cone_between = float(np.max(np.abs(between[:, 0]) - friction * between[:, 1]))
+    weight = sum(float(theta[THETA_INDEX[f"{seg}_mass"]]) for seg in SEGMENT_NAMES) * GRAVITY
+    slack_between = tol.between_nodes_force_of_weight * weight
+    speed_between = float(max(np.max(np.abs(d[:, NQ:])) for d in dense))
     x0 = np.asarray(sol.phases[0].x[0])
     xT_minus = np.asarray(sol.phases[1].x[-1])
     xT_plus = np.asarray(sol.x_end_plus)
@@ -97,6 +121,13 @@ def check_solution(
         "vertical_ground_reaction_nonnegative": min_normal >= -tol.force_N,
         "friction_cone_max_excess_N": cone,
         "friction_cone": cone <= tol.force_N,
+        "min_vertical_ground_reaction_between_nodes_N": min_normal_between,
+        "vertical_ground_reaction_nonnegative_between_nodes": min_normal_between >= -slack_between,
+        "friction_cone_max_excess_between_nodes_N": cone_between,
+        "friction_cone_between_nodes": cone_between <= slack_between,
+        # (7.30) holds for every t in the thesis; like (7.29) it is a simple bound at the nodes here,
+        # as in direct multiple shooting, so between them it is reported, not enforced.
+        "max_speed_between_nodes": speed_between,
         "cyclicity_max_error": cyc,
         "cyclic": cyc <= tol.cyclic,
         "full_state_cyclicity_max_error": cyc_full,
