@@ -323,7 +323,7 @@ def test_autos_note_says_where_the_gradients_path_found_more(monkeypatch):
     """The other branch above (φ = p + 2 past 1): the gradient reaches 5 at 3, BOBYQA alone 3 on the
     lower branch. 'auto' reports BOBYQA's answer, and its note says what the gradient's path found."""
     from solver.bilevel.solved_points import SolvedPoints
-    from solver.bilevel.training import _one_start
+    from solver.bilevel.training import AT_EVALUATION_LIMIT, _one_start
 
     _sensitivities_everywhere(monkeypatch)
     ocp = _TwoBranchOCP(offset=2.0)
@@ -331,6 +331,11 @@ def test_autos_note_says_where_the_gradients_path_found_more(monkeypatch):
                      (0.0,), True, [], 0, 1e-5, 60, 0.1, None, None, "auto")
     assert run["value_best"] == pytest.approx(3.0)
     assert "the gradient's path had reached phi = 5 at p = [3.0], beyond BOBYQA's 3" in run["method_note"]
+    assert "another of the gait's local forms" in run["method_note"] and "evaluation limit" not in run["method_note"]
+    short = _one_start(SolvedPoints(ocp, [ocp.solve((0.0,), None)], None), _Value(), Box((0.0,), (3.0,)),  # type: ignore[arg-type]
+                       (0.0,), True, [], 0, 1e-5, 6, 0.1, None, None, "auto")
+    assert short["nlopt_result"] == AT_EVALUATION_LIMIT and short["value_best"] < 5.0
+    assert "BOBYQA stopped at its evaluation limit (6) before converging" in short["method_note"], short["method_note"]
 
 
 @pytest.mark.parametrize("broken", [

@@ -279,9 +279,12 @@ def _one_start(points: SolvedPoints, assessment: Assessment, box: Box, start: tu
     beyond = ((run["value_best"] - then["value_best"]) * (1 if maximise else -1)
               > noise(then["value_best"]))
     if beyond:
+        cause = (f"BOBYQA stopped at its evaluation limit ({max_evals}) before converging, so which is "
+                 "nearer the answer is not settled (more evaluations or starts would tell)"
+                 if then["nlopt_result"] == AT_EVALUATION_LIMIT else
+                 "the gradient's long steps may have reached another of the gait's local forms")
         why += (f"; the gradient's path had reached {assessment.name} = {run['value_best']:.6g} at "
-                f"{points.describe(run['p_best'])}, "
-                f"beyond BOBYQA's {then['value_best']:.6g}: another of the gait's local forms")
+                f"{points.describe(run['p_best'])}, beyond BOBYQA's {then['value_best']:.6g}: {cause}")
     return start_result(list(start), then["p_best"], then["value_best"], run["evaluations"] + then["evaluations"],
                         then["nlopt_result"], then["status"], then["reason"], then["solution"],
                         UpperLevel.gradient_then_bobyqa, why)
