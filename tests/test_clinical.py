@@ -84,6 +84,20 @@ def test_discrete_knee_and_hip_measures():
     assert "walking_speed" not in vals  # no timing given: a measured gait's angles carry no speed
 
 
+def test_a_knee_that_extends_until_foot_off_has_its_stance_minimum_there():
+    """Foot off between two samples of the 2 % grid (37 %): the minimum is the knee at foot off,
+    not at the last sample before it (36 %)."""
+    import dataclasses
+
+    pct = N.percent_cycle
+    knee = np.where(pct <= 40.0, 30.0 - 0.25 * pct, 20.0 + 0.6 * (pct - 40.0))
+    cyc = _normal_cycles()
+    cyc["left"] = dataclasses.replace(cyc["left"], curves={**cyc["left"].curves, "knee_flexion": knee},
+                                      foot_off_percent=37.0)
+    vals = clinical_values(cyc, gait_profile(cyc, N, SpeedGroup.free), N, SpeedGroup.free)
+    assert vals["knee_flexion_minimum_stance_left"].value == pytest.approx(30.0 - 0.25 * 37.0)
+
+
 def test_a_stiff_knee_is_flagged_beyond_2_sd():
     cyc = _normal_cycles()
     k = cyc["right"].curves["knee_flexion"]

@@ -63,13 +63,16 @@ SCOPE = (
     "foot, no muscles; joint torques stand for the muscles (thesis Chapter 7).",
     "The stride length is prescribed (from the exam, or from leg length): the model's speed changes only through "
     "its cadence.",
-    "The operation changes only the parameters under “The planned operation” (for a knee, its passive extension "
-    "limit); nothing else about the child changes.",
+    "The operation changes only the parameters under “The planned operation”; nothing else about the child "
+    "changes.",
     "No double support: the trailing foot leaves the ground when the leading foot lands.",
     "The predicted gait is the one of least cost φ the model finds; a child may walk otherwise. \"Today\" is the "
     "model's gait before the operation, not a measurement, unless a measured gait is shown.",
     "Both legs are equally strong and neither is spastic: a hemiplegic side's weakness or spasticity is not "
     "modelled, and predictions for it may be too good.",
+    "The model minimises effort and has no muscles to swing the leg: its knees flex less in swing than a "
+    "child's, and an operation often makes both swing knees stiffer in the model. A fall of peak knee flexion "
+    "in swing, on either side, is a tendency of the model to weigh before it is read as a prediction.",
     "The model's gait need not be symmetric even where its two legs are (the thesis's own patient walks so): a "
     "difference between the sides of a few degrees, or a change of the side not operated on, is the model's, and "
     "counts only beyond the measure's threshold.",

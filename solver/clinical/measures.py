@@ -92,6 +92,15 @@ def _stance(c: SideCycle) -> np.ndarray:
     return np.linspace(0.0, 100.0, len(c.curves["knee_flexion"])) <= fo
 
 
+def _stance_minimum(c: SideCycle, curve: str) -> float:
+    """The curve's least value in stance, foot off itself included (it falls between two samples of
+    the 2 % grid, and a knee that extends to foot off has its minimum there)."""
+    y = c.curves[curve]
+    fo = c.foot_off_percent if c.foot_off_percent is not None else 60.0
+    at_off = float(np.interp(fo, np.linspace(0.0, 100.0, len(y)), y))
+    return min(float(np.min(y[_stance(c)])), at_off)
+
+
 def knee_peak_swing(c: SideCycle) -> tuple[float, float]:
     """(peak knee flexion in initial and mid swing — the first two thirds of swing, Perry 1992 —
     and its time in % of the cycle); a bump in terminal swing is not the swing peak."""
@@ -107,7 +116,7 @@ _SIDE_VALUES: dict[str, Callable[[SideCycle, GaitProfile], float]] = {
     "gvs_knee": lambda c, gp: gp.gvs_deg[f"knee_flexion_{c.side}"],
     "gvs_hip": lambda c, gp: gp.gvs_deg[f"hip_flexion_{c.side}"],
     "knee_flexion_at_initial_contact": lambda c, gp: float(c.curves["knee_flexion"][0]),
-    "knee_flexion_minimum_stance": lambda c, gp: float(np.min(c.curves["knee_flexion"][_stance(c)])),
+    "knee_flexion_minimum_stance": lambda c, gp: _stance_minimum(c, "knee_flexion"),
     "knee_flexion_peak_swing": lambda c, gp: knee_peak_swing(c)[0],
     "knee_range_of_motion": lambda c, gp: float(np.ptp(c.curves["knee_flexion"])),
     "hip_flexion_at_initial_contact": lambda c, gp: float(c.curves["hip_flexion"][0]),

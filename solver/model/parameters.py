@@ -115,9 +115,11 @@ def _joint_params() -> list[Parameter]:
             Parameter(f"{j}_damping", (j, "damping"), f"joints.{j}.damping", "s/rad", 0.0, 1.0,
                       f"{w} damping", homotopy_step=0.02),
             Parameter(f"{j}_c_lower", (j, "c_lower"), f"joints.{j}.c_lower", "1/rad", 1.0, 200.0,
-                      f"{w} passive stiffness at its lower bound", homotopy_step=5.0, default=30.0),
+                      f"{w} passive stiffness past its extension limit (the rate, per radian, at which its passive "
+                      "torque grows there, (7.16): higher is stiffer)", homotopy_step=5.0, default=30.0),
             Parameter(f"{j}_c_upper", (j, "c_upper"), f"joints.{j}.c_upper", "1/rad", 1.0, 200.0,
-                      f"{w} passive stiffness at its upper bound", homotopy_step=5.0, default=30.0),
+                      f"{w} passive stiffness past its flexion limit (the rate, per radian, at which its passive "
+                      "torque grows there, (7.16): higher is stiffer)", homotopy_step=5.0, default=30.0),
             Parameter(f"{j}_lower", (j, "lower"), f"joints.{j}.lower_deg", "deg", -180.0, 180.0,
                       f"{w} " + ("flexion contracture (passive extension limit)" if "knee" in j
                                  else "passive extension limit"), homotopy_step=4.0,
