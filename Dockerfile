@@ -9,6 +9,7 @@ COPY service service
 COPY worker worker
 COPY migrations migrations
 COPY examples examples
-RUN pip install --no-cache-dir .
+# Editable, so that the package is this directory: `gaitplan migrate` finds migrations/ beside service/.
+RUN pip install --no-cache-dir -e .
 ENV GAITPLAN_CACHE_DIR=/cache PYTHONUNBUFFERED=1
 EXPOSE 8000

@@ -37,7 +37,8 @@ def engine_for(url: str) -> Engine:
     while it waits for one of the API's threads (FastAPI runs dependency teardown and response
     validation there), so a bounded pool deadlocks under load until its timeout."""
     if url.startswith("sqlite"):
-        eng = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30}, max_overflow=-1)
+        eng = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30}, max_overflow=-1,
+                            hide_parameters=True)
         path = eng.url.database
         if path and path != ":memory:":
             _owner_only(Path(path))
@@ -55,13 +56,18 @@ def engine_for(url: str) -> Engine:
                 _owner_only(Path(path))
 
         return eng
-    return create_engine(url, pool_pre_ping=True, pool_size=20, max_overflow=-1)
+    # hide_parameters: an error's text (and so the log of a failed write) names no patient data
+    return create_engine(url, pool_pre_ping=True, pool_size=20, max_overflow=-1, hide_parameters=True)
 
 
 def _owner_only(db: Path) -> None:
-    """The database file, its -wal and -shm: created, or kept, readable by their owner only."""
+    """The database file, its -wal and -shm: created, or kept, readable by their owner only. An
+    existing file is never opened here: closing any descriptor of it releases every POSIX lock this
+    process holds on it, and another process (a ``sqlite3 .backup``) then takes itself for the last
+    user and deletes the WAL under our connections, with the writes they had committed."""
     db.parent.mkdir(parents=True, exist_ok=True)
-    os.close(os.open(db, os.O_CREAT | os.O_WRONLY, 0o600))
+    with contextlib.suppress(FileExistsError):
+        os.close(os.open(db, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))
     for f in (db, db.with_name(db.name + "-wal"), db.with_name(db.name + "-shm")):
         with contextlib.suppress(FileNotFoundError):
             if f.stat().st_mode & 0o077:

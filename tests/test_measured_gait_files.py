@@ -290,3 +290,28 @@ def test_the_c3d_reader_tells_a_broken_install_and_a_busy_reader_from_a_bad_file
     finally:
         for _ in held:
             c3d_file._CHILDREN.release()
+
+
+def test_the_upload_being_parsed_is_never_on_disk(gait, tmp_path, monkeypatch):
+    """While the child parses (and so if the API process dies meanwhile) no copy of the upload, which
+    names its subject, lies in the temporary directory: it lives in memory files only."""
+    import subprocess
+    import tempfile
+
+    from solver.measured import c3d_file
+
+    data = write_c3d(gait, tmp_path / "w.c3d").read_bytes()
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    seen: list[list[str]] = []
+    real = subprocess.run
+
+    def watched(*args, **kwargs):
+        seen.append([str(p) for p in scratch.rglob("*")])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(c3d_file.subprocess, "run", watched)
+    content = c3d_file.read_c3d_content(data)
+    assert content.points.shape[0] == 4 and content.rate > 0
+    assert seen == [[]] and not list(scratch.iterdir())

@@ -263,6 +263,41 @@ def test_the_sqlite_files_are_the_owners_only(tmp_path):
     assert oct(stat.S_IMODE(data.stat().st_mode)) == "0o700"
 
 
+def test_a_backup_by_another_process_keeps_the_services_wal_and_writes(tmp_path):
+    """An outside reader (``sqlite3 gaitplan.db .backup``, here Python's sqlite3 in another process)
+    while the service holds connections: it must not take itself for the last user and delete the
+    WAL, which lost the writes committed after it (an IT reviewer's finding)."""
+    import subprocess
+    import sys
+
+    from sqlalchemy import text
+
+    from service.storage import engine_for
+
+    db = tmp_path / "gaitplan.db"
+    eng = engine_for(f"sqlite:///{db}")
+    one = eng.connect()
+    one.execute(text("create table t (x integer)"))
+    one.execute(text("insert into t values (1)"))
+    one.commit()
+    two = eng.connect()  # a second pooled connection: the connect hook runs again
+    two.execute(text("select 1")).all()
+    outside = ("import sqlite3, sys; c = sqlite3.connect(sys.argv[1]); b = sqlite3.connect(sys.argv[2]); "
+               "c.backup(b); b.close(); print(c.execute('select count(*) from t').fetchone()[0]); c.close()")
+    run = subprocess.run([sys.executable, "-c", outside, str(db), str(tmp_path / "copy.db")],
+                         capture_output=True, text=True, check=True)
+    assert run.stdout.strip() == "1"
+    assert (tmp_path / "gaitplan.db-wal").exists()
+    one.execute(text("insert into t values (2)"))
+    one.commit()
+    one.close()
+    two.close()
+    eng.dispose()
+    count = "import sqlite3, sys; print(sqlite3.connect(sys.argv[1]).execute('select count(*) from t').fetchone()[0])"
+    assert subprocess.run([sys.executable, "-c", count, str(db)], capture_output=True, text=True,
+                          check=True).stdout.strip() == "2"
+
+
 def test_security_headers_on_every_answer(svc):
     client, keys, url, _, _ = svc
     jid, _ = finished_job(client, keys["a"], url, "hdr-1")

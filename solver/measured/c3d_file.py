@@ -7,11 +7,14 @@ file and writes the points and parameters gaitplan uses to an ``.npz``; a child 
 out of its address space (``MEMORY_BYTES``) or of time (``TIMEOUT_S``) after importing ezc3d (it
 touches STARTED) is a file that is not a readable C3D, one that dies before is a broken install.
 It inherits no secret of the service's environment; at most ``MAX_CHILDREN`` run at once. The
-files it touches live in a temporary directory removed when it returns.
+file and what the child writes live in anonymous memory files (Linux's memfd), which vanish with the
+processes: an API process killed mid-parse leaves no copy of the upload on disk (a C3D names its
+subject). Elsewhere they live in a temporary directory removed when the child returns.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import resource
@@ -72,33 +75,72 @@ def read_c3d_content(data: bytes) -> C3DContent:
         _CHILDREN.release()
 
 
+class _Files:
+    """The child's three files: the upload, its output and its started mark; each a path for the child
+    and bytes for the parent to read back."""
+
+    def __init__(self, data: bytes) -> None:
+        self._fds: list[int] = []
+        self._tmp: tempfile.TemporaryDirectory[str] | None = None
+        if hasattr(os, "memfd_create"):
+            self._fds = [os.memfd_create(f"gaitplan-c3d-{k}") for k in ("in", "out", "started")]
+            view = memoryview(data)
+            while view:
+                view = view[os.write(self._fds[0], view):]
+            self.paths = [f"/proc/self/fd/{fd}" for fd in self._fds]
+        else:
+            self._tmp = tempfile.TemporaryDirectory(prefix="gaitplan-c3d-")
+            self.paths = [str(Path(self._tmp.name) / n) for n in ("in.c3d", "out.npz", "started")]
+            Path(self.paths[0]).write_bytes(data)
+
+    @property
+    def fds(self) -> tuple[int, ...]:
+        """The memory files' descriptors, which the child inherits (none for the temporary directory)."""
+        return tuple(self._fds)
+
+    def read(self, k: int) -> bytes:
+        if self._fds:
+            size = os.fstat(self._fds[k]).st_size
+            return os.pread(self._fds[k], size, 0) if size else b""
+        f = Path(self.paths[k])
+        return f.read_bytes() if f.exists() else b""
+
+    def close(self) -> None:
+        for fd in self._fds:
+            os.close(fd)
+        if self._tmp is not None:
+            self._tmp.cleanup()
+
+
 def _read_in_child(data: bytes) -> C3DContent:
-    with tempfile.TemporaryDirectory(prefix="gaitplan-c3d-") as tmp:
-        src, out = Path(tmp) / "in.c3d", Path(tmp) / "out.npz"
-        src.write_bytes(data)
+    files = _Files(data)
+    try:
         # the child parses untrusted bytes: it gets no secret of the service (database, Redis, link key)
         env = {k: v for k, v in os.environ.items() if k in _ENV_KEPT} | {"OPENBLAS_NUM_THREADS": "1",
                                                                         "OMP_NUM_THREADS": "1"}
-        started = Path(tmp) / "started"
         try:
-            r = subprocess.run([sys.executable, "-m", "solver.measured.c3d_file", str(src), str(out), str(started)],
+            r = subprocess.run([sys.executable, "-m", "solver.measured.c3d_file", *files.paths],
                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                               text=True, timeout=TIMEOUT_S, env=env, cwd=str(Path(__file__).resolve().parents[2]))
+                               text=True, timeout=TIMEOUT_S, env=env, cwd=str(Path(__file__).resolve().parents[2]),
+                               pass_fds=files.fds)
         except subprocess.TimeoutExpired:
             raise ValueError(f"file: not a readable C3D file (reading it took over {TIMEOUT_S:g} s)") from None
         except OSError as e:
             raise RuntimeError(f"the C3D reader's child process could not start: {e}") from None
-        if r.returncode != 0 or not out.exists():
+        out = files.read(1)
+        if r.returncode != 0 or not out:
             why = r.stderr.strip().splitlines()[-1][:300] if r.stderr.strip() else ""
-            if not started.exists():  # it died before ezc3d was imported: the install, not the file
+            if not files.read(2):  # it died before ezc3d was imported: the install, not the file
                 raise RuntimeError(f"the C3D reader's child process could not start (exit {r.returncode}): {why}")
             if r.returncode < 0 or "MemoryError" in why or "bad_alloc" in why:
                 why = "its header or parameter sizes do not match its contents"
             raise ValueError(f"file: not a readable C3D file ({why[:200]})")
-        with np.load(out, allow_pickle=False) as z:
+        with np.load(io.BytesIO(out), allow_pickle=False) as z:
             residuals = z["residuals"] if "residuals" in z.files else None
             return C3DContent(points=z["points"], residuals=residuals, rate=float(z["rate"]),
                               first_frame=int(z["first_frame"]), parameters=json.loads(str(z["parameters"])))
+    finally:
+        files.close()
 
 
 def _parse(src: str, out: str, started: str) -> int:
@@ -106,7 +148,8 @@ def _parse(src: str, out: str, started: str) -> int:
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
     import ezc3d
 
-    Path(started).touch()
+    with open(started, "wb") as mark:
+        mark.write(b"1")
 
     try:
         c = ezc3d.c3d(src)
@@ -125,7 +168,8 @@ def _parse(src: str, out: str, started: str) -> int:
     residuals = c["data"].get("meta_points", {}).get("residuals")
     if residuals is not None:
         arrays["residuals"] = np.asarray(residuals, dtype=float)
-    np.savez(out, **arrays)
+    with open(out, "wb") as f:
+        np.savez(f, **arrays)
     return 0
 
 
