@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, PlainValidator, create_model
 
 from solver.bilevel.gradient import METHOD_HELP, Method
 from solver.bilevel.starts import STARTS_WORDS, n_starts
-from solver.calibration.fit import MAX_EVALUATIONS
+from solver.calibration.fit import EVALUATIONS_RANGE, MAX_EVALUATIONS
 from solver.model.parameters import CALIBRATABLE, CALIBRATION_DEFAULT
 
 from .params import PSEUDONYM, UUID
@@ -88,7 +88,8 @@ class CalibrateOptions(Options):
     fit: list[Annotated[str, Field(max_length=64)]] = Field(
         default=list(CALIBRATION_DEFAULT), min_length=1, max_length=4,
         description="registry names to fit to the measured gait, any of " + ", ".join(CALIBRATABLE))
-    max_evaluations: int = Field(default=MAX_EVALUATIONS, ge=5, le=200, description="BOBYQA evaluations at most")
+    max_evaluations: int = Field(default=MAX_EVALUATIONS, ge=EVALUATIONS_RANGE[0], le=EVALUATIONS_RANGE[1],
+                                 description="BOBYQA evaluations at most")
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .calibration.fit import calibrate, check_fit
+from .calibration.fit import calibrate, check_fit, check_max_evaluations
 from .cli_common import build_ocp, load_patient, progress_printer
 from .homotopy.patient_gait import solve_preop
 from .measured.read import FORMATS, read_gait_file
@@ -45,6 +45,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     patient = load_patient(args.patient)
     fit = tuple(n.strip() for n in args.fit.split(",")) if args.fit else CALIBRATION_DEFAULT
     names = check_fit(patient, fit, "--fit")
+    check_max_evaluations(args.max_evaluations, "--max-evaluations")
     gait = read_gait_file(args.gait)
     t0 = time.perf_counter()
     ocp = build_ocp(patient.with_parameters(names), args)

@@ -394,6 +394,8 @@ class CalibrationSummary(TypedDict):
     """Per side, the measured and the model's step time in s (calibration/misfit.py)."""
     misfit: float
     poor_fit: bool
+    poor_fit_because: list[str]
+    """Each limit the fit exceeds, in words (calibration/misfit.py ``poor_fit_because``)."""
     poor_fit_threshold_deg: float
     message: str
     lower_level_solves: int

@@ -107,7 +107,7 @@ def test_switched_walker_bad_input(args, field):
     (("worst-case", EXAMPLE, "--parameters", "ankle_left_lower", "--nominal", "5", "--box", "0:10"), "choose from"),
     # a calibration's parameter (the stride length) is no intervention's, as in the service
     (("worst-case", EXAMPLE, "--parameters", "x_end", "--nominal", "0.9", "--box", "0.8:1"),
-     "--parameters: unknown parameter 'x_end'"),
+     "--parameters: a parameter that cannot be chosen here: 'x_end'"),
     (("worst-case", EXAMPLE, "--parameters", "knee_left_tau_max", "--nominal", "5000", "--box", "1:10"),
      "--nominal: p.knee_left_tau_max: must be between 1 and 1000"),
     (("worst-case", EXAMPLE, "--nominal-deg", "5,5"), "--box: required"),

@@ -75,8 +75,11 @@ def test_calibrate_refuses_bad_input_before_solving(tmp_path):
     bad_gait = write_csv(synthetic(), tmp_path / "walk.csv", events=False)
     for args, words in ((["--gait", str(bad_gait)], "no events"),
                         (["--gait", str(tmp_path / "none.c3d")], "--gait: no such file"),
-                        (["--gait", str(bad_gait), "--fit", "knee_left_tau_max"], "--fit: unknown parameter"),
-                        (["--gait", str(bad_gait), "--fit", "hip_left_lower"], "--fit: "),):
+                        (["--gait", str(bad_gait), "--fit", "knee_left_tau_max"],
+                         "--fit: a parameter that cannot be chosen here"),
+                        (["--gait", str(bad_gait), "--fit", "hip_left_lower"], "--fit: "),
+                        (["--gait", str(bad_gait), "--max-evaluations", "1"],
+                         "--max-evaluations: must be between 5 and 200, got 1"),):
         r = gaitplan("calibrate", str(patient), *args, timeout=120)
         assert r.returncode == 2 and words in r.stderr, (args, r.stderr)
 

@@ -217,7 +217,7 @@ def test_the_json_form_round_trips(gait):
 def test_what_a_calibration_may_fit():
     m = thesis_patient()
     assert check_fit(m, ["knee_left_lower", "x_end"]) == ("knee_left_lower", "x_end")
-    for bad, words in ((["knee_left_tau_max"], "unknown parameter"), (["hip_left_lower"], "passive"),
+    for bad, words in ((["knee_left_tau_max"], "cannot be chosen here"), (["hip_left_lower"], "passive"),
                        ([], "at least one"), (["x_end", "x_end"], "distinct")):
         with pytest.raises(ValueError, match=f"^fit: .*{words}"):
             check_fit(m, bad)

@@ -7,6 +7,7 @@ from collections.abc import Callable
 from typing import Any
 
 from solver.bilevel.assessment import gait_assessments
+from solver.calibration.misfit import POOR_FIT_LARGEST_DEG, POOR_FIT_STEP_TIME
 
 from ..job_results import AnalysisResult, CalibrateResult, ClassicalResult, SweepJobResult, stored_as
 from ..job_types import JOB_TYPES, JobType
@@ -140,13 +141,15 @@ def _calibrate(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
     what = ("Fitted values are model parameters that reproduce how the joints move in walking, not "
             "measurements of a fixed deformity.")
     if res.get("poor_fit"):
-        return (f"Poor fit: the model cannot reproduce this child's measured gait — even with {fitted}, hip and "
-                f"knee flexion differ by up to {num(worst, 2)}° RMS{was}, above the "
-                f"{num(res.get('poor_fit_threshold_deg'), 2)}° limit; predictions from this model deserve less trust. "
-                + what)
+        because = "; ".join(res.get("poor_fit_because") or []) or (
+            f"hip and knee flexion differ by up to {num(worst, 2)}° RMS, above the "
+            f"{num(res.get('poor_fit_threshold_deg'), 2)}° limit")
+        return (f"Poor fit: the model cannot reproduce this child's measured gait — even with {fitted}: {because} "
+                f"(largest RMS {num(worst, 2)}°{was}); predictions from this model deserve less trust. " + what)
     return (f"Calibrated: {fitted}. The model's hip and knee flexion now lie within {num(worst, 2)}° RMS of the "
-            f"measured gait on each side's cycle{was}; a fit above {num(res.get('poor_fit_threshold_deg'), 2)}° "
-            f"would be called poor. {what}")
+            f"measured gait on each side's cycle{was}, within {POOR_FIT_LARGEST_DEG:g}° everywhere, and its step "
+            f"times within {100 * POOR_FIT_STEP_TIME:.0f} %; beyond any of these, or "
+            f"{num(res.get('poor_fit_threshold_deg'), 2)}° RMS, the fit would be called poor. {what}")
 
 
 Verdict = Callable[[ReportInput, dict[str, Any], Any], str | None]

@@ -23,16 +23,18 @@ from ..bilevel.solved_points import SolvedPoints
 from ..bilevel.training import bobyqa
 from ..bilevel.worst_case import preop_gait
 from ..homotopy.continuation import Progress
-from ..homotopy.patient_gait import gait_at
+from ..homotopy.patient_gait import Prediction, gait_at, solve_preop
 from ..measured.gait import MeasuredGait
 from ..model.parameters import BY_NAME, CALIBRATABLE, parameter, to_units
 from ..model.patient import PatientModel
 from ..ocp.gait_ocp import GaitOCP
 from ..ocp.solution import GaitSolution
 from ..summaries import CalibrationSummary, Evaluation
-from .misfit import POOR_FIT_RMS_DEG, Misfit
+from .misfit import POOR_FIT_LARGEST_DEG, POOR_FIT_RMS_DEG, POOR_FIT_STEP_TIME, Misfit, poor_fit_because
 
 MAX_EVALUATIONS = 60
+EVALUATIONS_RANGE = (5, 200)
+"""What ``max_evals`` may be: fewer than 5 cannot move BOBYQA past its first model of the misfit."""
 INITIAL_STEP = 0.05
 """BOBYQA's first trust radius as a fraction of each fit range (3.5° on a knee bound's 70°)."""
 REL_TOL = 1e-3
@@ -41,6 +43,14 @@ BRANCH_CHECKS = 2
 """Times the answer is re-reached by homotopy from the start, and the search resumed if that fits better."""
 BOUND_MARGIN_DEG = 10.0
 """A fitted virtual bound keeps this much range of motion against its partner."""
+
+
+def check_max_evaluations(n: int, field_name: str = "max_evaluations") -> int:
+    """``n`` if it lies in ``EVALUATIONS_RANGE``; ValueError naming ``field_name`` otherwise."""
+    lo, hi = EVALUATIONS_RANGE
+    if not lo <= n <= hi:
+        raise ValueError(f"{field_name}: must be between {lo} and {hi}, got {n}")
+    return n
 
 
 def check_fit(model: PatientModel, fit: tuple[str, ...] | list[str], field_name: str = "fit") -> tuple[str, ...]:
@@ -135,8 +145,7 @@ def calibrate(
     ``patient``: the patient as stored (its intervention parameters are restored on the result);
     ``preop``: g at the start, if solved; ``known``: stored solutions of this OCP's family."""
     t0 = time.perf_counter()
-    if max_evals < 1:
-        raise ValueError(f"max_evaluations: must be at least 1, got {max_evals}")
+    check_max_evaluations(max_evals)
     model = ocp.model
     names = check_fit(model, model.parameters)
     misfit = Misfit.of(gait)
@@ -151,20 +160,23 @@ def calibrate(
     def done(status: str, reason: str, sol: GaitSolution | None, evals: list[Evaluation], solved: int,
              sols: list[GaitSolution]) -> Calibration:
         rms = misfit.rms_deg(sol) if sol is not None else {}
+        largest = misfit.max_difference_deg(sol) if sol is not None else {}
+        steps = misfit.step_times(sol) if sol is not None else {}
         before = misfit.rms_deg(preop) if preop.success else {}
         worst = max(rms.values()) if rms else float("nan")
-        poor = bool(rms) and worst > POOR_FIT_RMS_DEG
+        because = poor_fit_because(rms, largest, steps)
+        poor = bool(because)
         edge = [n for n, v, lo, hi in zip(names, sol.p, box.lower, box.upper, strict=True)
                 if min(v - lo, hi - v) <= 1e-3 * (hi - lo)] if sol is not None else []
         if status != "success":
             msg = f"calibration failed: {reason}"
         else:
             was = f" (before calibration {max(before.values()):.1f}°)" if before else ""
-            msg = (f"poor fit: the model cannot reproduce this child's measured gait: the largest RMS difference of "
-                   f"hip and knee flexion over the cycle is {worst:.2f}°{was}, above {POOR_FIT_RMS_DEG:g}°; "
-                   "predictions from this model deserve less trust" if poor else
+            msg = (f"poor fit: the model cannot reproduce this child's measured gait: {'; '.join(because)} (largest "
+                   f"RMS {worst:.2f}°{was}); predictions from this model deserve less trust" if poor else
                    f"good fit: hip and knee flexion of both sides within {worst:.2f}° RMS of the measured gait"
-                   f"{was}; the threshold of a poor fit is {POOR_FIT_RMS_DEG:g}°")
+                   f"{was}, within {POOR_FIT_LARGEST_DEG:g}° everywhere and the step times within "
+                   f"{100 * POOR_FIT_STEP_TIME:.0f} %; the threshold of a poor fit is {POOR_FIT_RMS_DEG:g}° RMS")
             if edge:
                 msg += (f"; {', '.join(edge)} ended on the edge of its search range, so the best fit may lie "
                         "beyond it")
@@ -175,9 +187,10 @@ def calibrate(
             "status": status, "reason": reason, "fit": list(names), "start": _named(names, start),
             "fitted": _named(names, fitted), "box": box_units,
             "rms_deg": {k: r4(v) for k, v in rms.items()}, "rms_start_deg": {k: r4(v) for k, v in before.items()},
-            "max_difference_deg": {k: r4(v) for k, v in (misfit.max_difference_deg(sol) if sol else {}).items()},
-            "at_range_edge": edge, "step_times": misfit.step_times(sol) if sol is not None else {},
+            "max_difference_deg": {k: r4(v) for k, v in largest.items()},
+            "at_range_edge": edge, "step_times": steps,
             "misfit": misfit.value(sol) if sol is not None else float("nan"), "poor_fit": poor,
+            "poor_fit_because": because,
             "poor_fit_threshold_deg": POOR_FIT_RMS_DEG, "message": msg, "lower_level_solves": solved,
             "upper_level_evaluations": len(evals), "wall_s": time.perf_counter() - t0,
             "calibrated_patient": calibrated.to_dict() if calibrated else None,
@@ -217,16 +230,26 @@ def calibrate(
         steps = route.homotopy.solutions if route.homotopy else []
         anchor = steps[-2] if len(steps) > 1 and steps[-2].success else preop
         solved += route.homotopy.solves if route.homotopy else 0
+        path: Prediction | None = None
         for c in _around(box, tuple(best.p), ocp.p_step):
             reached = route if c == tuple(best.p) else gait_at(ocp, c, preop=anchor)
             if reached is not route:
                 solved += reached.homotopy.solves if reached.homotopy else 0
             if reached.status == "success" and misfit.value(reached.nominal) < misfit.value(found or best) * (1 - 1e-3):
                 found, path = reached.nominal, reached
+        # And the answer by the route a new patient's gait takes (solve_preop: by homotopy in θ from
+        # the nearest reference child): the calibrated patient solved afresh reaches that gait, and
+        # an independent check found it fitting a truth made so (4.7° RMS) where the route from the
+        # start did not.
+        afresh = GaitOCP(ocp.model.with_values(dict(zip(names, best.p, strict=True))), ocp.options)
+        fresh = solve_preop(afresh)
+        solved += afresh.solves
+        if fresh.success and misfit.value(fresh) < misfit.value(found or best) * (1 - 1e-3):
+            found, path = fresh, None
         if found is None:
             break
         best = found
         sols.append(best)
-        seeds = [preop, *(path.homotopy.solutions if path.homotopy else []), best]
+        seeds = [preop, *(path.homotopy.solutions if path is not None and path.homotopy else []), best]
         p0, step = tuple(best.p), INITIAL_STEP / 4
     return done("failed" if reason else "success", reason, best, evaluations, solved, sols)

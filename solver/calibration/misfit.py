@@ -23,6 +23,28 @@ POOR_FIT_RMS_DEG = 5.0
 """Above this RMS on any fitted curve the fit is poor: errors over 5° are where McGinley et al.
 (Gait & Posture 29 (2009) 360–369) find kinematic data misleading for clinical interpretation."""
 
+POOR_FIT_LARGEST_DEG = 10.0
+"""Above this largest difference on any fitted curve the fit is poor too, whatever its RMS: twice the
+RMS limit, since an RMS over the cycle hides a missed peak (a swing peak 13° off is 4.7° RMS)."""
+POOR_FIT_STEP_TIME = 0.10
+"""Above this relative difference of a step time the fit is poor: the cadence weighs little in the
+misfit (one 10 ms residual against 51 samples per curve), so it is judged on its own."""
+
+
+def poor_fit_because(rms_deg: dict[str, float], largest_deg: dict[str, float],
+                     step_times: dict[str, dict[str, float | None]]) -> list[str]:
+    """Each way the fit misses the measured gait beyond its limit, in words; empty for a good fit."""
+    words = [f"{k.replace('_', ' ')} {v:.1f}° RMS (limit {POOR_FIT_RMS_DEG:g}°)"
+             for k, v in rms_deg.items() if v > POOR_FIT_RMS_DEG]
+    words += [f"{k.replace('_', ' ')} {v:.1f}° at the largest difference (limit {POOR_FIT_LARGEST_DEG:g}°)"
+              for k, v in largest_deg.items() if v > POOR_FIT_LARGEST_DEG]
+    for side, t in step_times.items():
+        m, model = t.get("measured_s"), t.get("model_s")
+        if m and model is not None and abs(model - m) > POOR_FIT_STEP_TIME * m:
+            words.append(f"{side} step time {model:.2f} s against {m:.2f} s measured "
+                         f"({100 * abs(model - m) / m:.0f} %, limit {100 * POOR_FIT_STEP_TIME:.0f} %)")
+    return words
+
 
 @dataclass(frozen=True)
 class Misfit:

@@ -178,7 +178,8 @@ def parameter(name: str, field_name: str = "parameters", allowed: tuple[str, ...
     """The registry entry ``name`` if it is one of ``allowed``; ValueError naming ``field_name``
     and the valid names otherwise."""
     if name not in BY_NAME or name not in allowed:
-        raise ValueError(f"{field_name}: unknown parameter {name!r}; choose from {', '.join(allowed)}")
+        what = "unknown parameter" if name not in BY_NAME else "a parameter that cannot be chosen here:"
+        raise ValueError(f"{field_name}: {what} {name!r}; choose from {', '.join(allowed)}")
     return BY_NAME[name]
 
 

@@ -231,6 +231,8 @@ class GaitOCP:
         self.on_solution: Callable[[GaitSolution], None] | None = None
         """Called with every converged solution as soon as it exists (the service stores it)."""
         self._solvers: dict[str, ca.Function] = {}
+        self.solves = 0
+        """IPOPT solves this object has run, failed ones included."""
         self.ipopt_iterations = 0
         """IPOPT iterations of every solve this object has run, failed ones included (the
         benchmarks' measure of work that does not depend on the host's speed)."""
@@ -365,6 +367,7 @@ class GaitOCP:
             stats = {"return_status": f"solver error: {str(e).splitlines()[-1][:300]}", "success": False}
         wall = time.perf_counter() - t0
         self.ipopt_iterations += int(stats.get("iter_count", 0))
+        self.solves += 1
         sol = self._solution(p, b, res, stats, wall)
         if np.all(np.isfinite(sol.w)):
             sol.checks = self.physical_checks(sol)
