@@ -26,6 +26,8 @@ class CalibratedTo(BaseModel):
     poor_fit: bool = Field(default=False, description="the fit's RMS exceeded its limit on some curve; the "
                            "version was saved with accept_poor_fit")
     poor_fit_threshold_deg: float | None = None
+    poor_fit_because: list[str] = Field(default_factory=list, description="each limit the fit exceeds, in words")
+    fitted: list[str] = Field(default_factory=list, description="the patient parameters the calibration fitted")
 
 
 class FrozenRequest(BaseModel):
@@ -38,6 +40,8 @@ class FrozenRequest(BaseModel):
     gait: dict[str, Any] | None = Field(default=None, description="a calibration's measured gait")
     patient_parameters: list[str] | None = Field(default=None, description="a calibration's patient parameters")
     calibrated_to: CalibratedTo | None = None
+    shown_gait: dict[str, Any] | None = Field(default=None, description="the patient's latest measured gait, where "
+                                              "its model is not calibrated to one: drawn beside the model, not fitted")
 
     @classmethod
     def of(cls, job: Job) -> FrozenRequest:
@@ -59,7 +63,7 @@ class FrozenRequest(BaseModel):
 
     def measured(self) -> MeasuredGait | None:
         """The measured gait the job fits (calibration) or draws beside the model (a later job)."""
-        data = self.gait or (self.calibrated_to.gait if self.calibrated_to else None)
+        data = self.gait or (self.calibrated_to.gait if self.calibrated_to else None) or self.shown_gait
         return MeasuredGait.from_dict(data) if data else None
 
     def options_for(self, job_type: str) -> Options:

@@ -251,17 +251,20 @@ def test_a_calibrated_bound_is_not_called_the_childs_and_a_poor_fit_is_said_firs
     model["joints"]["knee_left"]["lower_deg"] = 29.0
     spec = {"parameters": ["knee_left_lower"], "p_nominal": [5.0], "box": [[0.0, 12.0]], "assessment": "objective"}
     cal = CalibratedTo(job_id="cal-1", gait={}, rms_deg={"hip_left": 3.1, "knee_left": 16.4}, poor_fit=True,
-                       poor_fit_threshold_deg=5.0)
+                       poor_fit_threshold_deg=5.0, poor_fit_because=["knee left 16.4° RMS (limit 5°)"],
+                       fitted=["knee_left_lower"])
     r = ReportInput(job_id="j", type="predict", state="running", patient_id="p", model=model, intervention=spec,
                     result=None, error=None, finished_at=None, exam=exam, calibrated_to=cal)
     today = intervention_rows(r)[0]["today"]
     assert today.startswith("29° in the calibrated model (the exam's: 15°"), today
     page = render_report(r)
-    assert 'id="poor-fit"' in page and "up to 16.4° RMS" in page and "not this child's gait" in page
+    assert 'id="poor-fit"' in page and "knee left 16.4° RMS (limit 5°)" in page and "not this child's gait" in page
     assert page.index('id="poor-fit"') < page.index('id="scope"')
+    assert 'id="calibration-overridden"' in page and "does not depend on the measured gait" in page
     good = CalibratedTo(job_id="c", gait={}, rms_deg={"knee_left": 2.0})
     honest = ReportInput(**{**r.__dict__, "calibrated_to": good})
     assert 'id="poor-fit"' not in render_report(honest)
+    assert 'id="calibration-overridden"' not in render_report(honest)  # it fitted nothing the plan sets
     model["joints"]["knee_left"]["lower_deg"] = 15.0
     assert intervention_rows(ReportInput(**{**r.__dict__, "model": model}))[0]["today"] == "15°"
 

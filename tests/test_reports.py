@@ -470,15 +470,18 @@ def test_the_sensitivity_sentence_says_better_or_worse():
     assert "peak left knee flexion in swing by +0.69° (towards normal)" in line
     assert "left knee flexion at initial contact by +1.00° (away from normal)" in line
     assert "(better)" not in sensitivity_lines(r)[0].replace("(worse)", "") and "normal)" not in sensitivity_lines(r)[0]
-    # Over a searched range of [2°, 9°] (7 degrees): 0.0096 m/s per degree stays below the 0.1 m/s that counts,
-    # 0.69° of swing flexion below the 5° of angle measurement error; 1.00° at initial contact does not
-    spec = {"parameters": [name], "p_nominal_deg": [5.0], "box_deg": [[2.0, 9.0]]}
+    # Over a searched range of [4°, 7°] (3 degrees): 0.0096 m/s per degree stays below half the 0.1 m/s that
+    # counts, 0.69° of swing flexion below half the 5° of angle measurement error; 1.00° at initial contact does not
+    spec = {"parameters": [name], "p_nominal_deg": [5.0], "box_deg": [[4.0, 7.0]]}
     ranged = dataclasses.replace(r, intervention=spec)
     lines = sensitivity_lines(ranged, Clinical({"nominal": pic}))
     assert "walking speed by −0.0096 m/s (small by the straight-line estimate)" in lines[0]
     assert "peak left knee flexion in swing by +0.69° (small by the straight-line estimate)" in lines[0]
     assert "left knee flexion at initial contact by +1.00° (away from normal)" in lines[0]
-    assert lines[-1].startswith("A change marked small stays below the smallest change that counts clinically")
+    assert lines[-1].startswith("A change marked small stays below half the smallest change that counts clinically")
+    wide = sensitivity_lines(dataclasses.replace(r, intervention={**spec, "box_deg": [[2.0, 9.0]]}),
+                             Clinical({"nominal": pic}))
+    assert "(small" not in wide[0]  # 7 × 0.69° = 4.8°: under the 5° threshold, not under half of it
     fixed = dataclasses.replace(r, intervention={**spec, "box_deg": [[5.0, 5.0]]})  # nothing varies: no label
     assert "(small" not in sensitivity_lines(fixed, Clinical({"nominal": pic}))[0]
     # a solved gait in the range whose swing peak differs by 6°: the derivative's estimate does not hold
@@ -488,14 +491,35 @@ def test_the_sensitivity_sentence_says_better_or_worse():
     lines = sensitivity_lines(ranged, Clinical({"nominal": pic, "worst": far}))
     assert "peak left knee flexion in swing by +0.69° (towards normal)" in lines[0]
     assert "walking speed by −0.0096 m/s (small by the straight-line estimate)" in lines[0]
-    # two knees at once: 7° × 0.008 m/s each stays below 0.1 m/s, both together do not
+    # two knees at once: 4° × 0.008 m/s each stays below half of 0.1 m/s, both together do not
     both = ["knee_left_lower", "knee_right_lower"]
     two = {"p_deg": [5.0, 5.0], "nearly_active": 0, "kkt_residual": 1e-15,
            "per_unit": {"walking_speed": {n: 0.008 for n in both}}}
     r2 = dataclasses.replace(r, model={"parameters": both}, result={"sensitivity": {"nominal": two}},
                              intervention={"parameters": both, "p_nominal_deg": [5.0, 5.0],
-                                           "box_deg": [[2.0, 9.0], [2.0, 9.0]]})
+                                           "box_deg": [[3.0, 7.0], [3.0, 7.0]]})
     assert not any("(small" in x for x in sensitivity_lines(r2, Clinical({"nominal": pic})))
+    one = dataclasses.replace(r2, model={"parameters": both[:1]}, intervention={
+        "parameters": both[:1], "p_nominal_deg": [5.0], "box_deg": [[3.0, 7.0]]})
+    assert "(small by the straight-line estimate)" in sensitivity_lines(one, Clinical({"nominal": pic}))[0]
+
+
+def test_the_sensitivity_sentence_names_the_other_knee_where_it_moves_more():
+    """Under-correcting the left knee raises the right knee's swing peak more than the left's: both are said;
+    where the other side moves less, only the operated side is."""
+    from service.reports.certainty import sensitivity_lines
+    from service.reports.content import ReportInput
+
+    name = "knee_left_lower"
+    per = {"knee_flexion_peak_swing_left": {name: 0.28}, "knee_flexion_peak_swing_right": {name: 0.52},
+           "knee_flexion_at_initial_contact_left": {name: 0.99}, "knee_flexion_at_initial_contact_right": {name: 0.1}}
+    r = ReportInput(job_id="j", type="worst_case", state="succeeded", patient_id="p", model={"parameters": [name]},
+                    intervention=None, error=None, finished_at=None, result={"sensitivity": {"nominal": {
+                        "p_deg": [5.0], "nearly_active": 0, "kkt_residual": 1e-15, "per_unit": per}}})
+    line = sensitivity_lines(r)[0]
+    assert "peak left knee flexion in swing by +0.28°, peak right knee flexion in swing by +0.52°" in line, line
+    assert "right knee flexion at initial contact" not in line
+    assert "left knee flexion at initial contact by +0.99°" in line
 
 
 def test_a_sensitivity_that_could_not_be_computed_is_said_so():
@@ -667,3 +691,27 @@ def test_how_sure_says_where_the_shown_gait_came_from():
     solved = dataclasses.replace(r, result={**result, "evaluations": [{**ev, "route": "warm"}]})
     assert any("reached by adapting gradually from the planned gait" in x for x in how_sure(solved))
     assert not any("earlier analysis" in x for x in how_sure(solved))
+
+
+def test_a_measured_gait_not_fitted_is_set_beside_the_model(preop):
+    """An uncalibrated patient's latest measured gait: drawn, compared with today's model gait by the
+    calibration's own limits, and said first when the model is not this child's gait."""
+    from service.reports.content import ReportInput, unfitted
+    from service.reports.page import render_report
+    from solver.calibration.misfit import Misfit
+
+    from .gait_files import synthetic
+
+    measured = synthetic()
+    r = ReportInput(job_id="j", type="preop", state="succeeded", patient_id="p", model=thesis_model(),
+                    intervention=None, result={"status": "success"}, error=None, finished_at=None,
+                    outcomes={"preop": preop}, measured=measured, measured_not_fitted=True)
+    u = unfitted(r)
+    assert u is not None and u.largest_rms_deg == pytest.approx(max(Misfit.of(measured).rms_deg(preop).values()))
+    assert u.because and all("limit" in w for w in u.because)
+    page = render_report(r)
+    assert 'id="unfitted"' in page and u.because[0] in html_unescape(page)
+    assert 'id="measured-not-fitted"' in page and f"{u.largest_rms_deg:.1f}° RMS" in page
+    assert page.index('id="unfitted"') < page.index('id="scope"')
+    fitted = dataclasses.replace(r, measured_not_fitted=False)
+    assert unfitted(fitted) is None and 'id="unfitted"' not in render_report(fitted)

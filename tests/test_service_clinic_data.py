@@ -304,6 +304,23 @@ def test_a_calibration_is_saved_as_a_new_version_only_once_it_succeeded(svc, fil
     assert r.status_code == 422 and "not calibrate" in r.text
 
 
+def test_a_job_of_an_uncalibrated_patient_draws_its_latest_measured_gait(svc, files):
+    """Not fitted, but frozen with the job so the report can set the model beside the child; a patient
+    without gaits has none."""
+    client, keys, url, _ = svc
+    a = h(keys["a"])
+    _calibration(client, keys["a"], "shown-1", files)
+    second = upload(client, keys["a"], "shown-1", files["mot"]).json()["id"]
+    client.post("/patients", json={"id": "shown-none", "exam": EXAM}, headers=a)
+    jobs = {pid: client.post("/jobs", json={"type": "preop", "patient_id": pid}, headers=a).json()["id"]
+            for pid in ("shown-1", "shown-none")}
+    with session_scope(url) as s:
+        shown = s.get(Job, jobs["shown-1"]).request["shown_gait"]
+        assert shown == s.get(MeasuredGaitRow, second).data
+        assert "shown_gait" not in s.get(Job, jobs["shown-none"]).request
+        assert "gait" not in s.get(Job, jobs["shown-1"]).request
+
+
 def test_a_poor_fit_is_saved_only_when_accepted_and_later_jobs_carry_it(svc, files):
     client, keys, url, _ = svc
     a = h(keys["a"])
@@ -311,7 +328,7 @@ def test_a_poor_fit_is_saved_only_when_accepted_and_later_jobs_carry_it(svc, fil
     _calibrated(svc, "cal-poor", jid, 29.0, {"poor_fit": True, "poor_fit_threshold_deg": 5.0,
                                              "rms_deg": {"hip_left": 3.0, "knee_left": 16.4}})
     r = client.post("/patients/cal-poor/versions", json={"calibration_job_id": jid}, headers=a)
-    assert r.status_code == 409 and "16.4° RMS" in r.text and "accept_poor_fit" in r.text
+    assert r.status_code == 409 and "knee left 16.4° RMS (limit 5.0°)" in r.text and "accept_poor_fit" in r.text
     assert client.get("/patients/cal-poor", headers=a).json()["version"] == 1  # nothing saved
     r = client.post("/patients/cal-poor/versions", json={"calibration_job_id": jid, "accept_poor_fit": True},
                     headers=a)
@@ -319,7 +336,9 @@ def test_a_poor_fit_is_saved_only_when_accepted_and_later_jobs_carry_it(svc, fil
     pre = client.post("/jobs", json={"type": "preop", "patient_id": "cal-poor"}, headers=a).json()["id"]
     with session_scope(url) as s:
         cal = s.get(Job, pre).request["calibrated_to"]
+        assert "shown_gait" not in s.get(Job, pre).request  # the calibration's gait is the one drawn
     assert cal["poor_fit"] is True and cal["poor_fit_threshold_deg"] == 5.0 and cal["rms_deg"]["knee_left"] == 16.4
+    assert cal["poor_fit_because"] == ["knee left 16.4° RMS (limit 5.0°)"]
 
 
 def test_erasing_the_patient_erases_its_exam_gaits_and_versions(svc, files):

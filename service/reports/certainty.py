@@ -168,11 +168,11 @@ def _negligible(key: str, per: dict[str, dict[str, float]], spans: dict[str, flo
     d = per.get(key, {})
     if any(n not in d for n in spans):
         return False
-    if sum(abs(d[n]) * _step(n) * span for n, span in spans.items()) >= m.threshold:
+    if sum(abs(d[n]) * _step(n) * span for n, span in spans.items()) >= SMALL_SHARE * m.threshold:
         return False
     seen = [p.values[key].value for k, p in (clinical.pictures.items() if clinical else ())
             if k in ("nominal", "worst", "best") and key in p.values and math.isfinite(p.values[key].value)]
-    return not seen or max(seen) - min(seen) < m.threshold
+    return not seen or max(seen) - min(seen) < SMALL_SHARE * m.threshold
 
 
 def _direction(key: str, change: float, picture: ClinicalPicture | None, negligible: bool) -> str:
@@ -194,6 +194,9 @@ def _direction(key: str, change: float, picture: ClinicalPicture | None, negligi
 
 
 NEGLIGIBLE = " (small by the straight-line estimate)"
+SMALL_SHARE = 0.5
+"""A change is ``NEGLIGIBLE`` below this share of its measure's threshold over the range: a 1:1 transfer of
+a residual contracture over a 5° range (4.99° against a 5° threshold) is not small."""
 KKT_RESIDUAL_DOUBT = 1e-6
 """A sensitivity's ``kkt_residual`` above which the report doubts its derivatives (a sound solve's is near 1e-15)."""
 
@@ -258,12 +261,17 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
             step = _step(name)
             picture = clinical.pictures.get(role) if clinical is not None else None
             named_here = [key.format(side=side) for key, *_ in _SENSITIVE]
+            other = {"left": "right", "right": "left"}.get(side, "")
             for key, words, unit, spec in _SENSITIVE:
                 d = per.get(key.format(side=side), {}).get(name)
-                if d is not None:
-                    k = key.format(side=side)
-                    parts.append(f"{words.format(side=side)} by {_signed(d * step, spec)} {unit}".replace(" °", "°")
-                                 + _direction(k, d * step, picture, _negligible(k, per, spans, clinical)))
+                for sd, dd in ((side, d), (other, per.get(key.format(side=other), {}).get(name))):
+                    # The other side's measure where it moves more than this side's (an operation on
+                    # one knee changes the other knee's swing too).
+                    if dd is None or (sd != side and ("{side}" not in key or abs(dd) <= abs(d or 0.0))):
+                        continue
+                    k = key.format(side=sd)
+                    parts.append(f"{words.format(side=sd)} by {_signed(dd * step, spec)} {unit}".replace(" °", "°")
+                                 + _direction(k, dd * step, picture, _negligible(k, per, spans, clinical)))
             if assessed is not None and assessed["name"] not in ("objective", *named_here):
                 d = s.get("phi", {}).get(name)
                 if d is not None:
@@ -285,10 +293,10 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
             out.append(f"{where.get(role, role)}, the derivatives rest on a nearly singular linear system (relative "
                        f"residual {s['kkt_residual']:.1e}) and may be inexact.")
     if any(NEGLIGIBLE in line for line in out):
-        out.append("A change marked small stays below the smallest change that counts clinically (the clinical "
-                   "table's thresholds) across the whole range searched, every parameter at once, by a straight-line "
-                   "estimate from these derivatives, and between the gaits this report shows; gaits elsewhere in the "
-                   "range may differ more (a sweep shows them).")
+        out.append("A change marked small stays below half the smallest change that counts clinically (the "
+                   "clinical table's thresholds) across the whole range searched, every parameter at once, by a "
+                   "straight-line estimate from these derivatives, and between the gaits this report shows; gaits "
+                   "elsewhere in the range may differ more (a sweep shows them).")
     if sens and any(NoteKind.of(st.get("method_note") or "") == NoteKind.not_smooth for st in res.get("starts") or []):
         out.append("The search found a place where the gait's constraints switch (the gradients disagreed with the "
                    "values): near it these derivatives hold on one side only.")

@@ -107,7 +107,9 @@ def measure_rows(c: Clinical) -> list[MeasureRow]:
             changes = {k: today.changes(c.pictures[k])[key] for k in c.compared
                        if today is not None and key in today.values and key in c.pictures[k].values}
             words = m.words + (f", {side}" if side else "") + (f" ({m.unit})" if m.unit != "°" else " (°)")
-            rows.append(MeasureRow(words, m.words, side, normal, m.threshold_source, str(m.better), cells, changes))
+            # The value alone: the table's note gives each threshold's source once.
+            threshold = m.threshold_source.split(" (")[0]
+            rows.append(MeasureRow(words, m.words, side, normal, threshold, str(m.better), cells, changes))
     return rows
 
 
@@ -226,8 +228,10 @@ def clinical_charts(c: Clinical) -> list[str]:
             bands = [] if curve == "trunk_tilt" else [
                 Band("normal ±1 SD", n.percent_cycle, n.band(curve, c.group).mean,
                      n.band(curve, c.group).sd)]
-            title = f"{side} {CURVE_WORDS[curve]}" + (" (one body with the pelvis)" if curve == "trunk_tilt" else "")
-            out.append(line_chart(title, series, f"% of {side} cycle from initial contact · | foot off",
+            title = (f"Trunk tilt on the {side} cycle (one body with the pelvis)" if curve == "trunk_tilt" else
+                     f"{side.capitalize()} {CURVE_WORDS[curve]} flexion")
+            x_label = f"% of the {side} gait cycle (0: {side} initial contact; lines: foot off)"
+            out.append(line_chart(title, series, x_label,
                                   Y_LABEL[curve], bands=bands, vlines=lines, legend=True))
     return out
 

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from solver.bilevel.assessment import ASSESSMENT_NAMES, assessment_for, knee_constants
+from solver.calibration.misfit import Misfit, poor_fit_because
 from solver.measured.gait import MeasuredGait
 from solver.model.anthropometry import THESIS_LEG_M, THESIS_STRIDE_M, patient_from_exam
 from solver.model.exam import Exam
@@ -81,6 +82,8 @@ class ReportInput:
     """When today's model came from a calibration: its job, gait and RMS (routes/patients.py)."""
     measured_left_out: str = ""
     """Why the job's measured gait is not shown (stored before a check it fails), or ''."""
+    measured_not_fitted: bool = False
+    """The measured gait is the patient's latest, drawn beside a model not calibrated to it."""
 
 
 EXAM_WORDS = {"age_years": ("age", "years"), "sex": ("sex", ""), "body_mass_kg": ("body mass", "kg"),
@@ -122,6 +125,26 @@ def measured_words(r: ReportInput) -> str:
             + (f" ({c.skipped} with gaps left out)" if c.skipped else "")
             + (f" ({c.unordered} left out whose events do not alternate: an event missing or mislabelled)"
                if c.unordered else ""))
+
+
+@dataclass(frozen=True)
+class Unfitted:
+    """How far today's model gait lies from a measured gait it was not calibrated to."""
+
+    largest_rms_deg: float
+    because: list[str]
+    """Each limit of a good calibration it exceeds (calibration/misfit.py), in words."""
+
+
+def unfitted(r: ReportInput) -> Unfitted | None:
+    """Today's model gait against the patient's measured gait, where the model was not fitted to it."""
+    today = r.outcomes.get("preop")
+    if not r.measured_not_fitted or r.measured is None or today is None:
+        return None
+    misfit = Misfit.of(r.measured)
+    rms = misfit.rms_deg(today)
+    return Unfitted(max(rms.values()), poor_fit_because(rms, misfit.max_difference_deg(today),
+                                                        misfit.step_times(today)))
 
 
 def anthropometry_words(r: ReportInput) -> str:
@@ -198,6 +221,16 @@ def intervention_rows(r: ReportInput) -> list[dict[str, str]]:
     return [{"words": PARAMETER_WORDS.get(n, n), "today": deg([t], [n]) + _calibrated_words(t, by_exam.get(n), n),
              "plan": deg([v], [n]), "lo": deg([lo], [n]), "hi": deg([hi], [n])}
             for n, t, v, (lo, hi) in zip(names, today, iv.p_nominal, iv.box, strict=True)]
+
+
+def calibration_set_by_plan(r: ReportInput) -> str:
+    """The calibrated parameters the operation sets to planned values, in words ('' for none): a
+    prediction then does not depend on what they were fitted to."""
+    iv = intervention_of(r)
+    if r.calibrated_to is None or iv is None:
+        return ""
+    both = [n for n in r.calibrated_to.fitted if n in iv.parameters]
+    return " and ".join(PARAMETER_WORDS.get(n, n) for n in both) if both == r.calibrated_to.fitted else ""
 
 
 def _exam_values(r: ReportInput, names: list[str]) -> dict[str, float]:

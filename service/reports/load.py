@@ -64,4 +64,5 @@ def report_input(s: Session, job: Job) -> ReportInput:
         outcomes=outcomes,
         solutions=[{"id": sol.id, "role": role, "p_deg": to_units(names, sol.p)} for role, sol in rows],
         exam=req.exam, measured=measured, calibrated_to=req.calibrated_to, measured_left_out=left_out,
+        measured_not_fitted=req.gait is None and req.calibrated_to is None and req.shown_gait is not None,
     )

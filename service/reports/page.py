@@ -31,6 +31,7 @@ from .content import (
     animation,
     anthropometry_words,
     assessment_columns,
+    calibration_set_by_plan,
     deg,
     exam_rows,
     intervention_rows,
@@ -40,6 +41,7 @@ from .content import (
     snapshots,
     table_rows,
     trajectory_charts,
+    unfitted,
 )
 from .context import SCOPE, context, print_css
 from .svg import CHANGE_COLOURS, LIMB_COLOURS, NORMAL_MEAN, OKABE_ITO, STYLES
@@ -72,7 +74,9 @@ def render_report(r: ReportInput, link_token: str | None = None) -> str:
         rows=table_rows(r) if model_gait else [], columns=assessment_columns(r.model),
         charts=charts, animation=Markup(anim) if anim else None, phi_map=Markup(phimap) if phimap else None,
         snapshots=Markup(shots) if shots else None,
-        intervention_rows=intervention_rows(r), bound_names=BOUND_NAMES, exam_rows=exam_rows(r), styles=STYLES,
+        intervention_rows=intervention_rows(r), calibration_set_by_plan=calibration_set_by_plan(r),
+        unfitted=unfitted(r) if done else None,
+        bound_names=BOUND_NAMES, exam_rows=exam_rows(r), styles=STYLES,
         limb_colours=LIMB_COLOURS, palette=OKABE_ITO, normal_mean=NORMAL_MEAN, change_colours=CHANGE_COLOURS,
         clinical=cl, labels=LABELS, measures=measure_rows(cl), timing=timing_rows(cl, r),
         clinical_charts=[Markup(c) for c in clinical_charts(cl)], outside=outside_corridor(cl),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import uuid
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, File, HTTPException, Response, UploadFile
 from sqlalchemy import select
@@ -61,6 +61,14 @@ def upload_gait(patient_id: PatientId, tenant: Tenant, s: DB, response: Response
     s.commit()
     response.headers["Location"] = f"/patients/{patient_id}/gaits/{g.id}"
     return _out(g)
+
+
+def latest_gait(s: DB, tenant: str, patient_id: str) -> dict[str, Any] | None:
+    """The patient's most recently uploaded measured gait (its JSON form), or None."""
+    g = s.scalars(select(MeasuredGaitRow).where(MeasuredGaitRow.tenant_id == tenant,
+                                                MeasuredGaitRow.patient_id == patient_id)
+                  .order_by(MeasuredGaitRow.created_at.desc(), MeasuredGaitRow.id.desc()).limit(1)).first()
+    return dict(g.data) if g is not None else None
 
 
 @router.get("/patients/{patient_id}/gaits", response_model=list[GaitOut])

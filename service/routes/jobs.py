@@ -27,7 +27,7 @@ from ..params import Limit, StateFilter, Uuid
 from ..schemas import JobOut, JobSolutionOut, SolutionLink
 from ..storage import request_hash
 from ..validation import patient_model, unprocessable
-from .gaits import get_gait
+from .gaits import get_gait, latest_gait
 from .patients import calibration_of, get_intervention, get_patient
 
 
@@ -129,10 +129,11 @@ def submit(body: JobCreate, request: Request, tenant: Tenant, s: DB,
         model["parameters"] = list(check_calibration(model, opts.fit))
     else:
         calibrated = calibration_of(s, tenant, p)
+    shown = latest_gait(s, tenant, p.id) if calibrated is None and not kind.needs_gait else None
     check_limits(s, tenant, request.app.state.settings, body, spec)
     frozen = FrozenRequest(model=model, intervention=spec, options=body.options.model_dump(mode="json"),
                            exam=p.exam or None, gait=gait, patient_parameters=patient_parameters,
-                           calibrated_to=calibrated)
+                           calibrated_to=calibrated, shown_gait=shown)
     j = lifecycle.submit(Job(
         id=str(uuid.uuid4()), tenant_id=tenant, type=body.type, patient_id=body.patient_id,
         intervention_id=body.intervention_id, gait_id=getattr(body, "gait_id", None),

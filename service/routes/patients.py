@@ -74,7 +74,18 @@ def calibration_of(s: DB, tenant: str, p: Patient) -> CalibratedTo | None:
         return None
     res = j.result or {}
     return CalibratedTo(job_id=j.id, gait=j.request["gait"], rms_deg=res.get("rms_deg", {}),
-                        poor_fit=bool(res.get("poor_fit")), poor_fit_threshold_deg=res.get("poor_fit_threshold_deg"))
+                        poor_fit=bool(res.get("poor_fit")), poor_fit_threshold_deg=res.get("poor_fit_threshold_deg"),
+                        poor_fit_because=_poor_fit_words(res), fitted=list(res.get("fit") or []))
+
+
+def _poor_fit_words(res: dict) -> list[str]:
+    """How a calibration result misses its limits; from its RMS alone for results stored before
+    ``poor_fit_because`` existed."""
+    if not res.get("poor_fit"):
+        return []
+    return list(res.get("poor_fit_because") or [
+        f"{k.replace('_', ' ')} {v:.1f}° RMS (limit {res.get('poor_fit_threshold_deg')}°)"
+        for k, v in (res.get("rms_deg") or {}).items() if v > (res.get("poor_fit_threshold_deg") or 0.0)])
 
 
 def add_version(s: DB, p: Patient, model: dict, source: str) -> None:
@@ -163,10 +174,9 @@ def save_calibration(patient_id: PatientId, body: NewVersion, tenant: Tenant, s:
         raise HTTPException(409, f"job {j.id} is {j.state}; no calibrated patient to save")
     res = j.result or {}
     if res.get("poor_fit") and not body.accept_poor_fit:
-        worst = max((res.get("rms_deg") or {}).values(), default=float("nan"))
-        raise HTTPException(409, f"job {j.id} fits the measured gait poorly (up to {worst:.1f}° RMS, limit "
-                                 f"{res.get('poor_fit_threshold_deg')}°): its model may not be this child's; send "
-                                 "accept_poor_fit: true to save it anyway (every later report then says so)")
+        raise HTTPException(409, f"job {j.id} fits the measured gait poorly ({'; '.join(_poor_fit_words(res))}): "
+                                 "its model may not be this child's; send accept_poor_fit: true to save it anyway "
+                                 "(every later report then says so)")
     patient_model(calibrated)
     add_version(s, p, calibrated, CALIBRATION_SOURCE.format(job=j.id, gait=j.gait_id))
     s.commit()
