@@ -34,6 +34,9 @@ class Settings(BaseSettings):
     lease_s: float = Field(default=60.0, gt=0)
     """A running job's or part's worker renews its lease every lease_s / 4; one not renewed for
     lease_s is queued again. Workers and API must agree on it (serve passes one environment)."""
+    cancel_grace_s: float = Field(default=30.0, gt=0)
+    """A running job cancelled this long ago that has not stopped at a step (one long IPOPT solve) ends
+    its worker process, which the pool replaces (worker/cancel_watch.py)."""
     queued_resend_s: float = Field(default=300.0, gt=0)
     """A job or part queued this long has its message sent again (a broker that restarted without
     persistence forgot it; a duplicate is harmless)."""

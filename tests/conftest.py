@@ -60,7 +60,8 @@ NEED_NO_SOLVER = ("test_fuzz_api.py", "test_switched_walker.py", "test_docs_offl
                   "test_service_api.py", "test_security.py", "test_switching_indicators.py",
                   "test_compiled_cache.py", "test_ocp_threads.py", "test_rocket_car.py", "test_sweep_parts.py",
                   "test_measured_gait.py", "test_report_parts.py", "test_simplest_walker.py",
-                  "test_patient_model.py", "test_clinical.py", "test_radau.py")
+                  "test_patient_model.py", "test_clinical.py", "test_radau.py", "test_cancel_watch.py",
+                  "test_calibration_limits.py")
 """Files that never load the gait OCP's compiled solvers, slowest first: the other test process
 runs them while the first compiles, instead of waiting for the compile."""
 NEED_THE_SOLVER = ("test_service_worker.py", "test_gait_ocp.py", "test_sensitivity.py", "test_embedded_serve.py",

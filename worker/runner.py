@@ -7,6 +7,7 @@ and finds them stored. A finished job is never run (or stored) twice.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 import traceback
@@ -62,6 +63,7 @@ from solver.model.parameters import to_units
 from solver.ocp.gait_ocp import GaitOCP
 from solver.ocp.solution import GaitSolution
 
+from .cancel_watch import CancelWatch
 from .context import EnqueuePart, JobCancelled, JobContext, OverTimeLimit, ocp_for
 from .fanout import start_parts
 from .switched import run_switched
@@ -69,16 +71,25 @@ from .switched import run_switched
 log = logging.getLogger("gaitplan.worker")
 
 
-def run_job(job_id: str, settings: Settings | None = None, enqueue_part: EnqueuePart | None = None) -> None:
+def run_job(job_id: str, settings: Settings | None = None, enqueue_part: EnqueuePart | None = None,
+            hard_stop: Callable[[], None] | None = None) -> None:
     """Run the job under its lease (service/lifecycle.py); a sweep with ``options.parts`` > 1 or
-    a multi-start analysis fans out through ``enqueue_part``."""
+    a multi-start analysis fans out through ``enqueue_part``. ``hard_stop``: how to end the process
+    when a cancel is not obeyed within ``cancel_grace_s`` (worker/cancel_watch.py); None in-process."""
     settings = settings or get_settings()
     url, unit = settings.db_url(), Unit(job_id)
     got = lifecycle.start(url, unit, settings.lease_s, settings.max_job_s)
     if not isinstance(got, lifecycle.Started):
         return  # finished, cancelled, held by a live worker, or over its cap: nothing to do
     ctx = JobContext(settings, got.job, enqueue_part)
-    with Lease(url, unit, settings.lease_s) as ctx.lease:
+    def cancelled_now() -> None:
+        lifecycle.finish(url, unit, JobState.cancelled, message={"message": "cancelled: its solve was stopped"})
+        assert hard_stop is not None
+        hard_stop()
+
+    watch = (CancelWatch(url, job_id, settings.lease_s / 4, settings.cancel_grace_s, cancelled_now) if hard_stop
+             else contextlib.nullcontext())
+    with Lease(url, unit, settings.lease_s) as ctx.lease, watch:
         try:
             result = _run(got.job, ctx)
         except lifecycle.LeaseLost:

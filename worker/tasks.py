@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 from celery import shared_task
 
 from service.settings import get_settings
@@ -16,7 +18,12 @@ MAX_JOB_S = get_settings().max_job_s
              soft_time_limit=MAX_JOB_S, time_limit=MAX_JOB_S + 60)
 def run_job_task(job_id: str) -> None:
     """Soft limit: the job fails with the reason; the broker's visibility timeout is longer."""
-    run_job(job_id, enqueue_part=lambda jid, k: run_part_task.delay(jid, k))
+    run_job(job_id, enqueue_part=lambda jid, k: run_part_task.delay(jid, k), hard_stop=_exit_child)
+
+
+def _exit_child() -> None:
+    """End this prefork child at once (the pool starts another; the message is delivered again)."""
+    os._exit(1)
 
 
 @shared_task(name="gaitplan.run_part", acks_late=True, reject_on_worker_lost=True,

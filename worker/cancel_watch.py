@@ -1,0 +1,58 @@
+"""A cancelled job whose solver cannot stop: the worker process exits, as Celery's own
+``revoke(terminate=True)`` would end it.
+
+A job stops at its next step once its cancel is requested (``JobContext.progress``). One long
+IPOPT solve has no step: the classical robust OCP (6.7) is one NLP of every scenario and can run
+for many minutes, and an erasure waits for the job (409). Past ``grace_s`` after the request the
+watch calls ``stop``: the runner marks the job cancelled (it holds the lease) and exits the Celery
+prefork child; the pool starts another, and the message delivered again (``reject_on_worker_lost``)
+finds the job finished. Every solution the job had converged to is already stored.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+
+from service.models import Job
+from service.storage import session_scope
+
+log = logging.getLogger("gaitplan.worker")
+
+
+class CancelWatch:
+    """A daemon thread that polls the job's ``cancel_requested`` every ``every_s`` while the block runs."""
+
+    def __init__(self, url: str, job_id: str, every_s: float, grace_s: float, stop: Callable[[], None]) -> None:
+        self.url, self.job_id, self.every, self.grace, self._stop = url, job_id, every_s, grace_s, stop
+        self.done = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True, name=f"gaitplan-cancel-{job_id}")
+
+    def _requested(self) -> bool:
+        with session_scope(self.url) as s:
+            j = s.get(Job, self.job_id)
+            return bool(j is None or j.cancel_requested)
+
+    def _run(self) -> None:
+        seen: float | None = None
+        while not self.done.wait(self.every):
+            try:
+                if seen is None and self._requested():
+                    seen = time.monotonic()
+            except Exception:  # the database is away for a moment: the next poll may reach it
+                continue
+            if seen is not None and time.monotonic() - seen >= self.grace:
+                log.warning("job %s: cancelled %.0f s ago and still solving; its worker process stops", self.job_id,
+                            time.monotonic() - seen)
+                self._stop()
+                return
+
+    def __enter__(self) -> CancelWatch:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.done.set()
+        self.thread.join(5)
