@@ -208,6 +208,15 @@ def test_a_one_parameter_range_gets_its_outcome_curve():
     wc = ReportInput(**{**r.__dict__, "type": "worst_case", "result": {"evaluations": ev, "p_worst_deg": [8.0],
                                                                         "phi_preop": 0.307}})
     assert 'data-n="5"' in (phi_map_svg(wc) or "")
+    from service.reports.page import render_report
+    from solver.problems.gait7 import thesis_patient
+
+    model = thesis_patient().with_parameters(("knee_left_lower",)).to_dict()
+    few = ReportInput(**{**wc.__dict__, "model": model, "result": {
+        **wc.result, "evaluations": ev[:2], "verdict": "recommended", "phi_worst": 0.2, "starts": []}})
+    assert phi_map_svg(few) is None and 'id="phi-curve-missing"' in render_report(few)
+    assert 'id="phi-curve-missing"' not in render_report(ReportInput(**{**few.__dict__, "result": {
+        **few.result, "evaluations": ev}}))
 
 
 def test_the_verdicts_clinical_line_names_worsening_and_over_correction(monkeypatch):
@@ -289,3 +298,22 @@ def test_the_verdicts_clinical_line_names_new_toe_drag_and_a_calm_plan(monkeypat
     assert cl.clinical_headline(c, "worst_case") == (
         "As planned: 1 improves, none worsens. But worst case, none of the 1 clinical measures worsens and 0 "
         "improve; the left swing foot now at the floor in mid swing, a trip risk (lowest height left 3.8 → 0.0 cm).")
+
+
+def test_a_worst_case_not_recommended_says_whether_the_plan_itself_improves_on_today():
+    from service.reports.content import ReportInput
+    from service.reports.verdicts import verdict
+
+    spec = {"parameters": ["knee_left_lower"], "p_nominal": [15.0], "box": [[10.0, 20.0]], "assessment": "objective"}
+    res = {"verdict": "not recommended", "phi_worst": 0.45, "phi_preop": 0.365, "phi_nominal": 0.41,
+           "p_worst_deg": [20.0], "starts": []}
+    r = ReportInput(job_id="j", type="worst_case", state="succeeded", patient_id="p",
+                    model={"parameters": ["knee_left_lower"]}, intervention=spec, result=res, error=None,
+                    finished_at=None)
+    assert "; even as planned (φ = 0.41) it is not better than today's." in verdict(r), verdict(r)
+    r.result = {**res, "phi_nominal": 0.30}
+    assert "; as planned (φ = 0.3) it is better." in verdict(r), verdict(r)
+    slower = {**spec, "assessment": "walking_speed"}  # lower is worse
+    r = ReportInput(**{**r.__dict__, "intervention": slower, "result": {**res, "phi_preop": 0.7, "phi_nominal": 0.65,
+                                                                        "phi_worst": 0.6}})
+    assert "even as planned (walking speed = 0.65 m/s) it is not better" in verdict(r), verdict(r)

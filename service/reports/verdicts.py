@@ -62,9 +62,21 @@ def _worst_case(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
                 f"{caveat}")
     if res.get("verdict") == "not recommended":
         return (f"Not recommended by {_by(spec)} alone: judged by {by}, the worst outcome the search found "
-                f"{where} is not better than today's model gait ({phi} = {_value(spec, pre)}).{caveat} A "
-                "best-treatment analysis or a sweep over the range shows which outcomes would still improve on today.")
+                f"{where} is not better than today's model gait ({phi} = {_value(spec, pre)})"
+                f"{_plan_against_today(spec, res)}.{caveat} A best-treatment analysis or a sweep over the range "
+                "shows which outcomes would still improve on today.")
     return f"Undetermined: the worst outcome {where} could not be compared with today's model gait."
+
+
+def _plan_against_today(spec: dict[str, Any], res: AnalysisResult) -> str:
+    """'; as planned … is worse than today's too' where the plan itself does not improve on today."""
+    plan, pre = res.get("phi_nominal"), res.get("phi_preop")
+    if not isinstance(plan, (int, float)) or not isinstance(pre, (int, float)):
+        return ""
+    higher_is_worse = extreme_words(spec)["worst"].startswith("highest")
+    worse = plan >= pre if higher_is_worse else plan <= pre
+    return (f"; even as planned ({_phi(spec)} = {_value(spec, plan)}) it is not better than today's" if worse else
+            f"; as planned ({_phi(spec)} = {_value(spec, plan)}) it is better")
 
 
 def _caveat(res: AnalysisResult) -> str:
