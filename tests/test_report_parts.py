@@ -12,6 +12,7 @@ from service.reports.links import sign, verify
 from service.reports.svg import (
     INK,
     OKABE_ITO,
+    PAPER,
     STYLES,
     Band,
     Marker,
@@ -56,6 +57,10 @@ def test_phi_map_colours_each_cell_by_its_value():
     fill = {p: f for p, _, f in cells}
     assert fill["0,0"] == colour(0.0) and fill["10,10"] == colour(1.0) and fill["5,5"] == colour(0.5)
     assert svg.count('class="marker"') == 2
+    # each cell's label: light on dark cells, dark on bright ones, as an inline style (the page's .tk rule
+    # sets fill for every tick label and would win over a fill attribute)
+    labels = re.findall(r'class="tk" text-anchor="middle" style="fill:(#[0-9a-fA-F]{3,6})">([^<]+)</text>', svg)
+    assert {v: f for f, v in labels}["0"] == PAPER and {v: f for f, v in labels}["20"] == INK
 
 
 def test_stick_animation_has_one_frame_per_sample_and_loops():

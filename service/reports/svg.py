@@ -249,7 +249,7 @@ def phi_map(title: str, axes: tuple[str, str], box: Sequence[Sequence[float]], p
                        f'fill="{fill}"/>')
             text = PAPER if math.isfinite(v) and (v - vlo) / span < 0.55 else INK
             out.append(f'<text x="{_f(px(p[0]))}" y="{_f(py(p[1]) + 4)}" class="tk" text-anchor="middle" '
-                       f'fill="{text}">{v:.3g}</text>')
+                       f'style="fill:{text}">{v:.3g}</text>')  # a style: the page's .tk rule overrides fill=
         else:
             out.append(f'<circle class="cell" data-p="{_f(p[0])},{_f(p[1])}" data-value="{v:.6g}" '
                        f'cx="{_f(px(p[0]))}" cy="{_f(py(p[1]))}" r="6" fill="{fill}" stroke="{OUTLINE}"/>')
