@@ -23,6 +23,7 @@ from . import retention
 from .authenticate import Authenticate, FailedAttempts
 from .docs import mount_docs
 from .headers import SecurityHeaders
+from .health import unattended
 from .job_types import JOB_TYPE_NAMES
 from .lifecycle import Unit
 from .middleware import AuditLog, BodyLimit
@@ -167,7 +168,8 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
 
     @app.get("/health", tags=["health"])
     def health() -> JSONResponse:
-        """200 when the database (and the job queue, under Celery) answer; 503 naming what does not."""
+        """200 when the database (and the job queue, under Celery) answer, a SQLite file's disk has room
+        and queued jobs are being taken; 503 naming what is wrong."""
         down = {}
         try:
             with engine_for(settings.db_url()).connect() as c:
@@ -179,6 +181,8 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
                 queue.ping()
             except Exception as e:
                 down["queue"] = str(e).strip().splitlines()[0][:300]
+        if "database" not in down:
+            down |= unattended(settings)
         if down:
             return JSONResponse({"status": "unavailable", "detail": down}, status_code=503)
         return JSONResponse({"status": "ok"})

@@ -58,3 +58,28 @@ def test_the_job_queue_goes_down_and_comes_back(tmp_path_factory, own_redis):
     procs.append(start())
     assert client.get("/health").json() == {"status": "ok"}
     assert client.post("/jobs", json={"type": "preop", "patient_id": "q-1"}, headers=h).status_code == 202
+
+
+def test_health_says_when_no_worker_takes_the_jobs_or_the_disk_is_full(tmp_path_factory, monkeypatch):
+    """A full disk answers SELECT 1 while every write fails, and a queue that answers says nothing of the
+    workers: /health is 503 naming each (an IT review found it 200 in both)."""
+    import time
+
+    from service import health, lifecycle
+
+    url = fresh_database("sqlite", tmp_path_factory)
+    key = create_key(url, "clinic-a")
+    client = TestClient(create_app(Settings(DATABASE_URL=url, queued_resend_s=0.2, reaper_interval_s=0),
+                                   enqueue=lambda j: None))
+    h = {"Authorization": f"Bearer {key}"}
+    client.post("/patients", json={"id": "h-1", "model": thesis_model()}, headers=h)
+    jid = client.post("/jobs", json={"type": "preop", "patient_id": "h-1"}, headers=h).json()["id"]
+    assert client.get("/health").json() == {"status": "ok"}  # queued only just now
+    time.sleep(0.4)
+    r = client.get("/health")
+    assert r.status_code == 503 and "is a worker up?" in r.json()["detail"]["workers"]
+    assert isinstance(lifecycle.start(url, lifecycle.Unit(jid), lease_s=60), lifecycle.Started)
+    assert client.get("/health").json() == {"status": "ok"}  # one is running: a worker is up, just busy
+    monkeypatch.setattr(health, "MIN_FREE_BYTES", 2**62)
+    r = client.get("/health")
+    assert r.status_code == 503 and "MB free beside the database" in r.json()["detail"]["disk"]
