@@ -9,7 +9,7 @@ from __future__ import annotations
 import datetime as dt
 from typing import TYPE_CHECKING, Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
 from solver.bilevel.assessment import ASSESSMENT_NAMES
 from solver.model.exam import Exam
@@ -22,6 +22,15 @@ from .lifecycle import JobState
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+
+def _utc(t: dt.datetime) -> dt.datetime:
+    """A stored time as UTC: SQLite gives its timestamps back without their offset."""
+    return t.replace(tzinfo=dt.UTC) if t.tzinfo is None else t.astimezone(dt.UTC)
+
+
+UTCTime = Annotated[dt.datetime, AfterValidator(_utc)]
+"""Every time an answer carries: UTC, with its offset, on SQLite as on Postgres."""
 
 
 class Strict(BaseModel):
@@ -67,7 +76,7 @@ class NewVersion(Strict):
 class PatientVersionOut(BaseModel):
     version: int
     source: str
-    created_at: dt.datetime
+    created_at: UTCTime
     model: dict[str, Any]
 
 
@@ -78,14 +87,14 @@ class GaitOut(BaseModel):
     format: str
     sha256: str
     summary: dict[str, Any]
-    created_at: dt.datetime
+    created_at: UTCTime
     links: dict[str, str]
 
 
 class PatientSummary(BaseModel):
     id: str
-    created_at: dt.datetime
-    updated_at: dt.datetime
+    created_at: UTCTime
+    updated_at: UTCTime
     href: str
 
 
@@ -97,8 +106,8 @@ class PatientOut(BaseModel):
     version: int
     p_preop_deg: list[float]
     parameters: list[str]
-    created_at: dt.datetime
-    updated_at: dt.datetime
+    created_at: UTCTime
+    updated_at: UTCTime
 
 
 ParameterName = Annotated[str, Field(max_length=64, description="a registry name: " + ", ".join(INTERVENABLE))]
@@ -131,7 +140,7 @@ class InterventionOut(BaseModel):
     p_nominal_deg: list[float] | None = None
     box_deg: list[list[float]] | None = None
     assessment: str
-    created_at: dt.datetime
+    created_at: UTCTime
 
 
 class SolutionLink(BaseModel):
@@ -170,7 +179,7 @@ class KeyOut(BaseModel):
     prefix: str = Field(description="the key's first characters (never the key itself)")
     admin: bool
     revoked: bool
-    created_at: dt.datetime
+    created_at: UTCTime
 
 
 class NewKeyOut(BaseModel):
@@ -192,9 +201,9 @@ class JobOut(BaseModel):
     progress: dict[str, Any]
     error: str | None
     attempts: int
-    created_at: dt.datetime
-    started_at: dt.datetime | None
-    finished_at: dt.datetime | None
+    created_at: UTCTime
+    started_at: UTCTime | None
+    finished_at: UTCTime | None
     timings: dict[str, float | None]
     links: dict[str, str]
     solutions: list[SolutionLink] | None = Field(

@@ -355,3 +355,16 @@ def test_erasing_the_patient_erases_its_exam_gaits_and_versions(svc, files):
                        (Patient, "id")):
         assert count(url, table, **{key: "cal-3"}) == 0, table
     assert count(url, MeasuredGaitRow, patient_id="cal-1") == 1  # another patient's gait stays
+
+
+def test_every_time_an_answer_carries_is_utc_with_its_offset(svc, files):
+    """SQLite gives its timestamps back without their offset: they read as UTC there as on Postgres."""
+    client, keys, _, _ = svc
+    a = h(keys["a"])
+    gid = _calibration(client, keys["a"], "utc-1", files)
+    jid = client.post("/jobs", json={"type": "preop", "patient_id": "utc-1"}, headers=a).json()["id"]
+    times = [client.get("/patients/utc-1", headers=a).json()["created_at"],
+             client.get("/patients/utc-1/versions", headers=a).json()[0]["created_at"],
+             client.get(f"/patients/utc-1/gaits/{gid}", headers=a).json()["created_at"],
+             client.get(f"/jobs/{jid}", headers=a).json()["created_at"]]
+    assert all(t.endswith("Z") for t in times), times
