@@ -110,7 +110,7 @@ def test_a_report_names_each_parameter_in_words_and_its_unit():
                                                "p_worst_deg": [70.0, 0.44]},
                     error=None, finished_at=None, outcomes={}, solutions=[])
     rows = intervention_rows(r)
-    assert rows[0]["words"] == "left knee strength (maximal torque)" and rows[0]["plan"] == "80 N·m"
+    assert rows[0]["words"].startswith("left knee strength (maximal active torque") and rows[0]["plan"] == "80 N·m"
     assert rows[1]["lo"] == "0.4 m" and "length of the left thigh" in rows[1]["words"]
     assert box_words(spec) == "±(10 N·m, 0.02 m) around the plan"
     assert "at left knee strength 70 N·m, length of the left thigh 0.44 m" in verdict(r), verdict(r)

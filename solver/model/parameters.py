@@ -111,7 +111,8 @@ def _joint_params() -> list[Parameter]:
         w = _JOINT_WORDS[j]
         out += [
             Parameter(f"{j}_tau_max", (j, "tau_max"), f"joints.{j}.tau_max_Nm", "N·m", 1.0, 1000.0,
-                      f"{w} strength (maximal torque)", homotopy_step=10.0),
+                      f"{w} strength (maximal active torque, (7.16); the passive torques come on top)",
+                      homotopy_step=10.0),
             Parameter(f"{j}_damping", (j, "damping"), f"joints.{j}.damping", "s/rad", 0.0, 1.0,
                       f"{w} damping", homotopy_step=0.02),
             Parameter(f"{j}_c_lower", (j, "c_lower"), f"joints.{j}.c_lower", "1/rad", 1.0, 200.0,
