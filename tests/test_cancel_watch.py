@@ -65,3 +65,32 @@ def test_a_job_that_is_not_cancelled_is_left_alone(tmp_path_factory):
         with session_scope(url) as s:
             s.get(Job, jid).cancel_requested = True
         assert stopped.wait(2)
+
+
+def test_a_job_that_stops_at_its_step_keeps_its_process(tmp_path_factory, monkeypatch):
+    """The usual cancel, seen at the job's next step before the grace ends: the job is cancelled by its
+    own run and the watch, which ended with it, never stops the process (it would kill the next task)."""
+    url = fresh_database("sqlite", tmp_path_factory)
+    settings = Settings(DATABASE_URL=url, lease_s=0.4, cancel_grace_s=0.6)
+    client = TestClient(create_app(settings, enqueue=lambda _: None))
+    client.headers["Authorization"] = f"Bearer {create_key(url, 'clinic-a')}"
+    client.post("/patients", json={"id": "w-3", "model": thesis_model()})
+    jid = client.post("/jobs", json={"type": "preop", "patient_id": "w-3"}).json()["id"]
+    inside = threading.Event()
+
+    def a_step_that_sees_the_cancel(job: Job, ctx: runner.JobContext) -> None:
+        inside.set()
+        while not ctx.is_cancelled():
+            time.sleep(0.05)
+        raise runner.JobCancelled
+
+    monkeypatch.setattr(runner, "_run", a_step_that_sees_the_cancel)
+    stopped = threading.Event()
+    worker = threading.Thread(target=runner.run_job, args=(jid, settings), kwargs={"hard_stop": stopped.set},
+                              daemon=True)
+    worker.start()
+    assert inside.wait(10)
+    client.delete(f"/jobs/{jid}")
+    worker.join(10)
+    assert client.get(f"/jobs/{jid}").json()["state"] == "cancelled"
+    assert not stopped.wait(settings.cancel_grace_s * 3)

@@ -63,7 +63,7 @@ from solver.model.parameters import to_units
 from solver.ocp.gait_ocp import GaitOCP
 from solver.ocp.solution import GaitSolution
 
-from .cancel_watch import CancelWatch
+from .cancel_watch import POLL_S, CancelWatch
 from .context import EnqueuePart, JobCancelled, JobContext, OverTimeLimit, ocp_for
 from .fanout import start_parts
 from .switched import run_switched
@@ -83,12 +83,13 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
         return  # finished, cancelled, held by a live worker, or over its cap: nothing to do
     ctx = JobContext(settings, got.job, enqueue_part)
     def cancelled_now() -> None:
-        lifecycle.finish(url, unit, JobState.cancelled, message={"message": "cancelled: its solve was stopped"})
-        assert hard_stop is not None
-        hard_stop()
+        # only where the job was still this process's to end: one that just finished keeps its process
+        if lifecycle.finish(url, unit, JobState.cancelled, message={"message": "cancelled: its solve was stopped"}):
+            assert hard_stop is not None
+            hard_stop()
 
-    watch = (CancelWatch(url, job_id, settings.lease_s / 4, settings.cancel_grace_s, cancelled_now) if hard_stop
-             else contextlib.nullcontext())
+    watch = (CancelWatch(url, job_id, min(settings.lease_s / 4, POLL_S), settings.cancel_grace_s, cancelled_now)
+             if hard_stop else contextlib.nullcontext())
     with Lease(url, unit, settings.lease_s) as ctx.lease, watch:
         try:
             result = _run(got.job, ctx)
