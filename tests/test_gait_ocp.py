@@ -306,16 +306,19 @@ def test_the_compiled_dense_integrators_reintegrate_exactly_as_the_virtual_machi
             == check_solution(ocp.dyn, gait, friction, o.substeps, integrators=plain))
 
 
-def test_a_stored_gait_from_before_the_full_state_check_is_checked_again(ocp, preop):
-    """Gaits stored before ``full_state_cyclic`` existed carry no such check: ``usable`` checks them
-    again and drops the ones that fail (a database could hold a non-periodic gait as an answer)."""
+def test_a_stored_gait_from_before_the_newest_check_is_checked_again(ocp, preop):
+    """Gaits stored before ``full_state_cyclic`` and the checks between nodes existed carry no such
+    checks: ``usable`` checks them again and drops the ones that fail (a database could hold a
+    non-periodic gait, or one the ground pulls down between nodes, as an answer)."""
     import copy
 
     from solver.bilevel.worst_case import usable
     from solver.model.state import NQ, Q
+    from solver.ocp.physics_checks import NEWEST_CHECK
 
+    assert NEWEST_CHECK in preop.checks
     old = copy.deepcopy(preop)
-    old.checks = {k: v for k, v in old.checks.items() if k != "full_state_cyclic"}
+    old.checks = {k: v for k, v in old.checks.items() if k != "full_state_cyclic" and "between_nodes" not in k}
     bent = copy.deepcopy(old)
     bent.phases[0].x[0][NQ + Q.KNEE_R] += 1.0
     kept = usable(ocp, [old, bent])

@@ -22,6 +22,7 @@ from ..homotopy.patient_gait import Prediction, gait_at, solve_preop
 from ..model.parameters import BY_NAME, describe, per_unit, to_units
 from ..model.patient import PatientModel, check_p
 from ..ocp.gait_ocp import GaitOCP
+from ..ocp.physics_checks import NEWEST_CHECK
 from ..ocp.sensitivity import SENSITIVITY_ERRORS, summarise, supports
 from ..ocp.solution import GaitSolution
 from ..summaries import (
@@ -312,13 +313,13 @@ def gait_sweep(
 
 def usable(ocp: GaitOCP, known: list[GaitSolution] | None) -> list[GaitSolution]:
     """The converged stored solutions that belong to this OCP (same family and size) and pass
-    today's physical checks: one stored before a check existed (no ``full_state_cyclic``) is
-    checked again, and dropped if it fails."""
+    today's physical checks: one stored before a check existed (no ``NEWEST_CHECK``) is checked
+    again, and dropped if it fails."""
     out = []
     for k in known or []:
         if not (k.success and k.family == ocp.solution_family and len(k.w) == ocp.layout.size):
             continue
-        if "full_state_cyclic" not in k.checks:
+        if NEWEST_CHECK not in k.checks:
             k.checks = ocp.physical_checks(k)
             if not k.checks["all_passed"]:
                 continue

@@ -21,6 +21,9 @@ from .gait_constraints import CYCLIC_POSTURE, CYCLIC_VELOCITIES, FVXL, FVXR, FVY
 from .solution import GaitSolution
 
 FEET_Y = (FYL, FYR)
+NEWEST_CHECK = "friction_cone_between_nodes"
+"""The check added last (2026-12-24): a stored solution whose checks lack it was checked before it
+existed, and is checked again before it is used (``bilevel.worst_case.usable``)."""
 
 
 @dataclass(frozen=True)
