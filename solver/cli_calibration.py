@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .calibration.fit import calibrate, check_fit, check_max_evaluations
+from .calibration.fit import EVALUATIONS_RANGE, MAX_EVALUATIONS, calibrate, check_fit, check_max_evaluations
 from .cli_common import build_ocp, load_patient, progress_printer
 from .homotopy.patient_gait import solve_preop
 from .measured.read import FORMATS, read_gait_file
@@ -85,6 +85,7 @@ def add_calibration_commands(sub: Any, common: Callable[[argparse.ArgumentParser
     c.add_argument("--gait", required=True, metavar="FILE", help="the measured gait: " + ", ".join(FORMATS))
     c.add_argument("--fit", metavar="NAME,NAME", help="registry names to fit (default "
                    f"{','.join(CALIBRATION_DEFAULT)}; any of {', '.join(CALIBRATABLE)})")
-    c.add_argument("--max-evaluations", type=int, default=60, help="BOBYQA evaluations at most (60)")
+    c.add_argument("--max-evaluations", type=int, default=MAX_EVALUATIONS,
+                   help="BOBYQA evaluations at most ({}; {}–{})".format(MAX_EVALUATIONS, *EVALUATIONS_RANGE))
     c.add_argument("--out", metavar="PATIENT.json", help="write the calibrated patient here")
     c.set_defaults(func=cmd_calibrate)

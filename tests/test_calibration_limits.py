@@ -28,3 +28,13 @@ def test_a_cadence_off_by_more_than_a_tenth_is_poor():
 def test_an_rms_above_5_degrees_is_poor():
     assert poor_fit_because({"knee_right": 16.4}, {"knee_right": 30.0}, GOOD_STEPS) == [
         "knee right 16.4° RMS (limit 5°)", "knee right 30.0° at the largest difference (limit 10°)"]
+
+
+def test_a_result_stored_before_the_limits_is_judged_again():
+    """A calibration stored when only the RMS counted (4.8° RMS, 13.5° largest difference): poor now."""
+    from solver.calibration.misfit import stored_poor_fit_because
+
+    old = {"poor_fit": False, "rms_deg": {"knee_left": 4.8}, "max_difference_deg": {"knee_left": 13.5},
+           "step_times": GOOD_STEPS}
+    assert stored_poor_fit_because(old) == ["knee left 13.5° at the largest difference (limit 10°)"]
+    assert stored_poor_fit_because({**old, "poor_fit_because": []}) == []  # judged by today's limits already

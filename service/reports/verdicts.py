@@ -7,7 +7,7 @@ from collections.abc import Callable
 from typing import Any
 
 from solver.bilevel.assessment import gait_assessments
-from solver.calibration.misfit import POOR_FIT_LARGEST_DEG, POOR_FIT_STEP_TIME
+from solver.calibration.misfit import POOR_FIT_LARGEST_DEG, POOR_FIT_STEP_TIME, stored_poor_fit_because
 
 from ..job_results import AnalysisResult, CalibrateResult, ClassicalResult, SweepJobResult, stored_as
 from ..job_types import JOB_TYPES, JobType
@@ -152,10 +152,8 @@ def _calibrate(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
     was = f" (before calibration {num(max(before.values()), 3)}°)" if before else ""
     what = ("Fitted values are model parameters that reproduce how the joints move in walking, not "
             "measurements of a fixed deformity.")
-    if res.get("poor_fit"):
-        because = "; ".join(res.get("poor_fit_because") or []) or (
-            f"hip and knee flexion differ by up to {num(worst, 2)}° RMS, above the "
-            f"{num(res.get('poor_fit_threshold_deg'), 2)}° limit")
+    because = "; ".join(stored_poor_fit_because(res))
+    if because:
         return (f"Poor fit: the model cannot reproduce this child's measured gait — even with {fitted}: {because} "
                 f"(largest RMS {num(worst, 2)}°{was}); predictions from this model deserve less trust. " + what)
     return (f"Calibrated: {fitted}. The model's hip and knee flexion now lie within {num(worst, 2)}° RMS of the "

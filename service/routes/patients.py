@@ -10,6 +10,7 @@ from fastapi import APIRouter, HTTPException, Query, Response
 from sqlalchemy import func, select
 
 from solver.bilevel.worst_case import validate_analysis
+from solver.calibration.misfit import stored_poor_fit_because
 from solver.model.anthropometry import patient_from_exam
 from solver.model.intervention import Intervention as SolverIntervention
 from solver.model.parameters import to_units
@@ -73,19 +74,10 @@ def calibration_of(s: DB, tenant: str, p: Patient) -> CalibratedTo | None:
     if j is None or j.tenant_id != tenant or not j.request.get("gait"):
         return None
     res = j.result or {}
+    because = stored_poor_fit_because(res)
     return CalibratedTo(job_id=j.id, gait=j.request["gait"], rms_deg=res.get("rms_deg", {}),
-                        poor_fit=bool(res.get("poor_fit")), poor_fit_threshold_deg=res.get("poor_fit_threshold_deg"),
-                        poor_fit_because=_poor_fit_words(res), fitted=list(res.get("fit") or []))
-
-
-def _poor_fit_words(res: dict) -> list[str]:
-    """How a calibration result misses its limits; from its RMS alone for results stored before
-    ``poor_fit_because`` existed."""
-    if not res.get("poor_fit"):
-        return []
-    return list(res.get("poor_fit_because") or [
-        f"{k.replace('_', ' ')} {v:.1f}° RMS (limit {res.get('poor_fit_threshold_deg')}°)"
-        for k, v in (res.get("rms_deg") or {}).items() if v > (res.get("poor_fit_threshold_deg") or 0.0)])
+                        poor_fit=bool(because), poor_fit_threshold_deg=res.get("poor_fit_threshold_deg"),
+                        poor_fit_because=because, fitted=list(res.get("fit") or []))
 
 
 def add_version(s: DB, p: Patient, model: dict, source: str) -> None:
@@ -172,9 +164,9 @@ def save_calibration(patient_id: PatientId, body: NewVersion, tenant: Tenant, s:
     calibrated = (j.result or {}).get("calibrated_patient")
     if j.state != JobState.succeeded or not calibrated:
         raise HTTPException(409, f"job {j.id} is {j.state}; no calibrated patient to save")
-    res = j.result or {}
-    if res.get("poor_fit") and not body.accept_poor_fit:
-        raise HTTPException(409, f"job {j.id} fits the measured gait poorly ({'; '.join(_poor_fit_words(res))}): "
+    because = stored_poor_fit_because(j.result or {})
+    if because and not body.accept_poor_fit:
+        raise HTTPException(409, f"job {j.id} fits the measured gait poorly ({'; '.join(because)}): "
                                  "its model may not be this child's; send accept_poor_fit: true to save it anyway "
                                  "(every later report then says so)")
     patient_model(calibrated)

@@ -8,7 +8,9 @@ of ``STEP_TIME_SCALE_S`` (so a 10 ms timing error weighs as much as 1° on one s
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -44,6 +46,15 @@ def poor_fit_because(rms_deg: dict[str, float], largest_deg: dict[str, float],
             words.append(f"{side} step time {model:.2f} s against {m:.2f} s measured "
                          f"({100 * abs(model - m) / m:.0f} %, limit {100 * POOR_FIT_STEP_TIME:.0f} %)")
     return words
+
+
+def stored_poor_fit_because(result: Mapping[str, Any]) -> list[str]:
+    """``poor_fit_because`` of a stored calibration result, judged again by today's limits where it was
+    stored before they existed (its RMS, largest differences and step times are in it)."""
+    if "poor_fit_because" in result:
+        return list(result["poor_fit_because"])
+    return poor_fit_because(result.get("rms_deg") or {}, result.get("max_difference_deg") or {},
+                            result.get("step_times") or {})
 
 
 @dataclass(frozen=True)
