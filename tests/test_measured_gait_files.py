@@ -315,3 +315,17 @@ def test_the_upload_being_parsed_is_never_on_disk(gait, tmp_path, monkeypatch):
     content = c3d_file.read_c3d_content(data)
     assert content.points.shape[0] == 4 and content.rate > 0
     assert seen == [[]] and not list(scratch.iterdir())
+
+
+def test_where_memory_files_are_refused_the_reader_uses_a_temporary_directory(gait, tmp_path, monkeypatch):
+    """A sandbox that refuses memfd_create (ENOSYS) must not make every C3D upload a server error."""
+    import os
+
+    from solver.measured import c3d_file
+
+    def refused(name: str, flags: int = 0) -> int:
+        raise OSError(38, "Function not implemented")
+
+    monkeypatch.setattr(os, "memfd_create", refused)
+    data = write_c3d(gait, tmp_path / "w.c3d").read_bytes()
+    assert c3d_file.read_c3d_content(data).points.shape[0] == 4

@@ -82,13 +82,18 @@ class _Files:
     def __init__(self, data: bytes) -> None:
         self._fds: list[int] = []
         self._tmp: tempfile.TemporaryDirectory[str] | None = None
-        if hasattr(os, "memfd_create"):
-            self._fds = [os.memfd_create(f"gaitplan-c3d-{k}") for k in ("in", "out", "started")]
+        try:
+            for k in ("in", "out", "started"):
+                self._fds.append(os.memfd_create(f"gaitplan-c3d-{k}"))
             view = memoryview(data)
             while view:
                 view = view[os.write(self._fds[0], view):]
             self.paths = [f"/proc/self/fd/{fd}" for fd in self._fds]
-        else:
+            if not os.path.exists(self.paths[0]):
+                raise OSError("no /proc/self/fd")
+        except (AttributeError, OSError):  # no memfd here (not Linux, a sandbox that refuses it, no /proc)
+            self.close()
+            self._fds = []
             self._tmp = tempfile.TemporaryDirectory(prefix="gaitplan-c3d-")
             self.paths = [str(Path(self._tmp.name) / n) for n in ("in.c3d", "out.npz", "started")]
             Path(self.paths[0]).write_bytes(data)
