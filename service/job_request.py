@@ -23,8 +23,8 @@ class CalibratedTo(BaseModel):
     job_id: str
     gait: dict[str, Any] = Field(description="the measured gait (MeasuredGait's JSON form)")
     rms_deg: dict[str, float] = Field(default_factory=dict)
-    poor_fit: bool = Field(default=False, description="the fit's RMS exceeded its limit on some curve; the "
-                           "version was saved with accept_poor_fit")
+    poor_fit: bool = Field(default=False, description="the fit exceeded a limit of a good fit (poor_fit_because); "
+                           "the version was saved with accept_poor_fit")
     poor_fit_threshold_deg: float | None = None
     poor_fit_because: list[str] = Field(default_factory=list, description="each limit the fit exceeds, in words")
     fitted: list[str] = Field(default_factory=list, description="the patient parameters the calibration fitted")
@@ -42,6 +42,7 @@ class FrozenRequest(BaseModel):
     calibrated_to: CalibratedTo | None = None
     shown_gait: dict[str, Any] | None = Field(default=None, description="the patient's latest measured gait, where "
                                               "its model is not calibrated to one: drawn beside the model, not fitted")
+    shown_gait_id: str | None = Field(default=None, description="its id: deleting that gait removes it here")
 
     @classmethod
     def of(cls, job: Job) -> FrozenRequest:

@@ -124,6 +124,8 @@ def test_a_stiff_knee_is_flagged_beyond_2_sd():
     ("knee_flexion_at_initial_contact", 14.0, -1.0, Change.moves_past_normal),
     ("knee_flexion_at_initial_contact", 10.0, 4.0, Change.improves),
     ("knee_flexion_at_initial_contact", 25.0, -6.0, Change.moves_past_normal),  # 19.4° too flexed → 11.6° past
+    # Minimum hip flexion 2.2° → −11.0° (normal −5.7 ± 6.5): across the mean, but it ends within 1 SD: normal
+    ("hip_flexion_minimum", 2.2, -11.0, Change.improves),
 ])
 def test_each_change_is_judged_by_its_direction_and_threshold(measure, today, other, expected):
     m = BY_NAME[measure]

@@ -275,10 +275,13 @@ def test_a_calibrated_bound_is_not_called_the_childs_and_a_poor_fit_is_said_firs
     assert 'id="poor-fit"' in page and "knee left 16.4° RMS (limit 5°)" in page and "not this child's gait" in page
     assert page.index('id="poor-fit"') < page.index('id="scope"')
     assert 'id="calibration-overridden"' in page and "does not depend on the measured gait" in page
+    assert "(the model's values, not measurements): left knee flexion contracture 29° (exam: 15°)." in page
     good = CalibratedTo(job_id="c", gait={}, rms_deg={"knee_left": 2.0})
     honest = ReportInput(**{**r.__dict__, "calibrated_to": good})
     assert 'id="poor-fit"' not in render_report(honest)
     assert 'id="calibration-overridden"' not in render_report(honest)  # it fitted nothing the plan sets
+    other = CalibratedTo(job_id="c", gait={}, rms_deg={"knee_left": 2.0}, fitted=["duration_weight"])
+    assert intervention_rows(ReportInput(**{**r.__dict__, "calibrated_to": other}))[0]["today"] == "29°"  # not fitted
     model["joints"]["knee_left"]["lower_deg"] = 15.0
     assert intervention_rows(ReportInput(**{**r.__dict__, "model": model}))[0]["today"] == "15°"
 
@@ -301,8 +304,8 @@ def test_the_verdicts_clinical_line_names_new_toe_drag_and_a_calm_plan(monkeypat
                         {"nominal": Change.improves, "worst": Change.unchanged})
     monkeypatch.setattr(cl, "measure_rows", lambda _c: [row])
     assert cl.clinical_headline(c, "worst_case") == (
-        "As planned: 1 improves, none worsens. But worst case, none of the 1 clinical measures worsens and 0 "
-        "improve; the left swing foot now at the floor in mid swing, a trip risk (lowest height left 3.8 → 0.0 cm).")
+        "As planned: 1 improves, none worsens. But worst case, none of the 1 clinical measures worsens and none "
+        "improves; the left swing foot now at the floor in mid swing, a trip risk (lowest height left 3.8 → 0.0 cm).")
 
 
 def test_a_worst_case_not_recommended_says_whether_the_plan_itself_improves_on_today():

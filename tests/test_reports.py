@@ -500,7 +500,8 @@ def test_the_sensitivity_sentence_says_better_or_worse():
                                            "box_deg": [[3.0, 7.0], [3.0, 7.0]]})
     assert not any("(small" in x for x in sensitivity_lines(r2, Clinical({"nominal": pic})))
     one = dataclasses.replace(r2, model={"parameters": both[:1]}, intervention={
-        "parameters": both[:1], "p_nominal_deg": [5.0], "box_deg": [[3.0, 7.0]]})
+        "parameters": both[:1], "p_nominal_deg": [5.0], "box_deg": [[3.0, 7.0]]},
+        result={"sensitivity": {"nominal": {**two, "p_deg": [5.0]}}})
     assert "(small by the straight-line estimate)" in sensitivity_lines(one, Clinical({"nominal": pic}))[0]
 
 
@@ -520,6 +521,10 @@ def test_the_sensitivity_sentence_names_the_other_knee_where_it_moves_more():
     assert "peak left knee flexion in swing by +0.28°, peak right knee flexion in swing by +0.52°" in line, line
     assert "right knee flexion at initial contact" not in line
     assert "left knee flexion at initial contact by +0.99°" in line
+    mass = "upper_body_mass"  # no side: each measure once
+    r2 = dataclasses.replace(r, model={"parameters": [mass]}, result={"sensitivity": {"nominal": {
+        "p_deg": [30.0], "nearly_active": 0, "kkt_residual": 1e-15, "per_unit": {"walking_speed": {mass: 0.5}}}}})
+    assert sensitivity_lines(r2)[0].count("walking speed by") == 1, sensitivity_lines(r2)
 
 
 def test_a_sensitivity_that_could_not_be_computed_is_said_so():
@@ -715,3 +720,24 @@ def test_a_measured_gait_not_fitted_is_set_beside_the_model(preop):
     assert page.index('id="unfitted"') < page.index('id="scope"')
     fitted = dataclasses.replace(r, measured_not_fitted=False)
     assert unfitted(fitted) is None and 'id="unfitted"' not in render_report(fitted)
+
+
+def test_small_is_judged_by_the_steepest_derivative_of_any_point():
+    """At the best treatment swing flexion moves −0.15° per degree, at the plan +0.89°: over a 12° range the
+    measure is not small at either point (a surgeon measured 8.3° between the range's ends)."""
+    from service.reports.certainty import NEGLIGIBLE, sensitivity_lines
+    from service.reports.content import ReportInput
+
+    name = "knee_left_lower"
+
+    def at(d: float, p: float) -> dict:
+        return {"p_deg": [p], "nearly_active": 0, "kkt_residual": 1e-15,
+                "per_unit": {"knee_flexion_peak_swing_left": {name: d}, "walking_speed": {name: 0.001}}}
+
+    r = ReportInput(job_id="j", type="best_treatment", state="succeeded", patient_id="p",
+                    model={"parameters": [name]}, error=None, finished_at=None,
+                    intervention={"parameters": [name], "p_nominal_deg": [5.0], "box_deg": [[-2.0, 10.0]]},
+                    result={"sensitivity": {"nominal": at(0.89, 5.0), "best": at(-0.15, -2.0)}})
+    lines = sensitivity_lines(r)
+    assert all(f"swing by {v}°{NEGLIGIBLE}" not in " ".join(lines) for v in ("+0.89", "−0.15")), lines
+    assert f"walking speed by +0.001 m/s{NEGLIGIBLE}" in lines[1], lines  # 12 × 0.001 m/s: small everywhere

@@ -319,6 +319,12 @@ def test_a_job_of_an_uncalibrated_patient_draws_its_latest_measured_gait(svc, fi
         assert shown == s.get(MeasuredGaitRow, second).data
         assert "shown_gait" not in s.get(Job, jobs["shown-none"]).request
         assert "gait" not in s.get(Job, jobs["shown-1"]).request
+        assert s.get(Job, jobs["shown-1"]).request["shown_gait_id"] == second
+    # a gait deleted (a wrong child's file, say) is no longer drawn in the reports that showed it
+    assert client.delete(f"/patients/shown-1/gaits/{second}", headers=a).status_code == 204
+    with session_scope(url) as s:
+        request = s.get(Job, jobs["shown-1"]).request
+        assert "shown_gait" not in request and "shown_gait_id" not in request
 
 
 def test_a_poor_fit_is_saved_only_when_accepted_and_later_jobs_carry_it(svc, files):
@@ -328,7 +334,7 @@ def test_a_poor_fit_is_saved_only_when_accepted_and_later_jobs_carry_it(svc, fil
     _calibrated(svc, "cal-poor", jid, 29.0, {"poor_fit": True, "poor_fit_threshold_deg": 5.0,
                                              "rms_deg": {"hip_left": 3.0, "knee_left": 16.4}})
     r = client.post("/patients/cal-poor/versions", json={"calibration_job_id": jid}, headers=a)
-    assert r.status_code == 409 and "knee left 16.4° RMS (limit 5.0°)" in r.text and "accept_poor_fit" in r.text
+    assert r.status_code == 409 and "knee left 16.4° RMS (limit 5°)" in r.text and "accept_poor_fit" in r.text
     assert client.get("/patients/cal-poor", headers=a).json()["version"] == 1  # nothing saved
     r = client.post("/patients/cal-poor/versions", json={"calibration_job_id": jid, "accept_poor_fit": True},
                     headers=a)
@@ -338,7 +344,7 @@ def test_a_poor_fit_is_saved_only_when_accepted_and_later_jobs_carry_it(svc, fil
         cal = s.get(Job, pre).request["calibrated_to"]
         assert "shown_gait" not in s.get(Job, pre).request  # the calibration's gait is the one drawn
     assert cal["poor_fit"] is True and cal["poor_fit_threshold_deg"] == 5.0 and cal["rms_deg"]["knee_left"] == 16.4
-    assert cal["poor_fit_because"] == ["knee left 16.4° RMS (limit 5.0°)"]
+    assert cal["poor_fit_because"] == ["knee left 16.4° RMS (limit 5°)"]
 
 
 def test_erasing_the_patient_erases_its_exam_gaits_and_versions(svc, files):

@@ -156,19 +156,20 @@ def _measure(key: str) -> Measure | None:
     return _MEASURE.get(key) or _MEASURE.get(key.rsplit("_", 1)[0])
 
 
-def _negligible(key: str, per: dict[str, dict[str, float]], spans: dict[str, float],
+def _negligible(key: str, pers: list[dict[str, dict[str, float]]], spans: dict[str, float],
                 clinical: Clinical | None) -> bool:
-    """Whether the measure ``key`` changes by less than its threshold across the whole range
-    searched: by the straight-line estimate from every parameter's derivative at once, and
-    between the gaits the report shows (a measure that is not smooth, such as a peak that moves
-    out of its search window, can change more than its derivatives say)."""
+    """Whether the measure ``key`` changes by less than half its threshold across the whole range
+    searched: by the straight-line estimate from every parameter's steepest derivative at any point
+    the result has them for (``pers``: the plan's and the answer's), every parameter at once, and
+    between the gaits the report shows (a measure that is not smooth, such as a peak that moves out
+    of its search window, can change more than its derivatives say)."""
     m = _measure(key)
-    if m is None or not any(spans.values()):
+    if m is None or not any(spans.values()) or not pers:
         return False
-    d = per.get(key, {})
-    if any(n not in d for n in spans):
+    if any(n not in per.get(key, {}) for per in pers for n in spans):
         return False
-    if sum(abs(d[n]) * _step(n) * span for n, span in spans.items()) >= SMALL_SHARE * m.threshold:
+    steepest = {n: max(abs(per[key][n]) for per in pers) for n in spans}
+    if sum(steepest[n] * _step(n) * span for n, span in spans.items()) >= SMALL_SHARE * m.threshold:
         return False
     seen = [p.values[key].value for k, p in (clinical.pictures.items() if clinical else ())
             if k in ("nominal", "worst", "best") and key in p.values and math.isfinite(p.values[key].value)]
@@ -252,6 +253,7 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
              "worst": "At the worst case", "best": "At the best treatment"}
     out = []
     spans = _spans(r)
+    pers = [s["per_unit"] for s in sens.values()]
     for role, s in sens.items():
         per = s["per_unit"]
         at = named(s["p_deg"], r.model.get("parameters"))
@@ -264,14 +266,15 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
             other = {"left": "right", "right": "left"}.get(side, "")
             for key, words, unit, spec in _SENSITIVE:
                 d = per.get(key.format(side=side), {}).get(name)
-                for sd, dd in ((side, d), (other, per.get(key.format(side=other), {}).get(name))):
+                sides = ((side, d), (other, per.get(key.format(side=other), {}).get(name))) if other else ((side, d),)
+                for sd, dd in sides:
                     # The other side's measure where it moves more than this side's (an operation on
                     # one knee changes the other knee's swing too).
                     if dd is None or (sd != side and ("{side}" not in key or abs(dd) <= abs(d or 0.0))):
                         continue
                     k = key.format(side=sd)
                     parts.append(f"{words.format(side=sd)} by {_signed(dd * step, spec)} {unit}".replace(" °", "°")
-                                 + _direction(k, dd * step, picture, _negligible(k, per, spans, clinical)))
+                                 + _direction(k, dd * step, picture, _negligible(k, pers, spans, clinical)))
             if assessed is not None and assessed["name"] not in ("objective", *named_here):
                 d = s.get("phi", {}).get(name)
                 if d is not None:
@@ -295,8 +298,8 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
     if any(NEGLIGIBLE in line for line in out):
         out.append("A change marked small stays below half the smallest change that counts clinically (the "
                    "clinical table's thresholds) across the whole range searched, every parameter at once, by a "
-                   "straight-line estimate from these derivatives, and between the gaits this report shows; gaits "
-                   "elsewhere in the range may differ more (a sweep shows them).")
+                   "straight-line estimate from the steepest of these derivatives, and between the gaits this "
+                   "report shows; gaits elsewhere in the range may differ more (a sweep shows them).")
     if sens and any(NoteKind.of(st.get("method_note") or "") == NoteKind.not_smooth for st in res.get("starts") or []):
         out.append("The search found a place where the gait's constraints switch (the gradients disagreed with the "
                    "values): near it these derivatives hold on one side only.")

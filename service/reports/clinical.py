@@ -100,7 +100,8 @@ def measure_rows(c: Clinical) -> list[MeasureRow]:
             vals = {k: p.values[key] for k, p in c.pictures.items() if key in p.values}
             some = next(iter(vals.values()))
             n = some.normal
-            normal = "—" if n is None else (f"{n.mean:.0f} ± {n.sd:.0f}" if math.isfinite(n.sd) else f"{n.mean:.0f}")
+            normal = "—" if n is None else true_minus(f"{n.mean:.0f} ± {n.sd:.0f}" if math.isfinite(n.sd)
+                                                     else f"{n.mean:.0f}")
             digits = 2 if m.unit == "m/s" else 1
             cells = {k: Cell(_fmt(v.value, digits), v.beyond_2sd) for k, v in vals.items()}
             today = c.pictures.get("preop")
@@ -228,9 +229,9 @@ def clinical_charts(c: Clinical) -> list[str]:
             bands = [] if curve == "trunk_tilt" else [
                 Band("normal ±1 SD", n.percent_cycle, n.band(curve, c.group).mean,
                      n.band(curve, c.group).sd)]
-            title = (f"Trunk tilt on the {side} cycle (one body with the pelvis)" if curve == "trunk_tilt" else
+            title = (f"Trunk tilt, {side} cycle" if curve == "trunk_tilt" else
                      f"{side.capitalize()} {CURVE_WORDS[curve]} flexion")
-            x_label = f"% of the {side} gait cycle (0: {side} initial contact; lines: foot off)"
+            x_label = f"% of {side} gait cycle from initial contact"
             out.append(line_chart(title, series, x_label,
                                   Y_LABEL[curve], bands=bands, vlines=lines, legend=True))
     return out
@@ -323,8 +324,8 @@ def _new_toe_drag(c: Clinical, role: str) -> str:
 
 
 def _n(k: int, one: str, many: str) -> str:
-    """'1 improves', '3 improve'."""
-    return f"{k} {one if k == 1 else many}"
+    """'none improves', '1 improves', '3 improve'."""
+    return f"none {one}" if k == 0 else f"{k} {one if k == 1 else many}"
 
 
 def _valued(rows: list[MeasureRow], role: str) -> str:

@@ -233,6 +233,20 @@ def calibration_set_by_plan(r: ReportInput) -> str:
     return " and ".join(PARAMETER_WORDS.get(n, n) for n in both) if both == r.calibrated_to.fitted else ""
 
 
+def calibrated_values(r: ReportInput) -> str:
+    """'left knee flexion contracture −10° (exam: 0°), right … 25.09° (exam: 20°)': every value the
+    calibration fitted, beside the exam's, for the exam section ('' without a calibration)."""
+    if r.calibrated_to is None or not r.calibrated_to.fitted:
+        return ""
+    names = list(r.calibrated_to.fitted)
+    model = PatientModel.from_dict(r.model)
+    now = to_units(names, [model.value(n) for n in names])
+    exam = _exam_values(r, names)
+    return ", ".join(f"{PARAMETER_WORDS.get(n, n).split(' (')[0]} {deg([v], [n])}"
+                     + (f" (exam: {deg([exam[n]], [n])})" if n in exam else "")
+                     for n, v in zip(names, now, strict=True))
+
+
 def _exam_values(r: ReportInput, names: list[str]) -> dict[str, float]:
     """The parameters' values in the model built from the exam alone (its units), where today's model
     came from a calibration: what the exam says, beside what the fit made of it."""
@@ -242,7 +256,9 @@ def _exam_values(r: ReportInput, names: list[str]) -> dict[str, float]:
         built = patient_from_exam(Exam.parse(r.exam))
     except ValueError:
         return {}
-    return dict(zip(names, to_units(names, [built.value(n) for n in names]), strict=True))
+    # only what the calibration fitted (all, for a calibration stored before it said what it fitted)
+    fitted = [n for n in names if n in r.calibrated_to.fitted or not r.calibrated_to.fitted]
+    return dict(zip(fitted, to_units(fitted, [built.value(n) for n in fitted]), strict=True))
 
 
 def _calibrated_words(today: float, by_exam: float | None, name: str) -> str:

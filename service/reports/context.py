@@ -67,7 +67,7 @@ SCOPE = (
     "changes.",
     "No double support: the trailing foot leaves the ground when the leading foot lands.",
     "The predicted gait is the one of least cost φ the model finds; a child may walk otherwise. \"Today\" is the "
-    "model's gait before the operation, not a measurement, unless a measured gait is shown.",
+    "model's gait before the operation, not a measurement; a measured gait, where one is drawn, is there to compare.",
     "Both legs are equally strong and neither is spastic: a hemiplegic side's weakness or spasticity is not "
     "modelled, and predictions for it may be too good.",
     "The model minimises effort and has no muscles to swing the leg: its knees flex less in swing than a "

@@ -17,7 +17,7 @@ from solver.summaries import GaitCyclesSummary
 
 from ..auth import DB, Tenant
 from ..erasure import forget_pages
-from ..models import MeasuredGaitRow
+from ..models import Job, MeasuredGaitRow
 from ..params import PatientId, Uuid
 from ..schemas import GaitOut
 from ..validation import unprocessable
@@ -63,12 +63,12 @@ def upload_gait(patient_id: PatientId, tenant: Tenant, s: DB, response: Response
     return _out(g)
 
 
-def latest_gait(s: DB, tenant: str, patient_id: str) -> dict[str, Any] | None:
-    """The patient's most recently uploaded measured gait (its JSON form), or None."""
+def latest_gait(s: DB, tenant: str, patient_id: str) -> tuple[str, dict[str, Any]] | None:
+    """The patient's most recently uploaded measured gait: (its id, its JSON form), or None."""
     g = s.scalars(select(MeasuredGaitRow).where(MeasuredGaitRow.tenant_id == tenant,
                                                 MeasuredGaitRow.patient_id == patient_id)
                   .order_by(MeasuredGaitRow.created_at.desc(), MeasuredGaitRow.id.desc()).limit(1)).first()
-    return dict(g.data) if g is not None else None
+    return (g.id, dict(g.data)) if g is not None else None
 
 
 @router.get("/patients/{patient_id}/gaits", response_model=list[GaitOut])
@@ -100,6 +100,11 @@ def gait_cycles(patient_id: PatientId, gait_id: Uuid, tenant: Tenant, s: DB) -> 
 @router.delete("/patients/{patient_id}/gaits/{gait_id}", status_code=204)
 def delete_gait(patient_id: PatientId, gait_id: Uuid, tenant: Tenant, s: DB) -> Response:
     s.delete(get_gait(s, tenant, patient_id, gait_id))
+    # Jobs that only drew it beside the model forget it too; a calibration keeps the gait it fitted
+    # (its result is a fit to those data), as the patient's erasure removes both.
+    for job in s.scalars(select(Job).where(Job.tenant_id == tenant, Job.patient_id == patient_id)):
+        if (job.request or {}).get("shown_gait_id") == gait_id:
+            job.request = {k: v for k, v in job.request.items() if k not in ("shown_gait", "shown_gait_id")}
     s.commit()
     forget_pages(s, f"deletion of measured gait {gait_id}")
     return Response(status_code=204)

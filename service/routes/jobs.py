@@ -130,10 +130,11 @@ def submit(body: JobCreate, request: Request, tenant: Tenant, s: DB,
     else:
         calibrated = calibration_of(s, tenant, p)
     shown = latest_gait(s, tenant, p.id) if calibrated is None and not kind.needs_gait else None
+    shown_id, shown_gait = shown if shown is not None else (None, None)
     check_limits(s, tenant, request.app.state.settings, body, spec)
     frozen = FrozenRequest(model=model, intervention=spec, options=body.options.model_dump(mode="json"),
                            exam=p.exam or None, gait=gait, patient_parameters=patient_parameters,
-                           calibrated_to=calibrated, shown_gait=shown)
+                           calibrated_to=calibrated, shown_gait=shown_gait, shown_gait_id=shown_id)
     j = lifecycle.submit(Job(
         id=str(uuid.uuid4()), tenant_id=tenant, type=body.type, patient_id=body.patient_id,
         intervention_id=body.intervention_id, gait_id=getattr(body, "gait_id", None),

@@ -9,6 +9,7 @@ threshold, Norman, Sloan & Wyrwich 2003) for event timings.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
@@ -40,8 +41,8 @@ class Change(StrEnum):
     worsens = "worsens"
     moves_past_normal = "moves past normal"
     """Changes by more than the threshold, across the normal mean, and ends at least half as far
-    from it on the other side and not farther by the threshold (nearer than half: improves;
-    farther by the threshold: worsens)."""
+    from it on the other side, beyond its 1 SD, and not farther by the threshold (nearer than half,
+    or within 1 SD: improves; farther by the threshold: worsens)."""
 
 
 @dataclass(frozen=True)
@@ -87,8 +88,16 @@ MEASURES: tuple[Measure, ...] = (
 BY_NAME = {m.name: m for m in MEASURES}
 
 
+FOOT_OFF_UNKNOWN_PERCENT = 60.0
+"""Where stance is taken to end on a cycle without its foot off (the normal children's ≈ 60 %)."""
+
+
+def _foot_off(c: SideCycle) -> float:
+    return c.foot_off_percent if c.foot_off_percent is not None else FOOT_OFF_UNKNOWN_PERCENT
+
+
 def _stance(c: SideCycle) -> np.ndarray:
-    fo = c.foot_off_percent if c.foot_off_percent is not None else 60.0
+    fo = _foot_off(c)
     return np.linspace(0.0, 100.0, len(c.curves["knee_flexion"])) <= fo
 
 
@@ -96,7 +105,7 @@ def _stance_minimum(c: SideCycle, curve: str) -> float:
     """The curve's least value in stance, foot off itself included (it falls between two samples of
     the 2 % grid, and a knee that extends to foot off has its minimum there)."""
     y = c.curves[curve]
-    fo = c.foot_off_percent if c.foot_off_percent is not None else 60.0
+    fo = _foot_off(c)
     at_off = float(np.interp(fo, np.linspace(0.0, 100.0, len(y)), y))
     return min(float(np.min(y[_stance(c)])), at_off)
 
@@ -105,7 +114,7 @@ def knee_peak_swing(c: SideCycle) -> tuple[float, float]:
     """(peak knee flexion in initial and mid swing — the first two thirds of swing, Perry 1992 —
     and its time in % of the cycle); a bump in terminal swing is not the swing peak."""
     k, stance = c.curves["knee_flexion"], _stance(c)
-    fo = c.foot_off_percent if c.foot_off_percent is not None else 60.0
+    fo = _foot_off(c)
     pct = np.linspace(0.0, 100.0, len(k))
     swing = np.flatnonzero(~stance & (pct <= fo + (100.0 - fo) * 2 / 3))
     i = int(swing[np.argmax(k[swing])]) if swing.size else int(np.argmax(k))
@@ -172,7 +181,9 @@ def change(today: Value, other: Value) -> Change:
     if m.better == Better.toward_normal and today.normal is not None:
         before, after = today.value - today.normal.mean, other.value - today.normal.mean
         d = abs(before) - abs(after)
-        if before * after < 0 and -d < m.threshold and abs(after) >= 0.5 * abs(before):
+        # ... and ends outside the normal's ±1 SD: a value within it is normal, on either side of the mean
+        within = math.isfinite(today.normal.sd) and abs(after) <= today.normal.sd
+        if before * after < 0 and -d < m.threshold and abs(after) >= 0.5 * abs(before) and not within:
             return Change.moves_past_normal
     else:
         d = (other.value - today.value) * (1 if m.better == Better.higher else -1)
