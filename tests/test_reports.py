@@ -153,7 +153,7 @@ def _check_clinical(html: str, kind: str, client, jid: str) -> None:
         series = re.findall(r'class="series" data-label="[^"]+" data-n="(\d+)"', c)
         assert len(series) == len(ROLES[kind]) and set(series) == {"51"}  # Hermite samples every 2 %
         assert c.count('class="event"') == len(ROLES[kind]) + 1  # each outcome's foot off, and the normal one
-        assert ("class=\"band\"" in c) != ("trunk" in c[:300])  # the normal corridor under hip and knee
+        assert ("class=\"band\"" in c) != ("trunk" in c[:300].lower())  # the normal corridor under hip and knee
     sols = {s["role"]: GaitSolution.from_dict(client.get(s["links"]["json"]).json())
             for s in client.get(f"/jobs/{jid}/solutions").json()}
     model = PatientModel.from_dict(thesis_model())
@@ -195,8 +195,9 @@ def _check_clinical(html: str, kind: str, client, jid: str) -> None:
                                    f"{'worsens' if len(worse) == 1 else 'worsen'} against today"), text
         elif past:
             assert text.startswith(f"But as planned, none of the {len(judged)} clinical measures worsens"), text
-        else:
-            assert text.startswith("No clinical measure worsens") and "as planned: " in text, text
+        else:  # nothing worse as planned; the analysis's answer may still worsen some
+            assert (text.startswith("No clinical measure worsens") and "as planned: " in text
+                    or text.startswith("As planned: ") and "none worsens. But " in text), text
     else:
         assert head is None
     if {"preop", "nominal"} <= ROLES[kind]:
