@@ -65,8 +65,8 @@ def _healthy(url: str) -> bool:
         return False
 
 
-def _serve(data_dir, port: int) -> tuple[subprocess.Popen, str, list[str]]:
-    env = {k: v for k, v in os.environ.items() if k not in ("DATABASE_URL", "REDIS_URL")}
+def _serve(data_dir, port: int, **settings: str) -> tuple[subprocess.Popen, str, list[str]]:
+    env = {k: v for k, v in os.environ.items() if k not in ("DATABASE_URL", "REDIS_URL")} | settings
     serve = subprocess.Popen([sys.executable, "-m", "service.cli", "serve", "--data-dir", str(data_dir),
                               "--port", str(port)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                              text=True)
@@ -173,3 +173,36 @@ def test_a_killed_serve_comes_back_and_its_jobs_continue(tmp_path):
         again.wait(60)
     time.sleep(1.0)
     assert not _live(first | second) and not _our_redis(tmp_path)
+
+
+def test_a_cancel_during_one_long_solve_ends_the_job_and_its_child_not_the_worker(tmp_path):
+    """A classical job cancelled inside its one NLP (6.7), which has no step to stop at: past the grace
+    it is cancelled, its patient can be erased at once, and the worker's new child runs the next job."""
+    # a lease of 8 s: the watch looks every 2 s, well inside the classical NLP's ~20 s on this machine
+    serve, key, _ = _serve(tmp_path, port := free_port(), GAITPLAN_CANCEL_GRACE_S="2", GAITPLAN_LEASE_S="8")
+    url, auth = f"http://127.0.0.1:{port}", {"Authorization": f"Bearer {key}"}
+    try:
+        assert httpx.post(f"{url}/patients", json={"id": "c-1", "model": thesis_model()},
+                          headers=auth).status_code == 201
+        iv = httpx.post(f"{url}/patients/c-1/interventions", headers=auth, json={
+            "p_nominal_deg": [5.0, 5.0], "box_deg": [[0.0, 10.0], [0.0, 10.0]]}).json()["id"]
+        jid = httpx.post(f"{url}/jobs", json={"type": "classical", "patient_id": "c-1", "intervention_id": iv},
+                         headers=auth).json()["id"]
+        _until(lambda: (httpx.get(f"{url}/jobs/{jid}", headers=auth).json().get("progress") or {}).get("stage")
+               == "classical", timeout=300, every=0.5)
+        asked = time.time()
+        assert httpx.delete(f"{url}/jobs/{jid}", headers=auth).status_code == 202
+        job = _until(lambda: (j := httpx.get(f"{url}/jobs/{jid}", headers=auth).json())["state"] != "running" and j,
+                     timeout=60, every=0.5)
+        assert job["state"] == "cancelled" and "its solve was stopped" in job["progress"]["message"], job
+        assert time.time() - asked < 2 + 2 + 5  # the grace, the watch's poll, this loop
+        assert httpx.delete(f"{url}/patients/c-1", headers=auth).status_code == 204
+        assert httpx.post(f"{url}/patients", json={"id": "c-2", "model": thesis_model()},
+                          headers=auth).status_code == 201
+        nxt = httpx.post(f"{url}/jobs", json={"type": "preop", "patient_id": "c-2"}, headers=auth).json()["id"]
+        done = _until(lambda: (j := httpx.get(f"{url}/jobs/{nxt}", headers=auth).json())["state"]
+                      in ("succeeded", "failed") and j, timeout=300, every=1.0)
+        assert done["state"] == "succeeded", done
+    finally:
+        serve.send_signal(signal.SIGTERM)
+        serve.wait(60)
