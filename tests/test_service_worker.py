@@ -217,13 +217,18 @@ def test_a_sweep_fans_out_in_parts(live):
     assert two["phi_preop"] == pytest.approx(one["phi_preop"], rel=1e-6) and two["phi_preop"] > 0.5
 
 
-def test_a_multi_start_worst_case_fans_out(live):
+def _two_starts(live, job_type: str, patient: str, plan: tuple[float, float]) -> tuple[str, dict]:
+    """(job id, result) of a ``job_type`` job with two starts on Ω_p = [19°, 20°]², which must succeed."""
     client, _, _ = live
-    iid = setup_patient(client, "w-ms", iv=intervention(p=(19.5, 19.5), box=((19.0, 20.0), (19.0, 20.0))))
-    body = {"type": "worst_case", "patient_id": "w-ms", "intervention_id": iid, "options": {"starts": 2}}
+    iid = setup_patient(client, patient, iv=intervention(p=plan, box=((19.0, 20.0), (19.0, 20.0))))
+    body = {"type": job_type, "patient_id": patient, "intervention_id": iid, "options": {"starts": 2}}
     job, _ = wait(client, client.post("/jobs", json=body).json()["id"])
     assert job["state"] == "succeeded", job
-    r = client.get(f"/jobs/{job['id']}/result").json()
+    return job["id"], client.get(f"/jobs/{job['id']}/result").json()
+
+
+def test_a_multi_start_worst_case_fans_out(live):
+    _, r = _two_starts(live, "worst_case", "w-ms", (19.5, 19.5))
     assert r["parts"] == 2 and len(r["starts"]) == 2 and r["starts_agree"] is True
     assert [st["start_deg"] for st in r["starts"]] == [[19.5, 19.5], [19.0, 19.0]]
     assert r["p_worst_deg"] == pytest.approx([20.0, 20.0], abs=0.05)
@@ -235,15 +240,10 @@ def test_a_multi_start_worst_case_fans_out(live):
 def test_a_multi_start_best_treatment_fans_out_from_the_plan(live):
     """Each part's search, as the one-part run, starts at the plan where it lies in the range (not
     the range's centre), so the result's nominal is the plan's gait and φ."""
-    client, _, _ = live
-    iid = setup_patient(client, "w-bt", iv=intervention(p=(19.25, 19.25), box=((19.0, 20.0), (19.0, 20.0))))
-    body = {"type": "best_treatment", "patient_id": "w-bt", "intervention_id": iid, "options": {"starts": 2}}
-    job, _ = wait(client, client.post("/jobs", json=body).json()["id"])
-    assert job["state"] == "succeeded", job
-    r = client.get(f"/jobs/{job['id']}/result").json()
+    jid, r = _two_starts(live, "best_treatment", "w-bt", (19.25, 19.25))
     assert r["parts"] == 2 and r["p_nominal_deg"] == pytest.approx([19.25, 19.25])
     assert r["starts"][0]["start_deg"] == pytest.approx([19.25, 19.25])
-    nominal = next(s for s in client.get(f"/jobs/{job['id']}/solutions").json() if s["role"] == "nominal")
+    nominal = next(s for s in live[0].get(f"/jobs/{jid}/solutions").json() if s["role"] == "nominal")
     assert nominal["objective"] == pytest.approx(r["phi_nominal"], rel=1e-9)
 
 
