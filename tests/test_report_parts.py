@@ -98,7 +98,8 @@ def test_mot_reader_names_what_is_wrong():
 def test_a_report_names_each_parameter_in_words_and_its_unit():
     """An intervention on strength and a segment length reads in N·m and m, with the registry's
     words, and the angle-only form keeps its degrees."""
-    from service.reports.content import ReportInput, box_words, intervention_rows
+    from service.reports.content import ReportInput, box_words
+    from service.reports.patient_words import intervention_rows
     from service.reports.verdicts import verdict
     from solver.problems.gait7 import thesis_patient
 
@@ -255,8 +256,9 @@ def test_a_calibrated_bound_is_not_called_the_childs_and_a_poor_fit_is_said_firs
     import json
 
     from service.job_request import CalibratedTo
-    from service.reports.content import ReportInput, intervention_rows
+    from service.reports.content import ReportInput
     from service.reports.page import render_report
+    from service.reports.patient_words import intervention_rows
     from solver.model.anthropometry import patient_from_exam
     from solver.model.exam import Exam
 

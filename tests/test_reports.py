@@ -702,8 +702,9 @@ def test_how_sure_says_where_the_shown_gait_came_from():
 def test_a_measured_gait_not_fitted_is_set_beside_the_model(preop):
     """An uncalibrated patient's latest measured gait: drawn, compared with today's model gait by the
     calibration's own limits, and said first when the model is not this child's gait."""
-    from service.reports.content import ReportInput, unfitted
+    from service.reports.content import ReportInput
     from service.reports.page import render_report
+    from service.reports.patient_words import unfitted
     from solver.calibration.misfit import Misfit
 
     from .gait_files import synthetic

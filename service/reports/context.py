@@ -9,7 +9,8 @@ from markupsafe import Markup
 
 from solver.model.patient import PatientModel
 
-from .content import ReportInput, box_words, intervention_rows
+from .content import ReportInput, box_words
+from .patient_words import intervention_rows
 
 
 @dataclass(frozen=True)

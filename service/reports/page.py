@@ -29,22 +29,24 @@ from .content import (
     PARAMETER_WORDS,
     ReportInput,
     animation,
-    anthropometry_words,
     assessment_columns,
-    calibrated_values,
-    calibration_set_by_plan,
     deg,
-    exam_rows,
-    intervention_rows,
-    measured_words,
     num,
     phi_map_svg,
     snapshots,
     table_rows,
     trajectory_charts,
-    unfitted,
 )
 from .context import SCOPE, context, print_css
+from .patient_words import (
+    anthropometry_words,
+    calibrated_values,
+    calibration_set_by_plan,
+    exam_rows,
+    intervention_rows,
+    measured_words,
+    unfitted,
+)
 from .svg import CHANGE_COLOURS, LIMB_COLOURS, NORMAL_MEAN, OKABE_ITO, STYLES
 from .switched import mode_table, switched_charts, switched_verdict
 from .verdicts import criterion, extreme_words, verdict
