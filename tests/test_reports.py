@@ -508,7 +508,7 @@ def test_the_sensitivity_sentence_says_better_or_worse():
 
 def test_the_sensitivity_sentence_names_the_other_knee_where_it_moves_more():
     """Under-correcting the left knee raises the right knee's swing peak more than the left's: both are said;
-    where the other side moves less, only the operated side is."""
+    the other side is said too where it moves at least half as much, not where it moves less than that."""
     from service.reports.certainty import sensitivity_lines
     from service.reports.content import ReportInput
 
@@ -520,8 +520,12 @@ def test_the_sensitivity_sentence_names_the_other_knee_where_it_moves_more():
                         "p_deg": [5.0], "nearly_active": 0, "kkt_residual": 1e-15, "per_unit": per}}})
     line = sensitivity_lines(r)[0]
     assert "peak left knee flexion in swing by +0.28°, peak right knee flexion in swing by +0.52°" in line, line
-    assert "right knee flexion at initial contact" not in line
+    assert "right knee flexion at initial contact" not in line  # 0.1 beside 0.99
     assert "left knee flexion at initial contact by +0.99°" in line
+    near = dict(per, knee_flexion_peak_swing_left={name: 0.90}, knee_flexion_peak_swing_right={name: 0.88})
+    r3 = dataclasses.replace(r, result={"sensitivity": {"nominal": {**r.result["sensitivity"]["nominal"],
+                                                                    "per_unit": near}}})
+    assert "peak right knee flexion in swing by +0.88°" in sensitivity_lines(r3)[0]
     mass = "upper_body_mass"  # no side: each measure once
     r2 = dataclasses.replace(r, model={"parameters": [mass]}, result={"sensitivity": {"nominal": {
         "p_deg": [30.0], "nearly_active": 0, "kkt_residual": 1e-15, "per_unit": {"walking_speed": {mass: 0.5}}}}})

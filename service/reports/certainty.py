@@ -268,9 +268,9 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
                 d = per.get(key.format(side=side), {}).get(name)
                 sides = ((side, d), (other, per.get(key.format(side=other), {}).get(name))) if other else ((side, d),)
                 for sd, dd in sides:
-                    # The other side's measure where it moves more than this side's (an operation on
-                    # one knee changes the other knee's swing too).
-                    if dd is None or (sd != side and ("{side}" not in key or abs(dd) <= abs(d or 0.0))):
+                    # The other side's measure where it moves at least half as much as this side's (an
+                    # operation on one knee changes the other knee's swing too, often about as much).
+                    if dd is None or (sd != side and ("{side}" not in key or abs(dd) < 0.5 * abs(d or 0.0))):
                         continue
                     k = key.format(side=sd)
                     parts.append(f"{words.format(side=sd)} by {_signed(dd * step, spec)} {unit}".replace(" °", "°")

@@ -178,7 +178,8 @@ def calibrate(
                    f"{was}, within {POOR_FIT_LARGEST_DEG:g}° everywhere and the step times within "
                    f"{100 * POOR_FIT_STEP_TIME:.0f} %; the threshold of a poor fit is {POOR_FIT_RMS_DEG:g}° RMS")
             if edge:
-                msg += (f"; {', '.join(edge)} ended on the edge of its search range, so the best fit may lie "
+                msg += (f"; {', '.join(BY_NAME[n].words for n in edge)} ended on the edge of its search range "
+                        f"({', '.join(edge)}), so the best fit may lie "
                         "beyond it")
         fitted = tuple(sol.p) if sol is not None else start
         calibrated = base.with_values(dict(zip(names, fitted, strict=True))) if sol is not None else None
