@@ -231,6 +231,13 @@ class LeaseLost(Exception):
     worker stops, writing nothing more; the holder carries on from the stored solutions."""
 
 
+def cancel_requested(url: str, job_id: str) -> bool:
+    """Whether the job's cancel was asked for (or the job is gone: erased)."""
+    with session_scope(url) as s:
+        j = s.get(Job, job_id)
+        return bool(j is None or j.cancel_requested)
+
+
 def heartbeat(url: str, unit: Unit) -> bool:
     """Renew the lease; False if it is no longer ours (requeued after it went stale)."""
     with session_scope(url) as s:

@@ -18,8 +18,7 @@ import threading
 import time
 from collections.abc import Callable
 
-from service.models import Job
-from service.storage import session_scope
+from service.lifecycle import cancel_requested
 
 log = logging.getLogger("gaitplan.worker")
 POLL_S = 5.0
@@ -37,16 +36,11 @@ class CancelWatch:
         process go on to its next task) while the watch is stopping it, nor be stopped after it ended."""
         self.thread = threading.Thread(target=self._run, daemon=True, name=f"gaitplan-cancel-{job_id}")
 
-    def _requested(self) -> bool:
-        with session_scope(self.url) as s:
-            j = s.get(Job, self.job_id)
-            return bool(j is None or j.cancel_requested)
-
     def _run(self) -> None:
         seen: float | None = None
         while not self.done.wait(self.every):
             try:
-                if seen is None and self._requested():
+                if seen is None and cancel_requested(self.url, self.job_id):
                     seen = time.monotonic()
             except Exception:  # the database is away for a moment: the next poll may reach it
                 continue

@@ -64,11 +64,7 @@ class JobContext:
         return self.lease is not None and self.lease.lost.is_set()
 
     def is_cancelled(self) -> bool:
-        if self.lease_lost():
-            return True
-        with session_scope(self.url) as s:
-            j = s.get(Job, self.job_id)
-            return bool(j is None or j.cancel_requested)
+        return self.lease_lost() or lifecycle.cancel_requested(self.url, self.job_id)
 
     def over_time(self) -> bool:
         return time.perf_counter() - self.t0 > self.settings.max_job_s
