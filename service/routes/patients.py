@@ -168,7 +168,7 @@ def save_calibration(patient_id: PatientId, body: NewVersion, tenant: Tenant, s:
     if because and not body.accept_poor_fit:
         raise HTTPException(409, f"job {j.id} fits the measured gait poorly ({'; '.join(because)}): "
                                  "its model may not be this child's; send accept_poor_fit: true to save it anyway "
-                                 "(every later report then says so)")
+                                 "(the reports of jobs submitted afterwards then say so)")
     patient_model(calibrated)
     add_version(s, p, calibrated, CALIBRATION_SOURCE.format(job=j.id, gait=j.gait_id))
     s.commit()
