@@ -14,11 +14,14 @@ import signal
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from solver import cli as solver_cli
 
-SERVICE_COMMANDS = ("serve", "create-key", "demo", "migrate")
+if TYPE_CHECKING:
+    from .backups import Replayed
+
+SERVICE_COMMANDS = ("serve", "create-key", "demo", "migrate", "backup", "restore", "erasures")
 
 
 def _data_dir(arg: str | None) -> Path:
@@ -52,6 +55,7 @@ def _local_key(data_dir: Path, url: str) -> str:
 
 def cmd_serve(args: argparse.Namespace) -> int:
     from .app import CeleryQueue
+    from .backups import lock_data_dir
     from .lifecycle import unfinished
     from .settings import Settings
     from .storage import migrate
@@ -59,8 +63,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     if not 1 <= args.port <= 65535:
         raise ValueError(f"--port: must be 1 to 65535, not {args.port}")
-    sockets = _bind(args.host, args.port, args.api_processes)
     data_dir = _data_dir(args.data_dir)
+    lock_data_dir(data_dir, "starting another")  # held until this process ends
+    sockets = _bind(args.host, args.port, args.api_processes)
     url = _db_url(data_dir)
     migrate(url)
     redis_server = None
@@ -204,6 +209,80 @@ def cmd_migrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sqlite_only(url: str, command: str) -> Path:
+    if not url.startswith("sqlite:///"):
+        raise ValueError(f"{command}: DATABASE_URL is not the embedded SQLite database; back up and restore "
+                         "Postgres with pg_dump and pg_restore, then `gaitplan erasures --replay EXPORT.json`")
+    return Path(url.removeprefix("sqlite:///"))
+
+
+def cmd_backup(args: argparse.Namespace) -> int:
+    from .backups import copy_database, ledger_of
+
+    data_dir = _data_dir(args.data_dir)
+    db = _sqlite_only(_db_url(data_dir), "backup")
+    dest = Path(args.dest)
+    if dest.exists():
+        raise ValueError(f"DEST: {dest} exists; a backup never overwrites one")
+    if not dest.parent.is_dir():
+        raise ValueError(f"DEST: {dest.parent} is no directory")
+    copy_database(db, dest)
+    n = len(ledger_of(f"sqlite:///{db}"))
+    print(f"{dest}: a consistent copy of {db} (0600), with the ledger of {n} erasures. Keep the data dir's "
+          "api_key and report_link_secret beside it; a restore replays every erasure made after it.")
+    return 0
+
+
+def cmd_restore(args: argparse.Namespace) -> int:
+    from .backups import lock_data_dir, restore
+
+    data_dir = _data_dir(args.data_dir)
+    db = _sqlite_only(_db_url(data_dir), "restore")
+    backup = Path(args.backup)
+    if not backup.is_file():
+        raise ValueError(f"BACKUP: {backup} is no file")
+    lock = lock_data_dir(data_dir, "a restore")
+    try:
+        r = restore(db, backup, args.erasures_from or [], args.ignore_current)
+    finally:
+        os.close(lock)
+    print(f"restored {backup} to {db}: {r.patients} patients")
+    _print_replayed(r.replayed)
+    if r.replaced is not None:
+        print(f"the database it replaced is at {r.replaced}: delete it once the restore is checked")
+    return 0
+
+
+def _print_replayed(done: Replayed) -> None:
+    print(f"erasures replayed: {len(done.erased)} patients erased again, {done.recorded} added to the ledger")
+    for e in done.erased:
+        print(f"  erased {e.tenant}/{e.patient_id} (erased on {e.erased_at:%Y-%m-%d %H:%M} UTC)")
+    for e in done.kept_newer:
+        print(f"  kept {e.tenant}/{e.patient_id}: registered again after its erasure on "
+              f"{e.erased_at:%Y-%m-%d %H:%M} UTC")
+
+
+def cmd_erasures(args: argparse.Namespace) -> int:
+    from .backups import export, ledger_of, read_ledger, replay
+    from .storage import migrate
+
+    data_dir = _data_dir(args.data_dir)
+    url = _db_url(data_dir)
+    migrate(url)
+    if args.replay:
+        entries = [e for src in args.replay for e in read_ledger(src, data_dir)]
+        print(f"{len(entries)} erasures read")
+        _print_replayed(replay(url, entries))
+        return 0
+    entries = ledger_of(url)
+    if args.json:
+        print(export(entries))
+    else:
+        for e in entries:
+            print(f"{e.erased_at:%Y-%m-%d %H:%M:%S} UTC  {e.tenant}/{e.patient_id}")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
@@ -235,6 +314,24 @@ def build_parser() -> argparse.ArgumentParser:
     g = sub.add_parser("migrate", help="alembic upgrade head on DATABASE_URL (or the data dir's SQLite)")
     g.add_argument("--data-dir")
     g.set_defaults(func=cmd_migrate)
+    b = sub.add_parser("backup", help="a consistent copy of the embedded SQLite database, while it runs")
+    b.add_argument("dest", metavar="DEST", help="the backup file to write (never overwritten)")
+    b.add_argument("--data-dir")
+    b.set_defaults(func=cmd_backup)
+    r = sub.add_parser("restore", help="put a backup in place of the database, replaying every erasure since")
+    r.add_argument("backup", metavar="BACKUP", help="a file written by `gaitplan backup` (or sqlite3 .backup)")
+    r.add_argument("--data-dir")
+    r.add_argument("--erasures-from", action="append", metavar="SRC",
+                   help="also replay the erasures of SRC: a newer backup, a replaced database, an export")
+    r.add_argument("--ignore-current", action="store_true",
+                   help="do not read the ledger of the database being replaced (it is lost or damaged)")
+    r.set_defaults(func=cmd_restore)
+    e = sub.add_parser("erasures", help="the ledger of erasures: list it, export it, or replay another's")
+    e.add_argument("--data-dir")
+    e.add_argument("--json", action="store_true", help="as JSON, the form --replay and --erasures-from read")
+    e.add_argument("--replay", action="append", metavar="SRC",
+                   help="erase here what SRC records as erased (a JSON export, a SQLite file or a database URL)")
+    e.set_defaults(func=cmd_erasures)
     d = sub.add_parser("demo", help="register the thesis patient and run its worst-case analysis")
     d.add_argument("--url", default="http://127.0.0.1:8000")
     d.add_argument("--key", help="API key (default: GAITPLAN_API_KEY or the data dir's key)")
@@ -255,12 +352,17 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if argv else 2
     if argv[0] not in SERVICE_COMMANDS:
         return solver_cli.main(argv)
+    from .backups import DataDirBusy
+
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
     except ValueError as e:
         print(f"gaitplan: error: {e}", file=sys.stderr)
         return 2
+    except DataDirBusy as e:
+        print(f"gaitplan: {e}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

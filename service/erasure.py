@@ -3,7 +3,8 @@
 SQLite runs with ``secure_delete`` (service/storage.py), so erased rows are overwritten in the
 file, not only unlinked; on Postgres the rows are gone at once and their space is reclaimed by
 autovacuum. The audit log keeps its rows (who did what, when, to which pseudonym): it is the
-record of the erasure itself and holds no clinical data."""
+record of the erasure itself and holds no clinical data. The ledger of erasures (``Erasure``)
+keeps which pseudonym was erased when, for a restore to replay (service/backups.py)."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from sqlalchemy.orm import Session
 
 from .lifecycle import ACTIVE
 from .models import (
+    Erasure,
     GridPoint,
     Intervention,
     Job,
@@ -32,16 +34,26 @@ log = logging.getLogger("gaitplan.erasure")
 
 
 def erase_patient(s: Session, tenant: str, patient_id: str) -> dict[str, int]:
-    """Delete the patient and all it owns (exam, model versions, measured gaits, jobs, …); the
-    number of rows of each kind. 409 if one of its jobs is queued or running (cancel it first).
-    The patient's row is locked first (Postgres), so a job submitted meanwhile either waits and
-    is erased with it or finds no patient."""
+    """Delete the patient and all it owns (exam, model versions, measured gaits, jobs, …) and
+    record the erasure in the ledger; the number of rows of each kind. 409 if one of its jobs is
+    queued or running (cancel it first). The patient's row is locked first (Postgres), so a job
+    submitted meanwhile either waits and is erased with it or finds no patient."""
     s.execute(select(Patient.id).where(Patient.tenant_id == tenant, Patient.id == patient_id).with_for_update())
     active = s.scalar(select(Job.id).where(Job.tenant_id == tenant, Job.patient_id == patient_id,
                                            Job.state.in_(ACTIVE)).limit(1))
     if active:
         raise HTTPException(409, f"patient {patient_id!r} has an active job {active}; cancel it first "
                                  f"(DELETE /jobs/{active})")
+    counts = erase_rows(s, tenant, patient_id)
+    s.add(Erasure(tenant_id=tenant, patient_id=patient_id))
+    s.commit()
+    forget_pages(s, f"erasure of {tenant}/{patient_id}")
+    return counts
+
+
+def erase_rows(s: Session, tenant: str, patient_id: str) -> dict[str, int]:
+    """Delete every row of the patient, its jobs whatever their state included, in the session's
+    transaction (the caller commits); the number of rows of each kind."""
     jobs = select(Job.id).where(Job.tenant_id == tenant, Job.patient_id == patient_id).scalar_subquery()
     solutions = select(Solution.id).where(Solution.tenant_id == tenant,
                                           Solution.patient_id == patient_id).scalar_subquery()
@@ -61,8 +73,6 @@ def erase_patient(s: Session, tenant: str, patient_id: str) -> dict[str, int]:
         ("patients", delete(Patient).where(Patient.tenant_id == tenant, Patient.id == patient_id)),
     ):
         counts[name] = rowcount(s.execute(stmt.execution_options(synchronize_session=False)))
-    s.commit()
-    forget_pages(s, f"erasure of {tenant}/{patient_id}")
     return counts
 
 

@@ -196,6 +196,19 @@ class AuditEvent(Base):
     at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=now, index=True)
 
 
+class Erasure(Base):
+    """The ledger of erasures: which clinic erased which pseudonym, when. It outlives the patient
+    (no foreign key) and every retention, holds no clinical data, and is what a restore replays
+    onto an older backup (service/backups.py)."""
+
+    __tablename__ = "erasures"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    tenant_id: Mapped[str] = mapped_column(String(64))
+    patient_id: Mapped[str] = mapped_column(String(64))
+    erased_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=now, index=True)
+    __table_args__ = (UniqueConstraint("tenant_id", "patient_id", "erased_at", name="uq_erasures_entry"),)
+
+
 class AuthFailure(Base):
     """A request refused for its credentials (an unknown or revoked key, a bad signed link): when,
     from where, on which route, why. Never the key or token itself."""

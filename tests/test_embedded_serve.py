@@ -137,6 +137,15 @@ def test_serve_supervises_and_stops_everything(tmp_path):
         # A report link signed by one API process opens on any: fresh connections land on both.
         link = httpx.post(f"{url}/jobs/{jid}/report-link", headers=auth).json()["url"]
         assert [httpx.get(f"{url}{link}").status_code for _ in range(12)] == [200] * 12
+        # A backup is taken while it runs; a restore, or a second serve, waits until it has stopped.
+        env = {k: v for k, v in os.environ.items() if k not in ("DATABASE_URL", "REDIS_URL")}
+        cli = [sys.executable, "-m", "service.cli"]
+        backup = tmp_path.parent / f"{tmp_path.name}-backup.db"
+        assert subprocess.run([*cli, "backup", str(backup), "--data-dir", str(tmp_path)], env=env).returncode == 0
+        for argv in (["restore", str(backup)], ["serve", "--port", str(free_port())]):
+            refused = subprocess.run([*cli, *argv, "--data-dir", str(tmp_path)], env=env, capture_output=True,
+                                     text=True, timeout=60)
+            assert refused.returncode == 1 and "in use by a running `gaitplan serve`" in refused.stderr, refused
         started = _tree(serve.pid)
     finally:
         serve.send_signal(signal.SIGTERM)
@@ -144,6 +153,9 @@ def test_serve_supervises_and_stops_everything(tmp_path):
     time.sleep(1.0)
     alive = _live(started)
     assert serve.returncode == 0 and not alive, alive
+    restored = subprocess.run([*cli, "restore", str(backup), "--data-dir", str(tmp_path)], env=env,
+                              capture_output=True, text=True, timeout=120)
+    assert restored.returncode == 0 and "restored" in restored.stdout, restored
     ping = subprocess.run(["redis-cli", "-s", str(tmp_path / "redis.sock"), "ping"], capture_output=True, text=True)
     assert "PONG" not in ping.stdout and not _our_redis(tmp_path)  # the embedded Redis is gone too
 
