@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .c3d_file import read_c3d_content
+from .c3d_file import C3DContent, read_c3d_content
 from .gait import Channel, Event, EventKind, MeasuredGait
 
 POINTS = {"LHipAngles": Channel.hip_flexion_left, "LKneeAngles": Channel.knee_flexion_left,
@@ -74,11 +74,45 @@ def _subject(prefixed: list[tuple[str, str]], event_subjects: list[str]) -> str:
                      f"name {'none of them' if not named else 'several'}: export the child's trial alone")
 
 
+def _point_labels(params: dict[str, Any]) -> list[tuple[str, str]]:
+    """(subject prefix, label) of every point, POINT:LABELS2, LABELS3, … after the first 255; a
+    Plug-in Gait output is named as in ``POINTS`` whatever its case."""
+    more = sorted((k for k in params if k.startswith("POINT:LABELS") and k[12:].isdigit()), key=lambda k: int(k[12:]))
+    canonical = {p.lower(): p for p in POINTS}
+    out = []
+    for lab in [x for k in ("POINT:LABELS", *more) for x in _text(params, k)]:
+        pre, _, bare = lab.rpartition(":")
+        out.append((pre.strip(), canonical.get(bare.strip().lower(), bare.strip())))
+    return out
+
+
+def _first_frame(c: C3DContent) -> int:
+    """The capture's first frame (0-based): TRIAL:ACTUAL_START_FIELD (two 16-bit words, low first,
+    1-based) where the file has it, as a trial past frame 65535 must; else the header's."""
+    words = c.parameters.get("TRIAL:ACTUAL_START_FIELD")
+    if isinstance(words, list) and len(words) == 2:
+        low, high = (int(w) & 0xFFFF for w in words)
+        if low or high:
+            return low + (high << 16) - 1
+    return c.first_frame
+
+
+def _of_subject(rows: list[tuple[str, str, str, float]], subject: str) -> list[tuple[str, str, str, float]]:
+    """The events (context, label, subject, time) of the subject whose angles are read, where
+    EVENT:SUBJECTS names several (a parent walking beside the child, say)."""
+    named = {r[2] for r in rows if r[2]}
+    if len(named) <= 1:
+        return rows
+    if subject not in named:
+        raise ValueError(f"file: the C3D's events belong to {len(named)} subjects, and the one whose angles are "
+                         "read is not among them: export the child's trial alone")
+    return [r for r in rows if r[2] in ("", subject)]
+
+
 def read_c3d_gait(data: bytes, name: str = ".c3d") -> MeasuredGait:
     c = read_c3d_content(data)
     params = c.parameters
-    prefixed = [(lab.rpartition(":")[0].strip(), lab.rpartition(":")[2].strip())
-                for lab in _text(params, "POINT:LABELS")]
+    prefixed = _point_labels(params)
     points = c.points
     rate = c.rate
     if not rate > 0:
@@ -108,12 +142,17 @@ def read_c3d_gait(data: bytes, name: str = ".c3d") -> MeasuredGait:
             gap |= residuals[0, i, :] < 0
         v[gap] = np.nan
         angles[ch.value] = v
-    t = (c.first_frame + np.arange(points.shape[2])) / rate
+    t = (_first_frame(c) + np.arange(points.shape[2])) / rate
     elabels = [v.lower() for v in _text(params, "EVENT:LABELS")]
     events = []
     if "EVENT:TIMES" in params and contexts:
         n = min(len(contexts), len(elabels))
-        for ctx, lab, time in zip(contexts[:n], elabels[:n], _event_times(params["EVENT:TIMES"], n), strict=True):
+        used = params.get("EVENT:USED")
+        if isinstance(used, list) and len(used) == 1 and 0 <= int(used[0]) < n:
+            n = int(used[0])  # entries past EVENT:USED are stale
+        subjects = (_text(params, "EVENT:SUBJECTS") + [""] * n)[:n]
+        rows = list(zip(contexts[:n], elabels[:n], subjects, _event_times(params["EVENT:TIMES"], n), strict=True))
+        for ctx, lab, _, time in _of_subject(rows, subject):
             if (what := _event(ctx, lab)) is not None:
                 events.append(Event(what[0], what[1], float(time)))
     if not events:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import resource
 import subprocess
 import sys
@@ -40,7 +41,9 @@ _CHILDREN = threading.BoundedSemaphore(MAX_CHILDREN)
 _ENV_KEPT = ("PATH", "PYTHONPATH", "HOME", "LANG", "LC_ALL", "TMPDIR", "VIRTUAL_ENV")
 
 _PARAMETERS = (("POINT", "LABELS"), ("POINT", "ANGLE_UNITS"), ("EVENT", "CONTEXTS"), ("EVENT", "LABELS"),
-               ("EVENT", "TIMES"), ("EVENT", "SUBJECTS"))
+               ("EVENT", "TIMES"), ("EVENT", "SUBJECTS"), ("EVENT", "USED"), ("TRIAL", "ACTUAL_START_FIELD"))
+_MORE_LABELS = re.compile(r"LABELS\d+$")
+"""POINT:LABELS2, LABELS3, …: the labels of points beyond the 255th."""
 
 
 class C3DReaderBusy(RuntimeError):
@@ -60,7 +63,7 @@ class C3DContent:
     """0-based (ezc3d's)."""
     parameters: dict[str, Any]
     """``"GROUP:NAME"`` → its value (a list of strings or numbers) for the parameters of ``_PARAMETERS``
-    the file has."""
+    the file has, and POINT:LABELS2, LABELS3, … in their order."""
 
 
 def read_c3d_content(data: bytes) -> C3DContent:
@@ -163,7 +166,8 @@ def _parse(src: str, out: str, started: str) -> int:
         return 1
     params, header = c["parameters"], c["header"]
     found: dict[str, Any] = {}
-    for group, name in _PARAMETERS:
+    more = sorted((n for n in params.get("POINT", {}) if _MORE_LABELS.match(n)), key=lambda n: int(n[6:]))
+    for group, name in (*_PARAMETERS, *(("POINT", n) for n in more)):
         if group in params and name in params[group]:
             found[f"{group}:{name}"] = params[group][name]["value"]
     arrays: dict[str, Any] = {"points": np.asarray(c["data"]["points"], dtype=float),

@@ -63,6 +63,14 @@ is −φ_p (+ δ for the pelvis); φ_h and φ_k are flexion (kinematics.py), the
 pelvis (+ δ)."""
 
 
+MAX_SAMPLES = 30_000
+MAX_EVENTS = 2_000
+"""What one recording may hold: every job of the patient keeps a copy of its latest gait."""
+SWAPPED_SIDES_DEG = 5.0
+"""How much more flexed a hip may be at its foot off than at its foot strike before its events
+are taken for the other side's (MeasuredGait._check_sides): swapped, it is some 30° more flexed."""
+
+
 class EventKind(StrEnum):
     foot_strike = "foot_strike"
     foot_off = "foot_off"
@@ -73,6 +81,16 @@ MIN_STRIDE_S = 0.25
 """No stride is shorter: two of one side's strikes (or offs) closer than this are one event twice."""
 KNEE_PEAK_MIN_DEG = 5.0
 """Every walking knee flexes further than this in swing (its 98th percentile over a recording)."""
+
+
+def check_not_radians(angles: dict[str, np.ndarray]) -> None:
+    """ValueError where every angle stays within ±π: radians where the file's unit says degrees
+    (a walking knee flexes some 60°)."""
+    largest = max((float(np.nanmax(np.abs(v))) for v in angles.values() if np.any(np.isfinite(v))), default=0.0)
+    if largest <= math.pi + 0.05:
+        raise ValueError(f"file: every angle stays within ±{largest:.2f}°, as angles in radians do (a walking "
+                         "knee flexes some 60°): the file's unit says degrees where its numbers are radians "
+                         "(a .mot's inDegrees, a C3D's POINT:ANGLE_UNITS)")
 
 
 def knee_reads_negative(flexion_deg: np.ndarray) -> bool:
@@ -115,6 +133,10 @@ class MeasuredGait:
             raise ValueError("file: no angles: need at least 3 samples of time")
         if not np.all(np.diff(self.t) > 0):
             raise ValueError("file: time must increase from row to row")
+        if len(self.t) > MAX_SAMPLES or len(self.events) > MAX_EVENTS:
+            raise ValueError(f"file: {len(self.t)} samples and {len(self.events)} events: a recording may hold at "
+                             f"most {MAX_SAMPLES} samples (5 min at 100 Hz) and {MAX_EVENTS} events; crop it to the "
+                             "walking trials")
         missing = [c.value for c in REQUIRED if c not in self.angles]
         if missing:
             raise ValueError(f"file: no angles for {', '.join(missing)}")
@@ -127,6 +149,7 @@ class MeasuredGait:
             if np.any(np.abs(finite) > 180.0) or np.any(np.isinf(self.angles[name])):
                 raise ValueError(f"file: {name} reaches {float(np.nanmax(np.abs(self.angles[name]))):.3g}°, "
                                  "beyond ±180°: not an angle in degrees")
+        check_not_radians(self.angles)
         self.events = self._merged(self.events)
         self._check_knee_signs()
         self._check_events()
@@ -145,6 +168,7 @@ class MeasuredGait:
                 if at < (c.stance_percent.get(side) or 50.0):
                     raise ValueError(f"file: events: {self._clock_words(outside)}; and the {side} knee peaks "
                                      f"at {at:.0f} % of its cycle, before its foot off")
+        self._check_sides(c)
 
     def _merged(self, events: list[Event]) -> list[Event]:
         """One event where a file gives the same one twice within half a sample (Nexus's and
@@ -167,6 +191,23 @@ class MeasuredGait:
                     f"file: {c.value} reads from {low:.0f}° to {peak:.0f}° over the recording, a knee that "
                     "hyperextends further than it flexes in swing: gaitplan reads knee flexion as positive "
                     "(Plug-in Gait's convention), and this file's is probably negative")
+
+    def _check_sides(self, c: GaitCycles) -> None:
+        """Each side's events are that side's: at its own foot strike the foot is ahead of the body
+        and at its foot off behind it, so the hip is more flexed at the strike than at the foot off
+        (by some 30° in typically developing children, and in crouch too). A side whose hip is
+        clearly more flexed at its foot off has events that belong to the other side (a context
+        Left/Right swapped in the lab's software)."""
+        for side in SIDES:
+            hip = self.angles[f"hip_flexion_{side}"]
+            diffs = [float(np.interp(a, self.t, hip) - np.interp(o, self.t, hip))
+                     for a, b in c.kept.get(side, []) for o in self.offs(side) if a < o < b]
+            diffs = [d for d in diffs if math.isfinite(d)]
+            if diffs and float(np.mean(diffs)) < -SWAPPED_SIDES_DEG:
+                raise ValueError(
+                    f"file: events: the {side} hip is {-float(np.mean(diffs)):.0f}° more flexed at the {side} "
+                    f"foot offs than at the {side} foot strikes, where a walking hip is more flexed at its "
+                    f"strike: the {side} events are probably the other side's (contexts Left and Right swapped)")
 
     def _check_events(self) -> None:
         """Events on the angles' clock, each side's strikes and offs a stride apart."""

@@ -1,11 +1,11 @@
 """A measured gait from an OpenSim motion (``.mot``) or storage (``.sto``) file of gait2392/2354.
 
-Coordinates and their signs in OpenSim: pelvis_tilt about the lab's z axis (posterior tilt
-positive when the subject walks along +x), hip_flexion_l/r (flexion positive), knee_angle_l/r
-(flexion negative; ``knee_flexion_positive=yes`` for models such as Rajagopal 2016's, whose knee
-flexion is positive). ``inDegrees`` says the unit; the events are header keys or lines
-(``events.py``); ``periodic=yes`` says the rows are one period of a
-periodic gait. gaitplan's own export (``solver/export/opensim_mot.py``) reads back exactly.
+Coordinates and their signs in OpenSim: pelvis_tilt about the lab's z axis (posterior tilt positive
+when the subject walks along +x, anterior along −x, by pelvis_rotation), hip_flexion_l/r (flexion
+positive), knee_angle_l/r (flexion negative; ``knee_flexion_positive=yes`` for models such as
+Rajagopal 2016's, whose knee flexion is positive). ``inDegrees`` says the unit; the events are
+header keys or lines (``events.py``); ``periodic=yes`` says the rows are one period of a periodic
+gait. gaitplan's own export (``solver/export/opensim_mot.py``) reads back exactly.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 
 from ..export.opensim_mot import read_mot
 from .events import NO_EVENTS, events_in
-from .gait import Channel, MeasuredGait, knee_reads_negative, periodic
+from .gait import Channel, MeasuredGait, check_not_radians, knee_reads_negative, periodic
 
 COORDINATES = {"pelvis_tilt": (Channel.pelvis_tilt, -1.0), "hip_flexion_l": (Channel.hip_flexion_left, 1.0),
                "knee_angle_l": (Channel.knee_flexion_left, -1.0), "hip_flexion_r": (Channel.hip_flexion_right, 1.0),
@@ -43,6 +43,21 @@ def read_mot_gait(text: str, name: str = ".mot") -> MeasuredGait:
     flexion_positive = mot.header.get("knee_flexion_positive", "").lower() == "yes"
     angles = {COORDINATES[c][0].value: (1.0 if flexion_positive and c.startswith("knee") else COORDINATES[c][1])
               * scale * mot.data[:, cols[c]] for c in present}
+    check_not_radians(angles)
+    note = ""
+    if "pelvis_tilt" in present and "pelvis_rotation" in cols:
+        # pelvis_tilt turns about the lab's z axis before pelvis_rotation turns the pelvis about its
+        # vertical: walking along −x the same tilt is anterior, walking along ±z it is a list.
+        heading = float(np.nanmedian(scale * mot.data[:, cols["pelvis_rotation"]]))
+        heading = (heading + 180.0) % 360.0 - 180.0
+        if abs(heading) >= 135.0:
+            angles[Channel.pelvis_tilt.value] = -angles[Channel.pelvis_tilt.value]
+            note = f", walking along −x (pelvis_rotation {heading:.0f}°)"
+        elif abs(heading) > 45.0:
+            del angles[Channel.pelvis_tilt.value]
+            present.remove("pelvis_tilt")
+            note = (f", pelvis_tilt left out (pelvis_rotation {heading:.0f}°: the walk is along the lab's z axis, "
+                    "where pelvis_tilt is the pelvis's list)")
     for c in ("knee_angle_l", "knee_angle_r"):
         if c in present and not flexion_positive and knee_reads_negative(angles[COORDINATES[c][0].value]):
             raise ValueError(
@@ -56,4 +71,4 @@ def read_mot_gait(text: str, name: str = ".mot") -> MeasuredGait:
     if mot.header.get("periodic", "").lower() == "yes":
         t, angles, events = periodic(t, angles, events)
     return MeasuredGait(t=t, angles=angles, events=events,
-                        source=f"{name}: OpenSim storage, {', '.join(present)}, inDegrees={unit}")
+                        source=f"{name}: OpenSim storage, {', '.join(present)}, inDegrees={unit}{note}")
