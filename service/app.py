@@ -38,6 +38,8 @@ def _printable(obj: object, depth: int = 0) -> object:
     arrays cut short, deep nesting elided, so that an error is never bigger than what it names."""
     if isinstance(obj, float) and not math.isfinite(obj):
         return str(obj)
+    if isinstance(obj, str):
+        obj = obj.encode("utf-8", "backslashreplace").decode("utf-8")  # a lone surrogate as its escape
     if isinstance(obj, str) and len(obj) > 200:
         return obj[:200] + f"… ({len(obj)} characters)"
     if depth > 8 and isinstance(obj, (dict, list, tuple)):
@@ -62,7 +64,9 @@ def _untagged(err: dict) -> dict:
 
 
 async def validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
+    """A part named ``file`` that is no file is echoed without its content (a recording names its subject)."""
     errors = [_untagged(e) for e in jsonable_encoder(exc.errors())]
+    errors = [{**e, "input": None} if list(e.get("loc", ()))[:2] == ["body", "file"] else e for e in errors]
     return JSONResponse({"detail": _printable(errors)}, status_code=422)
 
 
@@ -166,7 +170,7 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
                            allow_headers=["Authorization", "Content-Type", "Idempotency-Key"])
     app.add_middleware(SecurityHeaders)
 
-    @app.get("/health", tags=["health"])
+    @app.api_route("/health", methods=["GET", "HEAD"], tags=["health"])
     def health() -> JSONResponse:
         """200 when the database (and the job queue, under Celery) answer, a SQLite file's disk has room
         and queued jobs are being taken; 503 naming what is wrong."""

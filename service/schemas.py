@@ -171,7 +171,7 @@ class AuditEventOut(BaseModel):
     route: str
     resource_ids: dict[str, Any]
     status: int
-    at: str
+    at: UTCTime
 
 
 class KeyOut(BaseModel):

@@ -12,6 +12,11 @@ from solver.model.patient import PatientModel
 _FIELD = re.compile(r"^([A-Za-z_][\w.\[\]]*): ")
 
 
+def unprocessable_at(loc: tuple[str, ...], msg: str, given: object = None) -> NoReturn:
+    """A 422 about a header or query parameter: ``loc`` as FastAPI gives it (``("query", "since")``)."""
+    raise RequestValidationError([{"type": "value_error", "loc": loc, "msg": msg, "input": given}])
+
+
 def unprocessable(where: tuple[str, ...], err: ValueError | str) -> NoReturn:
     """Raise a 422 whose ``loc`` ends in the field the solver named."""
     msg = str(err)

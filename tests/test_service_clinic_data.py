@@ -304,6 +304,25 @@ def test_a_calibration_is_saved_as_a_new_version_only_once_it_succeeded(svc, fil
     assert r.status_code == 422 and "not calibrate" in r.text
 
 
+def test_a_calibration_is_never_saved_over_a_model_changed_since_nor_twice(svc, files):
+    client, keys, url, _ = svc
+    a = h(keys["a"])
+    gid, jid = _calibrate_job(svc, files, "cal-old")
+    _calibrated(svc, "cal-old", jid, 22.0, {})
+    r = client.put("/patients/cal-old", json={"model": thesis_model()}, headers=a)
+    assert r.status_code == 200 and r.json().get("exam") is None  # the model given was not built from the exam
+    r = client.post("/patients/cal-old/versions", json={"calibration_job_id": jid}, headers=a)
+    assert r.status_code == 409 and "has changed since job" in r.text and "version 2" in r.text
+    assert client.get("/patients/cal-old", headers=a).json()["version"] == 2  # the change is not undone
+    again = client.post("/jobs", json={"type": "calibrate", "patient_id": "cal-old", "gait_id": gid},
+                        headers=a).json()["id"]
+    _calibrated(svc, "cal-old", again, 23.0, {})
+    assert client.post("/patients/cal-old/versions", json={"calibration_job_id": again}, headers=a).status_code == 201
+    r = client.post("/patients/cal-old/versions", json={"calibration_job_id": again}, headers=a)
+    assert r.status_code == 409 and "already the current model (version 3)" in r.text
+    assert len(client.get("/patients/cal-old/versions", headers=a).json()) == 3
+
+
 def test_a_job_of_an_uncalibrated_patient_draws_its_latest_measured_gait(svc, files):
     """Not fitted, but frozen with the job so the report can set the model beside the child; a patient
     without gaits has none."""

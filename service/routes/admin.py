@@ -10,14 +10,16 @@ from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 
 from ..auth import DB, Admin, Tenant
+from ..json_body import JsonTextRoute
 from ..middleware import flush_audit
 from ..models import ApiKey, AuditEvent
 from ..models import Tenant as TenantRow
 from ..params import Limit
 from ..schemas import AuditEventOut, KeyOut, NewKeyOut, RevokedKeyOut
 from ..storage import create_key
+from ..validation import unprocessable_at
 
-router = APIRouter(tags=["admin"])
+router = APIRouter(tags=["admin"], route_class=JsonTextRoute)
 
 
 class KeyCreate(BaseModel):
@@ -35,9 +37,12 @@ def audit_log(key: Admin, s: DB, request: Request, limit: Limit = 100,
     q = select(AuditEvent).where(AuditEvent.tenant_id == key.tenant)
     if since is not None:
         # SQLite compares the stored text: an offset given must become UTC first (naive = UTC)
-        q = q.where(AuditEvent.at >= (since.astimezone(dt.UTC) if since.tzinfo else since.replace(tzinfo=dt.UTC)))
+        try:
+            q = q.where(AuditEvent.at >= (since.astimezone(dt.UTC) if since.tzinfo else since.replace(tzinfo=dt.UTC)))
+        except OverflowError:
+            unprocessable_at(("query", "since"), "since: in UTC this time lies outside years 1 to 9999", str(since))
     return [AuditEventOut(id=e.id, key_id=e.key_id, action=e.action, route=e.route, resource_ids=e.resource_ids,
-                          status=e.status, at=e.at.isoformat())
+                          status=e.status, at=e.at)
             for e in s.scalars(q.order_by(AuditEvent.id.desc()).limit(limit))]
 
 

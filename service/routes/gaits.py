@@ -17,13 +17,14 @@ from solver.summaries import GaitCyclesSummary
 
 from ..auth import DB, Tenant
 from ..erasure import forget_pages
+from ..json_body import JsonTextRoute
 from ..models import Job, MeasuredGaitRow
 from ..params import PatientId, Uuid
 from ..schemas import GaitOut
 from ..validation import unprocessable
 from .patients import get_patient
 
-router = APIRouter(tags=["measured gaits"])
+router = APIRouter(tags=["measured gaits"], route_class=JsonTextRoute)
 
 
 def _out(g: MeasuredGaitRow) -> GaitOut:

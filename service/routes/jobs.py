@@ -20,13 +20,14 @@ from ..auth import DB, Tenant
 from ..job_request import FrozenRequest
 from ..job_results import JobResult
 from ..job_types import JOB_TYPES, AnalysisOptions, CalibrateOptions, ClassicalOptions, JobCreate, JobType, SweepOptions
+from ..json_body import JsonTextRoute
 from ..lifecycle import ACTIVE, FINAL, JobState
 from ..models import Job, JobSolution, Patient, Solution
 from ..models import Tenant as TenantRow
 from ..params import Limit, StateFilter, Uuid
 from ..schemas import JobOut, JobSolutionOut, SolutionLink
 from ..storage import request_hash
-from ..validation import patient_model, unprocessable
+from ..validation import patient_model, unprocessable, unprocessable_at
 from .gaits import get_gait, latest_gait
 from .patients import calibration_of, get_intervention, get_patient
 
@@ -38,7 +39,7 @@ def check_calibration(model: dict[str, Any], fit: list[str]) -> tuple[str, ...]:
     except ValueError as e:
         unprocessable((), e)
 
-router = APIRouter(tags=["jobs"])
+router = APIRouter(tags=["jobs"], route_class=JsonTextRoute)
 
 
 def job_out(j: Job) -> JobOut:
@@ -101,7 +102,8 @@ def _same_key(s: DB, tenant: str, key: str, digest: str) -> JSONResponse | None:
     if old is None:
         return None
     if old.request_hash != digest:
-        unprocessable(("Idempotency-Key",), "Idempotency-Key: already used for a different request body")
+        unprocessable_at(("header", "idempotency-key"), "Idempotency-Key: already used for a different request body",
+                         key)
     return JSONResponse(job_out(old).model_dump(mode="json"), 202, {"Location": f"/jobs/{old.id}"})
 
 
@@ -183,8 +185,11 @@ def read_job(job_id: Uuid, tenant: Tenant, s: DB) -> JobOut:
 @router.delete("/jobs/{job_id}", response_model=JobOut, status_code=202)
 def cancel_job(job_id: Uuid, tenant: Tenant, s: DB) -> JobOut:
     """Queued: cancelled at once. Running: stops at its next iteration step (homotopy step,
-    BOBYQA evaluation or sweep point). Finished: unchanged."""
-    return job_out(lifecycle.cancel(s, get_job(s, tenant, job_id)))
+    BOBYQA evaluation or sweep point). Cancelled: unchanged. Succeeded or failed: 409."""
+    j = get_job(s, tenant, job_id)
+    if j.state in (JobState.succeeded, JobState.failed):
+        raise HTTPException(409, f"job {job_id} has {j.state}: there is nothing to cancel")
+    return job_out(lifecycle.cancel(s, j))
 
 
 @router.get("/jobs/{job_id}/result", response_model=None, responses={200: {

@@ -8,6 +8,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Response
 from sqlalchemy import func, select
+from sqlalchemy.exc import IntegrityError
 
 from solver.bilevel.worst_case import validate_analysis
 from solver.calibration.misfit import stored_poor_fit_because
@@ -20,6 +21,7 @@ from ..auth import DB, Tenant
 from ..erasure import erase_patient, forget_pages
 from ..job_request import CalibratedTo
 from ..job_types import JobType
+from ..json_body import JsonTextRoute
 from ..lifecycle import JobState
 from ..models import Intervention, Job, Patient, PatientVersion
 from ..params import PSEUDONYM, Limit, PatientId, Uuid
@@ -36,7 +38,7 @@ from ..schemas import (
 )
 from ..validation import patient_model, unprocessable
 
-router = APIRouter(tags=["patients"])
+router = APIRouter(tags=["patients"], route_class=JsonTextRoute)
 
 
 def _out(p: Patient) -> PatientOut:
@@ -88,6 +90,12 @@ def add_version(s: DB, p: Patient, model: dict, source: str) -> None:
     s.add(PatientVersion(tenant_id=p.tenant_id, patient_id=p.id, version=last + 1, model=model, source=source[:200]))
 
 
+def _physics(model: dict) -> dict:
+    """A patient model without its default intervention parameters (a calibration job freezes the
+    fitted ones there)."""
+    return {k: v for k, v in model.items() if k != "parameters"}
+
+
 def get_patient(s: DB, tenant: str, patient_id: str) -> Patient:
     p = s.get(Patient, (tenant, patient_id))
     if p is None:
@@ -103,7 +111,11 @@ def create_patient(body: PatientCreate, tenant: Tenant, s: DB, response: Respons
         raise HTTPException(409, f"patient {body.id!r} exists; PUT /patients/{body.id} updates it")
     p = Patient(tenant_id=tenant, id=body.id, model=data, exam=exam, version=0)
     s.add(p)
-    s.flush()
+    try:
+        s.flush()
+    except IntegrityError:  # registered by a request that came at the same moment
+        s.rollback()
+        raise HTTPException(409, f"patient {body.id!r} exists; PUT /patients/{body.id} updates it") from None
     add_version(s, p, data, source)
     s.commit()
     response.headers["Location"] = f"/patients/{p.id}"
@@ -133,8 +145,7 @@ def update_patient(patient_id: PatientId, body: PatientUpdate, tenant: Tenant, s
     """A new version of the model (from ``model`` or ``exam``); the earlier ones are kept."""
     p = get_patient(s, tenant, patient_id)
     data, exam, source = _model_of(body)
-    if exam is not None:
-        p.exam = exam
+    p.exam = exam  # a model given as such was not built from the exam stored before
     add_version(s, p, data, source)
     s.commit()
     return _out(p)
@@ -169,8 +180,16 @@ def save_calibration(patient_id: PatientId, body: NewVersion, tenant: Tenant, s:
         raise HTTPException(409, f"job {j.id} fits the measured gait poorly ({'; '.join(because)}): "
                                  "its model may not be this child's; send accept_poor_fit: true to save it anyway "
                                  "(the reports of jobs submitted afterwards then say so)")
+    source = CALIBRATION_SOURCE.format(job=j.id, gait=j.gait_id)
+    current = s.get(PatientVersion, (tenant, patient_id, p.version))
+    if current is not None and current.source == source:
+        raise HTTPException(409, f"job {j.id}'s calibrated patient is already the current model (version {p.version})")
+    if _physics(j.request.get("model") or {}) != _physics(p.model):
+        raise HTTPException(409, f"the patient's model has changed since job {j.id} was submitted (it is now "
+                                 f"version {p.version}): saving this calibration would undo that change; "
+                                 "calibrate the current model again")
     patient_model(calibrated)
-    add_version(s, p, calibrated, CALIBRATION_SOURCE.format(job=j.id, gait=j.gait_id))
+    add_version(s, p, calibrated, source)
     s.commit()
     response.headers["Location"] = f"/patients/{patient_id}"
     return _out(p)

@@ -12,6 +12,7 @@ from sqlalchemy import select
 
 from ..auth import DB, bearer, principal
 from ..authenticate import client_of
+from ..json_body import JsonTextRoute
 from ..models import ApiKey, Job
 from ..params import Token, Uuid
 from ..reports.bundle import job_zip
@@ -20,7 +21,7 @@ from ..reports.load import job_solution_rows, report_input
 from ..reports.page import render_report
 from ..schemas import ReportLinkOut
 
-router = APIRouter(tags=["reports"])
+router = APIRouter(tags=["reports"], route_class=JsonTextRoute)
 
 
 def job_for_viewer(job_id: str, request: Request, s: DB, token: str | None,

@@ -13,10 +13,11 @@ from solver.ocp.solution import GaitSolution
 from ..auth import DB, Tenant
 from ..exports import solution_csv
 from ..job_request import FrozenRequest
+from ..json_body import JsonTextRoute
 from ..models import Job, JobSolution, Solution
 from ..params import Phase, SolutionId
 
-router = APIRouter(tags=["solutions"])
+router = APIRouter(tags=["solutions"], route_class=JsonTextRoute)
 
 
 def get_solution(s: DB, tenant: str, solution_id: int) -> Solution:
