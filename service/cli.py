@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 from solver import cli as solver_cli
 
 if TYPE_CHECKING:
-    from .backups import Replayed
+    from .erasure_ledger import Replayed
 
 SERVICE_COMMANDS = ("serve", "create-key", "demo", "migrate", "backup", "restore", "erasures")
 
@@ -55,7 +55,7 @@ def _local_key(data_dir: Path, url: str) -> str:
 
 def cmd_serve(args: argparse.Namespace) -> int:
     from .app import CeleryQueue
-    from .backups import lock_data_dir
+    from .backups import lock, lock_path
     from .lifecycle import unfinished
     from .settings import Settings
     from .storage import migrate
@@ -64,9 +64,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
     if not 1 <= args.port <= 65535:
         raise ValueError(f"--port: must be 1 to 65535, not {args.port}")
     data_dir = _data_dir(args.data_dir)
-    lock_data_dir(data_dir, "starting another")  # held until this process ends
-    sockets = _bind(args.host, args.port, args.api_processes)
     url = _db_url(data_dir)
+    held = lock(lock_path(data_dir, url), "serving", exclusive=False)  # until this process and all it starts end
+    sockets = _bind(args.host, args.port, args.api_processes)
     migrate(url)
     redis_server = None
     redis_url = os.environ.get("REDIS_URL")
@@ -92,7 +92,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     for sig in (signal.SIGTERM, signal.SIGINT):  # Ctrl-C as SIGTERM
         signal.signal(sig, stop)
     try:
-        sup = Supervisor(env, args.workers, data_dir if redis_server is not None else None, redis_server, sockets)
+        sup = Supervisor(env, args.workers, data_dir if redis_server is not None else None, redis_server, sockets,
+                         held)
         _until_answering(args.host, args.port, sup)
         print(f"Docs: http://127.0.0.1:{args.port}/docs", flush=True)
         print(f"API key: {key}", flush=True)
@@ -217,16 +218,16 @@ def _sqlite_only(url: str, command: str) -> Path:
 
 
 def cmd_backup(args: argparse.Namespace) -> int:
-    from .backups import copy_database, ledger_of
+    from .erasure_ledger import copy_database, ledger_of
 
     data_dir = _data_dir(args.data_dir)
     db = _sqlite_only(_db_url(data_dir), "backup")
     dest = Path(args.dest)
-    if dest.exists():
+    if dest.exists() or dest.is_symlink():
         raise ValueError(f"DEST: {dest} exists; a backup never overwrites one")
     if not dest.parent.is_dir():
         raise ValueError(f"DEST: {dest.parent} is no directory")
-    copy_database(db, dest)
+    copy_database(db, dest, live=True)
     n = len(ledger_of(f"sqlite:///{db}"))
     print(f"{dest}: a consistent copy of {db} (0600), with the ledger of {n} erasures. Keep the data dir's "
           "api_key and report_link_secret beside it; a restore replays every erasure made after it.")
@@ -234,18 +235,19 @@ def cmd_backup(args: argparse.Namespace) -> int:
 
 
 def cmd_restore(args: argparse.Namespace) -> int:
-    from .backups import lock_data_dir, restore
+    from .backups import lock, lock_path, restore
 
     data_dir = _data_dir(args.data_dir)
-    db = _sqlite_only(_db_url(data_dir), "restore")
+    url = _db_url(data_dir)
+    db = _sqlite_only(url, "restore")
     backup = Path(args.backup)
     if not backup.is_file():
         raise ValueError(f"BACKUP: {backup} is no file")
-    lock = lock_data_dir(data_dir, "a restore")
+    held = lock(lock_path(data_dir, url), "a restore", exclusive=True)
     try:
-        r = restore(db, backup, args.erasures_from or [], args.ignore_current)
+        r = restore(db, backup, args.erasures_from or [], args.ignore_current, args.no_erasures_since)
     finally:
-        os.close(lock)
+        os.close(held)
     print(f"restored {backup} to {db}: {r.patients} patients")
     _print_replayed(r.replayed)
     if r.replaced is not None:
@@ -263,7 +265,7 @@ def _print_replayed(done: Replayed) -> None:
 
 
 def cmd_erasures(args: argparse.Namespace) -> int:
-    from .backups import export, ledger_of, read_ledger, replay
+    from .erasure_ledger import export, ledger_of, read_ledger, replay
     from .storage import migrate
 
     data_dir = _data_dir(args.data_dir)
@@ -325,6 +327,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also replay the erasures of SRC: a newer backup, a replaced database, an export")
     r.add_argument("--ignore-current", action="store_true",
                    help="do not read the ledger of the database being replaced (it is lost or damaged)")
+    r.add_argument("--no-erasures-since", action="store_true",
+                   help="with no ledger to replay (no database here, or --ignore-current): confirm that no patient "
+                        "was erased after the backup")
     r.set_defaults(func=cmd_restore)
     e = sub.add_parser("erasures", help="the ledger of erasures: list it, export it, or replay another's")
     e.add_argument("--data-dir")

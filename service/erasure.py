@@ -4,7 +4,7 @@ SQLite runs with ``secure_delete`` (service/storage.py), so erased rows are over
 file, not only unlinked; on Postgres the rows are gone at once and their space is reclaimed by
 autovacuum. The audit log keeps its rows (who did what, when, to which pseudonym): it is the
 record of the erasure itself and holds no clinical data. The ledger of erasures (``Erasure``)
-keeps which pseudonym was erased when, for a restore to replay (service/backups.py)."""
+keeps which pseudonym was erased when, for a restore to replay (service/erasure_ledger.py)."""
 
 from __future__ import annotations
 
@@ -38,14 +38,15 @@ def erase_patient(s: Session, tenant: str, patient_id: str) -> dict[str, int]:
     record the erasure in the ledger; the number of rows of each kind. 409 if one of its jobs is
     queued or running (cancel it first). The patient's row is locked first (Postgres), so a job
     submitted meanwhile either waits and is erased with it or finds no patient."""
-    s.execute(select(Patient.id).where(Patient.tenant_id == tenant, Patient.id == patient_id).with_for_update())
+    created = s.scalar(select(Patient.created_at).where(Patient.tenant_id == tenant, Patient.id == patient_id)
+                       .with_for_update())
     active = s.scalar(select(Job.id).where(Job.tenant_id == tenant, Job.patient_id == patient_id,
                                            Job.state.in_(ACTIVE)).limit(1))
     if active:
         raise HTTPException(409, f"patient {patient_id!r} has an active job {active}; cancel it first "
                                  f"(DELETE /jobs/{active})")
     counts = erase_rows(s, tenant, patient_id)
-    s.add(Erasure(tenant_id=tenant, patient_id=patient_id))
+    s.add(Erasure(tenant_id=tenant, patient_id=patient_id, patient_created_at=created))
     s.commit()
     forget_pages(s, f"erasure of {tenant}/{patient_id}")
     return counts

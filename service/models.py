@@ -199,13 +199,16 @@ class AuditEvent(Base):
 class Erasure(Base):
     """The ledger of erasures: which clinic erased which pseudonym, when. It outlives the patient
     (no foreign key) and every retention, holds no clinical data, and is what a restore replays
-    onto an older backup (service/backups.py)."""
+    onto an older backup (service/erasure_ledger.py)."""
 
     __tablename__ = "erasures"
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     tenant_id: Mapped[str] = mapped_column(String(64))
     patient_id: Mapped[str] = mapped_column(String(64))
     erased_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=now, index=True)
+    patient_created_at: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    """When the erased registration was made: a restore erases exactly that one, whatever the clocks
+    of the hosts that registered and erased it (none for erasures older than migration 0011)."""
     __table_args__ = (UniqueConstraint("tenant_id", "patient_id", "erased_at", name="uq_erasures_entry"),)
 
 

@@ -71,7 +71,8 @@ class Child:
 
 class Supervisor:
     def __init__(self, env: dict[str, str], workers: int, data_dir: Path | None, redis_server: Any,
-                 sockets: list[socket.socket]) -> None:
+                 sockets: list[socket.socket], lock_fd: int) -> None:
+        """``lock_fd``: the service's lock (backups.lock), held by every process started too."""
         self.env, self.workers, self.data_dir, self.redis = env, workers, data_dir, redis_server
         self.stopping = False
         """Set by serve's SIGTERM handler: a plain flag, since a handler that takes a lock (an
@@ -90,11 +91,11 @@ class Supervisor:
             [sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker", "--pool=prefork",
              f"--concurrency={self.workers}", "-Q", "gaitplan", "--loglevel=WARNING",
              "-n", f"gaitplan-{me}-{time.monotonic_ns()}@%h"],
-            env=self.env, preexec_fn=in_worker)))
+            env=self.env, pass_fds=(lock_fd,), preexec_fn=in_worker)))
 
         def api_process(fd: int) -> subprocess.Popen[bytes]:
             return subprocess.Popen([sys.executable, "-m", "service.api_process", str(fd)], env=self.env,
-                                    pass_fds=(fd,), preexec_fn=in_child)
+                                    pass_fds=(fd, lock_fd), preexec_fn=in_child)
 
         for i, sock in enumerate(sockets):
             self.children.append(Child(f"API process {i + 1}", functools.partial(api_process, sock.fileno())))

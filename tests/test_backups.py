@@ -3,10 +3,16 @@ CLI as a hospital's IT runs it: ``gaitplan backup``, ``gaitplan restore``, ``gai
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
+import hashlib
 import json
 import os
+import shutil
+import sqlite3
 import stat
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -16,11 +22,12 @@ from fastapi.testclient import TestClient
 from sqlalchemy import func, insert, select
 
 from service.app import create_app
-from service.backups import DataDirBusy, lock_data_dir
+from service.backups import DataDirBusy, lock, lock_path
 from service.cli import main
+from service.erasure_ledger import utc
 from service.models import AuditEvent, Erasure, Patient, Tenant
 from service.settings import Settings
-from service.storage import MIGRATIONS, create_key, engine_for, migrate, session_scope
+from service.storage import MIGRATIONS, create_key, engine_for, session_scope
 
 from .service_helpers import fresh_database, reset_postgres, thesis_model
 
@@ -146,60 +153,199 @@ def test_a_lost_database_is_restored_with_the_erasures_of_a_newer_backup_or_an_e
     assert _patients(url) == set()
 
 
+def _backed_up(data_dir: Path, tmp_path: Path, pid: str, erase: bool = False) -> Path:
+    """``pid`` registered and backed up (then erased, if ``erase``); the backup."""
+    url = _url(data_dir)
+    with Clinic(url) as a:
+        a.register(pid)
+        backup = tmp_path / "b.db"
+        assert main(["backup", str(backup), "--data-dir", str(data_dir)]) == 0
+        if erase:
+            a.erase(pid)
+    engine_for(url).dispose()
+    return backup
+
+
+def test_without_a_ledger_to_replay_a_restore_refuses_unless_told_none_is_needed(data_dir, tmp_path, capsys):
+    backup = _backed_up(data_dir, tmp_path, "n-1", erase=True)
+    capsys.readouterr()
+    assert main(["restore", str(backup), "--data-dir", str(data_dir), "--ignore-current"]) == 2
+    assert "no ledger of erasures to replay (--ignore-current was given)" in capsys.readouterr().err
+    fresh = tmp_path / "new-machine"
+    fresh.mkdir()
+    assert main(["restore", str(backup), "--data-dir", str(fresh)]) == 2
+    assert "does not exist): every patient erased after the backup would come back" in capsys.readouterr().err
+    assert not list(fresh.iterdir()) or all(p.name.endswith(".lock") for p in fresh.iterdir())
+    assert main(["restore", str(backup), "--data-dir", str(fresh), "--no-erasures-since"]) == 0
+    assert _patients(_url(fresh)) == {("clinic-a", "n-1")}  # as told: the backup as it is
+
+
+def test_a_wal_left_beside_no_database_is_moved_aside_not_applied(data_dir, tmp_path, capsys):
+    backup = _backed_up(data_dir, tmp_path, "w-1")
+    other = sqlite3.connect(tmp_path / "other.db")  # another database's WAL, still open
+    other.execute("PRAGMA journal_mode=WAL")
+    other.execute("CREATE TABLE t (x)")
+    other.executemany("INSERT INTO t VALUES (?)", [(str(k) * 50,) for k in range(500)])
+    other.commit()
+    db = data_dir / "gaitplan.db"
+    shutil.copy(tmp_path / "other.db-wal", db.with_name("gaitplan.db-wal"))
+    other.close()
+    db.unlink()
+    assert main(["restore", str(backup), "--data-dir", str(data_dir), "--no-erasures-since"]) == 0
+    with contextlib.closing(sqlite3.connect(db)) as c:
+        assert c.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    assert [p.name for p in data_dir.iterdir() if p.name.endswith("-wal") and "replaced" in p.name]
+
+
+def _created_at(url: str, pid: str, when: dt.datetime) -> None:
+    """The registration's time as another host's clock gave it."""
+    with session_scope(url) as s:
+        s.get(Patient, ("clinic-a", pid)).created_at = when
+
+
+def test_the_erased_registration_is_found_whatever_the_hosts_clocks(data_dir, tmp_path, capsys):
+    """Registered on a host 5 min ahead, erased on one that is right, registered again on it: the
+    first registration goes, the second stays."""
+    url = _url(data_dir)
+    ahead = dt.datetime.now(dt.UTC) + dt.timedelta(minutes=5)
+    with Clinic(url) as a:
+        a.register("skew-1")
+        _created_at(url, "skew-1", ahead)
+        before = tmp_path / "before.db"
+        assert main(["backup", str(before), "--data-dir", str(data_dir)]) == 0
+        a.erase("skew-1")
+        a.register("skew-1")  # a new child under the pseudonym, on the right clock: earlier than `ahead`
+        after = tmp_path / "after.db"
+        assert main(["backup", str(after), "--data-dir", str(data_dir)]) == 0
+    engine_for(url).dispose()
+    assert main(["restore", str(before), "--data-dir", str(data_dir)]) == 0
+    assert _patients(url) == set()
+    engine_for(url).dispose()
+    capsys.readouterr()
+    assert main(["restore", str(after), "--data-dir", str(data_dir)]) == 0
+    assert "kept clinic-a/skew-1: registered again" in capsys.readouterr().out
+    assert _patients(url) == {("clinic-a", "skew-1")}
+
+
 def test_bad_backups_sources_and_destinations_are_refused_naming_them(data_dir, tmp_path, capsys):
     not_db = tmp_path / "notes.txt"
     not_db.write_text("monday's backup\n")
-    bad_export = tmp_path / "bad.json"
-    bad_export.write_text(json.dumps([{"tenant": "a", "patient_id": "p", "erased_at": "yesterday"}]))
+    other_app = tmp_path / "other-app.db"
+    with contextlib.closing(sqlite3.connect(other_app)) as c:
+        c.execute("CREATE TABLE foo (x)")
+    newer = tmp_path / "newer-schema.db"
+    assert main(["backup", str(newer), "--data-dir", str(data_dir)]) == 0
+    with contextlib.closing(sqlite3.connect(newer)) as c:
+        c.execute("UPDATE alembic_version SET version_num = '9999'")
+        c.commit()
+    truncated = tmp_path / "truncated.db"
+    truncated.write_bytes(newer.read_bytes()[:5000])
+    dangling = tmp_path / "dangling.db"
+    dangling.symlink_to(tmp_path / "nowhere" / "x.db")
+    exports = {}
+    for name, entry in (("when", {"erased_at": "yesterday"}), ("future", {"erased_at": "2099-01-01T00:00:00Z"}),
+                        ("who", {"patient_id": "Jane Doe"}), ("clinic", {"tenant": ""})):
+        exports[name] = tmp_path / f"{name}.json"
+        exports[name].write_text(json.dumps([{"tenant": "clinic-a", "patient_id": "p",
+                                              "erased_at": "2026-12-01T10:00:00Z", **entry}]))
+    (data_dir / ".old.db.reading-99999").write_bytes(b"a killed replay's copy")
     before = (data_dir / "gaitplan.db").read_bytes()
     for argv, words in (
         (["restore", str(tmp_path / "missing.db")], "BACKUP: "),
         (["restore", str(not_db)], "not a SQLite database"),
-        (["restore", str(not_db), "--erasures-from", str(bad_export)], "0.erased_at"),
+        (["restore", str(other_app)], "not gaitplan's"),
+        (["restore", str(newer)], "its schema is not one this gaitplan knows"),
+        (["restore", str(truncated)], "cannot be copied"),
+        (["restore", str(newer), "--erasures-from", str(exports["when"])], "0.erased_at"),
+        (["restore", str(newer), "--erasures-from", str(exports["future"])], "lies in the future"),
+        (["erasures", "--replay", str(exports["who"])], "0.patient_id"),
+        (["erasures", "--replay", str(exports["clinic"])], "0.tenant"),
+        (["erasures", "--replay", "postgresql+psycopg://postgres@127.0.0.1:5432/no_such_db_gp"], "no ledger"),
         (["backup", str(not_db)], "DEST: "),
+        (["backup", str(dangling)], "DEST: "),
         (["backup", str(tmp_path / "no-such-dir" / "b.db")], "DEST: "),
         (["erasures", "--replay", str(not_db)], "not a SQLite database, and not a ledger"),
     ):
         assert main([*argv, "--data-dir", str(data_dir)]) == 2, argv
         assert words in capsys.readouterr().err, argv
     assert not_db.read_text() == "monday's backup\n"
-    assert not [p for p in data_dir.iterdir() if "replaced" in p.name or "restoring" in p.name]
+    assert not [p for p in data_dir.iterdir() if "replaced" in p.name or "restoring" in p.name
+                or ".reading-" in p.name], list(data_dir.iterdir())
     assert (data_dir / "gaitplan.db").read_bytes() == before
 
 
-def test_no_restore_while_the_service_holds_the_data_dir(data_dir, tmp_path, capsys):
+def test_backups_are_only_read_whatever_their_names(data_dir, tmp_path):
+    """'#' and '%' in a path are not a URI's; a WAL-mode backup (sqlite3 .backup) is read without a
+    -wal or -shm written beside it, and its bytes stay as they were."""
+    url = _url(data_dir)
+    with Clinic(url) as a:
+        a.register("h-1")
+        odd = tmp_path / "h#1 %41.db"
+        assert main(["backup", str(odd), "--data-dir", str(data_dir)]) == 0
+        a.register("h-2")
+    with contextlib.closing(sqlite3.connect(odd)) as c:
+        c.execute("PRAGMA journal_mode=WAL")
+    sha = hashlib.sha256(odd.read_bytes()).hexdigest()
+    engine_for(url).dispose()
+    assert main(["erasures", "--replay", f"sqlite:///{odd}", "--data-dir", str(data_dir)]) == 0
+    assert main(["restore", str(odd), "--data-dir", str(data_dir)]) == 0
+    assert _patients(url) == {("clinic-a", "h-1")}
+    assert hashlib.sha256(odd.read_bytes()).hexdigest() == sha
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("h#1")) == [odd.name]
+
+
+def test_no_restore_while_any_process_of_the_service_holds_the_lock(data_dir, tmp_path, capsys):
+    """serve shares the lock with every process it starts: an API process or worker that outlives a
+    killed serve still holds it."""
     backup = tmp_path / "b.db"
     assert main(["backup", str(backup), "--data-dir", str(data_dir)]) == 0
-    fd = lock_data_dir(data_dir, "a test")
+    path = lock_path(data_dir, _url(data_dir))
+    assert path == lock_path(tmp_path / "another-data-dir", _url(data_dir))  # one database, one lock
+    fd = lock(path, "serving", exclusive=False)
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"], pass_fds=(fd,))
     try:
+        os.close(fd)  # serve is gone; its child lives
         with pytest.raises(DataDirBusy):
-            lock_data_dir(data_dir, "a second")
+            lock(path, "a test", exclusive=True)
         assert main(["restore", str(backup), "--data-dir", str(data_dir)]) == 1
-        assert "in use by a running `gaitplan serve`" in capsys.readouterr().err
+        assert "held by a running `gaitplan serve` or one of its processes" in capsys.readouterr().err
+        os.close(lock(path, "serving again", exclusive=False))  # a serve started meanwhile shares it
     finally:
-        os.close(fd)
+        child.kill()
+        child.wait()
     assert main(["restore", str(backup), "--data-dir", str(data_dir)]) == 0
 
 
 @pytest.mark.parametrize("kind", ["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
 def test_erasures_replay_onto_any_database(kind, tmp_path_factory, tmp_path, monkeypatch, capsys):
-    """Postgres is restored with pg_restore; `gaitplan erasures --replay` then erases there what
-    another database's ledger records."""
+    """Postgres is restored with pg_restore; `gaitplan erasures --replay` then erases there what an
+    export of the ledger made before records, and the export's times may carry any offset."""
     url = fresh_database(kind, tmp_path_factory)
-    source = f"sqlite:///{tmp_path / 'source.db'}"
-    migrate(source)
     try:
-        with Clinic(url) as target, Clinic(source) as other:
-            target.register("r-1")
-            target.register("r-2")
-            other.register("r-1")
-            other.erase("r-1")
+        with Clinic(url) as clinic:
+            clinic.register("r-1")
+            clinic.register("r-2")
+            with session_scope(url) as s:
+                kept = {c.name: getattr(s.get(Patient, ("clinic-a", "r-1")), c.name)
+                        for c in Patient.__table__.columns}
+            clinic.erase("r-1")
         monkeypatch.setenv("DATABASE_URL", url)
-        assert main(["erasures", "--replay", source, "--data-dir", str(tmp_path / "d")]) == 0
-        assert "1 patients erased again, 1 added to the ledger" in capsys.readouterr().out
+        capsys.readouterr()
+        assert main(["erasures", "--json", "--data-dir", str(tmp_path / "d")]) == 0
+        entries = json.loads(capsys.readouterr().out)
+        at = dt.datetime.fromisoformat(entries[0]["erased_at"])
+        entries[0]["erased_at"] = at.astimezone(dt.timezone(dt.timedelta(hours=2))).isoformat()
+        export = tmp_path / "erasures.json"
+        export.write_text(json.dumps(entries))
+        with session_scope(url) as s:  # pg_restore of a dump taken before the erasure
+            s.add(Patient(**kept))
+        assert main(["erasures", "--replay", str(export), "--data-dir", str(tmp_path / "d")]) == 0
+        assert "1 patients erased again, 0 added to the ledger" in capsys.readouterr().out
         assert _patients(url) == {("clinic-a", "r-2")}
-        assert main(["erasures", "--replay", source, "--data-dir", str(tmp_path / "d")]) == 0
+        assert main(["erasures", "--replay", str(export), "--data-dir", str(tmp_path / "d")]) == 0
         assert "0 patients erased again, 0 added" in capsys.readouterr().out  # replaying twice changes nothing
+        with session_scope(url) as s:
+            assert [utc(t) for t in s.scalars(select(Erasure.erased_at))] == [at]
     finally:
         if kind == "postgres":
             reset_postgres(url)

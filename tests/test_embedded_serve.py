@@ -142,10 +142,13 @@ def test_serve_supervises_and_stops_everything(tmp_path):
         cli = [sys.executable, "-m", "service.cli"]
         backup = tmp_path.parent / f"{tmp_path.name}-backup.db"
         assert subprocess.run([*cli, "backup", str(backup), "--data-dir", str(tmp_path)], env=env).returncode == 0
-        for argv in (["restore", str(backup)], ["serve", "--port", str(free_port())]):
-            refused = subprocess.run([*cli, *argv, "--data-dir", str(tmp_path)], env=env, capture_output=True,
-                                     text=True, timeout=60)
-            assert refused.returncode == 1 and "in use by a running `gaitplan serve`" in refused.stderr, refused
+        refused = subprocess.run([*cli, "restore", str(backup), "--data-dir", str(tmp_path)], env=env,
+                                 capture_output=True, text=True, timeout=60)
+        assert refused.returncode == 1 and "held by a running `gaitplan serve`" in refused.stderr, refused
+        # Every process serve started holds the lock too: one that outlives a killed serve still does.
+        lock = str(tmp_path / "gaitplan.db.lock")
+        for child in [*_api_processes(serve.pid), *(p for p in _children(serve.pid) if b"celery" in _cmdline(p))]:
+            assert lock in [os.path.realpath(f"/proc/{child}/fd/{fd}") for fd in os.listdir(f"/proc/{child}/fd")]
         started = _tree(serve.pid)
     finally:
         serve.send_signal(signal.SIGTERM)
