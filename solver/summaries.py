@@ -266,6 +266,10 @@ class AnalysisSummary(TypedDict):
     sensitivity_errors: NotRequired[Annotated[dict[str, str], Field(
         description="Role → why its sensitivities could not be computed; only where one failed (the answer "
                     "does not depend on them).")]]
+    jump_near_answer: NotRequired[Annotated[str, Field(
+        description="Where φ jumps beside the answer (the model has more than one gait there and the answer "
+                    "depends on which one the search followed), in words; '' if it does not (absent before "
+                    "2026-12-24).")]]
 
 
 class TrainingSummary(TypedDict):

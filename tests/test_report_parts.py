@@ -327,3 +327,20 @@ def test_a_worst_case_not_recommended_says_whether_the_plan_itself_improves_on_t
     r = ReportInput(**{**r.__dict__, "intervention": slower, "result": {**res, "phi_preop": 0.7, "phi_nominal": 0.65,
                                                                         "phi_worst": 0.6}})
     assert "even as planned (walking speed = 0.65 m/s) it is not better" in verdict(r), verdict(r)
+
+
+def test_a_best_treatment_beside_a_jump_of_phi_is_called_fragile_in_the_verdict():
+    from service.reports.content import ReportInput
+    from service.reports.verdicts import verdict
+
+    spec = {"parameters": ["knee_right_lower"], "p_nominal": [-2.5], "box": [[-10.0, 5.0]], "assessment": "objective"}
+    jump = ("φ(g(p)) jumps from 0.2782 at the answer to 0.3684 at knee_right_lower = −3.47°, within 2 % of the "
+            "range: the model has more than one gait there")
+    res = {"verdict": "best treatment", "phi_best": 0.2782, "phi_preop": 0.31, "phi_nominal": 0.29, "margin": 0.03,
+           "p_best_deg": [-3.4635], "starts": [], "jump_near_answer": jump}
+    r = ReportInput(job_id="j", type="best_treatment", state="succeeded", patient_id="p",
+                    model={"parameters": ["knee_right_lower"]}, intervention=spec, result=res, error=None,
+                    finished_at=None)
+    assert f"Fragile: {jump}." in verdict(r), verdict(r)
+    r.result = {**res, "jump_near_answer": ""}
+    assert "Fragile" not in verdict(r)

@@ -122,6 +122,27 @@ def test_section_7_2_5_worst_case(thesis_worst, ocp, preop):
     assert all(e["status"] == "success" for e in s["evaluations"])
     assert all(OMEGA.contains(rad(*e["p_deg"]), 1e-9) for e in s["evaluations"])
     assert r.result.checks["all_passed"], r.result.checks
+    assert s["jump_near_answer"] == ""  # a smooth φ at the corner
+
+
+def _evaluation(p: list[float], value: float, status: str = "success") -> dict:
+    return {"index": 1, "start": 0, "p": p, "value": value, "objective": value, "status": status, "reason": "",
+            "route": "warm", "homotopy_solves": 0, "iterations": 5, "wall_s": 0.1, "gradient": None}
+
+
+def test_a_jump_of_phi_beside_the_answer_is_named_and_a_smooth_slope_is_not():
+    """As a hyperextension best treatment found (right knee, −3.4635° φ 0.2782 beside −3.4668° φ
+    0.3684): two gaits 0.006° apart."""
+    from solver.bilevel.jumps import jump_near_answer
+
+    box = Box(rad(-10, 0), rad(5, 0))
+    best = rad(-3.4635, 0)
+    smooth = [_evaluation(list(rad(-3.4635 + d, 0)), 0.2782 + 0.0015 * d) for d in (-0.2, 0.1, 0.25)]
+    far = [_evaluation(list(rad(-4.0, 0)), 0.3152), _evaluation(list(rad(-3.47, 0)), 9.0, status="failed")]
+    assert jump_near_answer(smooth + far, best, 0.2782, box, str) == ""
+    words = jump_near_answer([*smooth, _evaluation(list(rad(-3.4668, 0)), 0.3684)], best, 0.2782, box,
+                             lambda p: f"{math.degrees(p[0]):.4f}°")
+    assert "jumps from 0.2782 at the answer to 0.3684 at -3.4668°" in words and "more than one gait" in words
 
 
 @pytest.mark.slow

@@ -81,7 +81,9 @@ def _plan_against_today(spec: dict[str, Any], res: AnalysisResult) -> str:
 
 def _caveat(res: AnalysisResult) -> str:
     """What a bilevel verdict is not: a clinical judgement, or (with one start) a global search."""
-    return (" This is the model's judgement, not a clinical one: see the clinical measures below."
+    jump = res.get("jump_near_answer") or ""
+    return ((f" Fragile: {jump}." if jump else "")
+            + " This is the model's judgement, not a clinical one: see the clinical measures below."
             + (" One search start only (see How sure)." if len(res.get("starts") or []) < 2 else ""))
 
 

@@ -35,6 +35,7 @@ from ..summaries import (
 )
 from .assessment import ASSESSMENT_NAMES, Assessment, assessment_for
 from .box import Box
+from .jumps import jump_near_answer
 from .solved_points import SAME_P, SolvedPoints
 from .starts import Starts
 from .sweep import SweepResult, sweep
@@ -122,6 +123,8 @@ class GaitAnalysis:
     result: GaitSolution | None = field(repr=False, default=None)
     solutions: list[GaitSolution] = field(repr=False, default_factory=list)
     """Every converged lower-level solution (the cache stores these)."""
+    jump_near_answer: str = ""
+    """jumps.jump_near_answer: '' unless φ jumps beside the answer."""
 
     def summary(self) -> AnalysisSummary:
         s: SearchSummary | None = self.search.summary() if self.search else None
@@ -152,6 +155,7 @@ class GaitAnalysis:
             "homotopy_solves": self.homotopy_solves,
             "evaluations": evaluations,
             "wall_s": self.wall_s,
+            "jump_near_answer": self.jump_near_answer,
         }
         answer = self.result.summary() if self.result else None
         if self.kind == "worst_case":
@@ -244,6 +248,7 @@ def analyse(
         phi_result=res.value_best, phi_preop=phi_preop, phi_nominal=phi_nom, verdict=verdict, margin=margin,
         search=res, homotopy_solves=h_solves, wall_s=time.perf_counter() - t0,
         preop=preop, nominal=pred.nominal, result=res.best_solution, solutions=sols,
+        jump_near_answer=jump_near_answer(res.evaluations, res.p_best, res.value_best, box, points.describe),
     )
 
 
