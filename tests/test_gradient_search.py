@@ -34,11 +34,13 @@ class _ClosedForm:
 
     def __init__(self, f: Phi, df: Grad, fails: Callable[[np.ndarray], bool] = lambda p: False) -> None:
         self.f, self.df, self.fails, self.solved = f, df, fails, []
+        self.unreached: list[tuple[float, ...]] = []
 
     def reach(self, p: tuple[float, ...]) -> Reached:
         q = np.asarray(p, dtype=float)
         self.solved.append(q)
         if self.fails(q):
+            self.unreached.append(tuple(p))
             raise LowerLevelFailure(tuple(p), "no gait there")
         return Reached(_Solution(q, self.f(q), self.df(q)), "warm", 0, [])
 
@@ -146,9 +148,11 @@ def _sensitivities_everywhere(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(sensitivity, "supports", lambda ocp: True)
 
 
-def test_auto_goes_on_with_bobyqa_where_a_gradient_step_reaches_no_gait(monkeypatch):
-    """min cos on [0, 5] from 0.5, no gait beyond 4.5: L-BFGS-B's first step (to 5) fails,
-    'auto' runs BOBYQA from the start and finds π; 'gradient' reports the failure."""
+def test_a_gradient_step_that_reaches_no_gait_is_taken_back_and_the_search_goes_on(monkeypatch):
+    """min cos on [0, 5] from 0.5, no gait beyond 4.5: L-BFGS-B's first step (to 5) fails; the
+    search keeps to [0, 2.75], presses against 2.75, widens to 3.875 and finds π there, with
+    either method and no doubt. With no gait beyond 3, π lies out of reach: the answer is 3 or
+    so, said to be where the search stopped short of no gait, and 'auto' hands over to BOBYQA."""
     from solver.bilevel.solved_points import SolvedPoints
     from solver.bilevel.training import _one_start
     from solver.summaries import UpperLevel
@@ -156,16 +160,24 @@ def test_auto_goes_on_with_bobyqa_where_a_gradient_step_reaches_no_gait(monkeypa
     _sensitivities_everywhere(monkeypatch)
     f, df = (lambda p: float(np.cos(p[0]))), (lambda p: np.array([-np.sin(p[0])]))
     box = Box((0.0,), (5.0,))
-    for method, status in (("auto", "success"), ("gradient", "failed")):
+    for method in ("auto", "gradient"):
         ocp = _ClosedFormOCP(f, df, fails=lambda p: p[0] > 4.5)
         points = SolvedPoints(ocp, [ocp.solve((0.5,), None)], None)  # type: ignore[arg-type]
         run = _one_start(points, _Value(), box, (0.5,), False, [], 0, 1e-5, 60, 0.1, None, None,  # type: ignore[arg-type]
                          method)
-        assert run["status"] == status, (method, run["reason"])
-        if method == "auto":
-            assert run["method"] == UpperLevel.gradient_then_bobyqa and "could not be solved" in run["method_note"]
-            assert run["p_best"][0] == pytest.approx(math.pi, abs=1e-3)
-    assert run["method"] == UpperLevel.gradient and "could not be solved" in run["reason"]
+        assert run["status"] == "success" and run["method"] == UpperLevel.gradient, (method, run["reason"])
+        assert run["p_best"][0] == pytest.approx(math.pi, abs=1e-3) and run["method_note"] == ""
+        assert points.unreached == [(5.0,)]
+    ocp = _ClosedFormOCP(f, df, fails=lambda p: p[0] > 3.0)
+    points = SolvedPoints(ocp, [ocp.solve((0.5,), None)], None)  # type: ignore[arg-type]
+    run = _one_start(points, _Value(), box, (0.5,), False, [], 0, 1e-5, 60, 0.1, None, None,  # type: ignore[arg-type]
+                     "gradient")
+    assert run["status"] == "success" and 2.7 < run["p_best"][0] <= 3.0, run
+    assert gradient.NoteKind.of(run["method_note"]) == gradient.NoteKind.stopped, run["method_note"]
+    assert "could not be solved" in run["method_note"]
+    run = _one_start(points, _Value(), box, (0.5,), False, [], 0, 1e-5, 60, 0.1, None, None,  # type: ignore[arg-type]
+                     "auto")
+    assert run["method"] == UpperLevel.gradient_then_bobyqa and "could not be solved" in run["method_note"]
 
 
 def test_auto_does_not_try_again_where_the_start_itself_has_no_gait(monkeypatch):
@@ -239,9 +251,9 @@ class _ClosedFormOCP:
 
 def test_lower_level_solves_count_the_ones_that_found_no_gait(monkeypatch):
     """min cos on [0, 5] from 0.5, no gait beyond 4.5, through ``search`` and the real
-    ``SolvedPoints``: 'auto''s first gradient step (to 5) finds no gait and BOBYQA finds π. That
-    attempt makes no evaluation, yet it is a lower-level solve, and its homotopy steps are
-    homotopy solves (before, both counts left them out)."""
+    ``SolvedPoints``: 'auto''s first gradient step (to 5) finds no gait, the search takes it back
+    and finds π. That attempt makes no evaluation, yet it is a lower-level solve, and its homotopy
+    steps are homotopy solves (before, both counts left them out)."""
     from solver.bilevel.solved_points import SolvedPoints
     from solver.bilevel.training import search
 
@@ -257,9 +269,9 @@ def test_lower_level_solves_count_the_ones_that_found_no_gait(monkeypatch):
     s = res.summary()
     assert s["status"] == "success" and s["p_best"][0] == pytest.approx(math.pi, abs=1e-3)
     assert points.unreached == [(5.0,)]
-    # 20 evaluations, 2 of them the start from memory, and the one that found no gait
-    assert len(s["evaluations"]) == 20 and sum(e["route"] == "memory" for e in s["evaluations"]) == 2
-    assert s["lower_level_failures"] == 1 and s["lower_level_solves"] == 19
+    # the evaluations solved, and the one that found no gait
+    solved = sum(e["route"] != "memory" for e in s["evaluations"])
+    assert s["method"] == "gradient" and s["lower_level_failures"] == 1 and s["lower_level_solves"] == solved + 1
     # every homotopy step was on the way to 5 (two homotopies of two steps, halved), none evaluated
     assert all(e["homotopy_solves"] == 0 for e in s["evaluations"]) and s["homotopy_solves"] == 8
 

@@ -281,7 +281,7 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
                 return scale * f, scale * g
 
             left = max(1, max_evals - (len(evaluations) - n_before))
-            res = minimize(scaled, z0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(free),
+            res = minimize(scaled, z0, jac=True, method="L-BFGS-B", bounds=list(zip(zlo, zhi, strict=True)),
                            options={"maxfun": left, "gtol": GRADIENT_TOL, "ftol": 1e-10})
             # status 1: L-BFGS-B's limit on evaluations (or iterations) stopped it
             return AT_EVALUATION_LIMIT if res.status == 1 else str(res.message)
@@ -319,14 +319,38 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
     where: Where = points.describe
     z_from = z_of(start)
     ok, why, code = True, "", ""
+    zlo, zhi = np.zeros(len(free)), np.ones(len(free))
+    """The part of the box the runs keep to: narrowed towards the best point where a step reached no
+    gait, widened again halfway towards that step where the answer presses against its edge."""
+    below, above = np.full(len(free), -np.inf), np.full(len(free), np.inf)
+    """Per free parameter, the nearest z below and above where no gait could be reached."""
+    unreachable: list[tuple[tuple[float, ...], str]] = []
+
+    def pressing(answer: Point) -> np.ndarray:
+        """The free components where ``answer`` lies on a narrowed edge and φ improves beyond it."""
+        z, g = z_of(answer[0]), sign * answer[2][free]
+        return ((zhi < 1) & (z >= zhi - 1e-9) & (g < 0)) | ((zlo > 0) & (z <= zlo + 1e-9) & (g > 0))
     for restart in range(MAX_RESTARTS + 1):
         run.clear()
         if key(z_from) in evaluated:
             run.append(evaluated[key(z_from)])
-        failed_before, code_before = len(failure), code
+        failed_before, code_before, unreached_before = len(failure), code, len(points.unreached)
         # A restart begins near an optimum the check came upon: BOBYQA's first step, not across the box.
-        code = lbfgsb(z_from, 1.0 if restart == 0 else DEFAULT_INITIAL_STEP)
+        code = lbfgsb(z_from, 1.0 if restart == 0 or unreachable else DEFAULT_INITIAL_STEP)
         path = list(run)
+        if (run and restart < MAX_RESTARTS and len(points.unreached) > unreached_before
+                and failure[failed_before:] and failure[failed_before:] != ["cancelled"]):
+            # A trial step reached no gait (L-BFGS-B's first step crosses the box): keep to the part of
+            # the box between the run's best point and halfway to that step, and run again from the best.
+            bad, q = z_of(points.unreached[-1]), z_of(run_best()[0])
+            above = np.where(bad > q, np.minimum(above, bad), above)
+            below = np.where(bad < q, np.maximum(below, bad), below)
+            zhi = np.where(bad > q, np.minimum(zhi, 0.5 * (bad + q)), zhi)
+            zlo = np.where(bad < q, np.maximum(zlo, 0.5 * (bad + q)), zlo)
+            unreachable.append((points.unreached[-1], failure[failed_before]))
+            del failure[failed_before:]
+            z_from = q
+            continue
         if restart > 0 and failure[failed_before:] and failure[failed_before:] != ["cancelled"]:
             # A restart that reaches no gait (or no gradient) leaves the checked answer before it standing.
             stopped = failure[failed_before]
@@ -348,9 +372,15 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
             ok, why = False, run_why  # the first doubt is the note
         if failure or (not ok and stop_at_doubt):
             break
+        answer = run_best()
+        if restart < MAX_RESTARTS and np.any(push := pressing(answer)):
+            zhi = np.where(push & (zhi < 1), 0.5 * (zhi + np.minimum(above, 1.0)), zhi)
+            zlo = np.where(push & (zlo > 0), 0.5 * (zlo + np.maximum(below, 0.0)), zlo)
+            z_from = z_of(answer[0])
+            continue
         # A check's midpoint better than the run's answer: φ has another local optimum along the
         # path, and the run's answer is not the best point known. L-BFGS-B again from there.
-        answer, better = run_best(), known_best()
+        better = known_best()
         if sign * (answer[1] - better[1]) <= _noise(answer):
             if sign * (answer[1] - best["v"]) <= _noise(answer):
                 # As good as the best seen to the lower level's accuracy: the converged point,
@@ -368,6 +398,14 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
                                   f"({answer[1]:.6g}): φ(g(p)) {NoteKind.several_optima} along the path")
             break
         z_from = z_of(better[0])
+    if unreachable and not failure and ok:
+        at_edge = [k for k, z in enumerate(z_of(best["p"])) if (zhi[k] < 1 and z >= zhi[k] - 1e-9)
+                   or (zlo[k] > 0 and z <= zlo[k] + 1e-9)]
+        if at_edge:  # the restarts were spent before the edge stopped pressing
+            unreached_p, reason = unreachable[-1]
+            ok, why = False, (f"{NoteKind.stopped} short of {points.describe(unreached_p)}, where no gait could be "
+                              f"reached ({reason}); its answer lies on the edge of the part of the range it "
+                              "could reach")
     n = len(evaluations) - n_before
     status = "failed" if failure else "success"
     return (start_result(list(start), list(best["p"]), best["v"], n, code, status, failure[0] if failure else "",
