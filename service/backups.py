@@ -84,7 +84,9 @@ def restore(db: Path, backup: Path, sources: list[str], ignore_current: bool, no
         leftover.unlink(missing_ok=True)
     entries: list[LedgerEntry] = []
     read_current = db.exists() and not ignore_current
-    if read_current:
+    if read_current:  # the WAL of a killed service into the file first: it may hold the latest erasures
+        with contextlib.suppress(sqlite3.Error), contextlib.closing(sqlite3.connect(db)) as c:
+            c.execute("PRAGMA wal_checkpoint(TRUNCATE)")
         try:
             entries += read_ledger(str(db), db.parent)
         except ValueError as e:
@@ -113,15 +115,16 @@ def restore(db: Path, backup: Path, sources: list[str], ignore_current: bool, no
     except BaseException:
         remove_database(staged)
         raise
-    if read_current:  # its WAL into the file, so that the file moved aside is whole on its own
-        with contextlib.suppress(sqlite3.Error), contextlib.closing(sqlite3.connect(db)) as c:
-            c.execute("PRAGMA wal_checkpoint(TRUNCATE)")
     replaced = None
-    stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%S.%fZ")
+    aside = db.with_name(f"{db.name}.replaced-{stamp}")
     for suffix in ("-wal", "-shm", ""):  # a WAL left beside no database would be applied to the new one
         old = db.with_name(db.name + suffix)
         if old.exists():
-            replaced = db.with_name(f"{db.name}.replaced-{stamp}")
-            old.rename(replaced.with_name(replaced.name + suffix))
+            target = aside.with_name(aside.name + suffix)
+            if target.exists():
+                raise ValueError(f"{target} exists: a database moved aside is never overwritten")
+            replaced = aside
+            old.rename(target)
     os.replace(staged, db)
     return Restored(backup=backup, patients=patients, replayed=done, replaced=replaced)

@@ -40,6 +40,8 @@ def erase_patient(s: Session, tenant: str, patient_id: str) -> dict[str, int]:
     submitted meanwhile either waits and is erased with it or finds no patient."""
     created = s.scalar(select(Patient.created_at).where(Patient.tenant_id == tenant, Patient.id == patient_id)
                        .with_for_update())
+    if created is None:  # erased by a request that came at the same moment
+        raise HTTPException(404, f"patient {patient_id!r} not found")
     active = s.scalar(select(Job.id).where(Job.tenant_id == tenant, Job.patient_id == patient_id,
                                            Job.state.in_(ACTIVE)).limit(1))
     if active:

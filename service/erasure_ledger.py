@@ -32,7 +32,7 @@ from .storage import engine_for, migrate, session_scope
 SQLITE_MAGIC = b"SQLite format 3\x00"
 TENANT = r"^[A-Za-z0-9._-]{1,64}$"
 FUTURE_SLACK = dt.timedelta(minutes=5)
-"""How far past this host's clock an erasure's time may lie (another host's clock runs ahead)."""
+"""How far past this host's clock an exported erasure's time may lie (another host's clock runs ahead)."""
 
 
 def utc(t: dt.datetime) -> dt.datetime:
@@ -52,11 +52,7 @@ class LedgerEntry(BaseModel):
     @field_validator("erased_at", "patient_created_at")
     @classmethod
     def _in_utc(cls, t: dt.datetime | None) -> dt.datetime | None:
-        if t is None:
-            return None
-        if t - FUTURE_SLACK > now():
-            raise ValueError("lies in the future")
-        return t.astimezone(dt.UTC)
+        return None if t is None else t.astimezone(dt.UTC)
 
     @property
     def key(self) -> tuple[str, str, dt.datetime]:
@@ -98,12 +94,16 @@ def read_ledger(source: str, workdir: Path) -> list[LedgerEntry]:
         with migrated_copy(path, workdir) as url:
             return ledger_of(url)
     try:
-        return LEDGER.validate_json(path.read_bytes())
+        entries = LEDGER.validate_json(path.read_bytes())
     except ValidationError as e:
         first = e.errors()[0]
         where = ".".join(str(x) for x in first["loc"])
         raise ValueError(f"{source}: not a SQLite database, and not a ledger of erasures in JSON "
                          f"({where}: {first['msg']})") from None
+    for i, entry in enumerate(entries):  # a database's own rows may carry a fast host's clock; an export is typed
+        if entry.erased_at - FUTURE_SLACK > now():
+            raise ValueError(f"{source}: {i}.erased_at: {entry.erased_at.isoformat()} lies in the future")
+    return entries
 
 
 READING = ".reading-"
@@ -116,7 +116,8 @@ def migrated_copy(path: Path, workdir: Path) -> Iterator[str]:
     tmp = workdir / f".{path.name}{READING}{os.getpid()}"
     url = f"sqlite:///{tmp}"
     try:
-        copy_database(path, tmp, live=False)
+        # A WAL beside it (a database whose service was killed) holds commits the file does not: read it.
+        copy_database(path, tmp, live=path.with_name(path.name + "-wal").exists())
         migrate_known(url, path)
         yield url
     finally:
@@ -210,6 +211,7 @@ def replay(url: str, entries: Iterable[LedgerEntry]) -> Replayed:
             patient = s.get(Patient, (e.tenant, e.patient_id))
             if patient is not None and _is_the_erased(patient.created_at, e):
                 erase_rows(s, e.tenant, e.patient_id)
+                s.expunge(patient)  # the bulk delete leaves it in the session: the next entry must not find it
                 out.erased.append(e)
             elif patient is not None:
                 out.kept_newer.append(e)

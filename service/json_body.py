@@ -53,7 +53,7 @@ def json_problem(body: bytes) -> tuple[list[str | int], str] | None:
 
     def walk(v: Any, at: list[str | int]) -> tuple[list[str | int], str] | None:
         if isinstance(v, str) and not _is_text(v):
-            return at, f"{_shown(v)!r} is not Unicode text (a lone UTF-16 surrogate escape)"
+            return at, f"'{_shown(v)}' is not Unicode text (a lone UTF-16 surrogate escape)"
         if isinstance(v, _Pairs):
             seen: set[str] = set()
             for k, x in v:

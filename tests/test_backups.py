@@ -197,6 +197,55 @@ def test_a_wal_left_beside_no_database_is_moved_aside_not_applied(data_dir, tmp_
     assert [p.name for p in data_dir.iterdir() if p.name.endswith("-wal") and "replaced" in p.name]
 
 
+KILLED_ERASURE = """
+import os, sys
+from service.erasure import erase_rows
+from service.models import Erasure
+from service.storage import session_scope
+with session_scope(sys.argv[1]) as s:  # erase_patient's commit, before its checkpoint
+    erase_rows(s, "clinic-a", sys.argv[2])
+    s.add(Erasure(tenant_id="clinic-a", patient_id=sys.argv[2]))
+os._exit(0)  # killed then: the erasure is in the WAL only
+"""
+
+
+def test_an_erasure_still_in_the_wal_of_a_killed_service_is_replayed(data_dir, tmp_path):
+    backup = _backed_up(data_dir, tmp_path, "wal-1")
+    url = _url(data_dir)
+    subprocess.run([sys.executable, "-c", KILLED_ERASURE, url, "wal-1"], check=True, env={**os.environ})
+    assert (data_dir / "gaitplan.db-wal").stat().st_size > 0
+    with contextlib.closing(sqlite3.connect(f"file:{data_dir / 'gaitplan.db'}?mode=ro&immutable=1", uri=True)) as c:
+        assert c.execute("SELECT count(*) FROM erasures").fetchone()[0] == 0  # not in the file itself
+    assert main(["restore", str(backup), "--data-dir", str(data_dir)]) == 0
+    assert _patients(url) == set()
+    # a second restore within the same second moves the first one's database aside too, never over it
+    assert main(["restore", str(backup), "--data-dir", str(data_dir)]) == 0
+    assert len([p for p in data_dir.iterdir() if p.name.startswith("gaitplan.db.replaced-")
+                and not p.name.endswith(("-wal", "-shm"))]) == 2
+
+
+def test_several_entries_for_one_pseudonym_erase_it_once_and_say_so(data_dir, tmp_path, capsys):
+    from service.erasure_ledger import LedgerEntry, replay
+
+    url = _url(data_dir)
+    with Clinic(url) as a:
+        a.register("twice")
+    with session_scope(url) as s:
+        made = utc(s.get(Patient, ("clinic-a", "twice")).created_at)
+    later = made + dt.timedelta(hours=1)
+    done = replay(url, [LedgerEntry(tenant="clinic-a", patient_id="twice", erased_at=made + dt.timedelta(minutes=1),
+                                    patient_created_at=made),
+                        LedgerEntry(tenant="clinic-a", patient_id="twice", erased_at=later + dt.timedelta(minutes=1),
+                                    patient_created_at=later)])
+    assert [e.patient_created_at for e in done.erased] == [made] and done.kept_newer == [] and done.recorded == 2
+    # the ledger's own rows may carry a host's clock ahead of this one: they are read all the same
+    with session_scope(url) as s:
+        s.add(Erasure(tenant_id="clinic-a", patient_id="ahead", erased_at=dt.datetime.now(dt.UTC),
+                      patient_created_at=dt.datetime.now(dt.UTC) + dt.timedelta(hours=2)))
+    assert main(["erasures", "--json", "--data-dir", str(data_dir)]) == 0
+    assert "ahead" in capsys.readouterr().out
+
+
 def _created_at(url: str, pid: str, when: dt.datetime) -> None:
     """The registration's time as another host's clock gave it."""
     with session_scope(url) as s:

@@ -249,6 +249,24 @@ class _ClosedFormOCP:
         return sol
 
 
+def test_a_step_that_fails_for_one_parameter_does_not_hold_the_other(monkeypatch):
+    """min cos(p₀) + (p₁ − 0.8)² on [0, 5] × [0, 1] from (0.5, 0.5), no gait beyond p₀ = 4.5: the first
+    step fails for p₀'s sake alone; p₁, which it moved a little, stays free to reach 0.8."""
+    from solver.bilevel.solved_points import SolvedPoints
+    from solver.bilevel.training import _one_start
+    from solver.summaries import UpperLevel
+
+    _sensitivities_everywhere(monkeypatch)
+    ocp = _ClosedFormOCP(lambda p: float(np.cos(p[0]) + (p[1] - 0.8) ** 2),
+                         lambda p: np.array([-np.sin(p[0]), 2 * (p[1] - 0.8)]), fails=lambda p: p[0] > 4.5)
+    points = SolvedPoints(ocp, [ocp.solve((0.5, 0.5), None)], None)  # type: ignore[arg-type]
+    run = _one_start(points, _Value(), Box((0.0, 0.0), (5.0, 1.0)), (0.5, 0.5), False, [], 0, 1e-5, 60, 0.1,  # type: ignore[arg-type]
+                     None, None, "gradient")
+    assert run["status"] == "success" and run["method"] == UpperLevel.gradient, run["reason"]
+    assert run["p_best"] == pytest.approx([math.pi, 0.8], abs=1e-3) and run["method_note"] == ""
+    assert len(points.unreached) == 1
+
+
 def test_lower_level_solves_count_the_ones_that_found_no_gait(monkeypatch):
     """min cos on [0, 5] from 0.5, no gait beyond 4.5, through ``search`` and the real
     ``SolvedPoints``: 'auto''s first gradient step (to 5) finds no gait, the search takes it back

@@ -138,6 +138,13 @@ def test_a_mot_of_a_walk_along_minus_x_keeps_the_pelvic_tilts_sign(gait, tmp_pat
     back = _read(_mot_heading(gait, tmp_path / "back.mot", 180.0))
     assert np.nanmax(np.abs(back.angles["pelvis_tilt"] - gait.angles["pelvis_tilt"])) < 1e-5
     assert "walking along −x" in back.source
+    path = _mot_heading(gait, tmp_path / "wrap.mot", 180.0)  # the heading wobbling across ±180°: −178 and 178
+    lines = path.read_text().splitlines()
+    k = lines.index("endheader") + 2
+    lines[k:] = [row.rsplit("\t", 1)[0] + ("\t-178.0" if i % 2 else "\t178.0") for i, row in enumerate(lines[k:])]
+    path.write_text("\n".join(lines) + "\n")
+    wrap = _read(path)
+    assert np.nanmax(np.abs(wrap.angles["pelvis_tilt"] - gait.angles["pelvis_tilt"])) < 1e-5
     across = _read(_mot_heading(gait, tmp_path / "across.mot", -90.0))
     assert Channel.pelvis_tilt.value not in across.angles and "pelvis_tilt left out" in across.source
     _same_cycles(across, gait)

@@ -140,6 +140,9 @@ def test_a_jump_of_phi_beside_the_answer_is_named_and_a_smooth_slope_is_not():
     smooth = [_evaluation(list(rad(-3.4635 + d, 0)), 0.2782 + 0.0015 * d) for d in (-0.2, 0.1, 0.25)]
     far = [_evaluation(list(rad(-4.0, 0)), 0.3152), _evaluation(list(rad(-3.47, 0)), 9.0, status="failed")]
     assert jump_near_answer(smooth + far, best, 0.2782, box, str) == ""
+    # a steep but smooth φ (0.1 to 0.5 across the range) changes by 8 % of φ over 2 % of it: no jump
+    steep = [_evaluation(list(rad(-10 + 15 * x, 0)), 0.1 + 0.4 * x) for x in (0.0, 0.02, 0.5, 1.0)]
+    assert jump_near_answer(steep, rad(-10, 0), 0.1, box, str) == ""
     words = jump_near_answer([*smooth, _evaluation(list(rad(-3.4668, 0)), 0.3684)], best, 0.2782, box,
                              lambda p: f"{math.degrees(p[0]):.4f}°")
     assert "jumps from 0.2782 at the answer to 0.3684 at -3.4668°" in words and "more than one gait" in words

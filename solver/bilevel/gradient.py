@@ -273,7 +273,7 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
             # length ``first_step``: the first run's (1) crosses the box instead of creeping (its
             # curvature is not known yet).
             _, g0 = evaluate(z0)
-            inward = np.where(((z0 <= 0.0) & (g0 > 0)) | ((z0 >= 1.0) & (g0 < 0)), 0.0, g0)
+            inward = np.where(((z0 <= zlo) & (g0 > 0)) | ((z0 >= zhi) & (g0 < 0)), 0.0, g0)
             scale = first_step / max(float(np.linalg.norm(inward)), 1e-12)
 
             def scaled(z: np.ndarray) -> tuple[float, np.ndarray]:
@@ -342,13 +342,22 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
                 and failure[failed_before:] and failure[failed_before:] != ["cancelled"]):
             # A trial step reached no gait (L-BFGS-B's first step crosses the box): keep to the part of
             # the box between the run's best point and halfway to that step, and run again from the best.
+            # Only the components that made most of the step are held: a parameter the step hardly
+            # moved is not what left the gaits behind.
             bad, q = z_of(points.unreached[-1]), z_of(run_best()[0])
-            above = np.where(bad > q, np.minimum(above, bad), above)
-            below = np.where(bad < q, np.maximum(below, bad), below)
-            zhi = np.where(bad > q, np.minimum(zhi, 0.5 * (bad + q)), zhi)
-            zlo = np.where(bad < q, np.maximum(zlo, 0.5 * (bad + q)), zlo)
+            moved = np.abs(bad - q) >= 0.5 * float(np.max(np.abs(bad - q)))
+            up, down = moved & (bad > q), moved & (bad < q)
+            above = np.where(up, np.minimum(above, bad), above)
+            below = np.where(down, np.maximum(below, bad), below)
+            zhi = np.where(up, np.minimum(zhi, 0.5 * (bad + q)), zhi)
+            zlo = np.where(down, np.maximum(zlo, 0.5 * (bad + q)), zlo)
             unreachable.append((points.unreached[-1], failure[failed_before]))
             del failure[failed_before:]
+            run_ok, run_why = consistent(path, where=where)  # the steps it did take, checked as any run's
+            if not run_ok and ok:
+                ok, why = False, run_why
+            if not ok and stop_at_doubt:
+                break
             z_from = q
             continue
         if restart > 0 and failure[failed_before:] and failure[failed_before:] != ["cancelled"]:

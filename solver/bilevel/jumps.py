@@ -18,27 +18,29 @@ from .box import Box
 NEAR_FRACTION = 0.02
 """How near an evaluation lies to the answer, as a fraction of each free parameter's range."""
 JUMP_FRACTION = 0.05
-"""How much φ may differ from the answer's there, as a fraction of |φ| (a smooth φ changes by a
-few tenths of this across such a step)."""
+"""How much φ must differ from the answer's there, as a fraction of |φ|."""
+STEEPER = 10.0
+"""And how much steeper than any smooth φ of the search the change must be: over that short step,
+per range, at least this many times the spread of φ over all the search's evaluations (a smooth φ,
+however steep, changes across a range by no more than that spread)."""
 
 
 def jump_near_answer(evaluations: Sequence[Evaluation], p_best: Sequence[float], value_best: float, box: Box,
                      describe: Callable[[list[float]], str]) -> str:
     """Words for the largest jump of φ within ``NEAR_FRACTION`` of the answer, or '' if none."""
     free = [i for i, w in enumerate(box.width) if w > 0]
-    if not free or not np.isfinite(value_best):
+    done = [e for e in evaluations if e["status"] == "success" and np.isfinite(e["value"])]
+    if not free or not np.isfinite(value_best) or not done:
         return ""
+    spread = max(e["value"] for e in done) - min(e["value"] for e in done)
     best = np.asarray(p_best, dtype=float)
     width = np.asarray([box.width[i] for i in free])
     found: tuple[float, Evaluation] | None = None
-    for e in evaluations:
-        if e["status"] != "success" or not np.isfinite(e["value"]):
-            continue
-        p = np.asarray(e["p"], dtype=float)
-        if float(np.max(np.abs(p[free] - best[free]) / width)) > NEAR_FRACTION:
-            continue
+    for e in done:
+        step = float(np.max(np.abs(np.asarray(e["p"], dtype=float)[free] - best[free]) / width))
         jump = abs(e["value"] - value_best)
-        if jump > JUMP_FRACTION * max(abs(value_best), 1e-12) and (found is None or jump > found[0]):
+        if (0 < step <= NEAR_FRACTION and jump > JUMP_FRACTION * max(abs(value_best), 1e-12)
+                and jump / step > STEEPER * spread and (found is None or jump > found[0])):
             found = (jump, e)
     if found is None:
         return ""

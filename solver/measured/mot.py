@@ -48,8 +48,8 @@ def read_mot_gait(text: str, name: str = ".mot") -> MeasuredGait:
     if "pelvis_tilt" in present and "pelvis_rotation" in cols:
         # pelvis_tilt turns about the lab's z axis before pelvis_rotation turns the pelvis about its
         # vertical: walking along −x the same tilt is anterior, walking along ±z it is a list.
-        heading = float(np.nanmedian(scale * mot.data[:, cols["pelvis_rotation"]]))
-        heading = (heading + 180.0) % 360.0 - 180.0
+        turn = np.radians(scale * mot.data[:, cols["pelvis_rotation"]])
+        heading = float(np.degrees(np.arctan2(np.nanmean(np.sin(turn)), np.nanmean(np.cos(turn)))))  # ±180° wraps
         if abs(heading) >= 135.0:
             angles[Channel.pelvis_tilt.value] = -angles[Channel.pelvis_tilt.value]
             note = f", walking along −x (pelvis_rotation {heading:.0f}°)"
