@@ -125,9 +125,18 @@ def test_a_recording_too_long_to_copy_into_every_job_is_refused(svc, tmp_path):
     assert _rows(url) == before
 
 
-def test_a_file_part_that_is_no_file_is_not_echoed(svc):
-    client, keys, _ = svc
+def test_a_file_part_that_is_no_file_is_not_echoed_and_one_upload_is_one_recording(svc, tmp_path):
+    client, keys, url = svc
     assert client.post("/patients", json={"id": "part-1", "model": thesis_model()},
                        headers=h(keys["a"])).status_code == 201
     r = client.post("/patients/part-1/gaits", headers=h(keys["a"]), data={"file": "Subject: Jane Doe, born 2017"})
     assert r.status_code == 422 and "Jane" not in r.text, r.text
+    text = write_csv(synthetic(), tmp_path / "w.csv").read_text()
+    before = _rows(url)
+    r = client.post("/patients/part-1/gaits", headers=h(keys["a"]),
+                    files=[("file", (f"w{k}.csv", text, "text/csv")) for k in range(3)])
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "file"], r.text
+    assert "one recording per upload, not 3" in r.text and _rows(url) == before
+    r = client.post("/jobs", json={"type": "worst_case", "patient_id": "part-1", "intervention_id": "0" * 8,
+                                   "options": {"starts": 10**30}}, headers=h(keys["a"]))
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"][:3] == ["body", "options", "starts"], r.text

@@ -6,7 +6,7 @@ import hashlib
 import uuid
 from typing import Annotated, Any
 
-from fastapi import APIRouter, File, HTTPException, Response, UploadFile
+from fastapi import APIRouter, Depends, File, HTTPException, Request, Response, UploadFile
 from sqlalchemy import select
 from sqlalchemy.orm import defer
 
@@ -21,7 +21,7 @@ from ..json_body import JsonTextRoute
 from ..models import Job, MeasuredGaitRow
 from ..params import PatientId, Uuid
 from ..schemas import GaitOut
-from ..validation import unprocessable
+from ..validation import unprocessable, unprocessable_at
 from .patients import get_patient
 
 router = APIRouter(tags=["measured gaits"], route_class=JsonTextRoute)
@@ -40,7 +40,15 @@ def get_gait(s: DB, tenant: str, patient_id: str, gait_id: str) -> MeasuredGaitR
     return g
 
 
-@router.post("/patients/{patient_id}/gaits", status_code=201, response_model=GaitOut)
+async def one_recording(request: Request) -> None:
+    """One ``file`` part per upload: of several, FastAPI would keep the last without a word."""
+    n = len((await request.form()).getlist("file"))
+    if n > 1:
+        unprocessable_at(("body", "file"), f"file: one recording per upload, not {n}")
+
+
+@router.post("/patients/{patient_id}/gaits", status_code=201, response_model=GaitOut,
+             dependencies=[Depends(one_recording)])
 def upload_gait(patient_id: PatientId, tenant: Tenant, s: DB, response: Response,
                 file: Annotated[UploadFile, File(description="the recording: " + ", ".join(
                     f"{k} ({v})" for k, v in FORMATS.items()))]) -> GaitOut:

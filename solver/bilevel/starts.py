@@ -28,8 +28,12 @@ def join_starts(values: list[float], succeeded: list[bool], maximise: bool,
 
 Starts = int | str | list[tuple[float, ...]]
 
-STARTS_WORDS = "a count K ≥ 1, 'corners', 'centre' or 'grid:K' (K ≥ 2 points per axis)"
+STARTS_WORDS = "a count K from 1 to 1000, 'corners', 'centre' or 'grid:K' (K ≥ 2 points per axis)"
 """What ``starts`` may be, as errors say it."""
+
+
+MAX_COUNT = 1000
+"""The most starts a count may ask for (more than the plan, corners and centre of any box)."""
 
 
 def _is_count(text: str) -> bool:
@@ -52,8 +56,8 @@ class StartSet:
         if isinstance(starts, list):
             return cls("points", len(starts))
         if isinstance(starts, int) or (isinstance(starts, str) and _is_count(starts)):
-            if int(starts) < 1:
-                raise ValueError(f"starts: must be at least 1, got {starts}")
+            if not 1 <= int(starts) <= MAX_COUNT:
+                raise ValueError(f"starts: must be 1 to {MAX_COUNT}, got {starts}")
             return cls("count", int(starts))
         if starts == "corners":
             return cls("corners", 0)
