@@ -407,10 +407,9 @@ def gradient_search(ev: StartEvaluator, box: Box, start: tuple[float, ...], max_
                                   f"({answer[1]:.6g}): φ(g(p)) {NoteKind.several_optima} along the path")
             break
         z_from = z_of(better[0])
-    if unreachable and not failure and ok:
-        at_edge = [k for k, z in enumerate(z_of(best["p"])) if (zhi[k] < 1 and z >= zhi[k] - 1e-9)
-                   or (zlo[k] > 0 and z <= zlo[k] + 1e-9)]
-        if at_edge:  # the restarts were spent before the edge stopped pressing
+    last = evaluated.get(key(z_of(best["p"])))
+    if unreachable and not failure and ok and last is not None:
+        if np.any(pressing(last)):  # the restarts were spent before the edge stopped pressing
             unreached_p, reason = unreachable[-1]
             ok, why = False, (f"{NoteKind.stopped} short of {points.describe(unreached_p)}, where no gait could be "
                               f"reached ({reason}); its answer lies on the edge of the part of the range it "
