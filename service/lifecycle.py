@@ -142,9 +142,10 @@ def could_not_enqueue(s: Session, job: Job, reason: str) -> None:
 def cancel(s: Session, job: Job) -> Job:
     """Queued: cancelled at once. Running: asked to stop (at its next step). Finished: unchanged.
     Conditional UPDATEs, as ``start``'s: a worker that starts the job meanwhile keeps it running
-    (and sees the request) instead of the row being overwritten as cancelled."""
+    (and sees the request) instead of the row being overwritten as cancelled; one that finishes it
+    meanwhile leaves it finished and never asked to stop (the caller sees the final state)."""
     if job.state not in FINAL:
-        s.execute(update(Job).where(Job.id == job.id).values(cancel_requested=True))
+        s.execute(update(Job).where(Job.id == job.id, Job.state.not_in(FINAL)).values(cancel_requested=True))
         if job.state == JobState.queued:
             s.execute(update(Job).where(Job.id == job.id, Job.state == JobState.queued).values(
                 state=JobState.cancelled, finished_at=now(),

@@ -227,6 +227,24 @@ def test_a_cancel_does_not_overwrite_a_start_that_came_first(svc):
     assert lifecycle.finish(url, lifecycle.Unit(jid), lifecycle.JobState.cancelled)
 
 
+def test_a_job_that_finishes_before_the_cancel_writes_stays_finished_and_is_not_asked_to_stop(svc):
+    """The API read the job running; its worker finished it before the cancel's write: the job
+    stays succeeded, with no stop request, and the caller is told (409 from the route)."""
+    client, keys, url, _, _ = svc
+    a = keys["a"]
+    assert client.post("/patients", json={"id": "race-2", "model": thesis_model()}, headers=h(a)).status_code == 201
+    jid = client.post("/jobs", json={"type": "preop", "patient_id": "race-2"}, headers=h(a)).json()["id"]
+    assert isinstance(lifecycle.start(url, lifecycle.Unit(jid), lease_s=60), lifecycle.Started)
+    with session_scope(url) as s:
+        job = s.get(Job, jid)
+        assert job is not None and job.state == lifecycle.JobState.running
+        assert lifecycle.finish(url, lifecycle.Unit(jid), lifecycle.JobState.succeeded)
+        lifecycle.cancel(s, job)
+        assert job.state == lifecycle.JobState.succeeded and not job.cancel_requested
+    r = client.delete(f"/jobs/{jid}", headers=h(a))
+    assert r.status_code == 409 and "succeeded" in r.json()["detail"]
+
+
 def test_concurrent_posts_with_one_idempotency_key_get_one_job(svc):
     _, keys, url, app, queued = svc
     a = keys["a"]

@@ -187,9 +187,11 @@ def cancel_job(job_id: Uuid, tenant: Tenant, s: DB) -> JobOut:
     """Queued: cancelled at once. Running: stops at its next iteration step (homotopy step,
     BOBYQA evaluation or sweep point). Cancelled: unchanged. Succeeded or failed: 409."""
     j = get_job(s, tenant, job_id)
+    if j.state not in (JobState.succeeded, JobState.failed):
+        j = lifecycle.cancel(s, j)
     if j.state in (JobState.succeeded, JobState.failed):
         raise HTTPException(409, f"job {job_id} has {j.state}: there is nothing to cancel")
-    return job_out(lifecycle.cancel(s, j))
+    return job_out(j)
 
 
 @router.get("/jobs/{job_id}/result", response_model=None, responses={200: {
