@@ -35,7 +35,7 @@ def test_the_shipped_gaits_are_the_grids_solutions_of_todays_nlp() -> None:
 
 def test_every_child_of_the_clinics_range_is_near_a_reference_and_the_thesis_adult_is_not() -> None:
     """Children of 15–60 kg, 1.0–1.8 m (BMI 14–22) with knee contractures 0–30° each side lie
-    within ``RADIUS`` of a reference; the thesis's adult keeps its cold start (Table 7.6)."""
+    within ``RADIUS`` of a reference; the thesis's adult does not (Table 7.6)."""
     thetas = [g.theta for g in ref.load()]
     rng = np.random.default_rng(7)
     for _ in range(60):
@@ -65,3 +65,39 @@ def test_a_new_unilateral_child_starts_from_the_nearest_reference() -> None:
     again = ocp.solve(ocp.model.p(), sol)
     assert again.success and again.iterations <= 5
     assert again.objective == pytest.approx(sol.objective, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_the_thesis_adult_starts_from_the_nearest_reference_in_one_solve(ocp, preop) -> None:
+    """The adult lies beyond ``RADIUS``: g(p_pre) is one solve of its own NLP from the nearest
+    reference, in a fraction of the kinematic guess's iterations, to a gait that passes every
+    check and is no worse by φ (7.31) than the one the kinematic guess reaches."""
+    source = ref.nearest_reference(ocp, radius=math.inf)
+    assert source is not None and ref.nearest_reference(ocp) is None
+    assert preop.success and preop.checks["all_passed"], preop.reason
+    assert preop.start == f"patient homotopy (1 solve) from {source.start}", preop.start
+    np.testing.assert_allclose(preop.theta, ocp.model.theta(), rtol=0, atol=1e-12)
+    cold = ocp.solve_from_guess(ocp.model.p())
+    assert cold.success
+    assert preop.iterations * 3 <= cold.iterations, (preop.iterations, cold.iterations)
+    assert preop.objective <= cold.objective * (1 + 1e-6), (preop.objective, cold.objective)
+    again = ocp.solve(ocp.model.p(), preop)
+    assert again.success and again.iterations <= 5
+    assert again.objective == pytest.approx(preop.objective, rel=1e-5)
+
+
+@pytest.mark.slow
+def test_where_the_one_solve_fails_the_steps_or_the_kinematic_guess_take_over() -> None:
+    """Within ``RADIUS`` (27 kg, knees 0°/30°: the reference's knee angles lie outside the
+    child's bounds and the one solve meets no number) the homotopy goes on in steps; beyond it
+    (34 kg, knees 5°/40°) the kinematic guess does. Every attempt's iterations are counted."""
+    near = GaitOCP(patient_from_exam(exam_for(27.0, 1.26, (0.0, 30.0), age_years=ref.age_for(1.26))))
+    sol = solve_preop(near)
+    assert sol.success and sol.checks["all_passed"], sol.reason
+    assert sol.start.startswith("patient homotopy (") and "(1 solve)" not in sol.start, sol.start
+    far = GaitOCP(patient_from_exam(exam_for(34.0, 1.31, (5.0, 40.0), age_years=ref.age_for(1.31))))
+    assert ref.nearest_reference(far) is None
+    sol = solve_preop(far)
+    assert sol.success and sol.checks["all_passed"], sol.reason
+    assert sol.start.startswith("kinematic guess (after homotopy between patients failed in one solve: "), sol.start
+    assert sol.iterations == far.ipopt_iterations

@@ -17,30 +17,37 @@ from ..ocp.solution import GaitSolution
 from ..summaries import PredictionSummary
 from .between_patients import from_patient, nearest_patient
 from .continuation import HomotopyResult, Progress, homotopy, steps_for
-from .reference_gaits import near_references
+from .reference_gaits import near_references, nearest_reference
 
 
 def solve_preop(ocp: GaitOCP, stored: GaitSolution | None = None, progress: Progress | None = None,
                 others: list[GaitSolution] | None = None) -> GaitSolution:
     """g(p_pre): from ``stored`` if given (warm); else by homotopy in θ (``between_patients``)
     from the nearest of ``others`` (other patients' solutions of this topology) and the reference
-    gaits (``reference_gaits``); else, or if that fails, from the kinematic guess. ``start`` of
-    the result says which."""
+    gaits within ``RADIUS`` (``reference_gaits``); else in one solve from the nearest reference
+    farther away (``from_patient`` without steps: where it fails, it fails at once or within
+    ``warm_max_iter``); else, or where that fails, from the kinematic guess. ``start`` of the
+    result says which; ``iterations`` count every attempt."""
     p_pre = ocp.model.p()
     if progress:
         progress({"stage": "preop", "message": "solving the pre-operative gait"})
-    neighbour = None if stored is not None else nearest_patient(ocp, [*(others or []), *near_references(ocp)])
     if stored is not None:
-        sol = ocp.solve(p_pre, stored)
-    elif neighbour is not None:
-        sol = from_patient(ocp, neighbour, progress)
-        if not sol.success:
-            first = sol
-            sol = ocp.solve_from_guess(p_pre)
-            sol.start = f"kinematic guess (after {first.reason})"
-            sol.iterations += first.iterations
-    else:
-        sol = ocp.solve_from_guess(p_pre)
+        return _said(ocp.solve(p_pre, stored), progress)
+    neighbour = nearest_patient(ocp, [*(others or []), *near_references(ocp)])
+    far = None if neighbour is not None else nearest_reference(ocp, radius=math.inf)
+    first = (from_patient(ocp, neighbour, progress) if neighbour is not None
+             else from_patient(ocp, far, progress, stepwise=False) if far is not None else None)
+    if first is not None and first.success:
+        return _said(first, progress)
+    sol = ocp.solve_from_guess(p_pre)
+    if first is not None:
+        sol.start = f"kinematic guess (after {first.reason})"[:500]
+        sol.iterations += first.iterations
+        sol.wall_s += first.wall_s
+    return _said(sol, progress)
+
+
+def _said(sol: GaitSolution, progress: Progress | None) -> GaitSolution:
     if progress:
         progress({"stage": "preop", "message": f"pre-operative gait: {sol.status}, φ = {sol.objective:.4f} "
                   f"(start: {sol.start})"})

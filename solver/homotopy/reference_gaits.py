@@ -6,9 +6,10 @@ Cold starts from the kinematic guess have a long tail (a first attempt that wand
 ``max_iter`` iterations, then another); a homotopy over a few steps of θ does not. The grid runs
 along the growth curve of ``benchmarks/population.py`` (15–60 kg, 1.0–1.8 m) with both knees at
 15°; every patient of that range lies within ``RADIUS`` of one of them, the thesis's adult
-beyond it. Each gait is the reference patient's own solution of (7.32), checked physically when
-it was made; one whose topology or transcription no longer matches is never used. Regenerate
-with ``python -m solver.homotopy.reference_gaits`` after a change of the NLP (``FORMAT_VERSION``);
+beyond it (``solve_preop`` tries it from the nearest in one solve all the same). Each gait is
+the reference patient's own solution of (7.32), checked physically when it was made; one whose
+topology or transcription no longer matches is never used. Regenerate with
+``python -m solver.homotopy.reference_gaits`` after a change of the NLP (``FORMAT_VERSION``);
 ``tests/test_reference_gaits.py`` fails until then. ``benchmarks/parametric_ocp.py`` measures a
 new patient's first solve.
 """
@@ -35,7 +36,7 @@ KNEES_DEG = (15.0, 15.0)
 RADIUS = 4.5
 """Largest θ distance (``theta_distance``, in homotopy steps) at which a reference is used. The
 grid covers the population range within 3.75 (the knee bounds, 15° in 4° steps); the thesis's
-adult is about 7 away and keeps its cold start."""
+adult is about 7 away. Beyond it a patient gets one solve from the nearest, without steps."""
 DATA = Path(__file__).parent / "data" / "reference_gaits.json.gz"
 
 
@@ -64,15 +65,15 @@ def load(path: Path = DATA) -> list[GaitSolution]:
     return list(_load(path))
 
 
-def near_references(ocp: GaitOCP, path: Path = DATA) -> list[GaitSolution]:
-    """The reference gaits within ``RADIUS`` of ``ocp``'s patient; ``nearest_patient`` keeps
+def near_references(ocp: GaitOCP, path: Path = DATA, radius: float = RADIUS) -> list[GaitSolution]:
+    """The reference gaits within ``radius`` of ``ocp``'s patient; ``nearest_patient`` keeps
     those of its topology and transcription."""
     own, mask = ocp.model.theta(), acting(ocp.topology.passive)
-    return [r for r in load(path) if theta_distance(r.theta, own, mask) <= RADIUS]
+    return [r for r in load(path) if theta_distance(r.theta, own, mask) <= radius]
 
 
-def nearest_reference(ocp: GaitOCP, path: Path = DATA) -> GaitSolution | None:
-    return nearest_patient(ocp, near_references(ocp, path))
+def nearest_reference(ocp: GaitOCP, path: Path = DATA, radius: float = RADIUS) -> GaitSolution | None:
+    return nearest_patient(ocp, near_references(ocp, path, radius))
 
 
 def generate(path: Path = DATA) -> list[GaitSolution]:
