@@ -87,16 +87,12 @@ def test_the_thesis_adult_starts_from_the_nearest_reference_in_one_solve(ocp, pr
 
 
 @pytest.mark.slow
-def test_where_the_one_solve_fails_the_steps_or_the_kinematic_guess_take_over() -> None:
-    """Within ``RADIUS`` (27 kg, knees 0°/30°: the reference's knee angles lie outside the
-    child's bounds and the one solve meets no number) the homotopy goes on in steps; beyond it
-    (34 kg, knees 5°/40°) the kinematic guess does. Every attempt's iterations are counted."""
-    near = GaitOCP(patient_from_exam(exam_for(27.0, 1.26, (0.0, 30.0), age_years=ref.age_for(1.26))))
-    sol = solve_preop(near)
-    assert sol.success and sol.checks["all_passed"], sol.reason
-    assert sol.start.startswith("patient homotopy (") and "(1 solve)" not in sol.start, sol.start
+def test_where_the_one_solve_from_afar_fails_the_kinematic_guess_takes_over() -> None:
+    """A child beyond ``RADIUS`` (34 kg, knees 5°/40°): the nearest reference's knee angles lie
+    outside its bounds, the one solve meets no number at once, and the kinematic guess follows;
+    every attempt's iterations are counted."""
     far = GaitOCP(patient_from_exam(exam_for(34.0, 1.31, (5.0, 40.0), age_years=ref.age_for(1.31))))
-    assert ref.nearest_reference(far) is None
+    assert ref.nearest_reference(far) is None and ref.nearest_reference(far, radius=math.inf) is not None
     sol = solve_preop(far)
     assert sol.success and sol.checks["all_passed"], sol.reason
     assert sol.start.startswith("kinematic guess (after homotopy between patients failed in one solve: "), sol.start

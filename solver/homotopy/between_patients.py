@@ -52,59 +52,43 @@ def nearest_patient(ocp: GaitOCP, candidates: list[GaitSolution]) -> GaitSolutio
 
 
 def from_patient(ocp: GaitOCP, source: GaitSolution, progress: Progress | None = None,
-                 max_halvings: int = 3, stepwise: bool = True) -> GaitSolution:
+                 max_halvings: int = 3, one_solve: bool = False) -> GaitSolution:
     """g(p_pre) of ``ocp.model`` by homotopy in θ from ``source`` (another patient's solution of
-    this topology): first the whole way in one solve (the patient's own NLP warm-started from
-    ``source``); where that fails and ``stepwise``, in steps of at most each constant's
-    ``homotopy_step``, halved where a solve fails. The result's ``start`` names the path,
-    ``iterations`` and ``wall_s`` are the whole path's, failed solves included.
-    ``benchmarks/population.py`` counts the iterations of each way."""
+    this topology), in steps of at most each constant's ``homotopy_step``, halved where a solve
+    fails; ``one_solve``: the whole way in one solve (the patient's own NLP warm-started from
+    ``source``), for a source too far for steps. The result's ``start`` names the path,
+    ``iterations`` and ``wall_s`` are the whole path's, failed solves included."""
     t0 = time.perf_counter()
     p_pre = ocp.model.p()
     theta_b, mask = ocp.model.theta(), acting(ocp.topology.passive)
     # Constants that do not act are the new patient's from the start.
     theta_a = np.where(mask, np.asarray(source.theta, dtype=float), theta_b)
-    n = max(1, math.ceil(theta_distance(theta_a, theta_b, mask) - 1e-9))
+    n = 1 if one_solve else max(1, math.ceil(theta_distance(theta_a, theta_b, mask) - 1e-9))
     origin = source.start if source.start.startswith(REFERENCE_START) else "a similar patient"
-    # The "warm" option set throughout: "warm_near" trusts only a quarter of a step.
-    whole = ocp.solve(p_pre, source, kind="warm")
-    iterations, solves = whole.iterations, 1
-    if whole.success or not stepwise:
-        return _arrived(whole, origin, solves, iterations, t0, progress)
-    current, s_done = source, 0.0
-    ds = 1.0 / n if n > 1 else 0.5
+    current, s_done, iterations, solves = source, 0.0, 0, 0
+    ds = 1.0 / n
     while s_done < 1.0 - 1e-12:
         step = min(ds, 1.0 - s_done)
         for halving in range(max_halvings + 1):
             s = s_done + step
             last = s >= 1.0 - 1e-12
             theta = None if last else theta_a + s * (theta_b - theta_a)
+            # The "warm" option set throughout: "warm_near" trusts only a quarter of a step.
             sol = ocp.solve(p_pre, current, kind="warm", theta=theta)
             iterations += sol.iterations
             solves += 1
             if sol.success:
                 break
-            if halving == max_halvings:
-                sol.reason = f"homotopy between patients failed at s = {s:.3f} after {halving} halvings: {sol.reason}"
+            if halving == max_halvings or one_solve:
+                where = "in one solve" if one_solve else f"at s = {s:.3f} after {halving} halvings"
+                sol.reason = f"homotopy between patients failed {where}: {sol.reason}"
                 sol.iterations, sol.wall_s = iterations, time.perf_counter() - t0
                 return sol
             step /= 2
         s_done, current = s_done + step, sol
-        if progress and s_done < 1.0 - 1e-12:
+        if progress:
             progress({"stage": "patient_homotopy", "fraction": s_done, "objective": sol.objective,
                       "message": f"from {origin}: {100 * s_done:.0f} % of the way, φ = {sol.objective:.4f}"})
-    return _arrived(current, origin, solves, iterations, t0, progress)
-
-
-def _arrived(sol: GaitSolution, origin: str, solves: int, iterations: int, t0: float,
-             progress: Progress | None) -> GaitSolution:
-    sol.iterations, sol.wall_s = iterations, time.perf_counter() - t0
-    if not sol.success:
-        sol.reason = f"homotopy between patients failed in one solve: {sol.reason}"
-        sol.start = f"patient homotopy (1 solve) from {origin}"
-        return sol
-    sol.start = f"patient homotopy ({solves} solve{'s' if solves > 1 else ''}) from {origin}"
-    if progress:
-        progress({"stage": "patient_homotopy", "fraction": 1.0, "objective": sol.objective,
-                  "message": f"from {origin}: 100 % of the way, φ = {sol.objective:.4f}"})
-    return sol
+    current.iterations, current.wall_s = iterations, time.perf_counter() - t0
+    current.start = f"patient homotopy ({solves} solve{'s' if solves > 1 else ''}) from {origin}"
+    return current

@@ -25,8 +25,8 @@ def solve_preop(ocp: GaitOCP, stored: GaitSolution | None = None, progress: Prog
     """g(p_pre): from ``stored`` if given (warm); else by homotopy in θ (``between_patients``)
     from the nearest of ``others`` (other patients' solutions of this topology) and the reference
     gaits within ``RADIUS`` (``reference_gaits``); else in one solve from the nearest reference
-    farther away (``from_patient`` without steps: where it fails, it fails at once or within
-    ``warm_max_iter``); else, or where that fails, from the kinematic guess. ``start`` of the
+    farther away (``one_solve``: where it fails, it fails at once or within ``warm_max_iter``);
+    else, or where that fails, from the kinematic guess. ``start`` of the
     result says which; ``iterations`` count every attempt."""
     p_pre = ocp.model.p()
     if progress:
@@ -36,7 +36,7 @@ def solve_preop(ocp: GaitOCP, stored: GaitSolution | None = None, progress: Prog
     neighbour = nearest_patient(ocp, [*(others or []), *near_references(ocp)])
     far = None if neighbour is not None else nearest_reference(ocp, radius=math.inf)
     first = (from_patient(ocp, neighbour, progress) if neighbour is not None
-             else from_patient(ocp, far, progress, stepwise=False) if far is not None else None)
+             else from_patient(ocp, far, progress, one_solve=True) if far is not None else None)
     if first is not None and first.success:
         return _said(first, progress)
     sol = ocp.solve_from_guess(p_pre)
