@@ -49,15 +49,24 @@ def machine() -> str:
     return f"{os.cpu_count()} cores, {cpu}"
 
 
+def code_commit() -> str:
+    """The commit the benchmark runs, read before it starts (a commit made while it runs is not
+    the code it loaded); "-dirty" where tracked code (not docs or results) differs from it."""
+    def git(*a: str) -> str:
+        return subprocess.run(["git", *a], capture_output=True, text=True, cwd=HERE).stdout.strip()
+
+    dirty = git("status", "--porcelain", "--untracked-files=no", "--", "*.py", "*.toml", "*.json.gz")
+    return git("rev-parse", "--short", "HEAD") + ("-dirty" if dirty else "")
+
+
 def record(script: str, args: list[str]) -> Path:
     name = Path(script).stem
+    commit = code_commit()
     r = subprocess.run([sys.executable, str(HERE / script), *args], capture_output=True, text=True, check=False)
     if r.returncode != 0 or not r.stdout.strip():
         sys.stderr.write(r.stderr[-2000:])
         raise SystemExit(f"{script} failed (exit {r.returncode})")
     data = json.loads(r.stdout.strip().splitlines()[-1])
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                            cwd=HERE).stdout.strip()
     now = dt.datetime.now(dt.UTC)
     RESULTS.mkdir(exist_ok=True)
     out = RESULTS / f"{name}-{now:%Y%m%dT%H%M%S}.json"
