@@ -53,7 +53,7 @@ def code_commit() -> str:
     """The commit the benchmark runs, read before it starts (a commit made while it runs is not
     the code it loaded); "-dirty" where tracked code (not docs or results) differs from it."""
     def git(*a: str) -> str:
-        return subprocess.run(["git", *a], capture_output=True, text=True, cwd=HERE).stdout.strip()
+        return subprocess.run(["git", *a], capture_output=True, text=True, cwd=HERE.parent).stdout.strip()
 
     dirty = git("status", "--porcelain", "--untracked-files=no", "--", "*.py", "*.toml", "*.json.gz")
     return git("rev-parse", "--short", "HEAD") + ("-dirty" if dirty else "")
