@@ -75,7 +75,7 @@ def test_the_thesis_adult_starts_from_the_nearest_reference_in_one_solve(ocp, pr
     source = ref.nearest_reference(ocp, radius=math.inf)
     assert source is not None and ref.nearest_reference(ocp) is None
     assert preop.success and preop.checks["all_passed"], preop.reason
-    assert preop.start == f"patient homotopy (1 solve) from {source.start}", preop.start
+    assert preop.start == f"patient homotopy in one solve from {source.start}", preop.start
     np.testing.assert_allclose(preop.theta, ocp.model.theta(), rtol=0, atol=1e-12)
     cold = ocp.solve_from_guess(ocp.model.p())
     assert cold.success
@@ -87,13 +87,27 @@ def test_the_thesis_adult_starts_from_the_nearest_reference_in_one_solve(ocp, pr
 
 
 @pytest.mark.slow
-def test_where_the_one_solve_from_afar_fails_the_kinematic_guess_takes_over() -> None:
-    """A child beyond ``RADIUS`` (34 kg, knees 5°/40°): the nearest reference's knee angles lie
-    outside its bounds, the one solve meets no number at once, and the kinematic guess follows;
-    every attempt's iterations are counted."""
-    far = GaitOCP(patient_from_exam(exam_for(34.0, 1.31, (5.0, 40.0), age_years=ref.age_for(1.31))))
-    assert ref.nearest_reference(far) is None and ref.nearest_reference(far, radius=math.inf) is not None
+def test_where_the_one_solve_from_afar_fails_the_steps_then_the_kinematic_guess_take_over() -> None:
+    """Beyond ``RADIUS`` the nearest reference's knee angles can lie outside the patient's bounds:
+    the one solve meets no number at once. Within ``STEPS_RADIUS`` (34 kg, knees 5°/40°) the
+    homotopy's steps follow; beyond it (100 kg, 2.00 m, 10°/30°) the kinematic guess. Every
+    attempt's iterations are counted, and the start says what failed before it."""
+    mid = GaitOCP(patient_from_exam(exam_for(34.0, 1.31, (5.0, 40.0), age_years=ref.age_for(1.31))))
+    far = GaitOCP(patient_from_exam(exam_for(100.0, 2.0, (10.0, 30.0), age_years=ref.age_for(2.0))))
+    for ocp in (mid, far):
+        assert ref.nearest_reference(ocp) is None
+    assert ref.nearest_reference(mid, radius=ref.STEPS_RADIUS) is not None
+    assert ref.nearest_reference(far, radius=ref.STEPS_RADIUS) is None
+    events: list[dict] = []
+    sol = solve_preop(mid, progress=events.append)
+    assert sol.success and sol.checks["all_passed"], sol.reason
+    assert sol.start.startswith("patient homotopy (") and sol.start.endswith(")"), sol.start
+    assert sol.iterations == mid.ipopt_iterations
+    assert [e["message"] for e in events if e.get("fraction") == 0.0] == [
+        "from " + ref.nearest_reference(mid, radius=math.inf).start + ": in one solve",
+        "from " + ref.nearest_reference(mid, radius=math.inf).start + ": 7 steps"]
     sol = solve_preop(far)
     assert sol.success and sol.checks["all_passed"], sol.reason
-    assert sol.start.startswith("kinematic guess (after homotopy between patients failed in one solve: "), sol.start
+    assert sol.start.startswith("kinematic guess"), sol.start
+    assert ", after homotopy between patients failed in one solve: " in sol.start, sol.start
     assert sol.iterations == far.ipopt_iterations

@@ -67,6 +67,9 @@ def from_patient(ocp: GaitOCP, source: GaitSolution, progress: Progress | None =
     origin = source.start if source.start.startswith(REFERENCE_START) else "a similar patient"
     current, s_done, iterations, solves = source, 0.0, 0, 0
     ds = 1.0 / n
+    if progress:
+        progress({"stage": "patient_homotopy", "fraction": 0.0,
+                  "message": f"from {origin}: {'in one solve' if one_solve else f'{n} steps'}"})
     while s_done < 1.0 - 1e-12:
         step = min(ds, 1.0 - s_done)
         for halving in range(max_halvings + 1):
@@ -90,5 +93,6 @@ def from_patient(ocp: GaitOCP, source: GaitSolution, progress: Progress | None =
             progress({"stage": "patient_homotopy", "fraction": s_done, "objective": sol.objective,
                       "message": f"from {origin}: {100 * s_done:.0f} % of the way, φ = {sol.objective:.4f}"})
     current.iterations, current.wall_s = iterations, time.perf_counter() - t0
-    current.start = f"patient homotopy ({solves} solve{'s' if solves > 1 else ''}) from {origin}"
+    current.start = (f"patient homotopy in one solve from {origin}" if one_solve
+                     else f"patient homotopy ({solves} solve{'s' if solves > 1 else ''}) from {origin}")
     return current

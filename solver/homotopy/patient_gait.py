@@ -15,35 +15,47 @@ from typing import cast
 from ..ocp.gait_ocp import GaitOCP
 from ..ocp.solution import GaitSolution
 from ..summaries import PredictionSummary
-from .between_patients import from_patient, nearest_patient
+from . import reference_gaits
+from .between_patients import acting, from_patient, nearest_patient, theta_distance
 from .continuation import HomotopyResult, Progress, homotopy, steps_for
-from .reference_gaits import near_references, nearest_reference
 
 
 def solve_preop(ocp: GaitOCP, stored: GaitSolution | None = None, progress: Progress | None = None,
                 others: list[GaitSolution] | None = None) -> GaitSolution:
     """g(p_pre): from ``stored`` if given (warm); else by homotopy in θ (``between_patients``)
-    from the nearest of ``others`` (other patients' solutions of this topology) and the reference
-    gaits within ``RADIUS`` (``reference_gaits``); else in one solve from the nearest reference
-    farther away (``one_solve``: where it fails, it fails at once or within ``warm_max_iter``);
-    else, or where that fails, from the kinematic guess. ``start`` of the
-    result says which; ``iterations`` count every attempt."""
+    from the nearest of ``others`` (other patients' solutions of this topology) and the shipped
+    reference gaits (``reference_gaits``): beyond ``RADIUS`` first in one solve (where it fails, it
+    fails at once or within ``warm_max_iter``), within ``STEPS_RADIUS`` in steps; else, or where
+    that fails, from the kinematic guess. ``start`` of the result says which; ``iterations``
+    count every attempt."""
     p_pre = ocp.model.p()
     if progress:
         progress({"stage": "preop", "message": "solving the pre-operative gait"})
     if stored is not None:
         return _said(ocp.solve(p_pre, stored), progress)
-    neighbour = nearest_patient(ocp, [*(others or []), *near_references(ocp)])
-    far = None if neighbour is not None else nearest_reference(ocp, radius=math.inf)
-    first = (from_patient(ocp, neighbour, progress) if neighbour is not None
-             else from_patient(ocp, far, progress, one_solve=True) if far is not None else None)
-    if first is not None and first.success:
-        return _said(first, progress)
+    tried: list[GaitSolution] = []
+    neighbour = nearest_patient(ocp, [*(others or []), *reference_gaits.load()])
+    if neighbour is not None:
+        d = theta_distance(neighbour.theta, ocp.model.theta(), acting(ocp.topology.passive))
+        if d > reference_gaits.RADIUS:
+            tried.append(from_patient(ocp, neighbour, progress, one_solve=True))
+        if d <= reference_gaits.STEPS_RADIUS and not (tried and tried[-1].success):
+            tried.append(from_patient(ocp, neighbour, progress))
+    if tried and tried[-1].success:
+        sol = tried[-1]
+        sol.iterations = sum(t.iterations for t in tried)
+        return _said(sol, progress)
+    if tried:
+        before = "; ".join(t.reason for t in tried)
+        if progress:
+            progress({"stage": "preop", "message": f"from the kinematic guess, after {before}"[:500]})
     sol = ocp.solve_from_guess(p_pre)
-    if first is not None:
-        sol.start = f"kinematic guess (after {first.reason})"[:500]
-        sol.iterations += first.iterations
-        sol.wall_s += first.wall_s
+    if tried:
+        sol.start = f"{sol.start}, after {before}"[:500]
+        sol.iterations += sum(t.iterations for t in tried)
+        sol.wall_s += sum(t.wall_s for t in tried)
+        if not sol.success:
+            sol.reason = f"{sol.reason} (before it: {before})"[:500]
     return _said(sol, progress)
 
 

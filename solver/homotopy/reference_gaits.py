@@ -36,7 +36,11 @@ KNEES_DEG = (15.0, 15.0)
 RADIUS = 4.5
 """Largest θ distance (``theta_distance``, in homotopy steps) at which a reference is used. The
 grid covers the population range within 3.75 (the knee bounds, 15° in 4° steps); the thesis's
-adult is about 7 away. Beyond it a patient gets one solve from the nearest, without steps."""
+adult is about 7 away. Beyond it a patient first gets one solve from the nearest (``solve_preop``)."""
+STEPS_RADIUS = 7.0
+"""Largest θ distance at which a patient beyond ``RADIUS`` still gets the homotopy's steps after
+a failed one solve, before the kinematic guess: steps from 4.55 to 6.95 away reached a gait in
+every case measured (2026-12-25, docs/patients.md) but one that no start reached."""
 DATA = Path(__file__).parent / "data" / "reference_gaits.json.gz"
 
 
