@@ -1,7 +1,8 @@
 """The patient's gait g(p): the solution reached by continuation from the pre-operative gait.
 
 Cold starts at small p land in worse local minima (docs/model_choices.md), so solving a patient at p is:
-solve p_pre from the kinematic guess (or take a stored solution), then homotopy to p
+solve p_pre (``solve_preop``: from a stored solution, a similar patient's or a reference gait, or
+the kinematic guess), then homotopy to p
 (Assumption 6.4). The nominal prediction of Section 4.2 is g(p_nom).
 """
 
