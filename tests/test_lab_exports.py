@@ -167,3 +167,16 @@ def test_tab_separated_and_trailing_separator_csvs(gait, tmp_path):
     excel.write_text("\r\n".join(r.replace(", ", "; ").replace(".", ",") if r.startswith("#")
                                  else r.replace(",", ";").replace(".", ",") + ";" for r in rows) + "\r\n")
     _same_cycles(_read(excel), gait)
+
+
+@pytest.mark.parametrize("kept", [0.9, 0.5])
+def test_a_c3d_file_cut_short_is_refused_with_the_frames_it_holds(tmp_path: Path, kept: float) -> None:
+    """ezc3d reads a truncated C3D (an interrupted copy) as a shorter trial without a word; the
+    file is refused, saying how many of its declared frames it holds."""
+    full = write_c3d(synthetic(), tmp_path / "child.c3d")
+    assert read_gait(full.read_bytes(), "child.c3d").t.size == 360
+    cut = tmp_path / "cut.c3d"
+    cut.write_bytes(full.read_bytes()[:int(full.stat().st_size * kept)])
+    with pytest.raises(ValueError, match=r"^file: not a readable C3D file \(it is cut short: it holds \d+ of the 360 "
+                                         r"frames its header declares\)"):
+        read_gait(cut.read_bytes(), "cut.c3d")

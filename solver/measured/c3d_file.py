@@ -19,6 +19,7 @@ import json
 import os
 import re
 import resource
+import struct
 import subprocess
 import sys
 import tempfile
@@ -151,6 +152,22 @@ def _read_in_child(data: bytes) -> C3DContent:
         files.close()
 
 
+def _declared_frames(src: str) -> int | None:
+    """The frames the file's own header declares (words 4 and 5, 1-based first and last frame, in
+    the byte order its parameter section names: 86 is big-endian); None where the last frame's
+    16-bit word is full (a trial that long keeps its count elsewhere) or the header is short.
+    ezc3d reads a file cut short (an interrupted copy or upload) without a word, as fewer frames,
+    and rewrites its own header to match."""
+    with open(src, "rb") as f:
+        head = f.read(512)
+        if len(head) < 10 or head[0] < 1:
+            return None
+        f.seek((head[0] - 1) * 512 + 3)
+        processor = f.read(1)
+    first, last = struct.unpack_from(">HH" if processor == b"\x56" else "<HH", head, 6)
+    return None if last == 0xFFFF or last < first else last - first + 1
+
+
 def _parse(src: str, out: str, started: str) -> int:
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY_BYTES, MEMORY_BYTES))
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
@@ -165,6 +182,10 @@ def _parse(src: str, out: str, started: str) -> int:
         print(str(e)[:200], file=sys.stderr)
         return 1
     params, header = c["parameters"], c["header"]
+    read, declared = c["data"]["points"].shape[-1], _declared_frames(src)
+    if c["data"]["points"].shape[1] and declared is not None and read < declared:
+        print(f"it is cut short: it holds {read} of the {declared} frames its header declares", file=sys.stderr)
+        return 1
     found: dict[str, Any] = {}
     more = sorted((n for n in params.get("POINT", {}) if _MORE_LABELS.match(n)), key=lambda n: int(n[6:]))
     for group, name in (*_PARAMETERS, *(("POINT", n) for n in more)):
