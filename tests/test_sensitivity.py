@@ -129,14 +129,20 @@ def test_the_summary_gives_dphi_of_the_analysis_assessment(ocp, point):
 
 
 @pytest.mark.slow
-def test_the_tangent_predicts_the_next_homotopy_step(ocp, point):
+def test_the_tangent_predicts_the_next_homotopy_step(ocp, preop):
     """The homotopy's first predictor w* + dw*/dp·Δp lies ten times nearer g(p + Δp), re-solved,
-    than g(p) itself (measured: 24×; a wrong sign or term is farther than g(p)); and the homotopy
-    step from it converges to the same gait."""
+    than g(p) itself (a wrong sign or term is farther than g(p)); and the homotopy step from it
+    converges to the same gait. At a regular point of the branch: (7°, 5°), Δp = (1°, −0.5°)
+    (measured 24.6×; 11–19× in three other directions). Not at ``point``: from today's g(p_pre)
+    (docs/patients.md) the branch at (8°, 6°) ends near (7.55°, 6.22°), where a linearisation
+    predicts poorly by nature (1.2–6× in four directions, docs/sensitivity.md)."""
     from solver.homotopy.continuation import homotopy
+    from solver.homotopy.patient_gait import gait_at
     from solver.ocp.sensitivity import tangent
 
-    target = tuple(np.array(point.p) + np.array(rad(-1.0, 0.5)))
+    point = gait_at(ocp, rad(7.0, 5.0), preop=preop).nominal
+    assert point.success, point.reason
+    target = tuple(np.array(point.p) + np.array(rad(1.0, -0.5)))
     guess = tangent(ocp, point, target)
     solved = ocp.solve(target, point)
     assert solved.success, solved.reason
