@@ -105,7 +105,8 @@ class FannedOut(TypedDict):
 JobResult = (PreopResult | PredictResult | AnalysisResult | ClassicalResult | SweepJobResult | CalibrateResult
              | SwitchedResult)
 
-ResultT = TypeVar("ResultT", AnalysisResult, SweepJobResult, ClassicalResult, CalibrateResult, SwitchedResult)
+ResultT = TypeVar("ResultT", PredictResult, AnalysisResult, SweepJobResult, ClassicalResult, CalibrateResult,
+                   SwitchedResult)
 
 
 def stored_as(kind: type[ResultT], stored: dict[str, Any] | None) -> ResultT:

@@ -747,3 +747,29 @@ def test_small_is_judged_by_the_steepest_derivative_of_any_point():
     lines = sensitivity_lines(r)
     assert all(f"swing by {v}°{NEGLIGIBLE}" not in " ".join(lines) for v in ("+0.89", "−0.15")), lines
     assert f"walking speed by +0.001 m/s{NEGLIGIBLE}" in lines[1], lines  # 12 × 0.001 m/s: small everywhere
+
+
+def test_a_prediction_past_a_fold_is_called_fragile(preop):
+    """A prediction whose homotopy continued past the end of its branch (``folds`` in its stored
+    result, the step's reason from continuation.py) says so in its verdict, naming where."""
+    from service.reports.content import ReportInput
+    from service.reports.verdicts import verdict
+    from solver.homotopy.continuation import PAST_A_FOLD
+
+    spec = {"parameters": ["knee_left_lower", "knee_right_lower"], "p_nominal": [7.0, 6.5]}
+
+    def said(homotopy: dict) -> str:
+        return verdict(ReportInput(job_id="j", type="predict", state="succeeded", patient_id="p",
+                                   model={"parameters": spec["parameters"]}, intervention=spec,
+                                   result={"homotopy": homotopy}, error=None, finished_at=None,
+                                   outcomes={"preop": preop, "nominal": preop}))
+
+    step = {"status": "success", "objective": 0.29, "iterations": 3, "wall_s": 0.1, "halvings": 0}
+    smooth = said({"folds": 0, "steps": [{**step, "p_deg": [7.0, 6.5], "reason": "Solve_Succeeded"}]})
+    assert "Fragile" not in smooth and smooth.startswith("As planned")
+    folded = said({"folds": 1, "steps": [
+        {**step, "p_deg": [7.5, 6.25], "reason": "Maximum_Iterations_Exceeded", "status": "failed", "halvings": 4},
+        {**step, "p_deg": [7.0, 6.5], "reason": f"{PAST_A_FOLD}: Solve_Succeeded", "halvings": 4}]})
+    assert ("Fragile: on the way from today's gait to the plan, the gait the model followed ended before left "
+            "knee flexion contracture 7°, right knee flexion contracture 6.5°, and the prediction continues on "
+            "another one") in folded, folded

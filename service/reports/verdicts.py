@@ -8,8 +8,9 @@ from typing import Any
 
 from solver.bilevel.assessment import gait_assessments
 from solver.calibration.misfit import POOR_FIT_LARGEST_DEG, POOR_FIT_STEP_TIME, stored_poor_fit_because
+from solver.homotopy.continuation import PAST_A_FOLD
 
-from ..job_results import AnalysisResult, CalibrateResult, ClassicalResult, SweepJobResult, stored_as
+from ..job_results import AnalysisResult, CalibrateResult, ClassicalResult, PredictResult, SweepJobResult, stored_as
 from ..job_types import JOB_TYPES, JobType
 from .content import PARAMETER_WORDS, ReportInput, box_words, deg, named, num
 
@@ -108,7 +109,22 @@ def _predict(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:
     return (f"As planned ({named(nom.p_deg, names)}), the model's cost φ of the predicted gait (the objective of "
             f"its optimal control, not a clinical measure) is {num(nom.objective)} against today's model gait's "
             f"{num(pre.objective)}: {'lower (cheaper for the model)' if nom.objective < pre.objective else 'higher'}."
+            f"{_fold_on_the_way(stored_as(PredictResult, r.result), names)}"
             " The clinical measures below say what changes.")
+
+
+def _fold_on_the_way(res: PredictResult, names: Any) -> str:
+    """' Fragile: …' where the homotopy to the plan passed a fold (``HomotopyResult.folds``): the
+    gait of today's branch ended there, and the prediction is the gait of another branch."""
+    hom = res.get("homotopy")
+    if not hom or not hom.get("folds"):
+        return ""
+    at = [st["p_deg"] for st in hom.get("steps", []) if st.get("reason", "").startswith(PAST_A_FOLD)]
+    if not at:
+        return ""
+    return (f" Fragile: on the way from today's gait to the plan, the gait the model followed ended before "
+            f"{named(at[0], names)}, and the prediction continues on another one, so a plan near there may "
+            "predict a quite different gait.")
 
 
 def _preop(r: ReportInput, spec: dict[str, Any], names: Any) -> str | None:

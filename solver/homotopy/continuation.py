@@ -34,6 +34,9 @@ class ParametricOCP(Protocol):
 
 """Receives events like {"stage": "homotopy", "step": 3, "steps": 8, "p_deg": [...], ...}."""
 
+PAST_A_FOLD = "past a fold"
+"""How the ``reason`` of a step that continued past the end of its branch begins."""
+
 MAX_STEP_DEG = 4.0
 """Largest step of an angle that ``gait_at`` takes without an intermediate solve; every
 parameter's own is its registry ``homotopy_step`` (``GaitOCP.p_step``)."""
@@ -136,7 +139,7 @@ def homotopy(
                 sol = ocp.solve_past_fold(tuple(p), current)
                 result.steps.append(HomotopyStep(
                     p_deg=list(getattr(sol, "p_deg", [math.degrees(v) for v in p])), status=sol.status,
-                    reason=f"past a fold: {sol.reason}", objective=sol.objective, iterations=sol.iterations,
+                    reason=f"{PAST_A_FOLD}: {sol.reason}", objective=sol.objective, iterations=sol.iterations,
                     wall_s=sol.wall_s, halvings=halvings))
                 if sol.success:
                     ds = min(delta, 1.0 - s_done)
