@@ -133,7 +133,8 @@ def test_the_report_of_each_job_type(finished, kind):
         sens = re.search(r'<ul id="sensitivity">(.*?)</ul>', html, re.S).group(1)
         d = res["sensitivity"]["nominal"]["per_unit"]["walking_speed"]["knee_left_lower"]
         change = ("each degree of under-correction of the left knee" if kind == "worst_case" else
-                  "each degree less correction of the left knee (its extension limit 1° more flexed)")
+                  "each degree less correction of the left knee (its extension limit 1° more flexed: 1° more "
+                  "residual contracture)")
         assert change in sens and f"{d:+.3g} m/s" in sens
         # a best treatment starts at the plan where the plan lies in its range, as here
         assert "At the plan" in sens and "At the search" not in sens
@@ -573,6 +574,33 @@ def test_the_sensitivity_sentence_speaks_of_a_parameters_own_step():
     assert "each 10 N·m more of" in strength and "walking speed by +0.01 m/s" in strength
     stiffness = lines("knee_left_c_lower", 0.001)[0]
     assert "contracture" not in stiffness and "under-correction" not in stiffness and "each 5 1/rad more" in stiffness
+
+
+def test_the_sensitivity_sentence_says_where_the_point_lies_against_the_plan_and_full_extension():
+    """+1° of a knee's residual contracture is under-correction at or above the plan, less
+    over-correction below it, and less hyperextension below 0°: the words follow the point."""
+    from service.reports.certainty import sensitivity_lines
+    from service.reports.content import ReportInput
+
+    def line(kind: str, role: str, at: float, plan: float) -> str:
+        sens = {"p_deg": [at], "per_unit": {"objective": {"knee_right_lower": 0.002}}, "nearly_active": 0,
+                "kkt_residual": 1e-15}
+        return sensitivity_lines(ReportInput(
+            job_id="j", type=kind, state="succeeded", patient_id="p", model={"parameters": ["knee_right_lower"]},
+            intervention=None, result={"sensitivity": {role: sens}, "p_nominal_deg": [plan]}, error=None,
+            finished_at=None))[0]
+
+    assert "each degree of under-correction of the right knee (1° more residual contracture)" in \
+        line("worst_case", "nominal", 5.0, 5.0)
+    assert "each degree of under-correction of the right knee (1° more residual contracture)" in \
+        line("worst_case", "worst", 10.0, 5.0)
+    below = line("worst_case", "worst", 2.0, 5.0)
+    assert "each degree less over-correction of the right knee (1° more residual contracture)" in below
+    assert "under-correction" not in below
+    hyper = line("worst_case", "worst", -6.0, 0.0)
+    assert "each degree less over-correction of the right knee (1° less hyperextension)" in hyper
+    assert "more residual contracture" not in hyper
+    assert "(its extension limit 1° more flexed: 1° less hyperextension)" in line("best_treatment", "best", -3.0, 0.0)
 
 
 @pytest.mark.parametrize(("note", "words"), [

@@ -228,14 +228,26 @@ def _step(name: str) -> float:
     return 1.0 if par.angle else par.step_internal
 
 
-def _change_words(name: str, planned: bool) -> str:
-    """What ``_step`` more of a parameter means for the surgery (``planned``: against a plan)."""
+_SAME_DEG = 0.01
+"""A point within this of the plan (or of 0°) is at it, in the sensitivity sentences' words."""
+
+
+def _change_words(name: str, planned: bool, at_deg: float | None = None, plan_deg: float | None = None) -> str:
+    """What ``_step`` more of a parameter means for the surgery at a point where it is ``at_deg``
+    (``planned``: against a plan at ``plan_deg``): for a knee's residual contracture, under- or
+    less over-correction by where the point lies against the plan, and more contracture or less
+    hyperextension by its sign."""
     par = BY_NAME[name]
     words = PARAMETER_WORDS.get(name, name).split(" (")[0]
     if _residual_contracture(name):
         knee = words.split(" flexion")[0]
-        return (f"each degree of under-correction of the {knee} (1° more residual contracture)" if planned else
-                f"each degree less correction of the {knee} (its extension limit 1° more flexed)")
+        detail = "1° less hyperextension" if at_deg is not None and at_deg < -_SAME_DEG else \
+            "1° more residual contracture"
+        if not planned:
+            return f"each degree less correction of the {knee} (its extension limit 1° more flexed: {detail})"
+        if at_deg is not None and plan_deg is not None and at_deg < plan_deg - _SAME_DEG:
+            return f"each degree less over-correction of the {knee} ({detail})"
+        return f"each degree of under-correction of the {knee} ({detail})"
     if par.angle:
         return f"each degree more of {words}"
     return f"each {_step(name):g} {par.unit} more of {words}"
@@ -285,7 +297,10 @@ def sensitivity_lines(r: ReportInput, clinical: Clinical | None = None) -> list[
             if phi is not None:
                 parts.append(f"the model's cost φ by {_signed(phi * step, '+.3g')}")
             if parts:
-                out.append(f"{where.get(role, role)} ({at}), {_change_words(name, r.type == 'worst_case')} changes "
+                i = r.model.get("parameters", []).index(name)
+                plan = res.get("p_nominal_deg")
+                words = _change_words(name, r.type == "worst_case", s["p_deg"][i], plan[i] if plan else None)
+                out.append(f"{where.get(role, role)} ({at}), {words} changes "
                            + ", ".join(parts) + ".")
     for role in res.get("sensitivity_errors") or {}:
         out.append(f"{where.get(role, role)}, how the outcome changes with the operation's parameters could not be "
