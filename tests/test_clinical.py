@@ -98,6 +98,27 @@ def test_a_knee_that_extends_until_foot_off_has_its_stance_minimum_there():
     assert vals["knee_flexion_minimum_stance_left"].value == pytest.approx(30.0 - 0.25 * 37.0)
 
 
+def test_a_delayed_swing_peak_is_the_largest_flexion_of_swing_not_the_edge_of_mid_swing():
+    """A knee that still flexes at the end of mid swing peaks later (here at 94 %); a knee with
+    its peak in mid swing keeps it, a terminal-swing bump beyond it notwithstanding."""
+    import dataclasses
+
+    pct = N.percent_cycle
+    fo = 40.0
+    delayed = np.where(pct <= fo, 25.0, 25.0 + 10.0 * np.sin(np.pi / 2 * (pct - fo) / (94.0 - fo)))
+    delayed = np.where(pct > 94.0, 35.0 - 1.5 * (pct - 94.0), delayed)
+    cyc = _normal_cycles()
+    late = dataclasses.replace(cyc["left"], curves={**cyc["left"].curves, "knee_flexion": delayed},
+                               foot_off_percent=fo)
+    peak, when = knee_peak_swing(late)
+    assert peak == pytest.approx(35.0) and when == pytest.approx(94.0)
+    bump = np.where(pct <= fo, 10.0, 10.0 + 40.0 * np.exp(-(((pct - 62.0) / 8.0) ** 2)))
+    bump = bump + np.where(pct >= 90.0, 45.0 * np.exp(-(((pct - 95.0) / 3.0) ** 2)), 0.0)
+    mid = dataclasses.replace(cyc["left"], curves={**cyc["left"].curves, "knee_flexion": bump}, foot_off_percent=fo)
+    peak, when = knee_peak_swing(mid)
+    assert when == pytest.approx(62.0) and peak == pytest.approx(50.0, abs=0.1)
+
+
 def test_a_stiff_knee_is_flagged_beyond_2_sd():
     cyc = _normal_cycles()
     k = cyc["right"].curves["knee_flexion"]
@@ -122,7 +143,10 @@ def test_a_stiff_knee_is_flagged_beyond_2_sd():
     ("hip_flexion_minimum", -1.8, -12.6, Change.moves_past_normal),
     # Knee flexion at initial contact 14° → 0° (normal ≈ 5-6°): across the mean, about as far; → 4°: nearer.
     ("knee_flexion_at_initial_contact", 14.0, -1.0, Change.moves_past_normal),
-    ("knee_flexion_at_initial_contact", 10.0, 4.0, Change.improves),
+    ("knee_flexion_at_initial_contact", 12.0, 3.0, Change.improves),  # from beyond 1 SD to within it
+    # Within the normal's 1 SD (5.6 ± 4.7°) before and after: normal both times, whichever is nearer the mean.
+    ("knee_flexion_at_initial_contact", 10.0, 4.0, Change.unchanged),
+    ("knee_flexion_at_initial_contact", 2.0, 9.0, Change.unchanged),
     ("knee_flexion_at_initial_contact", 25.0, -6.0, Change.moves_past_normal),  # 19.4° too flexed → 11.6° past
     # Minimum hip flexion 2.2° → −11.0° (normal −5.7 ± 6.5): across the mean, but it ends within 1 SD: normal
     ("hip_flexion_minimum", 2.2, -11.0, Change.improves),

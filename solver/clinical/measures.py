@@ -111,13 +111,21 @@ def _stance_minimum(c: SideCycle, curve: str) -> float:
 
 
 def knee_peak_swing(c: SideCycle) -> tuple[float, float]:
-    """(peak knee flexion in initial and mid swing — the first two thirds of swing, Perry 1992 —
-    and its time in % of the cycle); a bump in terminal swing is not the swing peak."""
+    """(peak knee flexion in swing and its time in % of the cycle): the peak of initial and mid
+    swing — the first two thirds of swing, Perry 1992 — so that a bump in terminal swing is not
+    taken for it; where the knee still flexes at the end of mid swing (a delayed peak), the
+    largest flexion of the whole swing, as Schwartz 2008's maximum in swing."""
     k, stance = c.curves["knee_flexion"], _stance(c)
     fo = _foot_off(c)
     pct = np.linspace(0.0, 100.0, len(k))
-    swing = np.flatnonzero(~stance & (pct <= fo + (100.0 - fo) * 2 / 3))
-    i = int(swing[np.argmax(k[swing])]) if swing.size else int(np.argmax(k))
+    swing = np.flatnonzero(~stance)
+    early = swing[pct[swing] <= fo + (100.0 - fo) * 2 / 3]
+    if early.size:
+        i = int(early[np.argmax(k[early])])
+        if i == early[-1] and i + 1 < len(k) and k[i + 1] > k[i]:
+            i = int(swing[np.argmax(k[swing])])
+    else:
+        i = int(swing[np.argmax(k[swing])]) if swing.size else int(np.argmax(k))
     return float(k[i]), 100.0 * i / (len(k) - 1)
 
 
@@ -174,7 +182,8 @@ def clinical_values(cycles: dict[str, SideCycle], profile: GaitProfile, norms: N
 
 
 def change(today: Value, other: Value) -> Change:
-    """Improves / unchanged / worsens against today, by the measure's direction and threshold."""
+    """Improves / unchanged / worsens against today, by the measure's direction and threshold; a
+    measure best near normal that stays within the normal's ±1 SD is unchanged."""
     m = today.measure
     if abs(other.value - today.value) < m.threshold:
         return Change.unchanged
@@ -185,6 +194,8 @@ def change(today: Value, other: Value) -> Change:
         within = math.isfinite(today.normal.sd) and abs(after) <= today.normal.sd
         if before * after < 0 and -d < m.threshold and abs(after) >= 0.5 * abs(before) and not within:
             return Change.moves_past_normal
+        if within and abs(before) <= today.normal.sd:
+            return Change.unchanged  # normal before and after
     else:
         d = (other.value - today.value) * (1 if m.better == Better.higher else -1)
     return Change.improves if d > 0 else Change.worsens
