@@ -243,6 +243,32 @@ def test_auto_keeps_the_gradient_where_a_long_first_step_is_smooth():
     assert sa["lower_level_solves"] <= sb["lower_level_solves"]
 
 
+@pytest.mark.slow
+def test_the_gradients_long_warm_step_stays_on_the_branch_the_homotopy_follows():
+    """A 14-year-old's right knee, worst case on [−8°, 0°] from −4°: the gradient's first step is
+    one 4° warm solve. From g(−4°) itself it settled on another local gait (φ 0.245912, 0.25 %
+    below the branch, and a false 'not smooth'); from its tangent predictor it reaches the gait a
+    fine homotopy reaches, and BOBYQA's."""
+    import math
+
+    from solver.bilevel.worst_case import analyse
+    from solver.homotopy.continuation import homotopy
+    from solver.homotopy.patient_gait import gait_at
+    from solver.model.anthropometry import exam_for, patient_from_exam
+    from solver.ocp.gait_ocp import GaitOCP
+
+    exam = exam_for(48.0, 1.58, (6.0, 18.0), age_years=14.0, name="14 y")
+    child = GaitOCP(patient_from_exam(exam).with_parameters(("knee_right_lower",)))
+    g = analyse(child, box_from_deg(((-8.0, 0.0),)), "worst_case", (math.radians(-4.0),), method="gradient")
+    assert g.status == "success", g.reason
+    assert g.summary()["method"] == "gradient" and not g.summary()["starts"][0]["method_note"]
+    assert g.p_result_deg == pytest.approx([0.0], abs=0.01)
+    nominal = gait_at(child, (math.radians(-4.0),), preop=g.preop).nominal
+    fine = homotopy(child, nominal, (0.0,), 8)
+    assert fine.status == "success", fine.reason
+    assert g.phi_result == pytest.approx(fine.final.objective, rel=1e-5)
+
+
 NOT_SMOOTH_CANDIDATES = [
     (((2.0, 12.0), (0.0, 6.0)), (7.0, 3.0)),
     (((0.0, 10.0), (0.0, 10.0)), (5.0, 5.0)),

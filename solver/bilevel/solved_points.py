@@ -1,9 +1,10 @@
 """The lower level of the bilevel problem (6.14): g(p) for any p, by continuation from what is known.
 
-Every p solved so far is kept. A new p is warm-started from the nearest of them; when that is
-farther than ``max_step`` — or the warm solve fails — it is approached by homotopy from the
-nearest (Section 6.4, "Large steps in p"), so the solver follows the patient's branch g(p)
-(Assumption 6.4) instead of jumping to another local solution.
+Every p solved so far is kept. A new p is warm-started from the nearest of them (by its tangent
+predictor, ocp/sensitivity.py, where the OCP has one); when that is farther than ``max_step`` —
+or the warm solve fails — it is approached by homotopy from the nearest (Section 6.4, "Large
+steps in p"), so the solver follows the patient's branch g(p) (Assumption 6.4) instead of jumping
+to another local solution.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 from ..homotopy.continuation import ParametricOCP, Progress, homotopy
 from ..model.parameters import describe, to_units
+from ..ocp.sensitivity import SENSITIVITY_ERRORS, supports, tangent
 from ..summaries import ProgressEvent
 
 SAME_P = 1e-12
@@ -121,7 +123,13 @@ class SolvedPoints:
         attempts: list[str] = []
         homotopy_solves = 0
         if self.max_step is None or d <= self.max_step:
-            sol = self.ocp.solve(p, nearest)
+            guess = self._predicted(nearest, p)
+            sol = self.ocp.solve(p, guess)
+            if not sol.success and guess is not nearest:
+                first = sol
+                sol = self.ocp.solve(p, nearest)
+                sol.iterations += first.iterations
+                sol.wall_s += first.wall_s
             if sol.success:
                 self.solutions.append(sol)
                 return Reached(sol, "warm", 0, attempts)
@@ -140,6 +148,17 @@ class SolvedPoints:
         self.unreached.append(tuple(p))
         self.unreached_homotopy_solves += homotopy_solves
         raise LowerLevelFailure(p, "; ".join(attempts))
+
+    def _predicted(self, nearest: Any, p: tuple[float, ...]) -> Any:
+        """The warm start at p: the tangent predictor from ``nearest`` where the OCP has exact
+        sensitivities (as the homotopy's first step: the corrector then stays on nearest's branch
+        where a plain warm start from nearest may settle on another), else ``nearest`` itself."""
+        if not supports(self.ocp):
+            return nearest
+        try:
+            return tangent(self.ocp, nearest, p)
+        except SENSITIVITY_ERRORS:
+            return nearest
 
     def _forward(self, event: ProgressEvent) -> None:
         if self.progress:

@@ -27,6 +27,8 @@ from typing import Any, TypeGuard
 
 import casadi as ca
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from ..model.parameters import THETA_INDEX, per_unit, to_units
 from ..summaries import SensitivitySummary
@@ -88,13 +90,15 @@ class _Functions:
         self._hess_triu = solver.get_function("nlp_hess_l")
         self._jac_g = solver.get_function("nlp_jac_g")
 
-    def hess(self, w: np.ndarray, b: np.ndarray, lam: np.ndarray) -> np.ndarray:
-        """∇²_ww L (objective weight 1), dense and symmetric."""
-        upper = np.asarray(self._hess_triu(w, b, 1.0, lam).full())
-        return np.triu(upper) + np.triu(upper, 1).T
+    def hess(self, w: np.ndarray, b: np.ndarray, lam: np.ndarray) -> sp.csc_matrix:
+        """∇²_ww L (objective weight 1), sparse and symmetric."""
+        # DM arguments and a sparse result: numpy arguments and a dense .full() cost as much as
+        # the evaluation itself.
+        upper = sp.csc_matrix(self._hess_triu(ca.DM(w), ca.DM(b), 1.0, ca.DM(lam)).sparse())
+        return sp.csc_matrix(upper + sp.triu(upper, 1).T)
 
-    def jac_g(self, w: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return np.asarray(self._jac_g(w, b)[1].full())
+    def jac_g(self, w: np.ndarray, b: np.ndarray) -> sp.csr_matrix:
+        return sp.csr_matrix(self._jac_g(ca.DM(w), ca.DM(b))[1].sparse())
 
 
 _FUNCTIONS: dict[str, _Functions] = {}
@@ -227,28 +231,23 @@ def sensitivity(ocp: GaitOCP, sol: GaitSolution) -> Sensitivity:
 
     H = f.hess(w, b, lam)
     A = f.jac_g(w, b)
-    AI = A[~eq]
+    AI = A[np.flatnonzero(~eq)]
     # The barrier's curvature on every inequality, Σ = |λ|/slack (as IPOPT's primal-dual system at
     # its final μ): large where active, vanishing where not, and smooth in between.
-    Hb = H + AI.T @ (sigma_g[~eq][:, None] * AI) + np.diag(sigma_w)
-    AE = A[eq]
-    E = np.eye(len(w))[fixed]
+    Hb = H + AI.T @ sp.diags(sigma_g[~eq]) @ AI + sp.diags(sigma_w)
+    AE = A[np.flatnonzero(eq)]
+    E = sp.eye(len(w), format="csr")[np.flatnonzero(fixed)]
     n, ma, me = len(w), AE.shape[0], E.shape[0]
-    K = np.zeros((n + ma + me, n + ma + me))
-    K[:n, :n] = Hb
-    K[:n, n:n + ma] = AE.T
-    K[n:n + ma, :n] = AE
-    K[:n, n + ma:] = E.T
-    K[n + ma:, :n] = E
+    K = sp.bmat([[Hb, AE.T, E.T], [AE, None, None], [E, None, None]], format="csc")
     rhs = np.zeros((n + ma + me, T.shape[1]))
     for i in range(T.shape[1]):
         hw, gb = (np.asarray(v).ravel() for v in f.cross(w, b, lam, T[:, i]))
         rhs[:n, i] = -hw - AI.T @ (sigma_g[~eq] * gb[~eq])
         rhs[n:n + ma, i] = -gb[eq]
     try:
-        z = np.linalg.solve(K, rhs)
-    except np.linalg.LinAlgError:
-        z = np.linalg.lstsq(K, rhs, rcond=None)[0]
+        z = spla.splu(K).solve(rhs)
+    except RuntimeError:  # exactly singular: the least-squares solution, as before
+        z = np.linalg.lstsq(K.toarray(), rhs, rcond=None)[0]
     residual = float(np.linalg.norm(K @ z - rhs) / max(float(np.linalg.norm(rhs)), 1e-300))
     active_g, active_w = sigma_g > ACTIVE_RATIO, sigma_w > ACTIVE_RATIO
     return Sensitivity(p=list(sol.p), objective=objective, dw=z[:n], active_constraints=int(np.sum(active_g)),
