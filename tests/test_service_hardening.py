@@ -26,7 +26,9 @@ from service.models import (
     Job,
     JobPart,
     JobSolution,
+    MeasuredGaitRow,
     Patient,
+    PatientVersion,
     Solution,
 )
 from service.settings import Settings
@@ -464,3 +466,57 @@ def test_a_request_without_a_key_is_401_whatever_its_body(svc):
             assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer", (path, r.status_code)
     with session_scope(client.app.state.settings.db_url()) as s:
         assert s.scalar(select(func.count()).select_from(AuditEvent).where(AuditEvent.status == 401)) == 0
+
+
+def _erased_while(monkeypatch, module: object, name: str, url: str, tenant: str, patient_id: str) -> None:
+    """``module.name`` erases the patient (another request's DELETE, committed) before it runs:
+    the moment between a route's lookup of the patient and its commit."""
+    from service.erasure import erase_patient
+
+    real = getattr(module, name)
+
+    def erasing_first(*args: object, **kwargs: object) -> object:
+        with session_scope(url) as s:
+            erase_patient(s, tenant, patient_id)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(module, name, erasing_first)
+
+
+@pytest.mark.parametrize("what", ["gait", "intervention", "new version"])
+def test_a_write_that_races_the_patients_erasure_stores_nothing_and_is_a_404(svc, monkeypatch, tmp_path, what):
+    """A recording parsed, an intervention checked or a model built while the patient is erased:
+    404, no row of it left for the next child given that pseudonym (not 201 and an orphan row that
+    the next registration inherits; not a 500 from the update of a deleted row)."""
+    from service.routes import gaits as gait_routes
+    from service.routes import patients as patient_routes
+
+    from .gait_files import synthetic, write_csv
+
+    client, keys, url, _, _ = svc
+    a = keys["a"]
+    pid = f"erase-race-{what.replace(' ', '-')}"
+    assert client.post("/patients", json={"id": pid, "model": thesis_model()}, headers=h(a)).status_code == 201
+    if what == "gait":
+        _erased_while(monkeypatch, gait_routes, "read_gait", url, "clinic-a", pid)
+        csv = write_csv(synthetic(), tmp_path / "walk.csv")
+        r = client.post(f"/patients/{pid}/gaits", headers=h(a),
+                        files={"file": ("walk.csv", csv.read_bytes(), "text/csv")})
+    elif what == "intervention":
+        _erased_while(monkeypatch, patient_routes, "check_intervention", url, "clinic-a", pid)
+        r = client.post(f"/patients/{pid}/interventions", json=intervention(), headers=h(a))
+    else:
+        _erased_while(monkeypatch, patient_routes, "add_version", url, "clinic-a", pid)
+        r = client.put(f"/patients/{pid}", json={"model": thesis_model()}, headers=h(a))
+    assert r.status_code == 404, r.text
+    monkeypatch.undo()
+    with session_scope(url) as s:
+        for table in (MeasuredGaitRow, Intervention, PatientVersion, Patient):
+            assert s.scalar(select(func.count()).select_from(table).where(table.tenant_id == "clinic-a",
+                                                                          table.patient_id == pid
+                                                                          if table is not Patient else
+                                                                          table.id == pid)) == 0, table
+    assert client.post("/patients", json={"id": pid, "model": thesis_model()}, headers=h(a)).status_code == 201
+    assert client.get(f"/patients/{pid}/gaits", headers=h(a)).json() == []
+    assert client.get(f"/patients/{pid}/interventions", headers=h(a)).json() == []
+    assert len(client.get(f"/patients/{pid}/versions", headers=h(a)).json()) == 1

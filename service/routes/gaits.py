@@ -22,7 +22,7 @@ from ..models import Job, MeasuredGaitRow
 from ..params import PatientId, Uuid
 from ..schemas import GaitOut
 from ..validation import unprocessable, unprocessable_at
-from .patients import get_patient
+from .patients import commit_for_patient, get_patient
 
 router = APIRouter(tags=["measured gaits"], route_class=JsonTextRoute)
 
@@ -67,7 +67,7 @@ def upload_gait(patient_id: PatientId, tenant: Tenant, s: DB, response: Response
                         format=(file.filename or "").rsplit(".", 1)[-1].lower()[:8],
                         sha256=hashlib.sha256(data).hexdigest(), data=gait.to_dict(), summary=gait.summary())
     s.add(g)
-    s.commit()
+    commit_for_patient(s, tenant, patient_id)
     response.headers["Location"] = f"/patients/{patient_id}/gaits/{g.id}"
     return _out(g)
 

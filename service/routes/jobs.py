@@ -22,14 +22,14 @@ from ..job_results import JobResult
 from ..job_types import JOB_TYPES, AnalysisOptions, CalibrateOptions, ClassicalOptions, JobCreate, JobType, SweepOptions
 from ..json_body import JsonTextRoute
 from ..lifecycle import ACTIVE, FINAL, JobState
-from ..models import Job, JobSolution, Patient, Solution
+from ..models import Job, JobSolution, Solution
 from ..models import Tenant as TenantRow
 from ..params import Limit, StateFilter, Uuid
 from ..schemas import JobOut, JobSolutionOut, SolutionLink
 from ..storage import request_hash
 from ..validation import patient_model, unprocessable, unprocessable_at
 from .gaits import get_gait, latest_gait
-from .patients import calibration_of, get_intervention, get_patient
+from .patients import calibration_of, commit_for_patient, get_intervention, get_patient
 
 
 def check_calibration(model: dict[str, Any], fit: list[str]) -> tuple[str, ...]:
@@ -143,12 +143,7 @@ def submit(body: JobCreate, request: Request, tenant: Tenant, s: DB,
         request=frozen.stored(), idempotency_key=idempotency_key, request_hash=digest))
     s.add(j)
     try:
-        s.flush()  # holds the write lock (SQLite) or the patient's row lock (Postgres) from here
-        if s.scalar(select(Patient.id).where(Patient.tenant_id == tenant, Patient.id == body.patient_id)
-                    .with_for_update()) is None:  # erased meanwhile
-            s.rollback()
-            raise HTTPException(404, f"patient {body.patient_id!r} not found")
-        s.commit()
+        commit_for_patient(s, tenant, body.patient_id)
     except IntegrityError:  # the same key submitted at the same moment: the first one's job
         s.rollback()
         if idempotency_key and (seen := _same_key(s, tenant, idempotency_key, digest)) is not None:

@@ -9,6 +9,7 @@ from typing import Annotated
 from fastapi import APIRouter, HTTPException, Query, Response
 from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm.exc import StaleDataError
 
 from solver.bilevel.worst_case import validate_analysis
 from solver.calibration.misfit import stored_poor_fit_because
@@ -103,6 +104,24 @@ def get_patient(s: DB, tenant: str, patient_id: str) -> Patient:
     return p
 
 
+def commit_for_patient(s: DB, tenant: str, patient_id: str) -> None:
+    """Commit what the request wrote for the patient, unless it was erased since ``get_patient``
+    (a request that parses a recording or builds a model takes long enough): then 404 and nothing
+    stored. The writes are flushed first, which takes SQLite's write lock (or updates the
+    patient's row: an erased one matched none), then the patient's row is read ``FOR UPDATE``,
+    which on Postgres waits for an erasure that holds it."""
+    try:
+        s.flush()
+    except StaleDataError:
+        s.rollback()
+        raise HTTPException(404, f"patient {patient_id!r} not found") from None
+    if s.scalar(select(Patient.id).where(Patient.tenant_id == tenant, Patient.id == patient_id)
+                .with_for_update()) is None:
+        s.rollback()
+        raise HTTPException(404, f"patient {patient_id!r} not found")
+    s.commit()
+
+
 @router.post("/patients", status_code=201, response_model=PatientOut)
 def create_patient(body: PatientCreate, tenant: Tenant, s: DB, response: Response) -> PatientOut:
     """From ``model`` or from ``exam`` (the model is then built from it and can be read back)."""
@@ -147,7 +166,7 @@ def update_patient(patient_id: PatientId, body: PatientUpdate, tenant: Tenant, s
     data, exam, source = _model_of(body)
     p.exam = exam  # a model given as such was not built from the exam stored before
     add_version(s, p, data, source)
-    s.commit()
+    commit_for_patient(s, tenant, patient_id)
     return _out(p)
 
 
@@ -190,7 +209,7 @@ def save_calibration(patient_id: PatientId, body: NewVersion, tenant: Tenant, s:
                                  "calibrate the current model again")
     patient_model(calibrated)
     add_version(s, p, calibrated, source)
-    s.commit()
+    commit_for_patient(s, tenant, patient_id)
     response.headers["Location"] = f"/patients/{patient_id}"
     return _out(p)
 
@@ -248,7 +267,7 @@ def create_intervention(patient_id: PatientId, body: InterventionCreate, tenant:
     spec = check_intervention(p.model, body.model_dump())
     i = Intervention(id=str(uuid.uuid4()), tenant_id=tenant, patient_id=patient_id, spec=spec)
     s.add(i)
-    s.commit()
+    commit_for_patient(s, tenant, patient_id)
     response.headers["Location"] = f"/patients/{patient_id}/interventions/{i.id}"
     return _iout(i)
 
