@@ -27,6 +27,7 @@ class Tenant(Base):
 
 class ApiKey(Base):
     __tablename__ = "api_keys"
+    __table_args__ = {"sqlite_autoincrement": True}
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     tenant_id: Mapped[str] = mapped_column(ForeignKey("tenants.id"), index=True)
     key_hash: Mapped[str] = mapped_column(String(64), unique=True)
@@ -140,7 +141,9 @@ class Solution(Base):
     theta: Mapped[list[Any] | None] = mapped_column(JSON, nullable=True)
     """The patient vector θ it was solved with."""
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=now)
-    __table_args__ = (UniqueConstraint("tenant_id", "patient_id", "family", "p_key", name="uq_solutions_point"),)
+    __table_args__ = (UniqueConstraint("tenant_id", "patient_id", "family", "p_key", name="uq_solutions_point"),
+                      {"sqlite_autoincrement": True})
+    """AUTOINCREMENT: an erased patient's solution ids are never another's (migration 0012)."""
 
 
 class JobSolution(Base):

@@ -20,12 +20,13 @@ from alembic import command
 from alembic.config import Config
 from fastapi.testclient import TestClient
 from sqlalchemy import func, insert, select
+from sqlalchemy.exc import IntegrityError
 
 from service.app import create_app
 from service.backups import DataDirBusy, lock, lock_path
 from service.cli import main
 from service.erasure_ledger import utc
-from service.models import AuditEvent, Erasure, Patient, Tenant
+from service.models import ApiKey, AuditEvent, Erasure, Patient, Solution, Tenant
 from service.settings import Settings
 from service.storage import MIGRATIONS, create_key, engine_for, session_scope
 
@@ -421,3 +422,34 @@ def test_the_migration_copies_the_erasures_the_audit_log_recorded_before_the_led
     with session_scope(url) as s:
         got = s.execute(select(Erasure.tenant_id, Erasure.patient_id, Erasure.erased_at)).all()
     assert [(t, p, e.replace(tzinfo=dt.UTC)) for t, p, e in got] == [("clinic-a", "gone", at)]
+
+
+def test_the_migration_to_autoincrement_keeps_every_solution_and_key_and_never_gives_an_id_again(tmp_path):
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    cfg = Config()
+    cfg.set_main_option("script_location", str(MIGRATIONS))
+    cfg.set_main_option("sqlalchemy.url", url)
+    command.upgrade(cfg, "0011")
+    at = dt.datetime(2026, 12, 1, 9, 30, tzinfo=dt.UTC)
+    solutions = [{"tenant_id": "clinic-a", "patient_id": "kid", "family": "f", "p": [i], "p_key": str(i),
+                  "objective": 0.1 * i, "data": "{}", "created_at": at} for i in (1, 2, 3)]
+    with engine_for(url).begin() as c:
+        c.execute(insert(Tenant), [{"id": "clinic-a", "created_at": at}])
+        c.execute(insert(ApiKey), [{"tenant_id": "clinic-a", "key_hash": "a" * 64, "prefix": "gp_a", "created_at": at}])
+        c.execute(insert(Solution), solutions)
+    command.upgrade(cfg, "head")
+    with engine_for(url).begin() as c:
+        assert c.execute(select(Solution.id, Solution.p_key)).all() == [(1, "1"), (2, "2"), (3, "3")]
+        assert c.execute(select(func.count()).select_from(ApiKey)).scalar() == 1
+        c.execute(Solution.__table__.delete().where(Solution.id == 3))
+        c.execute(insert(Solution), [solutions[2]])
+        assert c.execute(select(func.max(Solution.id))).scalar() == 4
+    with pytest.raises(IntegrityError), engine_for(url).begin() as c:
+        c.execute(insert(Solution), [solutions[0]])
+    con = sqlite3.connect(tmp_path / "old.db")
+    indexes = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type = 'index'")}
+    con.close()
+    assert {f"ix_solutions_{c}" for c in ("tenant_id", "patient_id", "family", "topology")} <= indexes
+    command.downgrade(cfg, "0011")
+    with engine_for(url).begin() as c:
+        assert c.execute(select(func.count()).select_from(Solution)).scalar() == 3

@@ -520,3 +520,17 @@ def test_a_write_that_races_the_patients_erasure_stores_nothing_and_is_a_404(svc
     assert client.get(f"/patients/{pid}/gaits", headers=h(a)).json() == []
     assert client.get(f"/patients/{pid}/interventions", headers=h(a)).json() == []
     assert len(client.get(f"/patients/{pid}/versions", headers=h(a)).json()) == 1
+
+
+def test_an_erased_patients_solution_ids_are_never_given_to_another(svc):
+    """The newest solutions erased, the next child's are stored under new ids: an old
+    /solutions/{id} link finds nothing, never another child's gait (SQLite without AUTOINCREMENT
+    gave the largest id + 1 again)."""
+    client, keys, url, _, _ = svc
+    a = keys["a"]
+    _, erased = finished_job(client, a, url, "ids-erased")
+    assert client.delete("/patients/ids-erased", headers=h(a)).status_code == 204
+    _, fresh = finished_job(client, a, url, "ids-next")
+    assert min(fresh) > max(erased)
+    for sid in erased:
+        assert client.get(f"/solutions/{sid}", headers=h(a)).status_code == 404
