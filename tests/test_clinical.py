@@ -76,7 +76,7 @@ def test_discrete_knee_and_hip_measures():
     assert vals["knee_flexion_at_initial_contact_left"].value == pytest.approx(k[0])
     assert vals["knee_range_of_motion_right"].value == pytest.approx(np.ptp(k))
     peak, when = knee_peak_swing(cyc["left"])
-    assert peak == pytest.approx(k.max()) and 60 <= when <= 80
+    assert k.max() <= peak <= k.max() + 0.1 and 60 <= when <= 80  # between two samples of the mean
     stance = N.percent_cycle <= 59.0
     assert vals["knee_flexion_minimum_stance_left"].value == pytest.approx(k[stance].min())
     # The normal mean curve lies within 2 SD of the paper's discrete normals.
@@ -106,17 +106,35 @@ def test_a_delayed_swing_peak_is_the_largest_flexion_of_swing_not_the_edge_of_mi
     pct = N.percent_cycle
     fo = 40.0
     delayed = np.where(pct <= fo, 25.0, 25.0 + 10.0 * np.sin(np.pi / 2 * (pct - fo) / (94.0 - fo)))
-    delayed = np.where(pct > 94.0, 35.0 - 1.5 * (pct - 94.0), delayed)
     cyc = _normal_cycles()
     late = dataclasses.replace(cyc["left"], curves={**cyc["left"].curves, "knee_flexion": delayed},
                                foot_off_percent=fo)
     peak, when = knee_peak_swing(late)
-    assert peak == pytest.approx(35.0) and when == pytest.approx(94.0)
+    assert peak == pytest.approx(35.0, abs=0.01) and when == pytest.approx(94.0, abs=0.1)
     bump = np.where(pct <= fo, 10.0, 10.0 + 40.0 * np.exp(-(((pct - 62.0) / 8.0) ** 2)))
     bump = bump + np.where(pct >= 90.0, 45.0 * np.exp(-(((pct - 95.0) / 3.0) ** 2)), 0.0)
     mid = dataclasses.replace(cyc["left"], curves={**cyc["left"].curves, "knee_flexion": bump}, foot_off_percent=fo)
     peak, when = knee_peak_swing(mid)
-    assert when == pytest.approx(62.0) and peak == pytest.approx(50.0, abs=0.1)
+    assert when == pytest.approx(62.0, abs=0.1) and peak == pytest.approx(50.0, abs=0.1)
+
+
+def test_the_swing_peak_lies_between_samples_and_slides_with_the_gait():
+    """A peak at 63.3 % (between 62 and 64) is found there, within 0.1° of its height; as it slides
+    by 0.1 % at a time its measured height stays within 0.1° (the 2 % grid's maximum fell by up
+    to 0.5° and jumped back, and its derivative had the wrong sign — ocp/sensitivity.py)."""
+    import dataclasses
+
+    pct, cyc, fo = N.percent_cycle, _normal_cycles(), 40.0
+
+    def peak(at: float) -> tuple[float, float]:
+        knee = np.where(pct <= fo, 10.0, 10.0 + 50.0 * np.exp(-(((pct - at) / 9.0) ** 2)))
+        return knee_peak_swing(dataclasses.replace(cyc["left"], curves={**cyc["left"].curves, "knee_flexion": knee},
+                                                   foot_off_percent=fo))
+
+    value, when = peak(63.3)
+    assert value == pytest.approx(60.0, abs=0.1) and when == pytest.approx(63.3, abs=0.1)
+    heights = [peak(at)[0] for at in np.arange(62.0, 66.0, 0.1)]
+    assert max(heights) - min(heights) < 0.1
 
 
 def test_a_stiff_knee_is_flagged_beyond_2_sd():

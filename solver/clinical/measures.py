@@ -114,7 +114,7 @@ def knee_peak_swing(c: SideCycle) -> tuple[float, float]:
     """(peak knee flexion in swing and its time in % of the cycle): the peak of initial and mid
     swing — the first two thirds of swing, Perry 1992 — so that a bump in terminal swing is not
     taken for it; where the knee still flexes at the end of mid swing (a delayed peak), the
-    largest flexion of the whole swing, as Schwartz 2008's maximum in swing."""
+    largest flexion of the whole swing, as Schwartz 2008's maximum in swing. Between samples (_vertex)."""
     k, stance = c.curves["knee_flexion"], _stance(c)
     fo = _foot_off(c)
     pct = np.linspace(0.0, 100.0, len(k))
@@ -126,7 +126,21 @@ def knee_peak_swing(c: SideCycle) -> tuple[float, float]:
             i = int(swing[np.argmax(k[swing])])
     else:
         i = int(swing[np.argmax(k[swing])]) if swing.size else int(np.argmax(k))
-    return float(k[i]), 100.0 * i / (len(k) - 1)
+    return _vertex(k, i, 100.0 / (len(k) - 1))
+
+
+def _vertex(y: np.ndarray, i: int, step: float) -> tuple[float, float]:
+    """(value, time) of the peak at sample i refined to the vertex of the parabola through its two
+    neighbours: the largest flexion between samples, not the 2 % grid's, so that the peak (and its
+    derivative, ocp/sensitivity.py) moves smoothly with the gait instead of by jumps of a sample."""
+    if not 0 < i < len(y) - 1:
+        return float(y[i]), step * i
+    a, b, c = (float(v) for v in y[i - 1:i + 2])
+    curvature = a - 2 * b + c
+    if curvature >= 0.0:
+        return b, step * i
+    d = min(max(0.5 * (a - c) / curvature, -0.5), 0.5)
+    return b - 0.25 * (a - c) * d, step * (i + d)
 
 
 _SIDE_VALUES: dict[str, Callable[[SideCycle, GaitProfile], float]] = {
