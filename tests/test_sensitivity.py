@@ -35,6 +35,17 @@ def test_a_kink_shows_as_gradients_that_disagree_with_the_values():
     assert [m.value for m in Method] == ["auto", "gradient", "bobyqa"]
 
 
+def test_steps_at_the_noise_of_the_lower_level_are_not_a_kink():
+    """Near an interior optimum (φ ≈ 0.2) a step changes φ by 3e-6 where its gradients predict 1e-6:
+    the solves' noise, not a kink. The same ratio at 3e-4 against 1e-4 is one."""
+    def step(pred: float, actual: float) -> list[tuple[np.ndarray, float, np.ndarray]]:
+        return [(np.array([0.0]), 0.2, np.array([pred])), (np.array([1.0]), 0.2 + actual, np.array([pred]))]
+
+    assert consistent(step(1e-6, 3e-6)) == (True, "")
+    ok, why = consistent(step(1e-4, 3e-4))
+    assert not ok and "not smooth" in why
+
+
 def test_every_method_label_has_the_reports_words():
     """Including the joined labels that results stored before ``UpperLevel`` carry."""
     from service.reports.certainty import METHOD_WORDS, method_words

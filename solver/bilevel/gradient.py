@@ -140,12 +140,20 @@ def _mismatch_words(a: Point, b: Point, where: Where) -> str:
     return f"the gradient predicts a change of {pred:.4g} {between}, the values change by {actual:.4g}"
 
 
+FLAT = 10.0
+"""A step whose predicted and actual changes of φ are both below this many times the lower level's
+noise (``noise``) tells nothing of smoothness: near an interior optimum they are some 1e-6 of φ, and
+their ratio is the solves' noise."""
+
+
 def disagreement(a: Point, b: Point, where: Where = None) -> str:
     """'' if φ's change from a to b is its trapezoidal prediction within ``CONSISTENCY`` (and the
-    lower level's accuracy); else the mismatch in words."""
+    lower level's accuracy), or both are within ``FLAT`` times that accuracy; else the mismatch in words."""
     if not np.any(b[0] - a[0]):
         return ""
     e, pred, actual = mismatch(a, b)
+    if max(abs(pred), abs(actual)) <= FLAT * _noise(a):
+        return ""
     if abs(e) <= CONSISTENCY * max(abs(pred), abs(actual)) + _noise(a):
         return ""
     return (f"{_mismatch_words(a, b, where)}: φ(g(p)) {NoteKind.not_smooth} (an active-set change, or another "
