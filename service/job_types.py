@@ -104,6 +104,9 @@ class JobTypeSpec:
     """Parts over the workers: one per BOBYQA start, or a share of the sweep's grid."""
     needs_gait: bool = False
     """It takes a measured gait of the patient (``gait_id``)."""
+    range_words: str = "may land anywhere in"
+    """What the intervention's box is to this analysis, before it in the report: where the surgery's
+    inaccuracy may take the operation, or the range a best treatment is searched in."""
 
 
 JOB_TYPE_NAMES = frozenset(t.value for t in JobType)
@@ -116,7 +119,8 @@ JOB_TYPES: dict[JobType, JobTypeSpec] = {s.type: s for s in (
     JobTypeSpec(JobType.classical, "classical comparison", "the classical worst case over scenarios, beside "
                 "the Training Approach", ClassicalOptions, True),
     JobTypeSpec(JobType.best_treatment, "best treatment", "the best p over the box (the same bilevel "
-                "problem, minimised)", AnalysisOptions, True, "starts"),
+                "problem, minimised)", AnalysisOptions, True, "starts",
+                range_words="the best treatment searched for in"),
     JobTypeSpec(JobType.sweep, "sweep", "the assessment on a grid over the box", SweepOptions, True, "grid"),
     JobTypeSpec(JobType.switched_gait, "switched gait", "the switched OCP of the walker (Chapter 5, Section "
                 "7.1.6)", SwitchedOptions, False),

@@ -95,6 +95,25 @@ def test_mot_reader_names_what_is_wrong():
         read_mot("x\nendheader\ntime\ta\n0\t1\t2\n")
 
 
+def test_the_range_reads_as_the_surgerys_inaccuracy_or_as_the_treatments_searched():
+    """Every page's header and the operation's section: a worst case's box is where the operation
+    may land; a best treatment's is where it was searched for."""
+    from service.reports.content import ReportInput
+    from service.reports.context import context
+    from service.reports.patient_words import intervention_rows
+    from solver.problems.gait7 import thesis_patient
+
+    spec = {"parameters": ["knee_left_lower", "knee_right_lower"], "p_nominal_deg": [5.0, 5.0],
+            "box_deg": [[0.0, 10.0], [0.0, 10.0]], "assessment": "objective"}
+    for job_type, words in (("worst_case", "may land anywhere in"), ("predict", "may land anywhere in"),
+                            ("best_treatment", "the best treatment searched for in")):
+        r = ReportInput(job_id="j", type=job_type, state="succeeded", patient_id="p",
+                        model=thesis_patient().to_dict(), intervention=spec, result={}, error=None,
+                        finished_at=None, outcomes={}, solutions=[])
+        assert context(r).procedure.endswith(f"planned; {words} ±5° around the plan"), context(r).procedure
+        assert {row["range_words"] for row in intervention_rows(r)} == {words}
+
+
 def test_a_report_names_each_parameter_in_words_and_its_unit():
     """An intervention on strength and a segment length reads in N·m and m, with the registry's
     words, and the angle-only form keeps its degrees."""

@@ -37,7 +37,7 @@ def _patient(r: ReportInput) -> str:
 def context(r: ReportInput) -> Context:
     rows = intervention_rows(r)
     procedure = ("; ".join(f"{row['words']}: {row['today']} today → {row['plan']} planned" for row in rows)
-                 + f"; may land anywhere in {box_words(r.intervention)}") if rows and r.intervention \
+                 + f"; {rows[0]['range_words']} {box_words(r.intervention)}") if rows and r.intervention \
         else "no operation planned"
     when = f"finished {r.finished_at}" if r.finished_at else r.state
     return Context(_patient(r), procedure, when)

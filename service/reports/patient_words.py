@@ -13,6 +13,7 @@ from solver.model.exam import Exam
 from solver.model.parameters import to_units
 from solver.model.patient import PatientModel
 
+from ..job_types import JOB_TYPES, JobType
 from .content import PARAMETER_WORDS, ReportInput, deg, intervention_of, true_minus
 
 EXAM_WORDS = {"age_years": ("age", "years"), "sex": ("sex", ""), "body_mass_kg": ("body mass", "kg"),
@@ -97,16 +98,18 @@ def anthropometry_words(r: ReportInput) -> str:
 
 
 def intervention_rows(r: ReportInput) -> list[dict[str, str]]:
-    """Each parameter the operation changes, in words: today's value, the plan and where it may land."""
+    """Each parameter the operation changes, in words: today's value, the plan and its range as the
+    analysis reads it (``JobTypeSpec.range_words``)."""
     iv = intervention_of(r)
     if iv is None:
         return []
     names = list(iv.parameters)
+    words = JOB_TYPES[JobType(r.type)].range_words
     model = PatientModel.from_dict(r.model)
     today = to_units(names, [model.value(n) for n in names])
     by_exam = _exam_values(r, names)
     return [{"words": PARAMETER_WORDS.get(n, n), "today": deg([t], [n]) + _calibrated_words(t, by_exam.get(n), n),
-             "plan": deg([v], [n]), "lo": deg([lo], [n]), "hi": deg([hi], [n])}
+             "plan": deg([v], [n]), "lo": deg([lo], [n]), "hi": deg([hi], [n]), "range_words": words}
             for n, t, v, (lo, hi) in zip(names, today, iv.p_nominal, iv.box, strict=True)]
 
 
