@@ -27,6 +27,7 @@ from solver.dynamics.multibody import load_biorbd
 from solver.export.opensim_mot import COLUMNS, read_mot
 from solver.measured.gait import PELVIS_FORWARD_OF_TRUNK_DEG
 from solver.model.kinematics import refine_nodes
+from solver.model.parameters import THETA_INDEX
 from solver.model.patient import PatientModel
 from solver.ocp.solution import GaitSolution
 from worker.runner import run_job
@@ -801,3 +802,32 @@ def test_a_prediction_past_a_fold_is_called_fragile(preop):
     assert ("Fragile: on the way from today's gait to the plan, the gait the model followed ended before left "
             "knee flexion contracture 7°, right knee flexion contracture 6.5°, and the prediction continues on "
             "another one") in folded, folded
+
+
+def test_an_angle_the_start_of_cycle_limit_holds_is_marked_not_predicted(preop):
+    """The thesis patient's right knee at its initial contact (t = 0) sits where (7.19b) puts it:
+    the contracture plus |log ε_pass|/c. The report marks that value and the stance minimum it is
+    (§) and says why; the left knee's contact, at T1, is the gait's own. With ε_pass near 1 the
+    limit lies at the bound, the optimum degrees inside it: nothing is held."""
+    from service.reports.content import ReportInput
+    from service.reports.page import render_report
+    from solver.clinical.start_limit import held_angles
+    from solver.model.patient import PatientModel
+
+    model = PatientModel.from_dict(thesis_model())
+    margin = math.degrees(abs(math.log(model.value("eps_pass"))) / model.value("knee_right_c_lower"))
+    held = held_angles(preop, model)
+    assert set(held) == {"knee_flexion_right"}
+    assert held["knee_flexion_right"] == pytest.approx(math.degrees(model.value("knee_right_lower")) + margin,
+                                                       abs=0.01)
+    r = ReportInput(job_id="j", type="preop", state="succeeded", patient_id="p", model=thesis_model(),
+                    intervention=None, result={"status": "success"}, error=None, finished_at=None,
+                    outcomes={"preop": preop})
+    page = html_unescape(render_report(r))
+    rows = re.findall(r'<tr class="measure"><td>([^<]+)<small(.*?)</tr>', page, re.S)
+    marked = {words for words, row in rows if "§" in row}
+    assert marked == {"knee flexion at initial contact, right (°)", "minimum knee flexion in stance, right (°)"}, marked
+    assert 'id="held"' in page and "not a prediction" in page
+    theta = list(preop.theta)
+    theta[THETA_INDEX["eps_pass"]] = 0.999
+    assert held_angles(dataclasses.replace(preop, theta=theta), model) == {}

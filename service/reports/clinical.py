@@ -71,6 +71,8 @@ class Cell:
     """Beyond 2 SD of the normal."""
     marked: bool = False
     """The text carries its own ‡ after each value beyond 2 SD (a left / right pair)."""
+    held: bool = False
+    """The model holds it at the limit of (7.19) rather than predicts it (solver/clinical/start_limit.py)."""
 
 
 @dataclass(frozen=True)
@@ -84,6 +86,18 @@ class MeasureRow:
     better: str
     values: dict[str, Cell]
     changes: dict[str, Change]
+
+
+def held_note(c: Clinical, rows: list[MeasureRow]) -> str:
+    """Why the table marks a value §: '' where none is held (the joints' margins from the model)."""
+    held = sorted({r.words.split(" (")[0] for r in rows if any(v.held for v in r.values.values())})
+    if not held:
+        return ""
+    return ("§ not a prediction: the model starts each cycle at the right foot's contact with every joint's "
+            "passive reset force at most ε_pass (7.19), and its optimum presses against that limit, "
+            "|log ε_pass|/c inside the joint's virtual bound. So the values marked (" + " and ".join(held)
+            + ") move with that bound degree for degree: they say where the model's limit lies, not how the "
+            "child will walk.")
 
 
 def measure_rows(c: Clinical) -> list[MeasureRow]:
@@ -103,7 +117,8 @@ def measure_rows(c: Clinical) -> list[MeasureRow]:
             normal = "—" if n is None else true_minus(f"{n.mean:.0f} ± {n.sd:.0f}" if math.isfinite(n.sd)
                                                      else f"{n.mean:.0f}")
             digits = 2 if m.unit == "m/s" else 1
-            cells = {k: Cell(_fmt(v.value, digits), v.beyond_2sd) for k, v in vals.items()}
+            cells = {k: Cell(_fmt(v.value, digits), v.beyond_2sd, held=key in c.pictures[k].held)
+                     for k, v in vals.items()}
             today = c.pictures.get("preop")
             changes = {k: today.changes(c.pictures[k])[key] for k in c.compared
                        if today is not None and key in today.values and key in c.pictures[k].values}

@@ -21,6 +21,7 @@ from .clinical import (
     clinical_charts,
     clinical_headline,
     clinical_summary,
+    held_note,
     measure_rows,
     outside_corridor,
     timing_rows,
@@ -70,6 +71,7 @@ def render_report(r: ReportInput, link_token: str | None = None) -> str:
     cl = clinical(r) if model_gait else Clinical()
     generated = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     ctx = context(r)
+    measures = measure_rows(cl)
     return _ENV.get_template("report.html.j2").render(
         r=r, zip_query=urlencode({"token": link_token}) if link_token else "",
         verdict=switched_verdict(stored_as(SwitchedResult, r.result), r.state) if done and switched else verdict(r),
@@ -81,7 +83,7 @@ def render_report(r: ReportInput, link_token: str | None = None) -> str:
         unfitted=unfitted(r) if done else None, calibrated_values=calibrated_values(r),
         bound_names=BOUND_NAMES, exam_rows=exam_rows(r), styles=STYLES,
         limb_colours=LIMB_COLOURS, palette=OKABE_ITO, normal_mean=NORMAL_MEAN, change_colours=CHANGE_COLOURS,
-        clinical=cl, labels=LABELS, measures=measure_rows(cl), timing=timing_rows(cl, r),
+        clinical=cl, labels=LABELS, measures=measures, held_note=held_note(cl, measures), timing=timing_rows(cl, r),
         clinical_charts=[Markup(c) for c in clinical_charts(cl)], outside=outside_corridor(cl),
         clinical_summary=clinical_summary(cl), clinical_headline=clinical_headline(cl, r.type) if done else "",
         criterion=criterion(r.intervention or {}),

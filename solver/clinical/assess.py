@@ -14,6 +14,7 @@ from .gait_profile import GaitProfile, gait_profile
 from .measures import Change, Value, change, clinical_values
 from .normative import NormativeSet, SpeedGroup, schwartz2008
 from .spatiotemporal import Spatiotemporal, spatiotemporal
+from .start_limit import held_measures
 
 
 @dataclass(frozen=True)
@@ -23,6 +24,8 @@ class ClinicalPicture:
     profile: GaitProfile
     values: dict[str, Value]
     group: SpeedGroup
+    held: frozenset[str] = frozenset()
+    """Keys of ``values`` the model holds at the limit of (7.19) rather than predicts (start_limit.py)."""
 
     def changes(self, other: ClinicalPicture) -> dict[str, Change]:
         """Each measure of ``other`` against this one (today), where both have it."""
@@ -39,7 +42,8 @@ def of_solution(sol: GaitSolution, model: PatientModel, group: SpeedGroup,
     norms = norms or schwartz2008()
     cycles, timing = solution_cycles(sol), spatiotemporal(sol, model)
     profile = gait_profile(cycles, norms, group)
-    return ClinicalPicture(cycles, timing, profile, clinical_values(cycles, profile, norms, group, timing), group)
+    values = clinical_values(cycles, profile, norms, group, timing)
+    return ClinicalPicture(cycles, timing, profile, values, group, held_measures(sol, model, values))
 
 
 def measure_values(model: PatientModel, group: SpeedGroup) -> Callable[[GaitSolution], dict[str, float]]:
