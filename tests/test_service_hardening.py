@@ -534,3 +534,21 @@ def test_an_erased_patients_solution_ids_are_never_given_to_another(svc):
     assert min(fresh) > max(erased)
     for sid in erased:
         assert client.get(f"/solutions/{sid}", headers=h(a)).status_code == 404
+
+
+def test_a_job_that_crashes_says_so_without_the_workers_traceback(svc):
+    """A job whose stored request the runner cannot read (a row damaged outside the service): failed,
+    its error names the exception, and the traceback with the code's paths stays in the worker's log."""
+    from worker.runner import run_job
+
+    client, keys, url, _, queued = svc
+    a = keys["a"]
+    assert client.post("/patients", json={"id": "crash", "model": thesis_model()}, headers=h(a)).status_code == 201
+    jid = client.post("/jobs", json={"type": "preop", "patient_id": "crash"}, headers=h(a)).json()["id"]
+    with session_scope(url) as s:
+        s.get(Job, jid).request = {}
+    run_job(queued.pop(), Settings(DATABASE_URL=url))
+    job = client.get(f"/jobs/{jid}", headers=h(a)).json()
+    assert job["state"] == "failed" and job["error"].startswith("internal error: the job's stored request cannot "
+                                                                "be read (ValidationError"), job["error"]
+    assert "Traceback (most recent" not in job["error"] and 'File "' not in job["error"] and "\n" not in job["error"]

@@ -10,7 +10,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import time
-import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeVar
@@ -81,7 +80,14 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
     got = lifecycle.start(url, unit, settings.lease_s, settings.max_job_s)
     if not isinstance(got, lifecycle.Started):
         return  # finished, cancelled, held by a live worker, or over its cap: nothing to do
-    ctx = JobContext(settings, got.job, enqueue_part)
+    try:
+        ctx = JobContext(settings, got.job, enqueue_part)
+    except Exception as e:  # a row damaged outside the service: failed, never left running
+        log.exception("job %s: its stored request cannot be read", job_id)
+        lifecycle.finish(url, unit, JobState.failed, error=f"internal error: the job's stored request cannot be "
+                         f"read ({_named(e)})")
+        return
+
     def cancelled_now() -> None:
         # only where the job was still this process's to end: one that just finished keeps its process
         if lifecycle.finish(url, unit, JobState.cancelled, message={"message": "cancelled: its solve was stopped"}):
@@ -115,8 +121,7 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
                 lifecycle.finish(url, unit, JobState.failed, error=time_limit(settings))
                 return
             log.exception("job %s crashed", job_id)
-            lifecycle.finish(url, unit, JobState.failed,
-                             error=f"internal error: {e!r}; {traceback.format_exc(limit=3)}")
+            lifecycle.finish(url, unit, JobState.failed, error=f"internal error: {_named(e)}")
             return
         if ctx.over_time():  # the soft limit was swallowed inside a solve: still over the limit
             lifecycle.finish(url, unit, JobState.failed, error=time_limit(settings))
@@ -134,6 +139,13 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
 
 Outcome = JobResult | Failed | FannedOut
 """What a runner returns: the job's result, an early failure, or the news that it runs in parts."""
+
+
+def _named(e: BaseException) -> str:
+    """An unexpected exception for the job's row: its type and the start of its message; the
+    traceback, with the code's paths, goes to the worker's log only."""
+    first = (str(e).splitlines() or [""])[0][:200]
+    return f"{type(e).__name__}: {first}; the worker's log holds the traceback"
 
 
 def _from_time_limit(e: BaseException) -> bool:
