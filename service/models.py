@@ -67,14 +67,13 @@ class PatientVersion(Base):
 
 
 class MeasuredGaitRow(Base):
-    """A measured gait of a patient: the sagittal angles and events read from an upload (the file
-    itself is not kept: a C3D's subject fields may name the child)."""
+    """A measured gait of a patient: the sagittal angles and events read from an upload (neither the
+    file nor its name is kept: a C3D's subject fields and a lab's file names may name the child)."""
 
     __tablename__ = "gaits"
     id: Mapped[str] = mapped_column(String(36), primary_key=True)
     tenant_id: Mapped[str] = mapped_column(ForeignKey("tenants.id"), index=True)
     patient_id: Mapped[str] = mapped_column(String(64), index=True)
-    filename: Mapped[str] = mapped_column(String(100))
     format: Mapped[str] = mapped_column(String(8))
     sha256: Mapped[str] = mapped_column(String(64))
     data: Mapped[dict[str, Any]] = mapped_column(JSON)

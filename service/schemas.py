@@ -83,9 +83,9 @@ class PatientVersionOut(BaseModel):
 class GaitOut(BaseModel):
     id: str
     patient_id: str
-    filename: str
     format: str
     sha256: str
+    """Of the uploaded file: how a lab tells which of its recordings this is (its name is not kept)."""
     summary: dict[str, Any]
     created_at: UTCTime
     links: dict[str, str]

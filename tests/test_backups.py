@@ -19,7 +19,7 @@ import pytest
 from alembic import command
 from alembic.config import Config
 from fastapi.testclient import TestClient
-from sqlalchemy import func, insert, select
+from sqlalchemy import func, insert, select, text
 from sqlalchemy.exc import IntegrityError
 
 from service.app import create_app
@@ -401,13 +401,18 @@ def test_erasures_replay_onto_any_database(kind, tmp_path_factory, tmp_path, mon
             reset_postgres(url)
 
 
-def test_the_migration_copies_the_erasures_the_audit_log_recorded_before_the_ledger(tmp_path):
+def migrated_to(tmp_path: Path, revision: str) -> tuple[str, Config]:
+    """A new SQLite database at an older ``revision``, and the Alembic config to migrate it on."""
     url = f"sqlite:///{tmp_path / 'old.db'}"
-    engine_for(url)
     cfg = Config()
     cfg.set_main_option("script_location", str(MIGRATIONS))
     cfg.set_main_option("sqlalchemy.url", url)
-    command.upgrade(cfg, "0009")
+    command.upgrade(cfg, revision)
+    return url, cfg
+
+
+def test_the_migration_copies_the_erasures_the_audit_log_recorded_before_the_ledger(tmp_path):
+    url, cfg = migrated_to(tmp_path, "0009")
     at = dt.datetime(2026, 11, 3, 9, 30, tzinfo=dt.UTC)
     with engine_for(url).begin() as c:
         c.execute(insert(Tenant), [{"id": "clinic-a", "created_at": at}])
@@ -425,11 +430,7 @@ def test_the_migration_copies_the_erasures_the_audit_log_recorded_before_the_led
 
 
 def test_the_migration_to_autoincrement_keeps_every_solution_and_key_and_never_gives_an_id_again(tmp_path):
-    url = f"sqlite:///{tmp_path / 'old.db'}"
-    cfg = Config()
-    cfg.set_main_option("script_location", str(MIGRATIONS))
-    cfg.set_main_option("sqlalchemy.url", url)
-    command.upgrade(cfg, "0011")
+    url, cfg = migrated_to(tmp_path, "0011")
     at = dt.datetime(2026, 12, 1, 9, 30, tzinfo=dt.UTC)
     solutions = [{"tenant_id": "clinic-a", "patient_id": "kid", "family": "f", "p": [i], "p_key": str(i),
                   "objective": 0.1 * i, "data": "{}", "created_at": at} for i in (1, 2, 3)]
@@ -453,3 +454,35 @@ def test_the_migration_to_autoincrement_keeps_every_solution_and_key_and_never_g
     command.downgrade(cfg, "0011")
     with engine_for(url).begin() as c:
         assert c.execute(select(func.count()).select_from(Solution)).scalar() == 3
+
+
+def test_the_migration_forgets_every_stored_upload_name(tmp_path):
+    """A gait stored before 0013 with the lab's file name, in its row and in a job's copies: after
+    it, the name is in no column of the database, and the sources name the upload's SHA-256."""
+    from .gait_files import synthetic
+
+    url, cfg = migrated_to(tmp_path, "0012")
+    at = dt.datetime(2026, 12, 1, 9, 30, tzinfo=dt.UTC)
+    data = {**synthetic().to_dict(), "source": "Doe_Jane_walk01.c3d: C3D at 100 Hz, hip_flexion_left, angles in deg"}
+    sha = "3f2a9c1b7d4e" + "0" * 52
+    with engine_for(url).begin() as c:
+        c.execute(insert(Tenant), [{"id": "clinic-a", "created_at": at}])
+        c.execute(text("INSERT INTO gaits (id, tenant_id, patient_id, filename, format, sha256, data, summary, "
+                       "created_at) VALUES ('g1', 'clinic-a', 'kid', 'Doe_Jane_walk01.c3d', 'c3d', :sha, :data, "
+                       ":summary, :at)"), {"sha": sha, "data": json.dumps(data), "at": at,
+                                           "summary": json.dumps({"source": data["source"], "samples": 3})})
+        request = {"model": {}, "gait": data, "shown_gait": data, "shown_gait_id": "g1"}
+        c.execute(text("INSERT INTO jobs (id, tenant_id, type, patient_id, gait_id, request, state, progress, "
+                       "request_hash, attempts, cancel_requested, created_at) VALUES ('j1', 'clinic-a', "
+                       "'calibrate', 'kid', 'g1', :request, 'succeeded', '{}', 'h', 0, 0, :at)"),
+                  {"request": json.dumps(request), "at": at})
+    command.upgrade(cfg, "head")
+    con = sqlite3.connect(tmp_path / "old.db")
+    dump = "\n".join(con.iterdump())
+    con.close()
+    assert "Doe" not in dump
+    with engine_for(url).begin() as c:
+        source = json.loads(c.execute(text("SELECT data FROM gaits")).scalar())["source"]
+        request = json.loads(c.execute(text("SELECT request FROM jobs")).scalar())
+    assert source == "upload 3f2a9c1b7d4e: C3D at 100 Hz, hip_flexion_left, angles in deg"
+    assert request["gait"]["source"] == request["shown_gait"]["source"] == source

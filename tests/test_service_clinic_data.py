@@ -5,6 +5,8 @@ worker in tests/test_service_worker.py."""
 
 from __future__ import annotations
 
+import hashlib
+import json
 import time
 from pathlib import Path
 
@@ -113,10 +115,18 @@ def test_a_measured_gait_is_uploaded_read_and_audited(svc, files, fmt):
     client, keys, url, _ = svc
     pid = f"gait-{fmt}"
     client.post("/patients", json={"id": pid, "exam": EXAM}, headers=h(keys["a"]))
-    r = upload(client, keys["a"], pid, files[fmt])
+    named = f"Doe_Jane_2026-11-02_walk01.{fmt}"  # a lab's file name may name the child: it is not kept
+    r = upload(client, keys["a"], pid, files[fmt], named)
     assert r.status_code == 201, r.text
     g = r.json()
     assert g["summary"]["cycles"] == {"left": 2, "right": 3} and g["format"] == fmt
+    assert g["sha256"] == hashlib.sha256(files[fmt].read_bytes()).hexdigest()
+    assert g["summary"]["source"].startswith(f"upload {g['sha256'][:12]}: ")
+    with session_scope(url) as s:
+        row = s.get(MeasuredGaitRow, g["id"])
+        stored = json.dumps([row.data, row.summary, *(getattr(row, c.key) for c in row.__table__.columns
+                                                      if c.key not in ("data", "summary"))], default=str)
+    assert "Doe" not in stored and "Doe" not in r.text
     assert g["summary"]["stance_percent"]["right"] == pytest.approx(60.0, abs=1e-3)
     assert r.headers["Location"] == f"/patients/{pid}/gaits/{g['id']}"
     cyc = client.get(g["links"]["cycles"], headers=h(keys["a"])).json()

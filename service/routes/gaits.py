@@ -29,8 +29,13 @@ router = APIRouter(tags=["measured gaits"], route_class=JsonTextRoute)
 
 def _out(g: MeasuredGaitRow) -> GaitOut:
     base = f"/patients/{g.patient_id}/gaits/{g.id}"
-    return GaitOut(id=g.id, patient_id=g.patient_id, filename=g.filename, format=g.format, sha256=g.sha256,
+    return GaitOut(id=g.id, patient_id=g.patient_id, format=g.format, sha256=g.sha256,
                    summary=g.summary, created_at=g.created_at, links={"self": base, "cycles": f"{base}/cycles"})
+
+
+def upload_name(sha256: str) -> str:
+    """What a stored gait's ``source`` calls its file: 'upload 3f2a9c1b7d4e', its SHA-256's start."""
+    return f"upload {sha256[:12]}"
 
 
 def get_gait(s: DB, tenant: str, patient_id: str, gait_id: str) -> MeasuredGaitRow:
@@ -52,20 +57,21 @@ async def one_recording(request: Request) -> None:
 def upload_gait(patient_id: PatientId, tenant: Tenant, s: DB, response: Response,
                 file: Annotated[UploadFile, File(description="the recording: " + ", ".join(
                     f"{k} ({v})" for k, v in FORMATS.items()))]) -> GaitOut:
-    """The sagittal angles and gait events are read and kept; the file itself is not (a C3D's
-    subject fields may name the child). 422 saying what is missing: angles, events, the unit."""
+    """The sagittal angles and gait events are read and kept; the file itself is not, nor its name
+    (a C3D's subject fields and a lab's file names may name the child): the gait is its upload's
+    SHA-256. 422 saying what is missing: angles, events, the unit."""
     get_patient(s, tenant, patient_id)
     data = file.file.read()
+    sha256 = hashlib.sha256(data).hexdigest()
     try:
-        gait = read_gait(data, file.filename or "")
+        gait = read_gait(data, file.filename or "", name=upload_name(sha256))
     except ValueError as e:
         unprocessable(("file",) if not str(e).startswith("filename") else ("filename",), e)
     except C3DReaderBusy as e:
         raise HTTPException(503, str(e), {"Retry-After": "5"}) from None
     g = MeasuredGaitRow(id=str(uuid.uuid4()), tenant_id=tenant, patient_id=patient_id,
-                        filename=(file.filename or "").rsplit("/", 1)[-1][:100],
                         format=(file.filename or "").rsplit(".", 1)[-1].lower()[:8],
-                        sha256=hashlib.sha256(data).hexdigest(), data=gait.to_dict(), summary=gait.summary())
+                        sha256=sha256, data=gait.to_dict(), summary=gait.summary())
     s.add(g)
     commit_for_patient(s, tenant, patient_id)
     response.headers["Location"] = f"/patients/{patient_id}/gaits/{g.id}"

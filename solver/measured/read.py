@@ -13,12 +13,14 @@ FORMATS = {".mot": "OpenSim motion", ".sto": "OpenSim storage", ".csv": "CSV of 
            ".c3d": "C3D with Plug-in Gait outputs"}
 
 
-def read_gait(data: bytes, filename: str) -> MeasuredGait:
-    """ValueError ``file: …`` (or ``filename: …``) saying what is missing."""
+def read_gait(data: bytes, filename: str, name: str | None = None) -> MeasuredGait:
+    """ValueError ``file: …`` (or ``filename: …``) saying what is missing. ``name``: what the gait's
+    ``source`` calls the file (default its name; the service's, which may name the child, is not kept)."""
     ext = PurePath(filename).suffix.lower()
     if ext not in FORMATS:
-        raise ValueError(f"filename: {filename!r} is none of {', '.join(f'{k} ({v})' for k, v in FORMATS.items())}")
-    name = PurePath(filename).name[:100]
+        raise ValueError(f"filename: the name ends in {ext or 'no extension'}, none of "
+                         f"{', '.join(f'{k} ({v})' for k, v in FORMATS.items())}")
+    name = PurePath(filename).name[:100] if name is None else name
     if ext == ".c3d":
         return read_c3d_gait(data, name)
     try:
