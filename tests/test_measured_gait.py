@@ -150,6 +150,24 @@ def test_a_bad_file_says_what_is_missing(gait, tmp_path, fmt, breakage, words):
         read_gait(path.read_bytes(), path.name)
 
 
+@pytest.mark.parametrize("fmt", ["csv", "mot"])
+def test_a_text_recording_longer_than_any_kept_is_refused_before_it_is_parsed(fmt):
+    """A 50 MB upload of short rows would be millions of lists in memory: its lines are counted first."""
+    import resource
+
+    from solver.measured.gait import MAX_SAMPLES, MAX_TEXT_LINES
+
+    rows = "0,1\n" if fmt == "csv" else "0\t1\n"
+    header = "time_s,knee_flexion_left_deg\n" if fmt == "csv" else "endheader\ntime\tknee_angle_l\n"
+    data = (header + rows * (12_000_000 // len(rows))).encode()  # 12 MB, 3 million rows
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with pytest.raises(ValueError, match=f"^file: .* lines: a recording may hold at most {MAX_SAMPLES} samples"):
+        read_gait(data, f"long.{fmt}")
+    grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+    assert grown_mb < 100, grown_mb
+    assert MAX_TEXT_LINES > MAX_SAMPLES  # a recording at the limit still reads
+
+
 def test_other_bad_uploads(gait, tmp_path):
     with pytest.raises(ValueError, match="^filename: .*none of .mot"):
         read_gait(b"x", "walk.xlsx")

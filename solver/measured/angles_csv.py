@@ -17,12 +17,13 @@ import io
 import numpy as np
 
 from .events import NO_EVENTS, events_in
-from .gait import Channel, MeasuredGait
+from .gait import Channel, MeasuredGait, check_text_lines
 
 COLUMNS_DOC = "time_s, then " + ", ".join(f"{c.value}_deg" for c in Channel) + " (or _rad)"
 
 
 def read_csv_gait(text: str, name: str = ".csv") -> MeasuredGait:
+    check_text_lines(text)
     lines = text.splitlines()
     comments = [line for line in lines if line.lstrip().startswith("#")]
     body = [line for line in lines if line.strip() and not line.lstrip().startswith("#")]

@@ -66,6 +66,17 @@ pelvis (+ δ)."""
 MAX_SAMPLES = 30_000
 MAX_EVENTS = 2_000
 """What one recording may hold: every job of the patient keeps a copy of its latest gait."""
+MAX_TEXT_LINES = MAX_SAMPLES + MAX_EVENTS + 1_000
+"""Lines a text recording may have (its samples, event lines and a header): checked before it is
+parsed, whose lists of strings and rows would take many times the file's size."""
+
+
+def check_text_lines(text: str) -> None:
+    """ValueError ``file: …`` for a text recording longer than any that ``MeasuredGait`` keeps."""
+    n = max(text.count("\n"), text.count("\r")) + 1
+    if n > MAX_TEXT_LINES:
+        raise ValueError(f"file: {n} lines: a recording may hold at most {MAX_SAMPLES} samples (5 min at 100 Hz) "
+                         f"and {MAX_EVENTS} events; crop it to the walking trials")
 SWAPPED_SIDES_DEG = 5.0
 """How much more flexed a hip may be at its foot off than at its foot strike before its events
 are taken for the other side's (MeasuredGait._check_sides): swapped, it is some 30° more flexed."""

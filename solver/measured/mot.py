@@ -14,7 +14,7 @@ import numpy as np
 
 from ..export.opensim_mot import read_mot
 from .events import NO_EVENTS, events_in
-from .gait import Channel, MeasuredGait, check_not_radians, knee_reads_negative, periodic
+from .gait import Channel, MeasuredGait, check_not_radians, check_text_lines, knee_reads_negative, periodic
 
 COORDINATES = {"pelvis_tilt": (Channel.pelvis_tilt, -1.0), "hip_flexion_l": (Channel.hip_flexion_left, 1.0),
                "knee_angle_l": (Channel.knee_flexion_left, -1.0), "hip_flexion_r": (Channel.hip_flexion_right, 1.0),
@@ -24,6 +24,7 @@ COORDINATES = {"pelvis_tilt": (Channel.pelvis_tilt, -1.0), "hip_flexion_l": (Cha
 
 def read_mot_gait(text: str, name: str = ".mot") -> MeasuredGait:
     """ValueError ``file: …`` naming what is missing (angles, events, the unit)."""
+    check_text_lines(text)
     try:
         mot = read_mot(text)
     except ValueError as e:
