@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, PlainValidator, create_model
 
 from solver.bilevel.gradient import METHOD_HELP, Method
-from solver.bilevel.starts import STARTS_WORDS, n_starts
+from solver.bilevel.starts import STARTS_WORDS, StartSet
 from solver.calibration.fit import EVALUATIONS_RANGE, MAX_EVALUATIONS
 from solver.model.parameters import CALIBRATABLE, CALIBRATION_DEFAULT
 
@@ -41,7 +41,7 @@ def _starts(v: object) -> int | str:
     words = f"expected {STARTS_WORDS}, a count as a number"
     if isinstance(v, bool) or not isinstance(v, (int, str)) or (isinstance(v, str) and (len(v) > 16 or v.isdecimal())):
         raise ValueError(words)
-    n_starts(1, v)
+    StartSet.parse(v)  # the count against the box's points: check_limits, where the box is known
     return v
 
 

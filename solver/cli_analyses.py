@@ -11,6 +11,7 @@ from typing import Any
 from .bilevel.assessment import ASSESSMENT_NAMES
 from .bilevel.classical import classical
 from .bilevel.gradient import METHOD_HELP, Method
+from .bilevel.starts import n_starts
 from .bilevel.training import AT_EVALUATION_LIMIT, DEFAULT_REL_TOL, check_rel_tol
 from .bilevel.worst_case import analyse, analysis_sensitivity, gait_sweep, validate_analysis
 from .cli_common import (
@@ -49,6 +50,7 @@ def cmd_worst_case(args: argparse.Namespace, kind: str = "worst_case") -> int:
     nominal = intervention_values(model, args, "nominal", required=kind == "worst_case")
     validate_analysis(model, box, kind, nominal, args.assessment, "--box-deg" if args.box_deg else "--box",
                       "--nominal-deg" if getattr(args, "nominal_deg", None) else "--nominal")
+    n_starts(box.dim, args.starts)
     t0 = time.perf_counter()
     ocp = build_ocp(model, args)
     build_s = time.perf_counter() - t0

@@ -257,7 +257,9 @@ def test_the_limits_per_tenant(svc):
     assert r.json()["detail"][0]["loc"] == ["body", "options", "points_per_axis"]
     r = client.post("/jobs", json={**base, "type": "worst_case", "options": {"starts": "grid:3"}}, headers=a)
     assert r.status_code == 422 and "max_starts = 4" in r.text
-    for bad in ("grid:x", "grid:1", "grid:0", "²", "0", 0, -1, "grid:²", "x" * 1000, 1.5, True):
+    r = client.post("/jobs", json={**base, "type": "worst_case", "options": {"starts": 7}}, headers=a)
+    assert r.status_code == 422 and "6 points to start from" in r.text  # a box of 2 parameters, whatever the limit
+    for bad in ("grid:x", "grid:1", "grid:0", "²", "0", 0, -1, "grid:²", "x" * 1000, 1.5, True, 7, "1000"):
         r = client.post("/jobs", json={**base, "type": "worst_case", "options": {"starts": bad}}, headers=a)
         assert r.status_code == 422, (bad, r.text)
         assert [d["loc"][:3] for d in r.json()["detail"]] == [["body", "options", "starts"]] * len(r.json()["detail"])

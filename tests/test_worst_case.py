@@ -67,11 +67,11 @@ def test_a_best_treatment_starts_at_the_plan_where_the_plan_is_in_its_box():
 def test_what_the_api_counts_the_worker_can_start():
     """One parser: every ``starts`` the API counts (``n_starts``, its limit check) the worker can
     build, no more points than counted; every one it refuses, the worker refuses too."""
-    for spec in (1, 3, "5", 100, "corners", "centre", "grid:2", "grid:3"):
+    for spec in (1, 3, "5", 6, "corners", "centre", "grid:2", "grid:3"):
         pts = start_points(OMEGA, P_NOM, spec)
         assert pts[0] == P_NOM and 1 <= len(pts) <= n_starts(OMEGA.dim, spec), spec
     assert len(start_points(OMEGA, P_NOM, "grid:3")) == 9  # p_nom is the grid's centre
-    for bad in ("grid:1", "grid:0", "grid:x", "grid:²", 0, "0", "everywhere"):
+    for bad in ("grid:1", "grid:0", "grid:x", "grid:²", 0, "0", "everywhere", 7, 100):  # 2 + 2² = 6 points
         with pytest.raises(ValueError, match="^starts: "):
             n_starts(OMEGA.dim, bad)
         with pytest.raises(ValueError, match="^starts: "):
@@ -88,6 +88,12 @@ def test_every_assessment_states_its_direction(patient):
 def test_cli_rejects_a_box_outside_the_joint_range_before_building(capsys):
     code = main(["worst-case", "examples/crouch_patient.json", "--nominal-deg", "5,5", "--box-deg", "0:10,0:200"])
     assert code == 2 and "--box-deg.knee_right_lower" in capsys.readouterr().err
+
+
+def test_cli_rejects_more_starts_than_the_box_has_points_before_building(capsys):
+    code = main(["worst-case", "examples/crouch_patient.json", "--nominal-deg", "5,5", "--box-deg", "0:10,0:10",
+                 "--starts", "7"])
+    assert code == 2 and "starts: 7 asked, but a box of 2 parameters has 6 points" in capsys.readouterr().err
 
 
 # -- the thesis's analysis (slow) -----------------------------------------------------------------

@@ -28,12 +28,13 @@ def join_starts(values: list[float], succeeded: list[bool], maximise: bool,
 
 Starts = int | str | list[tuple[float, ...]]
 
-STARTS_WORDS = "a count K from 1 to 1000, 'corners', 'centre' or 'grid:K' (K ≥ 2 points per axis)"
+STARTS_WORDS = ("a count K from 1 to 2 + 2^d (the plan, the box's 2^d corners and its centre, for d parameters), "
+                "'corners', 'centre' or 'grid:K' (K ≥ 2 points per axis)")
 """What ``starts`` may be, as errors say it."""
 
 
 MAX_COUNT = 1000
-"""The most starts a count may ask for (more than the plan, corners and centre of any box)."""
+"""The most starts a count may ask for before the box is known (``StartSet.count`` holds it to the box's)."""
 
 
 def _is_count(text: str) -> bool:
@@ -68,8 +69,13 @@ class StartSet:
         raise ValueError(f"starts: expected {STARTS_WORDS}, got {starts!r}")
 
     def count(self, dim: int) -> int:
-        """How many starts in a ``dim``-dimensional box, at most (before duplicates are dropped)."""
-        return {"count": min(self.k, 2 + 2**dim), "corners": 1 + 2**dim, "centre": 2, "grid": 1 + self.k**dim,
+        """How many starts in a ``dim``-dimensional box, at most (before duplicates are dropped);
+        ValueError naming 'starts' for a count larger than the box has points to start from."""
+        if self.kind == "count" and self.k > 2 + 2**dim:
+            raise ValueError(f"starts: {self.k} asked, but a box of {dim} parameter{'s' if dim != 1 else ''} has "
+                             f"{2 + 2**dim} points to start from (the plan, its {2**dim} corners and its centre): "
+                             "ask for fewer, or for 'grid:K'")
+        return {"count": self.k, "corners": 1 + 2**dim, "centre": 2, "grid": 1 + self.k**dim,
                 "points": self.k}[self.kind]
 
 

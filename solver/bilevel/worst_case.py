@@ -37,7 +37,7 @@ from .assessment import ASSESSMENT_NAMES, Assessment, assessment_for
 from .box import Box
 from .jumps import jump_near_answer
 from .solved_points import SAME_P, SolvedPoints
-from .starts import Starts
+from .starts import Starts, n_starts
 from .sweep import SweepResult, sweep
 from .training import (
     DEFAULT_INITIAL_STEP,
@@ -196,6 +196,7 @@ def analyse(
     t0 = time.perf_counter()
     a, nominal = validate_analysis(ocp.model, box, kind, nominal, assessment)
     check_rel_tol(rel_tol)
+    n_starts(box.dim, starts)
     p_pre = ocp.model.p()
     names = ocp.model.parameters
     u = functools.partial(to_units, names)
