@@ -63,6 +63,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     if not 1 <= args.port <= 65535:
         raise ValueError(f"--port: must be 1 to 65535, not {args.port}")
+    # Every file serve and its children create (SQLite's WAL, the embedded Redis's dump and socket,
+    # the celery beat's schedule) is the service user's alone, whatever the data dir's mode.
+    os.umask(0o077)
     data_dir = _data_dir(args.data_dir)
     url = _db_url(data_dir)
     held = lock(lock_path(data_dir, url), "serving", exclusive=False)  # until this process and all it starts end

@@ -156,6 +156,8 @@ def test_serve_supervises_and_stops_everything(tmp_path):
     time.sleep(1.0)
     alive = _live(started)
     assert serve.returncode == 0 and not alive, alive
+    opened = {f.name: oct(f.stat().st_mode & 0o777) for f in tmp_path.iterdir() if f.stat().st_mode & 0o077}
+    assert not opened, opened  # the database, Redis's dump written as it stopped: the service user's only
     restored = subprocess.run([*cli, "restore", str(backup), "--data-dir", str(tmp_path)], env=env,
                               capture_output=True, text=True, timeout=120)
     assert restored.returncode == 0 and "restored" in restored.stdout, restored
