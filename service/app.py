@@ -18,6 +18,7 @@ from sqlalchemy import text
 from sqlalchemy.exc import InterfaceError, OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.formparsers import MultiPartParser
 
 from . import retention
 from .authenticate import Authenticate, FailedAttempts
@@ -163,6 +164,9 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
     app.state.auth_attempts = FailedAttempts(settings.db_url(), settings.max_auth_failures,
                                              settings.auth_failure_window_s)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes, max_upload_bytes=settings.max_upload_bytes)
+    # An upload stays in memory up to the body limit: Starlette spools a part past 1 MB to an
+    # unnamed file in /tmp, whose blocks keep a recording (and a C3D's subject) after it is closed.
+    MultiPartParser.spool_max_size = max(MultiPartParser.spool_max_size, settings.max_upload_bytes)
     app.add_middleware(AuditLog, db_url=settings.db_url())
     app.add_middleware(Authenticate, db_url=settings.db_url(), attempts=app.state.auth_attempts)
     if settings.cors_origins:  # closed unless origins are named

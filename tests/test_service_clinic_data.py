@@ -18,7 +18,7 @@ from service import lifecycle
 from service.app import create_app
 from service.models import AuditEvent, Job, MeasuredGaitRow, Patient, PatientVersion
 from service.settings import Settings
-from service.storage import create_key, session_scope
+from service.storage import create_key, migrate, session_scope
 
 from .gait_files import synthetic, write_c3d, write_csv, write_mot
 from .service_helpers import fresh_database, reset_postgres, thesis_model
@@ -236,6 +236,33 @@ def test_an_upload_over_its_limit_is_413(svc):
                     files={"file": ("big.c3d", b"\0" * 500_000, "application/octet-stream")})
     assert r.status_code == 413 and "GAITPLAN_MAX_UPLOAD_BYTES" in r.json()["detail"]
     assert count(url, MeasuredGaitRow, patient_id="big-gait") == 0
+
+
+def test_an_upload_of_several_megabytes_never_touches_the_disk(tmp_path, files, monkeypatch):
+    """Starlette spools a part past 1 MB to an unnamed file in /tmp, whose blocks outlive it: here a
+    3 MB recording (a CSV with a long note) is read from memory, and no temporary file is made."""
+    import tempfile
+
+    made: list[object] = []
+    real = tempfile.TemporaryFile
+
+    def recorded(*a, **kw):
+        made.append(a)
+        return real(*a, **kw)
+
+    url = f"sqlite:///{tmp_path / 'g.db'}"
+    migrate(url)
+    app = create_app(Settings(DATABASE_URL=url), enqueue=lambda _: None)
+    key = create_key(url, "clinic-a")
+    data = files["csv"].read_bytes() + (b"# note " + b"x" * 3000 + b"\n") * 1000
+    assert len(data) > 3_000_000
+    monkeypatch.setattr(tempfile, "TemporaryFile", recorded)
+    with TestClient(app) as client:
+        client.post("/patients", json={"id": "big-note", "exam": EXAM}, headers=h(key))
+        r = client.post("/patients/big-note/gaits", headers=h(key),
+                        files={"file": ("walk.csv", data, "application/octet-stream")})
+    assert r.status_code == 201, r.text
+    assert made == []
 
 
 def _calibration(client, key, pid, files):
