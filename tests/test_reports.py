@@ -19,7 +19,7 @@ from fastapi.testclient import TestClient
 
 from service.app import create_app
 from service.reports.content import SNAPSHOT_EVENTS
-from service.reports.svg import OKABE_ITO
+from service.reports.svg import OKABE_ITO, STYLES, colour_words
 from service.settings import Settings
 from service.storage import create_key, migrate, session_scope, store_solution
 from solver.clinical.spatiotemporal import spatiotemporal
@@ -130,6 +130,11 @@ def test_the_report_of_each_job_type(finished, kind):
         assert len(cells) == 9 and max(map(float, cells)) == pytest.approx(res["worst"]["value"], rel=1e-5)
     elif kind in ("worst_case", "best_treatment"):
         assert len(cells) == len(res["evaluations"]) >= 2
+        # the cross is drawn in the outcome's colour, and the note calls it by that colour
+        style = STYLES["worst" if kind == "worst_case" else "best"]
+        cross = re.search(r'<g class="marker" data-label="(?:worst|best) point"><path [^>]*stroke="([^"]+)"', html)
+        assert cross.group(1) == style.colour
+        assert f"the {colour_words(style.colour)} cross the {'worst' if kind == 'worst_case' else 'best'}" in html
         # the sensitivities in words, with the result's numbers
         sens = re.search(r'<ul id="sensitivity">(.*?)</ul>', html, re.S).group(1)
         d = res["sensitivity"]["nominal"]["per_unit"]["walking_speed"]["knee_left_lower"]

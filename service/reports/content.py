@@ -217,13 +217,18 @@ def snapshots(r: ReportInput) -> str | None:
     return stick_snapshots(shots) if shots else None
 
 
+def map_result_role(job_type: str) -> str:
+    """The outcome whose point the map marks with a cross, in that outcome's colour (``STYLES``)."""
+    return "best" if job_type == "best_treatment" else "worst"
+
+
 def _map_markers(r: ReportInput, p_result: Any, result_label: str) -> list[Marker]:
     iv = intervention_of(r)
     ms = []
     if iv is not None:
         ms.append(Marker("p_nom (the plan)", list(iv.p_nominal), "circle", PAPER))
     if p_result is not None:
-        ms.append(Marker(result_label, p_result, "cross", STYLES["worst"].colour))
+        ms.append(Marker(result_label, p_result, "cross", STYLES[map_result_role(r.type)].colour))
     return ms
 
 

@@ -22,6 +22,11 @@ OKABE_ITO = {"black": "#000000", "orange": "#E69F00", "sky_blue": "#56B4E9", "bl
 """Okabe & Ito (2008): told apart with the common colour-vision deficiencies."""
 
 
+def colour_words(colour: str) -> str:
+    """'reddish purple' for OKABE_ITO's #CC79A7: what the report's notes call a colour."""
+    return next(k for k, v in OKABE_ITO.items() if v == colour).replace("_", " ")
+
+
 @dataclass(frozen=True)
 class Style:
     """How one outcome is drawn: colour, dash pattern (SVG stroke-dasharray; "" solid) and width,
