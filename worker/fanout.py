@@ -158,7 +158,8 @@ def answer(url: str, job_id: str, q: SweepPoint, names: tuple[str, ...]) -> None
 
 def _start_part(job: Job, ctx: JobContext, ocp: GaitOCP, model: PatientModel, plan: Intervention,
                 opts: AnalysisOptions, given: PartInput, k: int, parts: int) -> tuple[JobState, PartResult | None]:
-    """BOBYQA from this part's start, everything else from the cache (no solve is repeated)."""
+    """The upper level (``opts.method``) from this part's start, everything else from the cache (no
+    solve is repeated)."""
     known = ctx.stored_gaits(ocp, model)
     box = plan.box_internal()
     nominal = (best_treatment_start(box, plan.nominal_internal()) if job.type == "best_treatment"

@@ -26,6 +26,10 @@ def ipopt_option_sets(o: OCPOptions) -> dict[str, Options]:
         # its step; CasADi's warning for each went to stderr and the workers' logs as noise.
         "show_eval_warnings": False,
         "ipopt.linear_solver": "mumps",
+        # lam_p, which CasADi computes after every solve from the Lagrangian's gradient in θ, is
+        # not used (ocp/sensitivity.py takes dφ/dθ itself); it warned "Failed to calculate
+        # multipliers" on stderr after some solves.
+        "calc_lam_p": False,
     }
     # From the kinematic guess the adaptive barrier update converges more often (it solved
     # the +20 % mass patient where the monotone one did not); monotone is the fallback.
