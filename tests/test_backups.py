@@ -430,6 +430,8 @@ def test_the_migration_copies_the_erasures_the_audit_log_recorded_before_the_led
 
 
 def test_the_migration_to_autoincrement_keeps_every_solution_and_key_and_never_gives_an_id_again(tmp_path):
+    """Solutions 1–3 kept; solution 7, read once (the audit log says so), was erased before the
+    upgrade: a new solution's id lies past 7, as past 3, by the migration's margin."""
     url, cfg = migrated_to(tmp_path, "0011")
     at = dt.datetime(2026, 12, 1, 9, 30, tzinfo=dt.UTC)
     solutions = [{"tenant_id": "clinic-a", "patient_id": "kid", "family": "f", "p": [i], "p_key": str(i),
@@ -438,13 +440,16 @@ def test_the_migration_to_autoincrement_keeps_every_solution_and_key_and_never_g
         c.execute(insert(Tenant), [{"id": "clinic-a", "created_at": at}])
         c.execute(insert(ApiKey), [{"tenant_id": "clinic-a", "key_hash": "a" * 64, "prefix": "gp_a", "created_at": at}])
         c.execute(insert(Solution), solutions)
+        c.execute(insert(AuditEvent), [{"tenant_id": "clinic-a", "key_id": 1, "action": "read", "status": 200,
+                                        "route": "/solutions/{solution_id}", "resource_ids": {"solution_id": "7"},
+                                        "at": at}])
     command.upgrade(cfg, "head")
     with engine_for(url).begin() as c:
         assert c.execute(select(Solution.id, Solution.p_key)).all() == [(1, "1"), (2, "2"), (3, "3")]
         assert c.execute(select(func.count()).select_from(ApiKey)).scalar() == 1
         c.execute(Solution.__table__.delete().where(Solution.id == 3))
         c.execute(insert(Solution), [solutions[2]])
-        assert c.execute(select(func.max(Solution.id))).scalar() == 4
+        assert c.execute(select(func.max(Solution.id))).scalar() > 7 + 1000
     with pytest.raises(IntegrityError), engine_for(url).begin() as c:
         c.execute(insert(Solution), [solutions[0]])
     con = sqlite3.connect(tmp_path / "old.db")
@@ -471,11 +476,14 @@ def test_the_migration_forgets_every_stored_upload_name(tmp_path):
                        "created_at) VALUES ('g1', 'clinic-a', 'kid', 'Doe_Jane_walk01.c3d', 'c3d', :sha, :data, "
                        ":summary, :at)"), {"sha": sha, "data": json.dumps(data), "at": at,
                                            "summary": json.dumps({"source": data["source"], "samples": 3})})
-        request = {"model": {}, "gait": data, "shown_gait": data, "shown_gait_id": "g1"}
-        c.execute(text("INSERT INTO jobs (id, tenant_id, type, patient_id, gait_id, request, state, progress, "
-                       "request_hash, attempts, cancel_requested, created_at) VALUES ('j1', 'clinic-a', "
-                       "'calibrate', 'kid', 'g1', :request, 'succeeded', '{}', 'h', 0, 0, :at)"),
-                  {"request": json.dumps(request), "at": at})
+        later = {"model": {}, "calibrated_to": {"job_id": "j1", "gait": data, "rms_deg": {}},
+                 "shown_gait": {**data, "source": "Doe: OpenSim storage, walk.mot: OpenSim storage, knee_angle_l"}}
+        first = {"model": {}, "gait": data, "shown_gait": data, "shown_gait_id": "g1"}
+        for jid, gait_id, request in (("j1", "g1", first), ("j2", None, later)):
+            c.execute(text("INSERT INTO jobs (id, tenant_id, type, patient_id, gait_id, request, state, progress, "
+                           "request_hash, attempts, cancel_requested, created_at) VALUES (:id, 'clinic-a', "
+                           "'calibrate', 'kid', :gait, :request, 'succeeded', '{}', 'h', 0, 0, :at)"),
+                      {"id": jid, "gait": gait_id, "request": json.dumps(request), "at": at})
     command.upgrade(cfg, "head")
     con = sqlite3.connect(tmp_path / "old.db")
     dump = "\n".join(con.iterdump())
@@ -483,6 +491,8 @@ def test_the_migration_forgets_every_stored_upload_name(tmp_path):
     assert "Doe" not in dump
     with engine_for(url).begin() as c:
         source = json.loads(c.execute(text("SELECT data FROM gaits")).scalar())["source"]
-        request = json.loads(c.execute(text("SELECT request FROM jobs")).scalar())
+        request, later = (json.loads(v) for v in c.execute(text("SELECT request FROM jobs ORDER BY id")).scalars())
     assert source == "upload 3f2a9c1b7d4e: C3D at 100 Hz, hip_flexion_left, angles in deg"
     assert request["gait"]["source"] == request["shown_gait"]["source"] == source
+    assert later["calibrated_to"]["gait"]["source"] == source  # the copy a calibrated model's later jobs carry
+    assert later["shown_gait"]["source"] == "upload: OpenSim storage, knee_angle_l"  # a name with the readers' words
