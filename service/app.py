@@ -25,6 +25,7 @@ from .authenticate import Authenticate, FailedAttempts
 from .docs import mount_docs
 from .headers import SecurityHeaders
 from .health import unattended
+from .job_request import UnreadableRequest
 from .job_types import JOB_TYPE_NAMES
 from .lifecycle import Unit
 from .middleware import AuditLog, BodyLimit
@@ -32,6 +33,7 @@ from .reaper import Reaper
 from .routes import admin, gaits, jobs, patients, reports, solutions
 from .settings import Settings, get_settings
 from .storage import engine_for
+from .unavailable import logged_reason
 
 
 def _printable(obj: object, depth: int = 0) -> object:
@@ -79,10 +81,14 @@ async def http_error(request: Request, exc: StarletteHTTPException) -> Response:
     return await http_exception_handler(request, exc)
 
 
+async def unreadable_request(_: Request, exc: UnreadableRequest) -> JSONResponse:
+    """A job row the service cannot read: 409 saying so (never a 500), the row left as it is."""
+    return JSONResponse({"detail": str(exc)}, status_code=409)
+
+
 async def dependency_down(_: Request, exc: Exception) -> JSONResponse:
-    """The database cannot be reached: 503 with the reason, never a 500 (the client retries)."""
-    reason = str(getattr(exc, "orig", None) or exc).strip().splitlines()[0][:300]
-    return JSONResponse({"detail": f"database unavailable: {reason}"}, status_code=503, headers={"Retry-After": "5"})
+    """The database cannot be reached: 503, never a 500 (the client retries)."""
+    return JSONResponse({"detail": logged_reason("database", exc)}, status_code=503, headers={"Retry-After": "5"})
 
 
 class CeleryQueue:
@@ -148,6 +154,7 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
     # add_exception_handler its type accepts a handler of one exception class.
     app.exception_handler(RequestValidationError)(validation_error)
     app.exception_handler(StarletteHTTPException)(http_error)
+    app.exception_handler(UnreadableRequest)(unreadable_request)
     app.add_exception_handler(OperationalError, dependency_down)
     app.add_exception_handler(InterfaceError, dependency_down)
     app.add_exception_handler(PoolTimeout, dependency_down)
@@ -183,12 +190,12 @@ def create_app(settings: Settings | None = None, enqueue: Callable[[str], None] 
             with engine_for(settings.db_url()).connect() as c:
                 c.execute(text("SELECT 1"))
         except Exception as e:
-            down["database"] = str(e).strip().splitlines()[0][:300]
+            down["database"] = logged_reason("database", e)
         if queue is not None:
             try:
                 queue.ping()
             except Exception as e:
-                down["queue"] = str(e).strip().splitlines()[0][:300]
+                down["queue"] = logged_reason("job queue", e)
         if "database" not in down:
             down |= unattended(settings)
         if down:

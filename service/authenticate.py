@@ -27,6 +27,7 @@ from starlette.types import ASGIApp, Receive, Scope, Send
 from .models import AuthFailure, now
 from .params import kept_path
 from .storage import engine_for, key_row, sessions
+from .unavailable import logged_reason
 
 log = logging.getLogger("gaitplan.auth")
 OPEN = ("/health", "/openapi.json", "/docs", "/docs/oauth2-redirect", "/redoc")
@@ -155,8 +156,7 @@ class Authenticate:
         try:
             who = await run_in_threadpool(self._lookup, key.strip())
         except (OperationalError, InterfaceError, PoolTimeout) as e:  # as the routes answer it (app.py)
-            reason = str(getattr(e, "orig", None) or e).strip().splitlines()[0][:300]
-            return await refuse(send, 503, f"database unavailable: {reason}", {"Retry-After": "5"})
+            return await refuse(send, 503, logged_reason("database", e), {"Retry-After": "5"})
         if who is None:
             return await self._fail(send, client, method, path, "invalid or revoked key", "invalid or revoked API key")
         state = scope.setdefault("state", {})

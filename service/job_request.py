@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from solver.measured.gait import MeasuredGait
 from solver.model.intervention import Intervention
@@ -30,6 +30,11 @@ class CalibratedTo(BaseModel):
     fitted: list[str] = Field(default_factory=list, description="the patient parameters the calibration fitted")
 
 
+class UnreadableRequest(ValueError):
+    """A job's stored request that does not validate: a 409 in the API, a failed job in a worker;
+    the message names the fields, never their values."""
+
+
 class FrozenRequest(BaseModel):
     model_config = ConfigDict(extra="ignore", frozen=True)
     model: dict[str, Any] = Field(description="the patient model (PatientModel's JSON form), with the "
@@ -46,7 +51,12 @@ class FrozenRequest(BaseModel):
 
     @classmethod
     def of(cls, job: Job) -> FrozenRequest:
-        return cls.model_validate(job.request)
+        """UnreadableRequest where the row no longer validates (damaged, or from another schema)."""
+        try:
+            return cls.model_validate(job.request)
+        except ValidationError as e:
+            fields = ", ".join(".".join(str(x) for x in err["loc"]) or "(the whole)" for err in e.errors()[:5])
+            raise UnreadableRequest(f"job {job.id}: its stored request cannot be read (at {fields})") from None
 
     def stored(self) -> dict[str, Any]:
         """The column's JSON."""

@@ -28,7 +28,8 @@ def test_the_database_goes_down_and_comes_back(tmp_path_factory):
     for method, path in (("get", "/patients"), ("get", "/patients/db-1"), ("get", "/health")):
         r = client.request(method, path, headers=h)
         assert r.status_code == 503, (path, r.status_code, r.text)
-        assert "database" in r.text and ("unavailable" in r.text or "refused" in r.text)
+        assert "database unavailable" in r.text, r.text
+        assert "5432" not in r.text and str(relay.port) not in r.text and "127.0.0.1" not in r.text  # before any key
     relay.start()
     assert client.get("/patients/db-1", headers=h).status_code == 200
     assert client.get("/health").json() == {"status": "ok"}
@@ -49,9 +50,9 @@ def test_the_job_queue_goes_down_and_comes_back(tmp_path_factory, own_redis):
     procs[0].kill()
     procs[0].wait()
     r = client.get("/health")
-    assert r.status_code == 503 and "queue" in r.json()["detail"]
+    assert r.status_code == 503 and "queue" in r.json()["detail"] and str(port) not in r.text
     r = client.post("/jobs", json={"type": "preop", "patient_id": "q-1"}, headers=h)
-    assert r.status_code == 503 and "job queue unavailable" in r.json()["detail"]
+    assert r.status_code == 503 and "job queue unavailable" in r.json()["detail"] and str(port) not in r.text
     failed = client.get("/jobs", params={"state": "failed"}, headers=h).json()
     assert len(failed) == 1 and "could not reach the job queue" in failed[0]["error"]  # told, not lost
     assert client.get("/patients/q-1", headers=h).status_code == 200  # the rest of the API still answers

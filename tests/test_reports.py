@@ -823,16 +823,28 @@ def test_an_angle_the_start_of_cycle_limit_holds_is_marked_not_predicted(preop):
     margin = math.degrees(abs(math.log(model.value("eps_pass"))) / model.value("knee_right_c_lower"))
     held = held_angles(preop, model)
     assert set(held) == {"knee_flexion_right"}
-    assert held["knee_flexion_right"] == pytest.approx(math.degrees(model.value("knee_right_lower")) + margin,
-                                                       abs=0.01)
+    assert held["knee_flexion_right"].angle_deg == pytest.approx(math.degrees(model.value("knee_right_lower"))
+                                                                 + margin, abs=0.01)
     r = ReportInput(job_id="j", type="preop", state="succeeded", patient_id="p", model=thesis_model(),
                     intervention=None, result={"status": "success"}, error=None, finished_at=None,
                     outcomes={"preop": preop})
     page = html_unescape(render_report(r))
     rows = re.findall(r'<tr class="measure"><td>([^<]+)<small(.*?)</tr>', page, re.S)
     marked = {words for words, row in rows if "§" in row}
-    assert marked == {"knee flexion at initial contact, right (°)", "minimum knee flexion in stance, right (°)"}, marked
-    assert 'id="held"' in page and "not a prediction" in page
+    assert marked == {"knee flexion at initial contact, right (°)", "minimum knee flexion in stance, right (°)",
+                      "knee range of motion over the cycle, right (°)"}, marked  # its lower end is the held angle
+    bound = math.degrees(model.value("knee_right_lower"))
+    note = re.search(r'<p class="note" id="held">(.*?)</p>', page, re.S).group(1)
+    assert "not a prediction" in note and f"today (model) {held['knee_flexion_right'].angle_deg:.1f}° = " \
+        f"{bound:.1f}° + {margin:.1f}°" in note, note
+    # Not judged as changes: beside another outcome the held rows have none, and the headline does not count them.
+    both = html_unescape(render_report(dataclasses.replace(r, type="predict", outcomes={"preop": preop,
+                                                                                           "nominal": preop})))
+    changes = {words: re.findall(r'data-role="nominal">([^<]*)</td>', row)
+               for words, row in re.findall(r'<tr class="measure"><td>([^<]+)<small(.*?)</tr>', both, re.S)}
+    assert all(changes[w] == ["—"] for w in marked) and all(v == ["unchanged"] for w, v in changes.items()
+                                                                if w not in marked), changes
+    assert f"of the {len(changes) - len(marked)} clinical measures" in both or "No clinical measure worsens" in both
     theta = list(preop.theta)
     theta[THETA_INDEX["eps_pass"]] = 0.999
     assert held_angles(dataclasses.replace(preop, theta=theta), model) == {}

@@ -550,5 +550,10 @@ def test_a_job_that_crashes_says_so_without_the_workers_traceback(svc):
     run_job(queued.pop(), Settings(DATABASE_URL=url))
     job = client.get(f"/jobs/{jid}", headers=h(a)).json()
     assert job["state"] == "failed" and job["error"].startswith("internal error: the job's stored request cannot "
-                                                                "be read (ValidationError"), job["error"]
+                                                                "be read (UnreadableRequest"), job["error"]
     assert "Traceback (most recent" not in job["error"] and 'File "' not in job["error"] and "\n" not in job["error"]
+
+    # The API reads the row too: a 409 naming the fields, never a 500, nor the values stored.
+    for path in ("solutions", "report", "export.zip"):
+        r = client.get(f"/jobs/{jid}/{path}", headers=h(a))
+        assert r.status_code == 409 and "stored request cannot be read (at model)" in r.json()["detail"], (path, r.text)

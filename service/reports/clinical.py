@@ -77,6 +77,8 @@ class Cell:
 
 @dataclass(frozen=True)
 class MeasureRow:
+    key: str
+    """The measure's key in ``ClinicalPicture.values`` (its name and side)."""
     words: str
     measure: str
     """The measure's words without side or unit."""
@@ -89,15 +91,20 @@ class MeasureRow:
 
 
 def held_note(c: Clinical, rows: list[MeasureRow]) -> str:
-    """Why the table marks a value §: '' where none is held (the joints' margins from the model)."""
-    held = sorted({r.words.split(" (")[0] for r in rows if any(v.held for v in r.values.values())})
+    """Why the table marks a value §, with each held angle's bound and margin ('' where none is held)."""
+    held = []
+    for r in rows:
+        at = [f"{STYLES[role].short if role in STYLES else role} {_fmt(h.angle_deg)}° = {_fmt(h.bound_deg)}° + "
+              f"{_fmt(h.angle_deg - h.bound_deg)}°" for role in c.roles if (h := c.pictures[role].held.get(r.key))]
+        if at:
+            held.append(f"{r.words.split(' (')[0]} ({', '.join(at)})")
     if not held:
         return ""
-    return ("§ not a prediction: the model starts each cycle at the right foot's contact with every joint's "
-            "passive reset force at most ε_pass (7.19), and its optimum presses against that limit, "
-            "|log ε_pass|/c inside the joint's virtual bound. So the values marked (" + " and ".join(held)
-            + ") move with that bound degree for degree: they say where the model's limit lies, not how the "
-            "child will walk.")
+    return ("§ not a prediction. The model starts each cycle, at the right foot's contact (the left foot's off), "
+            "with each knee's passive reset force at most ε_pass (7.19); its optimum presses against that limit, "
+            "a fixed margin inside the knee's virtual bound (the contracture): " + "; ".join(held)
+            + ". Such a value moves with the bound degree for degree and is not judged against today (— among the "
+            "changes); a range of motion with such an end changes with its other end only.")
 
 
 def measure_rows(c: Clinical) -> list[MeasureRow]:
@@ -120,12 +127,14 @@ def measure_rows(c: Clinical) -> list[MeasureRow]:
             cells = {k: Cell(_fmt(v.value, digits), v.beyond_2sd, held=key in c.pictures[k].held)
                      for k, v in vals.items()}
             today = c.pictures.get("preop")
+            # A value the model holds (§) is the bound's, today or after: not judged as a change.
             changes = {k: today.changes(c.pictures[k])[key] for k in c.compared
-                       if today is not None and key in today.values and key in c.pictures[k].values}
+                       if today is not None and key in today.values and key in c.pictures[k].values
+                       and key not in today.held and key not in c.pictures[k].held}
             words = m.words + (f", {side}" if side else "") + (f" ({m.unit})" if m.unit != "°" else " (°)")
             # The value alone: the table's note gives each threshold's source once.
             threshold = m.threshold_source.split(" (")[0]
-            rows.append(MeasureRow(words, m.words, side, normal, threshold, str(m.better), cells, changes))
+            rows.append(MeasureRow(key, words, m.words, side, normal, threshold, str(m.better), cells, changes))
     return rows
 
 

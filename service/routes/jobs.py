@@ -27,6 +27,7 @@ from ..models import Tenant as TenantRow
 from ..params import Limit, StateFilter, Uuid
 from ..schemas import JobOut, JobSolutionOut, SolutionLink
 from ..storage import request_hash
+from ..unavailable import logged_reason
 from ..validation import patient_model, unprocessable, unprocessable_at
 from .gaits import get_gait, latest_gait
 from .patients import calibration_of, commit_for_patient, get_intervention, get_patient
@@ -152,8 +153,9 @@ def submit(body: JobCreate, request: Request, tenant: Tenant, s: DB,
     try:
         request.app.state.enqueue(j.id)
     except Exception as e:  # the broker is down: the job is not silently left queued
-        lifecycle.could_not_enqueue(s, j, str(e))
-        raise HTTPException(503, f"job queue unavailable: {e}") from None
+        why = logged_reason("job queue", e)
+        lifecycle.could_not_enqueue(s, j, why)
+        raise HTTPException(503, why) from None
     return JSONResponse(job_out(j).model_dump(mode="json"), 202, {"Location": f"/jobs/{j.id}"})
 
 

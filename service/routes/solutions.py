@@ -12,7 +12,7 @@ from solver.ocp.solution import GaitSolution
 
 from ..auth import DB, Tenant
 from ..exports import solution_csv
-from ..job_request import FrozenRequest
+from ..job_request import FrozenRequest, UnreadableRequest
 from ..json_body import JsonTextRoute
 from ..models import Job, JobSolution, Solution
 from ..params import Phase, SolutionId
@@ -35,8 +35,11 @@ def model_of(s: DB, row: Solution) -> PatientModel:
         raise HTTPException(404, f"solution {row.id}: no job of this tenant stored it")
     try:
         return FrozenRequest.of(job).patient().with_p(row.p)
+    except UnreadableRequest:
+        raise
     except ValueError as e:
-        raise HTTPException(409, f"solution {row.id}: its job's patient model is no longer valid: {e}") from None
+        first = (str(e).splitlines() or [""])[0][:200]
+        raise HTTPException(409, f"solution {row.id}: its job's patient model is no longer valid: {first}") from None
 
 
 def attachment(body: str, media: str, filename: str) -> Response:

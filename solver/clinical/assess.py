@@ -4,7 +4,7 @@ the gait profile and every clinical measure against a speed group of the normati
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from ..measured.gait import MeasuredGait
 from ..model.patient import PatientModel
@@ -14,7 +14,7 @@ from .gait_profile import GaitProfile, gait_profile
 from .measures import Change, Value, change, clinical_values
 from .normative import NormativeSet, SpeedGroup, schwartz2008
 from .spatiotemporal import Spatiotemporal, spatiotemporal
-from .start_limit import held_measures
+from .start_limit import Held, held_measures
 
 
 @dataclass(frozen=True)
@@ -24,7 +24,7 @@ class ClinicalPicture:
     profile: GaitProfile
     values: dict[str, Value]
     group: SpeedGroup
-    held: frozenset[str] = frozenset()
+    held: dict[str, Held] = field(default_factory=dict)
     """Keys of ``values`` the model holds at the limit of (7.19) rather than predicts (start_limit.py)."""
 
     def changes(self, other: ClinicalPicture) -> dict[str, Change]:
@@ -43,7 +43,7 @@ def of_solution(sol: GaitSolution, model: PatientModel, group: SpeedGroup,
     cycles, timing = solution_cycles(sol), spatiotemporal(sol, model)
     profile = gait_profile(cycles, norms, group)
     values = clinical_values(cycles, profile, norms, group, timing)
-    return ClinicalPicture(cycles, timing, profile, values, group, held_measures(sol, model, values))
+    return ClinicalPicture(cycles, timing, profile, values, group, held_measures(sol, model, values, cycles))
 
 
 def measure_values(model: PatientModel, group: SpeedGroup) -> Callable[[GaitSolution], dict[str, float]]:

@@ -18,8 +18,8 @@ def read_gait(data: bytes, filename: str, name: str | None = None) -> MeasuredGa
     ``source`` calls the file (default its name; the service's, which may name the child, is not kept)."""
     ext = PurePath(filename).suffix.lower()
     if ext not in FORMATS:
-        raise ValueError(f"filename: the name ends in {ext or 'no extension'}, none of "
-                         f"{', '.join(f'{k} ({v})' for k, v in FORMATS.items())}")
+        raise ValueError(f"filename: its extension is none of {', '.join(f'{k} ({v})' for k, v in FORMATS.items())}"
+                         " (the name itself is neither kept nor repeated)")
     name = PurePath(filename).name[:100] if name is None else name
     if ext == ".c3d":
         return read_c3d_gait(data, name)
