@@ -280,6 +280,36 @@ def test_the_gradients_long_warm_step_stays_on_the_branch_the_homotopy_follows()
     assert g.phi_result == pytest.approx(fine.final.objective, rel=1e-5)
 
 
+@pytest.mark.slow
+def test_the_pre_operative_gait_in_the_box_answers_its_own_point_and_starts_no_other():
+    """An 11-year-old (knees 12°/3°): the worst peak knee torque on [0°, 12°] × [0°, 6°] from
+    (6°, 3°). g(p_pre) = (12°, 3°) lies in the box, nearer the gradient's first step than p_nom:
+    warm-started from it, the step followed the pre-operative branch (φ 22.98 at (12°, 6°), no
+    note), and BOBYQA ran to its evaluation limit at 24.17. From g(p_nom)'s branch both reach the
+    corner's 24.61, the gait a fine homotopy from g(p_nom) reaches."""
+    import math
+
+    from solver.bilevel.worst_case import analyse
+    from solver.homotopy.continuation import homotopy
+    from solver.model.anthropometry import exam_for, patient_from_exam
+    from solver.ocp.gait_ocp import GaitOCP
+
+    child = GaitOCP(patient_from_exam(exam_for(36.0, 1.42, (12.0, 3.0), age_years=11.0, name="11 y")))
+    box = box_from_deg(((0.0, 12.0), (0.0, 6.0)))
+    runs = {m: analyse(child, box, "worst_case", rad(6.0, 3.0), "peak_knee_torque", method=m)
+            for m in ("gradient", "bobyqa")}
+    for m, r in runs.items():
+        assert r.status == "success" and not r.summary()["starts"][0]["method_note"], (m, r.reason)
+        assert r.p_result_deg == pytest.approx([12.0, 6.0], abs=0.5), m
+    g, b = runs["gradient"], runs["bobyqa"]
+    assert g.phi_result == pytest.approx(b.phi_result, rel=1e-3)
+    assert g.summary()["lower_level_solves"] <= 8 < b.summary()["lower_level_solves"]
+    fine = homotopy(child, g.nominal, rad(12.0, 6.0), 12)
+    assert fine.status == "success", fine.reason
+    a = assessment_for(child.model, "peak_knee_torque")
+    assert g.phi_result == pytest.approx(a.value(fine.final), rel=1e-3) and math.isfinite(g.phi_result)
+
+
 NOT_SMOOTH_CANDIDATES = [
     (((2.0, 12.0), (0.0, 6.0)), (7.0, 3.0)),
     (((0.0, 10.0), (0.0, 10.0)), (5.0, 5.0)),

@@ -140,10 +140,12 @@ def _mismatch_words(a: Point, b: Point, where: Where) -> str:
     return f"the gradient predicts a change of {pred:.4g} {between}, the values change by {actual:.4g}"
 
 
-FLAT = 10.0
+FLAT = 30.0
 """A step whose predicted and actual changes of φ are both below this many times the lower level's
-noise (``noise``) tells nothing of smoothness: near an interior optimum they are some 1e-6 of φ, and
-their ratio is the solves' noise."""
+noise (``noise``) tells nothing of smoothness: near an interior optimum they are some 1e-6 to 2e-5
+of φ (a child's best treatment: −2.0e-5 predicted, −1.3e-5 found, where 10× sent 'auto' on to
+BOBYQA at 1.3× its cost), and their ratio is the solves' noise. 30×: 3e-5 of φ, a thirtieth of
+the 0.1 % within which the methods must agree."""
 
 
 def disagreement(a: Point, b: Point, where: Where = None) -> str:

@@ -49,13 +49,15 @@ class SolvedPoints:
     """g(p) at every p reached so far (their solutions are the warm starts of the next)."""
 
     def __init__(self, ocp: ParametricOCP, known: list[Any], max_step: float | None,
-                 progress: Progress | None = None, max_halvings: int = 3) -> None:
+                 progress: Progress | None = None, max_halvings: int = 3, answers: list[Any] | None = None) -> None:
         """``max_step``: the largest distance (in homotopy steps of each parameter, ``p_step``)
-        taken by one warm start; None: any."""
+        taken by one warm start; None: any. ``answers``: gaits that answer their own p but start
+        no other (g(p_pre) for an analysis continued from g(p_nom), Section 6.4.2)."""
         if not known or not all(s.success for s in known):
             raise ValueError("known: continuation needs at least one converged solution")
         self.ocp = ocp
         self.solutions: list[Any] = list(known)
+        self.answers: list[Any] = [s for s in answers or [] if s.success]
         self.max_step = max_step
         self.progress = progress
         self.max_halvings = max_halvings
@@ -69,7 +71,8 @@ class SolvedPoints:
     def before(self, n: int) -> SolvedPoints:
         """A new store of the first ``n`` solutions only (what was known at some earlier moment):
         its reaches do not warm-start from anything solved since."""
-        return SolvedPoints(self.ocp, self.solutions[:n], self.max_step, self.progress, self.max_halvings)
+        return SolvedPoints(self.ocp, self.solutions[:n], self.max_step, self.progress, self.max_halvings,
+                            self.answers)
 
     def absorb(self, other: SolvedPoints, n: int) -> None:
         """Take what ``other`` (made by ``before(n)``) solved or failed to since, placed before what
@@ -115,6 +118,9 @@ class SolvedPoints:
         """g(p): warm from the nearest solution if close, else (or on failure) by homotopy from
         the nearest, then from the next nearest; LowerLevelFailure if all of that fails."""
         self.ocp.check_p(p)
+        answer = next((s for s in self.answers if self.chebyshev(s.p, p) <= SAME_P), None)
+        if answer is not None:
+            return Reached(answer, "memory", 0, [])
         order = self.by_distance(p)
         nearest = order[0]
         d = self.distance(nearest.p, p)

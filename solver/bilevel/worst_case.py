@@ -227,9 +227,14 @@ def analyse(
     # The upper level continues g(p) from g(p_nom) (6.14), not from the gaits of the approach
     # from p_pre: where the lower level has two branches, both methods then follow the same one
     # (a 57.7 kg child: φ 0.3396 at (10°, 10°) from the approach's (8.57°, 5.71°), 0.3403 by every
-    # homotopy from g(p_nom), which BOBYQA's iterates follow).
-    points = SolvedPoints(ocp, [s for s in [preop, pred.nominal, *stored] if box.contains(s.p)],
-                          max_step=1.0, progress=progress)
+    # homotopy from g(p_nom), which BOBYQA's iterates follow). g(p_pre) answers p_pre itself and
+    # starts nothing else: a box holding p_pre nearer a step's end than p_nom led the gradient's
+    # first step onto the pre-operative branch (an 11-year-old's peak knee torque, 22.98 there
+    # against 24.61 on g(p_nom)'s at the same corner, without a note).
+    at_pre = {id(s) for s in [preop, *stored] if SolvedPoints.chebyshev(s.p, preop.p) <= SAME_P} - {id(pred.nominal)}
+    points = SolvedPoints(ocp, [s for s in [pred.nominal, *stored] if box.contains(s.p) and id(s) not in at_pre],
+                          max_step=1.0, progress=progress,
+                          answers=[s for s in [preop, *stored] if id(s) in at_pre and box.contains(s.p)])
     maximise = a.higher_is_worse if kind == "worst_case" else not a.higher_is_worse
     res = search(points, a, box, tuple(nominal), maximise, starts, rel_tol, max_evals, initial_step,
                  progress, cancelled, method=method)
