@@ -6,7 +6,7 @@ sequences never reuse an id: nothing to do there.
 
 Ids given before this migration and erased since are not all known (a job's listing of its
 solutions is not audited id by id): the counter starts past the largest id the table or the audit
-log names, by ``SEED_MARGIN``.
+log names, by ``SEED_MARGIN`` (a new database's at 1).
 
 Revision ID: 0012
 Revises: 0011
@@ -58,7 +58,10 @@ def upgrade() -> None:
     if bind.dialect.name != 'sqlite':
         return
     for table, audit_name in TABLES.items():
-        seq = _largest_known(table, audit_name) + SEED_MARGIN
+        largest = _largest_known(table, audit_name)
+        if not largest:  # a new database: no id was ever given
+            continue
+        seq = largest + SEED_MARGIN
         bind.execute(sa.text("DELETE FROM sqlite_sequence WHERE name = :t"), {"t": table})
         bind.execute(sa.text("INSERT INTO sqlite_sequence (name, seq) VALUES (:t, :s)"), {"t": table, "s": seq})
 
