@@ -121,7 +121,9 @@ def test_a_delayed_swing_peak_is_the_largest_flexion_of_swing_not_the_edge_of_mi
 def test_the_swing_peak_lies_between_samples_and_slides_with_the_gait():
     """A peak at 63.3 % (between 62 and 64) is found there, within 0.1° of its height; as it slides
     by 0.1 % at a time its measured height stays within 0.1° (the 2 % grid's maximum fell by up
-    to 0.5° and jumped back, and its derivative had the wrong sign — ocp/sensitivity.py)."""
+    to 0.5° and jumped back, and its derivative had the wrong sign — ocp/sensitivity.py); a skewed
+    peak moves without a jump where its highest sample changes (a parabola through the three
+    highest jumped by 1°)."""
     import dataclasses
 
     pct, cyc, fo = N.percent_cycle, _normal_cycles(), 40.0
@@ -135,6 +137,15 @@ def test_the_swing_peak_lies_between_samples_and_slides_with_the_gait():
     assert value == pytest.approx(60.0, abs=0.1) and when == pytest.approx(63.3, abs=0.1)
     heights = [peak(at)[0] for at in np.arange(62.0, 66.0, 0.1)]
     assert max(heights) - min(heights) < 0.1
+
+    def skewed(at: float) -> float:
+        x = pct - at
+        knee = np.where(pct <= fo, 10.0, 10.0 + 50.0 * np.exp(-np.where(x < 0, (x / 4.0) ** 2, (x / 14.0) ** 2)))
+        return knee_peak_swing(dataclasses.replace(cyc["left"], curves={**cyc["left"].curves, "knee_flexion": knee},
+                                                   foot_off_percent=fo))[0]
+
+    slid = [skewed(at) for at in np.arange(62.0, 66.0, 0.02)]
+    assert max(abs(b - a) for a, b in zip(slid, slid[1:], strict=False)) < 0.05
 
 
 def test_a_stiff_knee_is_flagged_beyond_2_sd():

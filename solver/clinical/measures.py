@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from .cycle import SideCycle
 from .gait_profile import GPS_MCID_DEG, GaitProfile
@@ -114,33 +115,36 @@ def knee_peak_swing(c: SideCycle) -> tuple[float, float]:
     """(peak knee flexion in swing and its time in % of the cycle): the peak of initial and mid
     swing — the first two thirds of swing, Perry 1992 — so that a bump in terminal swing is not
     taken for it; where the knee still flexes at the end of mid swing (a delayed peak), the
-    largest flexion of the whole swing, as Schwartz 2008's maximum in swing. Between samples (_vertex)."""
-    k, stance = c.curves["knee_flexion"], _stance(c)
+    largest flexion of the whole swing, as Schwartz 2008's maximum in swing. Between the samples:
+    the largest value of the cubic spline through them (``_spline_max``)."""
+    k = c.curves["knee_flexion"]
     fo = _foot_off(c)
     pct = np.linspace(0.0, 100.0, len(k))
-    swing = np.flatnonzero(~stance)
-    early = swing[pct[swing] <= fo + (100.0 - fo) * 2 / 3]
-    if early.size:
-        i = int(early[np.argmax(k[early])])
-        if i == early[-1] and i + 1 < len(k) and k[i + 1] > k[i]:
-            i = int(swing[np.argmax(k[swing])])
-    else:
-        i = int(swing[np.argmax(k[swing])]) if swing.size else int(np.argmax(k))
-    return _vertex(k, i, 100.0 / (len(k) - 1))
+    if fo >= 100.0:
+        return _spline_max(pct, k, 0.0, 100.0)
+    peak, at = _spline_max(pct, k, fo, fo + (100.0 - fo) * 2 / 3)
+    if at >= fo + (100.0 - fo) * 2 / 3 - 1e-9 and CubicSpline(pct, k)(at, 1) > 0:
+        return _spline_max(pct, k, fo, 100.0)
+    return peak, at
 
 
-def _vertex(y: np.ndarray, i: int, step: float) -> tuple[float, float]:
-    """(value, time) of the peak at sample i refined to the vertex of the parabola through its two
-    neighbours: the largest flexion between samples, not the 2 % grid's, so that the peak (and its
-    derivative, ocp/sensitivity.py) moves smoothly with the gait instead of by jumps of a sample."""
-    if not 0 < i < len(y) - 1:
-        return float(y[i]), step * i
-    a, b, c = (float(v) for v in y[i - 1:i + 2])
-    curvature = a - 2 * b + c
-    if curvature >= 0.0:
-        return b, step * i
-    d = min(max(0.5 * (a - c) / curvature, -0.5), 0.5)
-    return b - 0.25 * (a - c) * d, step * (i + d)
+def _spline_max(pct: np.ndarray, y: np.ndarray, lo: float, hi: float) -> tuple[float, float]:
+    """(value, time) of the largest value on [lo, hi] of the cubic spline through the samples: the
+    flexion between samples, not the 2 % grid's, and continuous in the samples (a parabola through
+    the three highest jumped as the highest sample changed), so that the peak (and its derivative,
+    ocp/sensitivity.py) moves smoothly with the gait."""
+    if not np.all(np.isfinite(y)):  # a curve with a gap: its largest sample in the window
+        inside = np.flatnonzero((pct >= lo - 1e-9) & (pct <= hi + 1e-9) & np.isfinite(y))
+        if not inside.size:
+            return math.nan, math.nan
+        j = int(inside[np.argmax(y[inside])])
+        return float(y[j]), float(pct[j])
+    spline = CubicSpline(pct, y)
+    roots = spline.derivative().roots(extrapolate=False)
+    xs = np.array([lo, hi, *(r for r in np.atleast_1d(roots) if lo < r < hi)], dtype=float)
+    v = spline(xs)
+    j = int(np.argmax(v))
+    return float(v[j]), float(xs[j])
 
 
 _SIDE_VALUES: dict[str, Callable[[SideCycle, GaitProfile], float]] = {
