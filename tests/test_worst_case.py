@@ -71,7 +71,8 @@ def test_what_the_api_counts_the_worker_can_start():
         pts = start_points(OMEGA, P_NOM, spec)
         assert pts[0] == P_NOM and 1 <= len(pts) <= n_starts(OMEGA.dim, spec), spec
     assert len(start_points(OMEGA, P_NOM, "grid:3")) == 9  # p_nom is the grid's centre
-    for bad in ("grid:1", "grid:0", "grid:x", "grid:²", 0, "0", "everywhere", 7, 100):  # 2 + 2² = 6 points
+    for bad in ("grid:1", "grid:0", "grid:x", "grid:²", 0, "0", "everywhere", 7, 100,  # 2 + 2² = 6 points
+                "grid:32", "grid:1000000"):  # 32² > 1000
         with pytest.raises(ValueError, match="^starts: "):
             n_starts(OMEGA.dim, bad)
         with pytest.raises(ValueError, match="^starts: "):

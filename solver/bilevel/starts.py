@@ -29,12 +29,13 @@ def join_starts(values: list[float], succeeded: list[bool], maximise: bool,
 Starts = int | str | list[tuple[float, ...]]
 
 STARTS_WORDS = ("a count K from 1 to 2 + 2^d (the plan, the box's 2^d corners and its centre, for d parameters), "
-                "'corners', 'centre' or 'grid:K' (K ≥ 2 points per axis)")
+                "'corners', 'centre' or 'grid:K' (K ≥ 2 points per axis, K^d ≤ 1000)")
 """What ``starts`` may be, as errors say it."""
 
 
 MAX_COUNT = 1000
-"""The most starts a count may ask for before the box is known (``StartSet.count`` holds it to the box's)."""
+"""The most starts a count or a grid may ask for before the box is known (``StartSet.count`` holds a
+count to the box's points, and a grid's K^d to this)."""
 
 
 def _is_count(text: str) -> bool:
@@ -64,13 +65,17 @@ class StartSet:
             return cls("corners", 0)
         if starts == "centre":
             return cls("centre", 0)
-        if isinstance(starts, str) and starts.startswith("grid:") and _is_count(starts[5:]) and int(starts[5:]) >= 2:
+        if (isinstance(starts, str) and starts.startswith("grid:") and _is_count(starts[5:])
+                and 2 <= int(starts[5:]) <= MAX_COUNT):
             return cls("grid", int(starts[5:]))
         raise ValueError(f"starts: expected {STARTS_WORDS}, got {starts!r}")
 
     def count(self, dim: int) -> int:
         """How many starts in a ``dim``-dimensional box, at most (before duplicates are dropped);
         ValueError naming 'starts' for a count larger than the box has points to start from."""
+        if self.kind == "grid" and self.k**dim > MAX_COUNT:
+            raise ValueError(f"starts: grid:{self.k} over {dim} parameter{'s' if dim != 1 else ''} is {self.k}^{dim} "
+                             f"starts; at most {MAX_COUNT}")
         if self.kind == "count" and self.k > 2 + 2**dim:
             raise ValueError(f"starts: {self.k} asked, but a box of {dim} parameter{'s' if dim != 1 else ''} has "
                              f"{2 + 2**dim} points to start from (the plan, its {2**dim} corners and its centre): "
