@@ -104,23 +104,25 @@ class JobTypeSpec:
     """Parts over the workers: one per BOBYQA start, or a share of the sweep's grid."""
     needs_gait: bool = False
     """It takes a measured gait of the patient (``gait_id``)."""
-    range_words: str = "may land anywhere in"
-    """What the intervention's box is to this analysis, before it in the report: where the surgery's
-    inaccuracy may take the operation, or the range a best treatment is searched in."""
+    range_words: str = "may land anywhere in {box}"
+    """What the intervention's box is to this analysis, in the report (``{box}``: the box in words):
+    where the surgery's inaccuracy may take the operation, or the range a best treatment is searched in."""
 
 
 JOB_TYPE_NAMES = frozenset(t.value for t in JobType)
 JOB_TYPES: dict[JobType, JobTypeSpec] = {s.type: s for s in (
     JobTypeSpec(JobType.preop, "pre-operative gait", "the pre-operative gait g(p_pre) (7.32)", NoOptions, False),
     JobTypeSpec(JobType.predict, "prediction", "the post-operative gait at p_nom, by homotopy from p_pre",
-                NoOptions, True),
+                NoOptions, True, range_words="may land anywhere in {box} (not analysed here: a prediction solves "
+                "the plan alone)"),
     JobTypeSpec(JobType.worst_case, "worst case", "the worst gait over the box (Training Approach)",
                 AnalysisOptions, True, "starts"),
     JobTypeSpec(JobType.classical, "classical comparison", "the classical worst case over scenarios, beside "
                 "the Training Approach", ClassicalOptions, True),
     JobTypeSpec(JobType.best_treatment, "best treatment", "the best p over the box (the same bilevel "
                 "problem, minimised)", AnalysisOptions, True, "starts",
-                range_words="the best treatment searched for in"),
+                range_words="the best treatment searched for in {box} (how accurately it could be operated is not "
+                "analysed)"),
     JobTypeSpec(JobType.sweep, "sweep", "the assessment on a grid over the box", SweepOptions, True, "grid"),
     JobTypeSpec(JobType.switched_gait, "switched gait", "the switched OCP of the walker (Chapter 5, Section "
                 "7.1.6)", SwitchedOptions, False),

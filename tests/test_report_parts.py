@@ -105,13 +105,17 @@ def test_the_range_reads_as_the_surgerys_inaccuracy_or_as_the_treatments_searche
 
     spec = {"parameters": ["knee_left_lower", "knee_right_lower"], "p_nominal_deg": [5.0, 5.0],
             "box_deg": [[0.0, 10.0], [0.0, 10.0]], "assessment": "objective"}
-    for job_type, words in (("worst_case", "may land anywhere in"), ("predict", "may land anywhere in"),
-                            ("best_treatment", "the best treatment searched for in")):
+    for job_type, words in (("worst_case", "may land anywhere in {box}"),
+                            ("predict", "may land anywhere in {box} (not analysed here: a prediction solves the plan "
+                                        "alone)"),
+                            ("best_treatment", "the best treatment searched for in {box} (how accurately it could be "
+                                               "operated is not analysed)")):
         r = ReportInput(job_id="j", type=job_type, state="succeeded", patient_id="p",
                         model=thesis_patient().to_dict(), intervention=spec, result={}, error=None,
                         finished_at=None, outcomes={}, solutions=[])
-        assert context(r).procedure.endswith(f"planned; {words} ±5° around the plan"), context(r).procedure
-        assert {row["range_words"] for row in intervention_rows(r)} == {words}
+        assert context(r).procedure.endswith("planned; " + words.format(box="±5° around the plan")), \
+            context(r).procedure
+        assert [row["range"] for row in intervention_rows(r)] == [words.format(box="[0°, 10°]")] * 2
 
 
 def test_a_report_names_each_parameter_in_words_and_its_unit():
@@ -250,7 +254,7 @@ def test_the_verdicts_clinical_line_names_worsening_and_over_correction(monkeypa
 
     def rows(changes: dict[str, Change]) -> list[cl.MeasureRow]:
         values = {"preop": cl.Cell("22.0"), "nominal": cl.Cell("2.9")}
-        return [cl.MeasureRow(f"{m} (°)", m, "left", "5", "5°", "toward normal", values, {"nominal": ch})
+        return [cl.MeasureRow(f"{m}_left", f"{m} (°)", m, "left", "5", "5°", "toward normal", values, {"nominal": ch})
                 for m, ch in changes.items()]
 
     c = cl.Clinical(pictures={"preop": None, "nominal": None})  # type: ignore[dict-item]
@@ -321,7 +325,7 @@ def test_the_verdicts_clinical_line_names_new_toe_drag_and_a_calm_plan(monkeypat
     c = cl.Clinical(pictures={"preop": picture(0.038, 0.024), "nominal": picture(0.030, 0.020),  # type: ignore[dict-item]
                               "worst": picture(0.0, 0.021)})
     values = {"preop": cl.Cell("22.0"), "nominal": cl.Cell("12.0"), "worst": cl.Cell("15.0")}
-    row = cl.MeasureRow("knee range (°)", "knee range", "left", "5", "5°", "toward normal", values,
+    row = cl.MeasureRow("knee_range_left", "knee range (°)", "knee range", "left", "5", "5°", "toward normal", values,
                         {"nominal": Change.improves, "worst": Change.unchanged})
     monkeypatch.setattr(cl, "measure_rows", lambda _c: [row])
     assert cl.clinical_headline(c, "worst_case") == (

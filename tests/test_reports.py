@@ -212,7 +212,8 @@ def _check_clinical(html: str, kind: str, client, jid: str) -> None:
         assert "judged by" in html
         changes = re.findall(r'<td class="(improves|worsens|unchanged|moves past normal)" data-role="nominal">\1</td>',
                              html)
-        assert len(changes) == len(rows)
+        held = [w for w, cells in rows if "§" in cells]  # held at (7.19)'s limit: not judged
+        assert len(changes) == len(rows) - len(held) and len(held) >= 2, held
 
 
 def test_the_mot_file_is_the_solution_in_degrees(finished):
@@ -643,13 +644,14 @@ def test_how_sure_says_why_bobyqa_took_over(note, words):
                     model={"parameters": ["knee_left_lower", "knee_right_lower"]}, intervention=intervention(),
                     result=result, error=None, finished_at=None)
     lines = how_sure(r)
-    assert lines[0] == ("One search covered the range of outcomes the operation may have (14 points assessed, 12 gaits "
-                        "solved for them); the answer came from a search guided by how the gait changes with each "
+    assert lines[0] == ("One search explored the range of outcomes the operation may have (14 points assessed, 12 "
+                        "gaits solved for them, the others' found before); the answer came from a search guided by how "
+                        "the gait changes with each "
                         "parameter (the gradient method), then one by trial points alone (BOBYQA)."), lines[0]
     assert words in lines
     assert sum("constraints switch" in x for x in lines) == ("smooth there" in note or "confirmed smooth" in note)
     failed = dataclasses.replace(r, result={**result, "lower_level_failures": 1})
-    assert "(14 points assessed, 11 gaits solved for them)" in how_sure(failed)[0]
+    assert "(14 points assessed, 11 gaits solved for them, the others' found before)" in how_sure(failed)[0]
     one = dataclasses.replace(r, result={**result, "lower_level_solves": 1, "upper_level_evaluations": 1})
     assert "(1 point assessed, 1 gait solved for it)" in how_sure(one)[0]
     cached = dataclasses.replace(r, result={**result, "lower_level_solves": 0, "upper_level_evaluations": 2})
@@ -682,7 +684,11 @@ def test_the_verdict_names_its_measure_with_its_unit():
     assert "walking speed = 0.798 m/s, against today's model gait's 0.83 m/s" in best
     assert "Even this one is worse than today's gait by the model's walking speed" in best
     better = said("best_treatment", {"p_best_deg": [0.0], "phi_best": 0.9, "phi_preop": 0.83, "margin": 0.07})
-    assert "Even this one" not in better
+    assert "Even this one" not in better and "not a target" not in better  # on the edge at 0°: no over-correction
+    spec["box"] = [[-5.0, 12.0]]
+    recurvatum = said("best_treatment", {"p_best_deg": [-5.0], "phi_best": 0.9, "phi_preop": 0.83, "margin": 0.07})
+    assert "−5° (5° of hyperextension allowed: an over-correction) — at the edge of the range, an over-correction " \
+        "into hyperextension the model does not penalise: not a target" in recurvatum, recurvatum
     worst = said("worst_case", {"p_worst_deg": [9.0], "phi_worst": 0.85, "phi_preop": 0.83, "verdict": "recommended",
                                 "starts": [{}]})
     assert worst.startswith("Recommended by the model's walking speed alone, not by a clinical judgement")

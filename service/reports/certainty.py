@@ -16,7 +16,7 @@ from solver.summaries import UpperLevel
 
 from ..job_results import AnalysisResult, stored_as
 from .clinical import Clinical
-from .content import BELOW_ZERO, PARAMETER_WORDS, ReportInput, deg, named, num, true_minus
+from .content import PARAMETER_WORDS, ReportInput, edge_words, named, num, overcorrected, true_minus
 
 METHOD_WORDS: dict[str, str] = {
     UpperLevel.gradient: "a search guided by how the gait changes with each parameter (the gradient method)",
@@ -32,22 +32,6 @@ def method_words(label: str) -> str:
     if label in METHOD_WORDS:
         return METHOD_WORDS[label]
     return METHOD_WORDS[UpperLevel.gradient_then_bobyqa if "then bobyqa" in label else UpperLevel.gradient]
-
-
-EDGE_TOLERANCE = 1e-3
-"""A coordinate within this (in its unit) of a bound of Ω_p lies on the edge."""
-
-
-def _edge_words(iv: Intervention, p: list[float]) -> list[str]:
-    out = []
-    for name, v, (lo, hi) in zip(iv.parameters, p, iv.box, strict=True):
-        if hi == lo:  # a parameter held fixed: no edge to lie on
-            continue
-        for bound, words in ((lo, "lower"), (hi, "upper")):
-            if abs(v - bound) < EDGE_TOLERANCE * max(1.0, abs(bound)):
-                out.append(f"{PARAMETER_WORDS.get(name, name).split(' (')[0]} at the {deg([bound], [name])} end "
-                           f"({words}) of the range searched")
-    return out
 
 
 NOTE_WORDS: dict[NoteKind, str] = {
@@ -77,10 +61,11 @@ def how_sure(r: ReportInput) -> list[str]:
     failures = res.get("lower_level_failures", 0)
     solved, assessed = res.get("lower_level_solves", 0) - failures, res.get("upper_level_evaluations", 0)
     counts = (f"{assessed} point{'s' if assessed != 1 else ''} assessed, "
-              + (f"{solved} gait{'s' if solved != 1 else ''} solved for {'them' if assessed != 1 else 'it'}"
-                 if solved else "every one from gaits solved before"))
+              + ("every one from gaits solved before" if not solved else
+                 f"{solved} gait{'s' if solved != 1 else ''} solved for {'them' if assessed != 1 else 'it'}"
+                 + (", the others' found before" if solved < assessed else "")))
     searches = "One search" if len(starts) == 1 else f"{len(starts)} searches from different starting points"
-    out = [f"{searches} covered {space} ({counts}); the answer came from {method}" + (
+    out = [f"{searches} explored {space} ({counts}); the answer came from {method}" + (
                "." if len(starts) < 2 else
                "; they agree on it." if res.get("starts_agree") else
                f"; they found different local answers, from {num(min(values))} to {num(max(values))}: "
@@ -109,11 +94,11 @@ def how_sure(r: ReportInput) -> list[str]:
                    f"would show whether the range holds a {'worse' if worst else 'better'} one.")
     p = res.get("p_worst_deg") if worst else res.get("p_best_deg")
     if p is not None:
-        edge = _edge_words(iv, p)
+        edge = edge_words(iv, p)
         if edge and worst:
             out.append(f"The worst case lies on the edge of the uncertainty set ({'; '.join(edge)}): an operation "
                        "less accurate than assumed could turn out worse still; the analysis says nothing beyond it.")
-        elif edge and any(n in BELOW_ZERO and v < -0.005 for n, v in zip(iv.parameters, p, strict=True)):
+        elif edge and overcorrected(iv, p):
             out.append(f"The best treatment lies on the edge of the range searched ({'; '.join(edge)}), at an "
                        "over-correction into hyperextension. The model does not penalise hyperextension (it has no "
                        "ligaments and no ankle), so its cost may keep falling beyond: this is not a target.")

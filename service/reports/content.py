@@ -47,6 +47,28 @@ BELOW_ZERO = {p.name: p.below_zero for p in REGISTRY if p.below_zero}
 """What a negative value of a parameter allows, where a report must say it (a knee's hyperextension)."""
 
 
+EDGE_TOLERANCE = 1e-3
+"""A coordinate within this (in its unit) of a bound of Ω_p lies on the edge."""
+
+
+def edge_words(iv: Intervention, p: list[float]) -> list[str]:
+    """Each coordinate of p on an edge of Ω_p, in words (none for a parameter held fixed)."""
+    out = []
+    for name, v, (lo, hi) in zip(iv.parameters, p, iv.box, strict=True):
+        if hi == lo:  # a parameter held fixed: no edge to lie on
+            continue
+        for bound, words in ((lo, "lower"), (hi, "upper")):
+            if abs(v - bound) < EDGE_TOLERANCE * max(1.0, abs(bound)):
+                out.append(f"{PARAMETER_WORDS.get(name, name).split(' (')[0]} at the {deg([bound], [name])} end "
+                           f"({words}) of the range searched")
+    return out
+
+
+def overcorrected(iv: Intervention, p: list[float]) -> bool:
+    """Whether p corrects a parameter past zero where that is an over-correction (hyperextension)."""
+    return any(n in BELOW_ZERO and v < -0.005 for n, v in zip(iv.parameters, p, strict=True))
+
+
 def intervention_of(r: ReportInput) -> Intervention | None:
     spec = r.intervention
     return Intervention.from_spec(spec, r.model.get("parameters", [])) if spec else None

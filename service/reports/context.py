@@ -9,6 +9,7 @@ from markupsafe import Markup
 
 from solver.model.patient import PatientModel
 
+from ..job_types import JOB_TYPES, JobType
 from .content import ReportInput, box_words
 from .patient_words import intervention_rows
 
@@ -37,7 +38,8 @@ def _patient(r: ReportInput) -> str:
 def context(r: ReportInput) -> Context:
     rows = intervention_rows(r)
     procedure = ("; ".join(f"{row['words']}: {row['today']} today → {row['plan']} planned" for row in rows)
-                 + f"; {rows[0]['range_words']} {box_words(r.intervention)}") if rows and r.intervention \
+                 + "; " + JOB_TYPES[JobType(r.type)].range_words.format(box=box_words(r.intervention))) \
+        if rows and r.intervention \
         else "no operation planned"
     when = f"finished {r.finished_at}" if r.finished_at else r.state
     return Context(_patient(r), procedure, when)

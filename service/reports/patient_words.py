@@ -109,7 +109,8 @@ def intervention_rows(r: ReportInput) -> list[dict[str, str]]:
     today = to_units(names, [model.value(n) for n in names])
     by_exam = _exam_values(r, names)
     return [{"words": PARAMETER_WORDS.get(n, n), "today": deg([t], [n]) + _calibrated_words(t, by_exam.get(n), n),
-             "plan": deg([v], [n]), "lo": deg([lo], [n]), "hi": deg([hi], [n]), "range_words": words}
+             "plan": deg([v], [n]), "lo": deg([lo], [n]), "hi": deg([hi], [n]),
+             "range": words.format(box=f"[{deg([lo], [n])}, {deg([hi], [n])}]")}
             for n, t, v, (lo, hi) in zip(names, today, iv.p_nominal, iv.box, strict=True)]
 
 

@@ -81,7 +81,7 @@ def nice_ticks(lo: float, hi: float, n: int = 5) -> list[float]:
 
 
 def _label(v: float) -> str:
-    return f"{v:.3g}" if abs(v) >= 1e-9 else "0"
+    return f"{v:.3g}".replace("-", "\u2212") if abs(v) >= 1e-9 else "0"
 
 
 @dataclass(frozen=True)

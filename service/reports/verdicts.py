@@ -12,7 +12,17 @@ from solver.homotopy.continuation import PAST_A_FOLD
 
 from ..job_results import AnalysisResult, CalibrateResult, ClassicalResult, PredictResult, SweepJobResult, stored_as
 from ..job_types import JOB_TYPES, JobType
-from .content import PARAMETER_WORDS, ReportInput, box_words, deg, named, num
+from .content import (
+    PARAMETER_WORDS,
+    ReportInput,
+    box_words,
+    deg,
+    edge_words,
+    intervention_of,
+    named,
+    num,
+    overcorrected,
+)
 
 _ASSESSMENTS = [a.describe() for a in gait_assessments().values()]
 
@@ -93,8 +103,13 @@ def _best_treatment(r: ReportInput, spec: dict[str, Any], names: Any) -> str | N
     margin = res.get("margin")
     worse = isinstance(margin, (int, float)) and margin < 0
     plan = r.outcomes.get("nominal")  # present only where it is the plan's own gait (load.py)
+    iv, p = intervention_of(r), res.get("p_best_deg")
+    edge = iv is not None and p is not None and bool(edge_words(iv, p)) and overcorrected(iv, p)
     return (f"The best intervention within {box_words(spec)}, judged by {criterion(spec)}, is "
-            f"{named(res.get('p_best_deg'), names)}: {_phi(spec)} = {_value(spec, res.get('phi_best'))}, against "
+            f"{named(p, names)}"
+            + (" — at the edge of the range, an over-correction into hyperextension the model does not penalise: "
+               "not a target (see How sure)" if edge else "")
+            + f": {_phi(spec)} = {_value(spec, res.get('phi_best'))}, against "
             f"today's model gait's {_value(spec, res.get('phi_preop'))}"
             + (f" and the plan's ({named(plan.p_deg, names)}) {_value(spec, res.get('phi_nominal'))}."
                if plan is not None else ".")

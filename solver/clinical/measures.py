@@ -129,10 +129,11 @@ def knee_peak_swing(c: SideCycle) -> tuple[float, float]:
 
 
 def _spline_max(pct: np.ndarray, y: np.ndarray, lo: float, hi: float) -> tuple[float, float]:
-    """(value, time) of the largest value on [lo, hi] of the cubic spline through the samples: the
-    flexion between samples, not the 2 % grid's, and continuous in the samples (a parabola through
-    the three highest jumped as the highest sample changed), so that the peak (and its derivative,
-    ocp/sensitivity.py) moves smoothly with the gait."""
+    """(value, time) of the largest local maximum inside (lo, hi) of the cubic spline through the
+    samples, or where it has none of the larger end: the flexion between samples, not the 2 % grid's,
+    and continuous in the samples (a parabola through the three highest jumped as the highest sample
+    changed), so that the peak (and its derivative, ocp/sensitivity.py) moves smoothly with the gait.
+    A knee still extending from stance at foot off (lo) has its peak in swing where it flexes again."""
     if not np.all(np.isfinite(y)):  # a curve with a gap: its largest sample in the window
         inside = np.flatnonzero((pct >= lo - 1e-9) & (pct <= hi + 1e-9) & np.isfinite(y))
         if not inside.size:
@@ -140,8 +141,9 @@ def _spline_max(pct: np.ndarray, y: np.ndarray, lo: float, hi: float) -> tuple[f
         j = int(inside[np.argmax(y[inside])])
         return float(y[j]), float(pct[j])
     spline = CubicSpline(pct, y)
-    roots = spline.derivative().roots(extrapolate=False)
-    xs = np.array([lo, hi, *(r for r in np.atleast_1d(roots) if lo < r < hi)], dtype=float)
+    roots = np.atleast_1d(spline.derivative().roots(extrapolate=False))
+    peaks = [r for r in roots if lo < r < hi and spline(r, 2) < 0]
+    xs = np.array(peaks or [lo, hi], dtype=float)
     v = spline(xs)
     j = int(np.argmax(v))
     return float(v[j]), float(xs[j])
