@@ -24,9 +24,17 @@ def run_offline() -> None:
 def run_online() -> None:
     connectable = engine_from_config({"sqlalchemy.url": url}, prefix="sqlalchemy.", poolclass=pool.NullPool)
     with connectable.connect() as connection:
+        if connection.dialect.name == "sqlite":
+            # As every connection of the service's (storage.engine_for): what a migration rewrites
+            # or drops (0013's file names) is overwritten in the file, not left in free pages.
+            connection.exec_driver_sql("PRAGMA secure_delete = ON")
+            connection.commit()  # the pragma began a transaction; the migrations' own must be theirs
         context.configure(connection=connection, target_metadata=target_metadata, render_as_batch=True)
         with context.begin_transaction():
             context.run_migrations()
+        if connection.dialect.name == "sqlite":  # the old pages' images leave the WAL too
+            connection.exec_driver_sql("PRAGMA wal_checkpoint(TRUNCATE)")
+            connection.commit()
 
 
 if context.is_offline_mode():

@@ -485,10 +485,8 @@ def test_the_migration_forgets_every_stored_upload_name(tmp_path):
                            "'calibrate', 'kid', :gait, :request, 'succeeded', '{}', 'h', 0, 0, :at)"),
                       {"id": jid, "gait": gait_id, "request": json.dumps(request), "at": at})
     command.upgrade(cfg, "head")
-    con = sqlite3.connect(tmp_path / "old.db")
-    dump = "\n".join(con.iterdump())
-    con.close()
-    assert "Doe" not in dump
+    for f in (tmp_path / "old.db", tmp_path / "old.db-wal"):  # the files' bytes: free pages and old cells too
+        assert not f.exists() or b"Doe" not in f.read_bytes(), f
     with engine_for(url).begin() as c:
         source = json.loads(c.execute(text("SELECT data FROM gaits")).scalar())["source"]
         request, later = (json.loads(v) for v in c.execute(text("SELECT request FROM jobs ORDER BY id")).scalars())

@@ -27,6 +27,8 @@ depends_on = None
 
 TABLES = {'solutions': 'solution_id', 'api_keys': 'key_id'}
 """Each table and the name its ids have in the audit log's ``resource_ids``."""
+MAX_ID = 2**31 - 1
+"""The largest id the API takes in a path (``SolutionId``): audit entries past it were never ids."""
 SEED_MARGIN = 100_000
 """How far past the largest known id the counter starts (ids given, then erased, before 0012)."""
 
@@ -42,13 +44,15 @@ def _recreate(autoincrement: bool) -> None:
 def _largest_known(table: str, audit_name: str) -> int:
     bind = op.get_bind()
     largest = bind.execute(sa.text(f"SELECT MAX(id) FROM {table}")).scalar() or 0
-    for (ids,) in bind.execute(sa.text("SELECT resource_ids FROM audit_log")):
+    # Only answered requests (a 422's path may hold any number) and ids the API could give.
+    for (ids,) in bind.execute(sa.text("SELECT resource_ids FROM audit_log WHERE status >= 200 AND status < 300")):
         d = ids if isinstance(ids, dict) else json.loads(ids) if isinstance(ids, str) else {}
         v = str(d.get(audit_name, "")) if isinstance(d, dict) else ""
-        if v.isascii() and v.isdecimal():
+        if v.isascii() and v.isdecimal() and int(v) <= MAX_ID:
             largest = max(largest, int(v))
     if table == 'api_keys':
-        largest = max(largest, bind.execute(sa.text("SELECT MAX(key_id) FROM audit_log")).scalar() or 0)
+        keys = bind.execute(sa.text("SELECT MAX(key_id) FROM audit_log WHERE key_id <= :m"), {"m": MAX_ID}).scalar()
+        largest = max(largest, keys or 0)
     return int(largest)
 
 

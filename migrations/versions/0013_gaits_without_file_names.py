@@ -1,7 +1,8 @@
 """gaits: the uploaded file's name is not kept (a lab's file names may name the child)
 
 The column is emptied, then dropped (Postgres keeps a dropped column's bytes in its live rows; the
-emptied rows' old versions go with autovacuum, as an erasure's), and every stored copy of a gait
+emptied rows' old versions stay until autovacuum frees their space for later rows to overwrite, as
+an erasure's: docs/operations.md; SQLite's are overwritten, migrations/env.py), and every stored copy of a gait
 (the row's data and summary; in a job's request its calibration gait, the gait shown beside its
 model and the gait its model was calibrated to, wherever a gait's JSON form lies) has its source's
 leading file name replaced by 'upload <the first 12 digits of its SHA-256>', the name the service
@@ -63,8 +64,8 @@ def upgrade() -> None:
     for gid, data, summary in bind.execute(sa.select(gaits.c.id, gaits.c.data, gaits.c.summary)).all():
         bind.execute(gaits.update().where(gaits.c.id == gid).values(
             filename='', data=_renamed_gaits(data, sha[gid]),
-            summary={**summary, "source": renamed(summary.get("source"), sha[gid])} if isinstance(summary, dict)
-            else summary))
+            summary={**summary, "source": renamed(summary["source"], sha[gid])}
+            if isinstance(summary, dict) and "source" in summary else summary))
     rows = bind.execute(sa.select(jobs.c.id, jobs.c.gait_id, jobs.c.request)).all()
     gait_of_job = {jid: gait_id for jid, gait_id, _ in rows}
     for jid, gait_id, request in rows:
