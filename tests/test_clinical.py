@@ -148,6 +148,28 @@ def test_the_swing_peak_lies_between_samples_and_slides_with_the_gait():
     assert max(abs(b - a) for a, b in zip(slid, slid[1:], strict=False)) < 0.05
 
 
+def test_a_bump_in_early_swing_is_not_the_peak_of_a_knee_still_flexing_at_the_end_of_mid_swing():
+    """A 30° bump at 64 % and flexion on to 65° at 94 %: the delayed peak, not the bump; a knee that
+    extends all through swing peaks at its foot off; a gap in the curve reads its samples."""
+    import dataclasses
+
+    pct, cyc, fo = N.percent_cycle, _normal_cycles(), 60.0
+
+    def cycle(knee: np.ndarray) -> tuple[float, float]:
+        return knee_peak_swing(dataclasses.replace(cyc["left"], curves={**cyc["left"].curves, "knee_flexion": knee},
+                                                   foot_off_percent=fo))
+
+    late = np.where(pct <= fo, 10.0, 10.0 + 20.0 * np.exp(-(((pct - 64.0) / 3.0) ** 2))
+                    + 55.0 * np.exp(-(((pct - 94.0) / 12.0) ** 2)))
+    peak, when = cycle(late)
+    assert when == pytest.approx(94.0, abs=1.0) and peak == pytest.approx(late.max(), abs=0.5)
+    extending = np.where(pct <= fo, 40.0, 40.0 - 0.5 * (pct - fo))
+    assert cycle(extending) == pytest.approx((40.0, fo), abs=0.05)
+    gap = late.copy()
+    gap[5] = np.nan
+    assert cycle(gap)[1] == pytest.approx(94.0, abs=2.0)
+
+
 def test_a_stiff_knee_is_flagged_beyond_2_sd():
     cyc = _normal_cycles()
     k = cyc["right"].curves["knee_flexion"]

@@ -116,24 +116,28 @@ def knee_peak_swing(c: SideCycle) -> tuple[float, float]:
     swing — the first two thirds of swing, Perry 1992 — so that a bump in terminal swing is not
     taken for it; where the knee still flexes at the end of mid swing (a delayed peak), the
     largest flexion of the whole swing, as Schwartz 2008's maximum in swing. Between the samples:
-    the largest value of the cubic spline through them (``_spline_max``)."""
+    the cubic spline through them (``_spline_max``)."""
     k = c.curves["knee_flexion"]
     fo = _foot_off(c)
+    fo = fo if math.isfinite(fo) else FOOT_OFF_UNKNOWN_PERCENT
     pct = np.linspace(0.0, 100.0, len(k))
     if fo >= 100.0:
         return _spline_max(pct, k, 0.0, 100.0)
-    peak, at = _spline_max(pct, k, fo, fo + (100.0 - fo) * 2 / 3)
-    if at >= fo + (100.0 - fo) * 2 / 3 - 1e-9 and CubicSpline(pct, k)(at, 1) > 0:
+    mid = fo + (100.0 - fo) * 2 / 3
+    peak, at = _spline_max(pct, k, fo, mid)
+    end = mid if np.all(np.isfinite(k)) else float(pct[pct <= mid + 1e-9][-1])  # a gap: the last sample
+    if at >= end - 1e-9 and _rising(pct, k, at):
         return _spline_max(pct, k, fo, 100.0)
     return peak, at
 
 
 def _spline_max(pct: np.ndarray, y: np.ndarray, lo: float, hi: float) -> tuple[float, float]:
-    """(value, time) of the largest local maximum inside (lo, hi) of the cubic spline through the
-    samples, or where it has none of the larger end: the flexion between samples, not the 2 % grid's,
-    and continuous in the samples (a parabola through the three highest jumped as the highest sample
-    changed), so that the peak (and its derivative, ocp/sensitivity.py) moves smoothly with the gait.
-    A knee still extending from stance at foot off (lo) has its peak in swing where it flexes again."""
+    """(value, time) of the largest of the local maxima inside (lo, hi) of the cubic spline through
+    the samples and its value at hi; at lo only where it has no local maximum inside (a knee that
+    extends all through swing). The flexion between samples, not the 2 % grid's, and continuous in
+    the samples (a parabola through the three highest jumped as the highest sample changed), so
+    that the peak (and its derivative, ocp/sensitivity.py) moves smoothly with the gait; a knee
+    still extending from stance at foot off (lo) has its peak in swing where it flexes again."""
     if not np.all(np.isfinite(y)):  # a curve with a gap: its largest sample in the window
         inside = np.flatnonzero((pct >= lo - 1e-9) & (pct <= hi + 1e-9) & np.isfinite(y))
         if not inside.size:
@@ -142,11 +146,19 @@ def _spline_max(pct: np.ndarray, y: np.ndarray, lo: float, hi: float) -> tuple[f
         return float(y[j]), float(pct[j])
     spline = CubicSpline(pct, y)
     roots = np.atleast_1d(spline.derivative().roots(extrapolate=False))
-    peaks = [r for r in roots if lo < r < hi and spline(r, 2) < 0]
-    xs = np.array(peaks or [lo, hi], dtype=float)
+    peaks = [float(r) for r in roots if lo < r < hi and spline(r, 2) < 0]
+    xs = np.array([*peaks, hi] if peaks else [lo, hi], dtype=float)
     v = spline(xs)
     j = int(np.argmax(v))
     return float(v[j]), float(xs[j])
+
+
+def _rising(pct: np.ndarray, y: np.ndarray, at: float) -> bool:
+    """Whether the curve still rises at ``at``: the spline's slope, or the next sample's (a gap)."""
+    if np.all(np.isfinite(y)):
+        return bool(CubicSpline(pct, y)(at, 1) > 0)
+    i = int(np.searchsorted(pct, at - 1e-9))
+    return i + 1 < len(y) and bool(y[i + 1] > y[i])
 
 
 _SIDE_VALUES: dict[str, Callable[[SideCycle, GaitProfile], float]] = {

@@ -24,8 +24,9 @@ from .measures import Value
 AT_LIMIT_RAD = 1e-4
 """How close to the limit of (7.19) an angle at t = 0 counts as held there: IPOPT's final barrier
 point lies some 1e-6 inside an active bound, an inactive one degrees away."""
-SAME_VALUE_DEG = 0.05
-"""A measure equal to a held angle within this is that angle (a minimum in stance at foot off)."""
+SAME_VALUE_DEG = 0.5
+"""A measure equal to a held angle within this is that angle: a minimum in stance at the left foot's
+off (t = 0, between two samples of its cycle: linear interpolation there is some 0.1–0.3° off)."""
 RANGES = {"knee_range_of_motion": "knee_flexion"}
 """Measures that are a curve's range: held where the curve's least or largest value is held."""
 
