@@ -64,6 +64,18 @@ def test_a_best_treatment_starts_at_the_plan_where_the_plan_is_in_its_box():
     assert best_treatment_start(box, None) == pytest.approx(rad(2.5))
 
 
+def test_only_the_plans_own_approach_is_left_out_of_the_warm_starts():
+    """The homotopy's steps p_pre + i/n (p_nom − p_pre), 0 < i < n, lie on the approach; its ends,
+    other points and another plan's approach do not."""
+    from solver.bilevel.worst_case import _on_approach
+
+    pre, nom = rad(20.0, 20.0), rad(5.0, 5.0)
+    steps = [tuple(a + i / 4 * (b - a) for a, b in zip(pre, nom, strict=True)) for i in range(5)]
+    assert [_on_approach(p, pre, nom) for p in steps] == [False, True, True, True, False]
+    assert not _on_approach(rad(12.0, 13.0), pre, nom) and not _on_approach(rad(10.0, 10.0), pre, rad(5.0, 8.0))
+    assert not _on_approach(rad(0.0, 0.0), pre, nom)  # beyond the plan, on the same line
+
+
 def test_what_the_api_counts_the_worker_can_start():
     """One parser: every ``starts`` the API counts (``n_starts``, its limit check) the worker can
     build, no more points than counted; every one it refuses, the worker refuses too."""

@@ -103,3 +103,10 @@ def focus(req: FrozenRequest, model: PatientModel) -> list[float]:
     """Where a job works: p_nom if it has an intervention, else p_pre (the cache's nearest first)."""
     plan = req.plan()
     return list(plan.nominal_internal()) if plan is not None else list(model.p())
+
+
+def named_exception(e: BaseException) -> str:
+    """An unexpected exception for the job's row: its type and the start of its message; the
+    traceback, with the code's paths, goes to the worker's log only."""
+    first = (str(e).splitlines() or [""])[0][:200]
+    return f"{type(e).__name__}: {first}; the worker's log holds the traceback"

@@ -40,7 +40,7 @@ from solver.ocp.gait_ocp import GaitOCP
 from solver.ocp.solution import json_safe
 from solver.summaries import SweepPoint, SweepSummary
 
-from .context import EnqueuePart, JobCancelled, JobContext, OverTimeLimit, ocp_for
+from .context import EnqueuePart, JobCancelled, JobContext, OverTimeLimit, named_exception, ocp_for
 
 PartResult = AnalysisResult | SweepSummary | Failed
 """What a part stores in its row: its start's analysis, its share of the sweep, or why it failed."""
@@ -88,10 +88,13 @@ def run_part(job_id: str, k: int, settings: Settings | None = None) -> None:
 def _part(got: lifecycle.Started, k: int, settings: Settings,
           lease: lifecycle.Lease) -> tuple[JobState, PartResult | None]:
     job, parts, url = got.job, got.parts, settings.db_url()
-    ctx = JobContext(settings, job)
-    ctx.lease = lease
-    plan, model = ctx.request.plan(), ctx.request.patient()
-    assert plan is not None, "a fanned-out job has an intervention"
+    try:
+        ctx = JobContext(settings, job)
+        ctx.lease = lease
+        plan, model = ctx.request.plan(), ctx.request.patient()
+        assert plan is not None, "a fanned-out job has an intervention"
+    except Exception as e:  # a row damaged outside the service: the part fails, never left running
+        return JobState.failed, {"status": "failed", "reason": f"part {k + 1}/{parts}: {named_exception(e)}"}
     try:
         ocp = ocp_for(model, settings.solver_threads)
         if JOB_TYPES[JobType(job.type)].fans_out == "starts":
@@ -129,7 +132,7 @@ def _part(got: lifecycle.Started, k: int, settings: Settings,
         return JobState.failed, {"status": "failed", "reason": f"part {k + 1}/{parts}: "
                                  f"time limit of {settings.max_job_s} s (GAITPLAN_MAX_JOB_S)"}
     except Exception as e:  # the part's failure fails the job, with the reason
-        return JobState.failed, {"status": "failed", "reason": f"part {k + 1}/{parts}: {e!r}"}
+        return JobState.failed, {"status": "failed", "reason": f"part {k + 1}/{parts}: {named_exception(e)}"}
 
 
 def _units(names: tuple[str, ...]) -> Callable[[list[float]], list[float]]:

@@ -63,7 +63,7 @@ from solver.ocp.gait_ocp import GaitOCP
 from solver.ocp.solution import GaitSolution
 
 from .cancel_watch import POLL_S, CancelWatch
-from .context import EnqueuePart, JobCancelled, JobContext, OverTimeLimit, ocp_for
+from .context import EnqueuePart, JobCancelled, JobContext, OverTimeLimit, named_exception, ocp_for
 from .fanout import start_parts
 from .switched import run_switched
 
@@ -85,7 +85,7 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
     except Exception as e:  # a row damaged outside the service: failed, never left running
         log.exception("job %s: its stored request cannot be read", job_id)
         lifecycle.finish(url, unit, JobState.failed, error=f"internal error: the job's stored request cannot be "
-                         f"read ({_named(e)})")
+                         f"read ({named_exception(e)})")
         return
 
     def cancelled_now() -> None:
@@ -121,7 +121,7 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
                 lifecycle.finish(url, unit, JobState.failed, error=time_limit(settings))
                 return
             log.exception("job %s crashed", job_id)
-            lifecycle.finish(url, unit, JobState.failed, error=f"internal error: {_named(e)}")
+            lifecycle.finish(url, unit, JobState.failed, error=f"internal error: {named_exception(e)}")
             return
         if ctx.over_time():  # the soft limit was swallowed inside a solve: still over the limit
             lifecycle.finish(url, unit, JobState.failed, error=time_limit(settings))
@@ -139,13 +139,6 @@ def run_job(job_id: str, settings: Settings | None = None, enqueue_part: Enqueue
 
 Outcome = JobResult | Failed | FannedOut
 """What a runner returns: the job's result, an early failure, or the news that it runs in parts."""
-
-
-def _named(e: BaseException) -> str:
-    """An unexpected exception for the job's row: its type and the start of its message; the
-    traceback, with the code's paths, goes to the worker's log only."""
-    first = (str(e).splitlines() or [""])[0][:200]
-    return f"{type(e).__name__}: {first}; the worker's log holds the traceback"
 
 
 def _from_time_limit(e: BaseException) -> bool:

@@ -16,6 +16,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from ..clinical.assess import measure_values, speed_group
 from ..homotopy.continuation import Progress
 from ..homotopy.patient_gait import Prediction, gait_at, solve_preop
@@ -231,8 +233,13 @@ def analyse(
     # starts nothing else: a box holding p_pre nearer a step's end than p_nom led the gradient's
     # first step onto the pre-operative branch (an 11-year-old's peak knee torque, 22.98 there
     # against 24.61 on g(p_nom)'s at the same corner, without a note).
+    # Stored gaits of this plan's approach (a fanned-out job's parent kept them, as did an earlier
+    # job of the plan) are left out as this run's are: each part, and each later job, then seeds
+    # what one process seeds.
     at_pre = {id(s) for s in [preop, *stored] if SolvedPoints.chebyshev(s.p, preop.p) <= SAME_P} - {id(pred.nominal)}
-    points = SolvedPoints(ocp, [s for s in [pred.nominal, *stored] if box.contains(s.p) and id(s) not in at_pre],
+    approach = {id(s) for s in stored if _on_approach(s.p, preop.p, nominal)}
+    points = SolvedPoints(ocp, [s for s in [pred.nominal, *stored] if box.contains(s.p) and id(s) not in at_pre
+                                and id(s) not in approach],
                           max_step=1.0, progress=progress,
                           answers=[s for s in [preop, *stored] if id(s) in at_pre and box.contains(s.p)])
     maximise = a.higher_is_worse if kind == "worst_case" else not a.higher_is_worse
@@ -256,6 +263,17 @@ def analyse(
         preop=preop, nominal=pred.nominal, result=res.best_solution, solutions=sols,
         jump_near_answer=jump_near_answer(res.evaluations, res.p_best, res.value_best, box, points.describe),
     )
+
+
+def _on_approach(p: list[float] | tuple[float, ...], p_pre: list[float] | tuple[float, ...],
+                 p_nom: tuple[float, ...]) -> bool:
+    """Whether p lies strictly between p_pre and p_nom on the straight approach of Section 6.4.2."""
+    a, b, x = (np.asarray(v, dtype=float) for v in (p_pre, p_nom, p))
+    d = b - a
+    if not np.any(d):
+        return False
+    t = float((x - a) @ d / (d @ d))
+    return 1e-9 < t < 1 - 1e-9 and float(np.max(np.abs(a + t * d - x))) <= 1e-9 * max(1.0, float(np.max(np.abs(d))))
 
 
 def analysis_sensitivity(ocp: GaitOCP, res: GaitAnalysis) -> AnalysisSensitivity:

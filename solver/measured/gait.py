@@ -73,7 +73,8 @@ parsed, whose lists of strings and rows would take many times the file's size.""
 
 def check_text_lines(text: str) -> None:
     """ValueError ``file: …`` for a text recording longer than any that ``MeasuredGait`` keeps."""
-    n = max(text.count("\n"), text.count("\r")) + 1
+    n = (text.count("\n") + text.count("\r") - text.count("\r\n")
+         + sum(text.count(c) for c in "\v\f\x1c\x1d\x1e\x85\u2028\u2029") + 1)  # as str.splitlines
     if n > MAX_TEXT_LINES:
         raise ValueError(f"file: {n} lines: a recording may hold at most {MAX_SAMPLES} samples (5 min at 100 Hz) "
                          f"and {MAX_EVENTS} events; crop it to the walking trials")
