@@ -23,6 +23,7 @@ from starlette.formparsers import MultiPartParser
 from . import retention
 from .authenticate import Authenticate, FailedAttempts
 from .docs import mount_docs
+from .error_words import logged_reason
 from .headers import SecurityHeaders
 from .health import unattended
 from .job_request import UnreadableRequest
@@ -33,7 +34,6 @@ from .reaper import Reaper
 from .routes import admin, gaits, jobs, patients, reports, solutions
 from .settings import Settings, get_settings
 from .storage import engine_for
-from .unavailable import logged_reason
 
 
 def _printable(obj: object, depth: int = 0) -> object:

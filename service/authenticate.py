@@ -24,10 +24,10 @@ from sqlalchemy.exc import InterfaceError, OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.types import ASGIApp, Receive, Scope, Send
 
+from .error_words import logged_reason
 from .models import AuthFailure, now
 from .params import kept_path
 from .storage import engine_for, key_row, sessions
-from .unavailable import logged_reason
 
 log = logging.getLogger("gaitplan.auth")
 OPEN = ("/health", "/openapi.json", "/docs", "/docs/oauth2-redirect", "/redoc")

@@ -8,6 +8,7 @@ import time
 from collections.abc import Callable
 
 from service import lifecycle
+from service.error_words import first_line
 from service.job_request import FrozenRequest
 from service.models import Job
 from service.settings import Settings
@@ -108,5 +109,4 @@ def focus(req: FrozenRequest, model: PatientModel) -> list[float]:
 def named_exception(e: BaseException) -> str:
     """An unexpected exception for the job's row: its type and the start of its message; the
     traceback, with the code's paths, goes to the worker's log only."""
-    first = (str(e).splitlines() or [""])[0][:200]
-    return f"{type(e).__name__}: {first}; the worker's log holds the traceback"
+    return f"{type(e).__name__}: {first_line(e)}; the worker's log holds the traceback"

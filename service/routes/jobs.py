@@ -17,6 +17,7 @@ from solver.model.parameters import to_units
 
 from .. import lifecycle
 from ..auth import DB, Tenant
+from ..error_words import logged_reason
 from ..job_request import FrozenRequest
 from ..job_results import JobResult
 from ..job_types import JOB_TYPES, AnalysisOptions, CalibrateOptions, ClassicalOptions, JobCreate, JobType, SweepOptions
@@ -27,7 +28,6 @@ from ..models import Tenant as TenantRow
 from ..params import Limit, StateFilter, Uuid
 from ..schemas import JobOut, JobSolutionOut, SolutionLink
 from ..storage import request_hash
-from ..unavailable import logged_reason
 from ..validation import patient_model, unprocessable, unprocessable_at
 from .gaits import get_gait, latest_gait
 from .patients import calibration_of, commit_for_patient, get_intervention, get_patient

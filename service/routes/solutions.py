@@ -11,6 +11,7 @@ from solver.model.patient import PatientModel
 from solver.ocp.solution import GaitSolution
 
 from ..auth import DB, Tenant
+from ..error_words import first_line
 from ..exports import solution_csv
 from ..job_request import FrozenRequest, UnreadableRequest
 from ..json_body import JsonTextRoute
@@ -38,8 +39,8 @@ def model_of(s: DB, row: Solution) -> PatientModel:
     except UnreadableRequest:
         raise
     except ValueError as e:
-        first = (str(e).splitlines() or [""])[0][:200]
-        raise HTTPException(409, f"solution {row.id}: its job's patient model is no longer valid: {first}") from None
+        raise HTTPException(409, f"solution {row.id}: its job's patient model is no longer valid: "
+                                 f"{first_line(e)}") from None
 
 
 def attachment(body: str, media: str, filename: str) -> Response:
