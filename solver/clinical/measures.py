@@ -121,30 +121,32 @@ def knee_peak_swing(c: SideCycle) -> tuple[float, float]:
     fo = _foot_off(c)
     fo = fo if math.isfinite(fo) else FOOT_OFF_UNKNOWN_PERCENT
     pct = np.linspace(0.0, 100.0, len(k))
+    spline = CubicSpline(pct, k) if np.all(np.isfinite(k)) else None  # None: a curve with a gap
     if fo >= 100.0:
-        return _spline_max(pct, k, 0.0, 100.0)
+        return _spline_max(pct, k, spline, 0.0, 100.0)
     mid = fo + (100.0 - fo) * 2 / 3
-    peak, at = _spline_max(pct, k, fo, mid)
-    end = mid if np.all(np.isfinite(k)) else float(pct[pct <= mid + 1e-9][-1])  # a gap: the last sample
-    if at >= end - 1e-9 and _rising(pct, k, at):
-        return _spline_max(pct, k, fo, 100.0)
+    peak, at = _spline_max(pct, k, spline, fo, mid)
+    end = mid if spline is not None else float(pct[pct <= mid + 1e-9][-1])  # a gap: the last sample
+    if at >= end - 1e-9 and _rising(pct, k, spline, at):
+        return _spline_max(pct, k, spline, fo, 100.0)
     return peak, at
 
 
-def _spline_max(pct: np.ndarray, y: np.ndarray, lo: float, hi: float) -> tuple[float, float]:
+def _spline_max(pct: np.ndarray, y: np.ndarray, spline: CubicSpline | None, lo: float,
+                hi: float) -> tuple[float, float]:
     """(value, time) of the largest of the local maxima inside (lo, hi) of the cubic spline through
     the samples and its value at hi; at lo only where it has no local maximum inside (a knee that
     extends all through swing). The flexion between samples, not the 2 % grid's, and continuous in
     the samples (a parabola through the three highest jumped as the highest sample changed), so
     that the peak (and its derivative, ocp/sensitivity.py) moves smoothly with the gait; a knee
-    still extending from stance at foot off (lo) has its peak in swing where it flexes again."""
-    if not np.all(np.isfinite(y)):  # a curve with a gap: its largest sample in the window
+    still extending from stance at foot off (lo) has its peak in swing where it flexes again.
+    Without a spline (a gap), the largest sample in the window."""
+    if spline is None:
         inside = np.flatnonzero((pct >= lo - 1e-9) & (pct <= hi + 1e-9) & np.isfinite(y))
         if not inside.size:
             return math.nan, math.nan
         j = int(inside[np.argmax(y[inside])])
         return float(y[j]), float(pct[j])
-    spline = CubicSpline(pct, y)
     roots = np.atleast_1d(spline.derivative().roots(extrapolate=False))
     peaks = [float(r) for r in roots if lo < r < hi and spline(r, 2) < 0]
     xs = np.array([*peaks, hi] if peaks else [lo, hi], dtype=float)
@@ -153,10 +155,10 @@ def _spline_max(pct: np.ndarray, y: np.ndarray, lo: float, hi: float) -> tuple[f
     return float(v[j]), float(xs[j])
 
 
-def _rising(pct: np.ndarray, y: np.ndarray, at: float) -> bool:
+def _rising(pct: np.ndarray, y: np.ndarray, spline: CubicSpline | None, at: float) -> bool:
     """Whether the curve still rises at ``at``: the spline's slope, or the next sample's (a gap)."""
-    if np.all(np.isfinite(y)):
-        return bool(CubicSpline(pct, y)(at, 1) > 0)
+    if spline is not None:
+        return bool(spline(at, 1) > 0)
     i = int(np.searchsorted(pct, at - 1e-9))
     return i + 1 < len(y) and bool(y[i + 1] > y[i])
 
