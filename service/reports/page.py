@@ -79,7 +79,7 @@ def render_report(r: ReportInput, link_token: str | None = None) -> str:
         switched=sw, phases=mode_table(stored_as(SwitchedResult, r.result)) if sw else [],
         rows=table_rows(r) if model_gait else [], columns=assessment_columns(r.model),
         charts=charts, animation=Markup(anim) if anim else None, phi_map=Markup(phimap) if phimap else None,
-        map_cross=colour_words(STYLES[map_result_role(r.type)].colour),
+        map_role=map_result_role(r.type), map_cross=colour_words(STYLES[map_result_role(r.type)].colour),
         snapshots=Markup(shots) if shots else None,
         intervention_rows=intervention_rows(r), calibration_set_by_plan=calibration_set_by_plan(r),
         unfitted=unfitted(r) if done else None, calibrated_values=calibrated_values(r),
