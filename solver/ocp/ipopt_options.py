@@ -36,17 +36,23 @@ def ipopt_option_sets(o: OCPOptions) -> dict[str, Options]:
     return {
         "cold": {**base, "ipopt.mu_strategy": "adaptive"},
         "cold_monotone": base,
-        # A warm start from a solution more than NEAR_STEP away: monotone barrier from
-        # mu_init 1e-5. The adaptive update below took 3.75° homotopy steps 20° → 5° to
-        # another local solution (φ 0.3049 instead of 0.2744 at 5°); this one follows g(p).
+        # A warm start from a solution more than NEAR_STEP away: monotone barrier. The adaptive
+        # update below took 3.75° homotopy steps 20° → 5° to another local solution (φ 0.3049
+        # instead of 0.2744 at 5°); this one follows g(p). From mu_init 1e-7, the point pushed
+        # 1e-9 into its bounds: where an inequality leaves its bound along the step, its slack
+        # grows by a factor per iteration from the push, and mu 1e-5 with a 1e-6 push spent 15–20
+        # iterations there. 1e-7 took 32 % fewer iterations on 65 homotopies of 17 patients
+        # (benchmarks/population.py's, seeds 0 and 1), with the same gaits at the end on 64; on the
+        # 65th (the thesis patient's left knee 20° → 5° in 4 steps) the gait that 16 steps reach,
+        # where 1e-5 jumped to another (φ 0.390192 against 0.390219).
         "warm": {
             **base,
             "ipopt.max_iter": o.warm_max_iter,
             "ipopt.warm_start_init_point": "yes",
-            "ipopt.mu_init": 1e-5,
-            "ipopt.warm_start_bound_push": 1e-6,
-            "ipopt.warm_start_mult_bound_push": 1e-6,
-            "ipopt.warm_start_slack_bound_push": 1e-6,
+            "ipopt.mu_init": 1e-7,
+            "ipopt.warm_start_bound_push": 1e-9,
+            "ipopt.warm_start_mult_bound_push": 1e-9,
+            "ipopt.warm_start_slack_bound_push": 1e-9,
         },
         # Within NEAR_STEP: 4–5 iterations on 1° steps (monotone: 7). On 2° steps it took 7–10
         # (monotone 12–18) but once landed on another local solution (φ 0.2749 instead of
