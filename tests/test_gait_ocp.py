@@ -148,6 +148,19 @@ def test_the_secant_predictor_follows_the_same_branch_in_fewer_iterations(ocp, p
     assert sum(s.iterations for s in h.solutions) < sum(s.iterations for s in plain)
 
 
+def test_four_homotopy_steps_reach_the_gait_sixteen_reach(ocp, preop):
+    """Assumption 6.4 with the thesis's step sizes: the left knee alone 20° → 5° in 4 steps (as
+    ``gait_at`` takes it) ends on the gait that 16 steps of 0.94° reach. With IPOPT's far warm
+    start from mu 1e-5 it ended on another local gait (φ 0.390192 against 0.390219)."""
+    p = rad(5, 20)
+    coarse, fine = gait_at(ocp, p, preop=preop), gait_at(ocp, p, preop=preop, steps=16)
+    assert coarse.homotopy is not None and coarse.homotopy.solves == 4
+    assert coarse.status == fine.status == "success", (coarse.reason, fine.reason)
+    assert coarse.nominal.objective == pytest.approx(fine.nominal.objective, rel=1e-5)  # the other: 7e-5
+    assert np.max(np.abs(np.asarray(coarse.nominal.w) - np.asarray(fine.nominal.w))) < 1e-2
+    _assert_physical(coarse.nominal)
+
+
 def test_past_a_fold_without_a_way_on_the_branch_a_cold_start_finds(ocp, preop):
     """Where the full step from the last gait finds nothing (here: a neighbour IPOPT cannot start
     from), ``solve_past_fold`` takes the branch of the kinematic guess at p and says so."""
