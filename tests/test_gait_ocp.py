@@ -132,9 +132,9 @@ def test_gait_at_uses_homotopy(ocp, preop):
     _assert_physical(pred.nominal)
 
 
-def test_the_secant_predictor_follows_the_same_branch_in_fewer_iterations(ocp, preop):
-    """20° → 5° in 4 steps: the predictor–corrector homotopy reaches, at every step, the gait the
-    plain warm starts from the last solution reach, in fewer IPOPT iterations."""
+def test_the_predictor_follows_the_same_branch_in_fewer_iterations(ocp, preop):
+    """20° → 5° in 4 steps: the predictor–corrector homotopy (``step_start``) reaches, at every
+    step, the gait the plain warm starts from the last solution reach, in fewer IPOPT iterations."""
     h = homotopy(ocp, preop, rad(5, 5), 4)
     assert h.status == "success", h.reason
     current, plain = preop, []
@@ -146,6 +146,16 @@ def test_the_secant_predictor_follows_the_same_branch_in_fewer_iterations(ocp, p
         assert a.objective == pytest.approx(b.objective, rel=1e-6)
         assert np.max(np.abs(np.asarray(a.w) - np.asarray(b.w))) < 1e-4
     assert sum(s.iterations for s in h.solutions) < sum(s.iterations for s in plain)
+
+
+@pytest.mark.parametrize("target", [(7, 3), (7, 7), (0, 10)])
+def test_no_homotopy_step_starts_where_ipopt_runs_out_of_iterations(ocp, preop, target):
+    """Every step's first solve converges from its start (``step_start``): the secant alone ran
+    into the warm limit on the last steps to (7°, 3°) and (0°, 10°), the tangent alone to (7°, 7°)."""
+    pred = gait_at(ocp, rad(*target), preop=preop)
+    assert pred.status == "success" and pred.homotopy is not None, pred.reason
+    its = [(s["iterations"], s["halvings"]) for s in pred.homotopy.steps]
+    assert all(n < ocp.options.warm_max_iter and h == 0 for n, h in its), its
 
 
 def test_four_homotopy_steps_reach_the_gait_sixteen_reach(ocp, preop):

@@ -1,7 +1,7 @@
 """The lower level of the bilevel problem (6.14): g(p) for any p, by continuation from what is known.
 
-Every p solved so far is kept. A new p is warm-started from the nearest of them (by its tangent
-predictor, ocp/sensitivity.py, where the OCP has one); when that is farther than ``max_step`` —
+Every p solved so far is kept. A new p is warm-started from the nearest of them (as a homotopy
+step starts, ``continuation.step_start``); when that is farther than ``max_step`` —
 or the warm solve fails — it is approached by homotopy from the nearest (Section 6.4, "Large
 steps in p"), so the solver follows the patient's branch g(p) (Assumption 6.4) instead of jumping
 to another local solution.
@@ -15,9 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from ..homotopy.continuation import ParametricOCP, Progress, homotopy
+from ..homotopy.continuation import ParametricOCP, Progress, homotopy, step_start
 from ..model.parameters import describe, to_units
-from ..ocp.sensitivity import SENSITIVITY_ERRORS, supports, tangent
 from ..summaries import ProgressEvent
 
 SAME_P = 1e-12
@@ -156,15 +155,9 @@ class SolvedPoints:
         raise LowerLevelFailure(p, "; ".join(attempts))
 
     def _predicted(self, nearest: Any, p: tuple[float, ...]) -> Any:
-        """The warm start at p: the tangent predictor from ``nearest`` where the OCP has exact
-        sensitivities (as the homotopy's first step: the corrector then stays on nearest's branch
-        where a plain warm start from nearest may settle on another), else ``nearest`` itself."""
-        if not supports(self.ocp):
-            return nearest
-        try:
-            return tangent(self.ocp, nearest, p)
-        except SENSITIVITY_ERRORS:
-            return nearest
+        """The warm start at p from ``nearest``: a homotopy's first step (``step_start``; the tangent
+        keeps the corrector on nearest's branch where a plain warm start may settle on another)."""
+        return step_start(self.ocp, nearest, p)
 
     def _forward(self, event: ProgressEvent) -> None:
         if self.progress:

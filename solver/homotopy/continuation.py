@@ -2,11 +2,8 @@
 
 p_i = p_{i-1} + (p_target − p_pre)/n_s, each OCP warm-started from the solution at p_{i-1}; a
 step whose solve fails is halved and retried from the last solution that converged. The primal
-start of a full step is a predictor (a predictor–corrector continuation): on the first step, and
-after a fold, the tangent w* + dw*/dp·Δp of the exact sensitivity (ocp/sensitivity.py) where the
-OCP has one; from the second step on, the secant through the last two solutions, which costs
-nothing. Where IPOPT fails from a predictor, the step is solved again from the last solution
-itself before it is halved.
+start of a full step is a predictor (a predictor–corrector continuation, ``step_start``). Where IPOPT
+fails from a predictor, the step is solved again from the last solution itself before it is halved.
 """
 
 from __future__ import annotations
@@ -19,7 +16,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ..ocp.sensitivity import supports, tangent
+from ..ocp.sensitivity import SENSITIVITY_ERRORS, supports, tangent
 from ..ocp.solution import GaitSolution
 from ..summaries import HomotopyStep, HomotopySummary, Progress
 
@@ -81,6 +78,28 @@ def predicted(current: Any, previous: Any, ratio: float) -> Any:
     return dataclasses.replace(current, w=(w + ratio * (w - w_prev)).tolist())
 
 
+def step_start(ocp: Any, current: Any, p: tuple[float, ...], previous: Any = None, ratio: float = 1.0) -> Any:
+    """The start of a step from the converged ``current`` to p: of the tangent w* + dw*/dp·Δp
+    (where the OCP has exact sensitivities) and the secant through ``previous`` (``ratio`` times
+    the last step), the one nearer to (7.32)'s constraints at p (``GaitOCP.infeasibility``);
+    ``current`` itself where there is neither. The secant alone overshot where the active set
+    changes along the path, the tangent alone near the end of a branch; ``current`` itself, the
+    nearest of the three as often as not, reached another local gait more often
+    (docs/sensitivity.md, "The start of a step")."""
+    secant = predicted(current, previous, ratio) if previous is not None else None
+    if not supports(ocp):
+        return secant if secant is not None else current
+    try:
+        starts = [tangent(ocp, current, p)]
+    except SENSITIVITY_ERRORS:
+        starts = []
+    starts += [secant] if secant is not None and secant is not current else []
+    far = [ocp.infeasibility(x.w, p) for x in starts]
+    if not starts or min(far) == math.inf:
+        return current
+    return starts[far.index(min(far))]
+
+
 def homotopy(
     ocp: ParametricOCP,
     start: GaitSolution,
@@ -112,10 +131,9 @@ def homotopy(
             p = p0 + (s_done + ds) * (target - p0)
             if halvings > 0:
                 guess = current
-            elif previous is not None:
-                guess = predicted(current, previous, ds / (s_done - s_previous))
             else:
-                guess = tangent(ocp, current, tuple(p)) if supports(ocp) else current
+                guess = step_start(ocp, current, tuple(p), previous,
+                                   ds / (s_done - s_previous) if previous is not None else 1.0)
             sol = ocp.solve(tuple(p), guess)
             if not sol.success and guess is not current:
                 first = sol

@@ -436,6 +436,14 @@ class GaitOCP:
         """The equation (its label) whose constraint or bound is violated most at (w, g), and by how much."""
         return worst_violation(self.g_labels, g, self.lbg, self.ubg, w, self.lbw, self.ubw)
 
+    def infeasibility(self, w: Sequence[float], p: Sequence[float]) -> float:
+        """How far a primal start w lies from (7.32)'s constraints at p: the largest violation of
+        any constraint or bound (inf where an evaluation is not finite)."""
+        b = self.model.theta_for(tuple(p))
+        g = np.asarray(self.nlp_solver("warm").get_function("nlp_g")(ca.DM(list(w)), ca.DM(b))).ravel()
+        v = self.worst_violation(np.asarray(w, dtype=float), g)[1] if np.all(np.isfinite(g)) else math.inf
+        return v if math.isfinite(v) else math.inf
+
     def solution_from(self, p: tuple[float, ...], theta: np.ndarray, res: dict[str, Any]) -> GaitSolution:
         """The GaitSolution of a point IPOPT did not return (``res``: x, g, lam_g, lam_x), e.g. the
         linearised solution of ocp/sensitivity.py; marked not solved."""
