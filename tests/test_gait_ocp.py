@@ -149,13 +149,22 @@ def test_the_predictor_follows_the_same_branch_in_fewer_iterations(ocp, preop):
 
 
 @pytest.mark.parametrize("target", [(7, 3), (7, 7), (0, 10)])
-def test_no_homotopy_step_starts_where_ipopt_runs_out_of_iterations(ocp, preop, target):
-    """Every step's first solve converges from its start (``step_start``): the secant alone ran
-    into the warm limit on the last steps to (7°, 3°) and (0°, 10°), the tangent alone to (7°, 7°)."""
+def test_every_homotopy_step_converges_from_its_start(ocp, preop, target, monkeypatch):
+    """Every step's first solve converges from its start (``step_start``), none solved again from
+    the last gait: the secant alone ran into the warm limit on the last steps to (7°, 3°) and
+    (0°, 10°), the tangent alone to (7°, 7°)."""
+    solves: list[bool] = []
+    solve = ocp.solve
+
+    def counted(*args, **kwargs):
+        sol = solve(*args, **kwargs)
+        solves.append(sol.success)
+        return sol
+
+    monkeypatch.setattr(ocp, "solve", counted)
     pred = gait_at(ocp, rad(*target), preop=preop)
     assert pred.status == "success" and pred.homotopy is not None, pred.reason
-    its = [(s["iterations"], s["halvings"]) for s in pred.homotopy.steps]
-    assert all(n < ocp.options.warm_max_iter and h == 0 for n, h in its), its
+    assert solves == [True] * pred.homotopy.solves, [(s["iterations"], s["halvings"]) for s in pred.homotopy.steps]
 
 
 def test_four_homotopy_steps_reach_the_gait_sixteen_reach(ocp, preop):

@@ -76,8 +76,8 @@ def from_patient(ocp: GaitOCP, source: GaitSolution, progress: Progress | None =
             s = s_done + step
             last = s >= 1.0 - 1e-12
             theta = None if last else theta_a + s * (theta_b - theta_a)
-            # The "warm" option set throughout: "warm_near" trusts only a quarter of a step.
-            sol = ocp.solve(p_pre, current, kind="warm", theta=theta)
+            # The "warm_patient" option set throughout: "warm_near" trusts only a quarter of a step.
+            sol = ocp.solve(p_pre, current, kind="warm_patient", theta=theta)
             iterations += sol.iterations
             solves += 1
             if sol.success:

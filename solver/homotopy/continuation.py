@@ -93,7 +93,9 @@ def step_start(ocp: Any, current: Any, p: tuple[float, ...], previous: Any = Non
         starts = [tangent(ocp, current, p)]
     except SENSITIVITY_ERRORS:
         starts = []
-    starts += [secant] if secant is not None and secant is not current else []
+    if secant is not None and secant is not current:
+        # Clipped to the simple bounds as the tangent is (IPOPT would push it inside anyway).
+        starts.append(dataclasses.replace(secant, w=np.clip(secant.w, ocp.lbw, ocp.ubw).tolist()))
     far = [ocp.infeasibility(x.w, p) for x in starts]
     if not starts or min(far) == math.inf:
         return current

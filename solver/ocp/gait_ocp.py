@@ -238,9 +238,9 @@ class GaitOCP:
         benchmarks' measure of work that does not depend on the host's speed)."""
 
     def load_solvers(self, *kinds: str) -> None:
-        """Load (or build and cache) the IPOPT solvers ``kinds`` now instead of at first use (all
-        four by default), the checks' dense integrators and, with all four, the sensitivities'
-        functions: before processes that share the cache start solving."""
+        """Load (or build and cache) the IPOPT solvers ``kinds`` now instead of at first use (every
+        option set by default), the checks' dense integrators and, with all of them, the
+        sensitivities' functions: before processes that share the cache start solving."""
         from .sensitivity import functions  # it builds on this module
 
         for kind in kinds or tuple(self.solver_options):
@@ -318,8 +318,8 @@ class GaitOCP:
         theta: np.ndarray | None = None,
     ) -> GaitSolution:
         """Solve (7.32) at p (rad) from a guess: an earlier solution (warm: primal and dual) or a
-        primal vector. ``kind`` picks the IPOPT option set ('cold', 'cold_monotone', 'warm',
-        'warm_near'); by default warm starts within NEAR_STEP use 'warm_near'. ``theta``: another
+        primal vector. ``kind`` picks the IPOPT option set (``ipopt_option_sets``); by default warm
+        starts within NEAR_STEP use 'warm_near', those with ``theta`` 'warm_patient'. ``theta``: another
         patient vector of this topology (a step of the homotopy between patients); its solution
         belongs to no patient's family and is not passed to ``on_solution``."""
         check_p(self.model, p)
@@ -345,7 +345,7 @@ class GaitOCP:
             args["x0"] = np.asarray(guess, dtype=float)
             use_warm = False if warm is None else warm
         if kind is None and theta is not None:
-            kind = "warm" if use_warm else "cold"
+            kind = "warm_patient" if use_warm else "cold"
         if kind is None:
             near = use_warm and isinstance(guess, GaitSolution) and len(guess.p) == len(p) and max(
                 abs(a - c) / s for a, c, s in zip(p, guess.p, self.p_step, strict=True)) <= NEAR_STEP + 1e-12
@@ -440,7 +440,10 @@ class GaitOCP:
         """How far a primal start w lies from (7.32)'s constraints at p: the largest violation of
         any constraint or bound (inf where an evaluation is not finite)."""
         b = self.model.theta_for(tuple(p))
-        g = np.asarray(self.nlp_solver("warm").get_function("nlp_g")(ca.DM(list(w)), ca.DM(b))).ravel()
+        try:
+            g = np.asarray(self.nlp_solver("warm").get_function("nlp_g")(ca.DM(list(w)), ca.DM(b))).ravel()
+        except RuntimeError:  # an evaluation CasADi could not complete, as in solve()
+            return math.inf
         v = self.worst_violation(np.asarray(w, dtype=float), g)[1] if np.all(np.isfinite(g)) else math.inf
         return v if math.isfinite(v) else math.inf
 

@@ -13,7 +13,8 @@ which a warm start uses the fast option set."""
 
 
 def ipopt_option_sets(o: OCPOptions) -> dict[str, Options]:
-    """'cold', 'cold_monotone', 'warm' and 'warm_near', by the name ``GaitOCP.solve`` takes as ``kind``."""
+    """'cold', 'cold_monotone', 'warm', 'warm_near' and 'warm_patient', by the name ``GaitOCP.solve``
+    takes as ``kind``."""
     base: Options = {
         "ipopt.tol": o.tol,
         "ipopt.constr_viol_tol": o.tol,
@@ -53,6 +54,20 @@ def ipopt_option_sets(o: OCPOptions) -> dict[str, Options]:
             "ipopt.warm_start_bound_push": 1e-9,
             "ipopt.warm_start_mult_bound_push": 1e-9,
             "ipopt.warm_start_slack_bound_push": 1e-9,
+        },
+        # The homotopy in θ between patients (homotopy/between_patients.py), which finds a new
+        # child's g(p_pre) from a reference gait: monotone from mu_init 1e-5, a 1e-6 push, as
+        # "warm" was before. With "warm"'s settings 5 of 15 population children reached other
+        # pre-operative gaits (φ 0.4679 → 0.4677, 0.5613 → 0.5616, …), and a plan from one of
+        # them moved 0.8 %; which of the two a finer homotopy in θ reaches was not measured.
+        "warm_patient": {
+            **base,
+            "ipopt.max_iter": o.warm_max_iter,
+            "ipopt.warm_start_init_point": "yes",
+            "ipopt.mu_init": 1e-5,
+            "ipopt.warm_start_bound_push": 1e-6,
+            "ipopt.warm_start_mult_bound_push": 1e-6,
+            "ipopt.warm_start_slack_bound_push": 1e-6,
         },
         # Within NEAR_STEP: 4–5 iterations on 1° steps (monotone: 7). On 2° steps it took 7–10
         # (monotone 12–18) but once landed on another local solution (φ 0.2749 instead of
