@@ -32,6 +32,14 @@ def ipopt_option_sets(o: OCPOptions) -> dict[str, Options]:
         # multipliers" on stderr after some solves.
         "calc_lam_p": False,
     }
+
+    def warm_start(mu_init: float, push: float) -> Options:
+        """From a neighbouring solution, primal and dual, the barrier from ``mu_init`` and the point
+        ``push`` inside its bounds."""
+        return {**base, "ipopt.max_iter": o.warm_max_iter, "ipopt.warm_start_init_point": "yes",
+                "ipopt.mu_init": mu_init, "ipopt.warm_start_bound_push": push,
+                "ipopt.warm_start_mult_bound_push": push, "ipopt.warm_start_slack_bound_push": push}
+
     # From the kinematic guess the adaptive barrier update converges more often (it solved
     # the +20 % mass patient where the monotone one did not); monotone is the fallback.
     return {
@@ -46,40 +54,15 @@ def ipopt_option_sets(o: OCPOptions) -> dict[str, Options]:
         # (benchmarks/population.py's, seeds 0 and 1), with the same gaits at the end on 64; on the
         # 65th (the thesis patient's left knee 20° → 5° in 4 steps) the gait that 16 steps reach,
         # where 1e-5 jumped to another (φ 0.390192 against 0.390219).
-        "warm": {
-            **base,
-            "ipopt.max_iter": o.warm_max_iter,
-            "ipopt.warm_start_init_point": "yes",
-            "ipopt.mu_init": 1e-7,
-            "ipopt.warm_start_bound_push": 1e-9,
-            "ipopt.warm_start_mult_bound_push": 1e-9,
-            "ipopt.warm_start_slack_bound_push": 1e-9,
-        },
+        "warm": warm_start(1e-7, 1e-9),
         # The homotopy in θ between patients (homotopy/between_patients.py), which finds a new
         # child's g(p_pre) from a reference gait: monotone from mu_init 1e-5, a 1e-6 push, as
         # "warm" was before. With "warm"'s settings 5 of 15 population children reached other
         # pre-operative gaits (φ 0.4679 → 0.4677, 0.5613 → 0.5616, …), and a plan from one of
         # them moved 0.8 %; which of the two a finer homotopy in θ reaches was not measured.
-        "warm_patient": {
-            **base,
-            "ipopt.max_iter": o.warm_max_iter,
-            "ipopt.warm_start_init_point": "yes",
-            "ipopt.mu_init": 1e-5,
-            "ipopt.warm_start_bound_push": 1e-6,
-            "ipopt.warm_start_mult_bound_push": 1e-6,
-            "ipopt.warm_start_slack_bound_push": 1e-6,
-        },
+        "warm_patient": warm_start(1e-5, 1e-6),
         # Within NEAR_STEP: 4–5 iterations on 1° steps (monotone: 7). On 2° steps it took 7–10
         # (monotone 12–18) but once landed on another local solution (φ 0.2749 instead of
         # 0.2643 at (3°, 5°)), so it is kept to 1°.
-        "warm_near": {
-            **base,
-            "ipopt.max_iter": o.warm_max_iter,
-            "ipopt.mu_strategy": "adaptive",
-            "ipopt.warm_start_init_point": "yes",
-            "ipopt.mu_init": 1e-6,
-            "ipopt.warm_start_bound_push": 1e-8,
-            "ipopt.warm_start_mult_bound_push": 1e-8,
-            "ipopt.warm_start_slack_bound_push": 1e-8,
-        },
+        "warm_near": {**warm_start(1e-6, 1e-8), "ipopt.mu_strategy": "adaptive"},
     }
