@@ -439,9 +439,11 @@ class GaitOCP:
     def infeasibility(self, w: Sequence[float], p: Sequence[float]) -> float:
         """How far a primal start w lies from (7.32)'s constraints at p: the largest violation of
         any constraint or bound (inf where an evaluation is not finite)."""
+        from .sensitivity import functions  # it builds on this module; its g is the solver's own
+
         b = self.model.theta_for(tuple(p))
         try:
-            g = np.asarray(self.nlp_solver("warm").get_function("nlp_g")(ca.DM(list(w)), ca.DM(b))).ravel()
+            g = np.asarray(functions(self).g(ca.DM(list(w)), ca.DM(b))).ravel()
         except RuntimeError:  # an evaluation CasADi could not complete, as in solve()
             return math.inf
         v = self.worst_violation(np.asarray(w, dtype=float), g)[1] if np.all(np.isfinite(g)) else math.inf
